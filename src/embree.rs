@@ -1,0 +1,1 @@
+//! Embree 3 as the reference tracer (feature `embree`).

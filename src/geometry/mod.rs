@@ -1,0 +1,11 @@
+//! Primitives and their intersection tests.
+
+pub mod aabox;
+pub mod mesh;
+pub mod plane;
+pub mod procedural;
+pub mod sphere;
+pub mod triangle;
+
+pub use mesh::TriangleMesh;
+pub use triangle::{Fast, TriangleTest, Watertight};

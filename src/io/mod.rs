@@ -1,0 +1,5 @@
+//! Input and output: OBJ meshes, the protocol's ray files, images.
+
+pub mod obj;
+pub mod rays;
+pub mod raysets;

@@ -1,0 +1,7 @@
+//! Small math types: rays, boxes, intervals.
+
+pub mod aabb;
+pub mod ray;
+
+pub use aabb::Aabb;
+pub use ray::{Hit, Ray, TravRay};

@@ -1,0 +1,134 @@
+//! The ray, the hit record and the per-ray traversal setup.
+
+use glam::Vec3;
+
+/// A ray: the points `org + t * dir` for `tmin <= t <= tmax` (both inclusive, as
+/// the benchmark protocol defines them). `dir` need not be unit length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ray {
+    pub org: Vec3,
+    pub dir: Vec3,
+    pub tmin: f32,
+    pub tmax: f32,
+}
+
+impl Ray {
+    pub fn new(org: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Self {
+        Ray {
+            org,
+            dir,
+            tmin,
+            tmax,
+        }
+    }
+
+    /// A ray that can hit something: finite origin, finite non-zero direction,
+    /// and an interval that is not empty or NaN. Every kernel answers "miss" for
+    /// any other ray without touching the tree.
+    #[inline]
+    pub fn is_valid(&self) -> bool {
+        self.org.is_finite()
+            && self.dir.is_finite()
+            && self.dir != Vec3::ZERO
+            && !self.tmin.is_nan()
+            && !self.tmax.is_nan()
+            && self.tmin <= self.tmax
+    }
+
+    #[inline]
+    pub fn at(&self, t: f32) -> Vec3 {
+        self.org + self.dir * t
+    }
+}
+
+/// The answer of a closest-hit query, as the protocol defines it: `t` of the
+/// closest hit (`+inf` on a miss), the triangle (primitive) number
+/// (`u32::MAX` on a miss) and the barycentrics `u`, `v` of the hit point
+/// `(1-u-v) p0 + u p1 + v p2`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub prim: u32,
+    pub u: f32,
+    pub v: f32,
+}
+
+impl Hit {
+    pub const MISS: Hit = Hit {
+        t: f32::INFINITY,
+        prim: u32::MAX,
+        u: 0.0,
+        v: 0.0,
+    };
+    #[inline]
+    pub fn is_hit(&self) -> bool {
+        self.prim != u32::MAX
+    }
+}
+
+impl Default for Hit {
+    fn default() -> Self {
+        Hit::MISS
+    }
+}
+
+/// Per-ray setup, computed once before a traversal: the inverse direction
+/// (IEEE `±inf` for `±0` components), the octant (which slab of each box is
+/// the near one) and the watertight test's shear constants (Woop, Benthin,
+/// Wald 2013: `kz` is the axis of the largest direction component).
+#[derive(Clone, Copy, Debug)]
+pub struct TravRay {
+    pub org: Vec3,
+    pub dir: Vec3,
+    pub inv_dir: Vec3,
+    /// `org * inv_dir`, so that a slab distance is one fused multiply-sub.
+    pub org_inv: Vec3,
+    /// 1 where the inverse direction is negative (sign bit set), per axis.
+    pub octant: [usize; 3],
+    pub tmin: f32,
+    pub tmax: f32,
+    /// Watertight test: the permutation of the axes and the shear.
+    pub k: [usize; 3],
+    pub shear: Vec3,
+}
+
+impl TravRay {
+    #[inline]
+    pub fn new(ray: &Ray) -> Self {
+        let d = ray.dir;
+        // 1/±0 = ±inf: the slab test below handles it without NaN except where
+        // the origin lies on the slab plane, which `max`/`min` ordering absorbs.
+        let inv_dir = Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let octant = [
+            inv_dir.x.is_sign_negative() as usize,
+            inv_dir.y.is_sign_negative() as usize,
+            inv_dir.z.is_sign_negative() as usize,
+        ];
+        let a = d.abs();
+        let kz = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        // Keep the winding: swap kx, ky when the major component is negative.
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        let shear = Vec3::new(d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+        TravRay {
+            org: ray.org,
+            dir: d,
+            inv_dir,
+            org_inv: ray.org * inv_dir,
+            octant,
+            tmin: ray.tmin,
+            tmax: ray.tmax,
+            k: [kx, ky, kz],
+            shear,
+        }
+    }
+}

@@ -1,0 +1,33 @@
+//! Kernels: the query interface every accelerator implements, the
+//! brute-force oracle, and the parallel drivers over ray sets.
+
+pub mod brute;
+pub mod driver;
+
+use crate::geometry::TriangleTest;
+use crate::math::{Hit, Ray};
+
+/// The query interface of every accelerator. Monomorphised: the triangle test
+/// and the query kind are type and const parameters, so there is no `dyn` and
+/// no branch on either in a kernel.
+pub trait Intersector: Sync {
+    /// The triangle test the structure was built for.
+    type Test: TriangleTest;
+
+    /// One body for both queries: with `ANY_HIT` the kernel returns at the
+    /// first hit found (its `t` and id, not necessarily the closest) and does
+    /// no ordering work.
+    fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit;
+
+    /// The closest hit of one ray.
+    #[inline]
+    fn first_hit(&self, ray: &Ray) -> Hit {
+        self.trace1::<false>(ray)
+    }
+
+    /// Whether anything is hit with `tmin <= t <= tmax`.
+    #[inline]
+    fn any_hit(&self, ray: &Ray) -> bool {
+        self.trace1::<true>(ray).is_hit()
+    }
+}
