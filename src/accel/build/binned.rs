@@ -1,0 +1,73 @@
+//! Binned SAH split selection.
+
+use super::{BuildOptions, BuildPrim, Split};
+use crate::math::Aabb;
+
+#[derive(Clone, Copy)]
+struct Bin {
+    bounds: Aabb,
+    count: u32,
+}
+
+/// Choose the best binned SAH split of a node, or a leaf.
+pub(crate) fn choose(prims: &[BuildPrim], bounds: &Aabb, cbounds: &Aabb, nbins: usize, opts: &BuildOptions) -> Split {
+    let n = prims.len();
+    let leaf_cost = opts.intersect_cost * n as f32;
+    let area = bounds.half_area();
+    let mut best: Option<(f32, usize, f32)> = None; // cost, axis, position
+    let mut bins = [Bin {
+        bounds: Aabb::EMPTY,
+        count: 0,
+    }; 256];
+    let mut right_area = [0f32; 256];
+    let mut right_count = [0u32; 256];
+    for axis in 0..3 {
+        let lo = cbounds.min[axis];
+        let ext = cbounds.max[axis] - lo;
+        if !(ext > 0.0) {
+            continue;
+        }
+        let scale = nbins as f32 / ext;
+        let bins = &mut bins[..nbins];
+        bins.fill(Bin {
+            bounds: Aabb::EMPTY,
+            count: 0,
+        });
+        for p in prims {
+            let b = (((p.centroid[axis] - lo) * scale) as usize).min(nbins - 1);
+            bins[b].bounds = bins[b].bounds.union(p.bounds);
+            bins[b].count += 1;
+        }
+        // Sweep from the right: areas and counts of bins[i..].
+        let mut acc = Aabb::EMPTY;
+        let mut cnt = 0;
+        for i in (1..nbins).rev() {
+            acc = acc.union(bins[i].bounds);
+            cnt += bins[i].count;
+            right_area[i] = acc.half_area();
+            right_count[i] = cnt;
+        }
+        let mut acc = Aabb::EMPTY;
+        let mut cnt = 0;
+        for i in 1..nbins {
+            acc = acc.union(bins[i - 1].bounds);
+            cnt += bins[i - 1].count;
+            if cnt == 0 || right_count[i] == 0 {
+                continue;
+            }
+            let cost = opts.traversal_cost
+                + opts.intersect_cost * (acc.half_area() * cnt as f32 + right_area[i] * right_count[i] as f32)
+                    / area.max(f32::MIN_POSITIVE);
+            if best.is_none_or(|b| cost < b.0) {
+                best = Some((cost, axis, lo + i as f32 / scale));
+            }
+        }
+    }
+    match best {
+        Some((cost, _, _)) if cost >= leaf_cost && n <= opts.max_leaf => Split::Leaf,
+        Some((_, axis, pos)) => Split::Plane { axis, pos },
+        None if n <= opts.max_leaf => Split::Leaf,
+        // All centroids coincide: split by index to bound the leaf size.
+        None => Split::Median { axis: 0 },
+    }
+}

@@ -1,0 +1,311 @@
+//! The one BVH builder: top-down, output a binary BVH ([`Bvh2`]).
+//!
+//! Split strategies ([`Algorithm`]):
+//! - `Binned`: the surface area heuristic evaluated at the boundaries of
+//!   `bins` equal-width bins of the centroid bounds on each axis (Wald 2007,
+//!   "On fast construction of SAH-based bounding volume hierarchies").
+//! - `Sweep`: the exact SAH over every object split, sweeping the primitives
+//!   presorted by centroid on each axis once; children inherit sorted order by
+//!   stable partitioning, so the build is O(N log N) (Wald 2007 as above;
+//!   MacDonald & Booth 1990 for the cost model).
+//! - `MedianPrim` / `MedianSpace`: the object median and the spatial
+//!   (bounding-volume) median on the largest centroid axis, for comparison.
+//!
+//! The cost model: a node with `n` primitives and box `A` costs
+//! `C_i n` as a leaf and `C_t + C_i (A_L n_L + A_R n_R) / A` as a split. A leaf is
+//! made when the split costs at least as much as the leaf and `n <= max_leaf`;
+//! nodes above `max_leaf` are always split. The top levels are built in
+//! parallel with `rayon::join`.
+
+mod binned;
+mod sweep;
+
+use super::bvh2::{Bvh2, Bvh2Node};
+use crate::geometry::TriangleMesh;
+use crate::math::Aabb;
+use glam::Vec3;
+use rayon::prelude::*;
+
+/// Past this depth the builder only makes index-median splits, so the depth
+/// stays below [`super::MAX_DEPTH`] for up to 2^24 primitives with `max_leaf` 1.
+pub const MEDIAN_DEPTH: usize = 38;
+
+/// Subtrees with more primitives than this are built on two rayon tasks.
+const PARALLEL_MIN: usize = 8 * 1024;
+
+/// How splits are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Algorithm {
+    /// Binned SAH with this many bins per axis.
+    Binned(usize),
+    /// Exact SAH: full sweep over presorted primitives.
+    Sweep,
+    /// Object median on the largest centroid axis.
+    MedianPrim,
+    /// Spatial median of the centroid bounds on the largest axis.
+    MedianSpace,
+}
+
+impl Algorithm {
+    pub fn name(&self) -> String {
+        match self {
+            Algorithm::Binned(b) => format!("binned{b}"),
+            Algorithm::Sweep => "sweep".into(),
+            Algorithm::MedianPrim => "median-prim".into(),
+            Algorithm::MedianSpace => "median-space".into(),
+        }
+    }
+
+    /// Parse `binned`, `binnedN`, `sweep`, `median-prim`, `median-space`.
+    pub fn parse(s: &str) -> Option<Algorithm> {
+        match s {
+            "binned" | "sah" => Some(Algorithm::Binned(32)),
+            "sweep" | "full" => Some(Algorithm::Sweep),
+            "median-prim" | "median" => Some(Algorithm::MedianPrim),
+            "median-space" => Some(Algorithm::MedianSpace),
+            _ => s
+                .strip_prefix("binned")
+                .and_then(|n| n.parse().ok())
+                .filter(|&n: &usize| (2..=256).contains(&n))
+                .map(Algorithm::Binned),
+        }
+    }
+}
+
+/// Builder options.
+#[derive(Clone, Copy, Debug)]
+pub struct BuildOptions {
+    pub algorithm: Algorithm,
+    /// Cost of one traversal step, `C_t`.
+    pub traversal_cost: f32,
+    /// Cost of one primitive test, `C_i`.
+    pub intersect_cost: f32,
+    /// The largest leaf; bigger nodes are always split.
+    pub max_leaf: usize,
+}
+
+impl Default for BuildOptions {
+    fn default() -> Self {
+        BuildOptions {
+            algorithm: Algorithm::Binned(32),
+            traversal_cost: 1.0,
+            intersect_cost: 1.0,
+            max_leaf: 8,
+        }
+    }
+}
+
+impl BuildOptions {
+    /// Check the options before building.
+    pub fn check(&self) -> crate::Result<()> {
+        if self.max_leaf == 0 || self.max_leaf > 64 {
+            return Err(crate::Error::invalid(format!(
+                "max leaf size {} is out of range 1..=64",
+                self.max_leaf
+            )));
+        }
+        if !(self.traversal_cost.is_finite() && self.traversal_cost >= 0.0)
+            || !(self.intersect_cost.is_finite() && self.intersect_cost > 0.0)
+        {
+            return Err(crate::Error::invalid("SAH cost constants must be finite and positive"));
+        }
+        if let Algorithm::Binned(b) = self.algorithm {
+            if !(2..=256).contains(&b) {
+                return Err(crate::Error::invalid(format!("bin count {b} is out of range 2..=256")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A primitive as the builder sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct BuildPrim {
+    pub bounds: Aabb,
+    pub centroid: Vec3,
+    pub id: u32,
+}
+
+/// The builder's reference to primitives: boxes and ids, from a mesh or any
+/// list of boxes (spheres, boxes and planes later use the same builder).
+pub fn prims_of_mesh(mesh: &TriangleMesh) -> Vec<BuildPrim> {
+    (0..mesh.len())
+        .into_par_iter()
+        .map(|i| {
+            let b = mesh.triangle_bounds(i);
+            BuildPrim {
+                bounds: b,
+                centroid: b.center(),
+                id: i as u32,
+            }
+        })
+        .collect()
+}
+
+/// Build a binary BVH over a triangle mesh.
+pub fn build_mesh(mesh: &TriangleMesh, opts: &BuildOptions) -> crate::Result<Bvh2> {
+    opts.check()?;
+    Ok(build(prims_of_mesh(mesh), opts))
+}
+
+/// Build a binary BVH over primitive boxes. Zero primitives give an empty
+/// tree (one empty leaf).
+pub fn build(mut prims: Vec<BuildPrim>, opts: &BuildOptions) -> Bvh2 {
+    if prims.is_empty() {
+        return Bvh2 {
+            nodes: vec![Bvh2Node::leaf(Aabb::EMPTY, 0, 0)],
+            prim_ids: Vec::new(),
+        };
+    }
+    let nodes = match opts.algorithm {
+        Algorithm::Sweep => {
+            let (nodes, order) = sweep::build(&prims, opts);
+            prims = order.iter().map(|&i| prims[i as usize]).collect();
+            nodes
+        }
+        _ => {
+            let ctx = Ctx { opts };
+            ctx.subtree(&mut prims, 0, 0)
+        }
+    };
+    Bvh2 {
+        nodes,
+        prim_ids: prims.iter().map(|p| p.id).collect(),
+    }
+}
+
+/// The result of choosing a split: the side of each primitive is decided by
+/// `goes_left`, evaluated on the primitive.
+pub(crate) enum Split {
+    /// Make a leaf.
+    Leaf,
+    /// Partition by centroid `< pos` on `axis` (binned and spatial median).
+    Plane { axis: usize, pos: f32 },
+    /// Partition at index `mid` after ordering by centroid on `axis`.
+    Median { axis: usize },
+}
+
+struct Ctx<'o> {
+    opts: &'o BuildOptions,
+}
+
+pub(crate) fn bounds_of(prims: &[BuildPrim]) -> (Aabb, Aabb) {
+    prims.iter().fold((Aabb::EMPTY, Aabb::EMPTY), |(b, c), p| {
+        (b.union(p.bounds), c.grow(p.centroid))
+    })
+}
+
+impl Ctx<'_> {
+    /// Build the subtree over `prims` (which start at `offset` in the final
+    /// primitive order). Returns the subtree's nodes with the root at index 0
+    /// and children stored in adjacent pairs.
+    fn subtree(&self, prims: &mut [BuildPrim], offset: usize, depth: usize) -> Vec<Bvh2Node> {
+        let mut nodes = Vec::with_capacity(2 * prims.len() / self.opts.max_leaf.max(1) + 1);
+        nodes.push(Bvh2Node::leaf(Aabb::EMPTY, 0, 0));
+        self.node(prims, offset, depth, 0, &mut nodes);
+        nodes
+    }
+
+    fn node(&self, prims: &mut [BuildPrim], offset: usize, depth: usize, at: usize, nodes: &mut Vec<Bvh2Node>) {
+        let (bounds, cbounds) = bounds_of(prims);
+        let n = prims.len();
+        let split = if n <= 1 {
+            Split::Leaf
+        } else if depth >= MEDIAN_DEPTH {
+            if n <= self.opts.max_leaf {
+                Split::Leaf
+            } else {
+                Split::Median { axis: cbounds.largest_axis() }
+            }
+        } else {
+            match self.opts.algorithm {
+                Algorithm::Binned(bins) => binned::choose(prims, &bounds, &cbounds, bins, self.opts),
+                Algorithm::MedianPrim | Algorithm::MedianSpace if n <= self.opts.max_leaf => Split::Leaf,
+                Algorithm::MedianPrim => Split::Median { axis: cbounds.largest_axis() },
+                Algorithm::MedianSpace => {
+                    let axis = cbounds.largest_axis();
+                    Split::Plane {
+                        axis,
+                        pos: cbounds.center()[axis],
+                    }
+                }
+                Algorithm::Sweep => unreachable!("the sweep builder has its own recursion"),
+            }
+        };
+        let mid = match split {
+            Split::Leaf => {
+                nodes[at] = Bvh2Node::leaf(bounds, offset as u32, n as u32);
+                return;
+            }
+            Split::Plane { axis, pos } => {
+                let mid = partition(prims, |p| p.centroid[axis] < pos);
+                if mid == 0 || mid == n {
+                    median_split(prims, cbounds.largest_axis())
+                } else {
+                    mid
+                }
+            }
+            Split::Median { axis } => median_split(prims, axis),
+        };
+        let left = nodes.len();
+        nodes.push(Bvh2Node::leaf(Aabb::EMPTY, 0, 0));
+        nodes.push(Bvh2Node::leaf(Aabb::EMPTY, 0, 0));
+        nodes[at] = Bvh2Node::inner(bounds, left as u32);
+        let (lp, rp) = prims.split_at_mut(mid);
+        if n >= PARALLEL_MIN {
+            let (ln, rn) = rayon::join(
+                || self.subtree(lp, offset, depth + 1),
+                || self.subtree(rp, offset + mid, depth + 1),
+            );
+            graft(nodes, left, ln);
+            graft(nodes, left + 1, rn);
+        } else {
+            self.node(lp, offset, depth + 1, left, nodes);
+            self.node(rp, offset + mid, depth + 1, left + 1, nodes);
+        }
+    }
+}
+
+/// Put a subtree built on its own (root at 0) into `nodes`, its root at `at`.
+pub(crate) fn graft(nodes: &mut Vec<Bvh2Node>, at: usize, sub: Vec<Bvh2Node>) {
+    let base = nodes.len() as u32;
+    // Children in `sub` are never its root, so local index c >= 1 maps to
+    // base + c - 1.
+    let fix = |mut n: Bvh2Node| {
+        if !n.is_leaf() {
+            n.first = base + n.first - 1;
+        }
+        n
+    };
+    let mut it = sub.into_iter();
+    nodes[at] = fix(it.next().expect("a subtree has a root"));
+    nodes.extend(it.map(fix));
+}
+
+/// Stable-free in-place partition; returns the count of elements for which
+/// `left` holds (they come first).
+fn partition(prims: &mut [BuildPrim], left: impl Fn(&BuildPrim) -> bool) -> usize {
+    let mut i = 0;
+    let mut j = prims.len();
+    while i < j {
+        if left(&prims[i]) {
+            i += 1;
+        } else {
+            j -= 1;
+            prims.swap(i, j);
+        }
+    }
+    i
+}
+
+/// Split at the middle index after a partial order by centroid on `axis`
+/// (ties broken by id, so the tree does not depend on the input order's luck).
+fn median_split(prims: &mut [BuildPrim], axis: usize) -> usize {
+    let mid = prims.len() / 2;
+    prims.select_nth_unstable_by(mid, |a, b| {
+        a.centroid[axis]
+            .total_cmp(&b.centroid[axis])
+            .then(a.id.cmp(&b.id))
+    });
+    mid
+}

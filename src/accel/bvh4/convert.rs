@@ -1,0 +1,79 @@
+//! Collapse a binary BVH into a 4-wide one.
+//!
+//! Each 4-wide node takes the children of a binary node and repeatedly opens
+//! the inner child of the largest surface area until it has 4 children: the
+//! greedy choice that minimises the SAH of the collapsed node, since the cost
+//! of an opened child moves from `C_t A(child)` to nothing at this level
+//! (Wald, Benthin, Boulos 2008; the same rule as Embree's BVH4 collapse).
+//! Binary leaves become runs of 4-triangle blocks.
+
+use super::{Bvh4, Bvh4Node, NodeRef};
+use crate::accel::bvh2::Bvh2;
+use crate::geometry::{TriangleMesh, TriangleTest};
+
+pub(super) fn collapse<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh) -> Bvh4<T> {
+    let mut out = Bvh4 {
+        root: NodeRef::EMPTY,
+        bounds: b2.bounds(),
+        nodes: Vec::with_capacity(b2.nodes.len() / 3 + 1),
+        blocks: Vec::with_capacity(b2.prim_ids.len() / 3 + 1),
+    };
+    if b2.prim_ids.is_empty() {
+        return out;
+    }
+    out.root = convert::<T>(b2, mesh, 0, &mut out.nodes, &mut out.blocks);
+    out
+}
+
+fn leaf<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh, i: usize, blocks: &mut Vec<T::Block>) -> NodeRef {
+    let n = &b2.nodes[i];
+    let ids = &b2.prim_ids[n.first as usize..(n.first + n.count) as usize];
+    let first = blocks.len();
+    for chunk in ids.chunks(4) {
+        let tris: Vec<_> = chunk.iter().map(|&id| (mesh.triangle(id as usize), id)).collect();
+        blocks.push(T::make_block(&tris));
+    }
+    NodeRef::leaf(first, blocks.len() - first)
+}
+
+fn convert<T: TriangleTest>(
+    b2: &Bvh2,
+    mesh: &TriangleMesh,
+    i: usize,
+    nodes: &mut Vec<Bvh4Node>,
+    blocks: &mut Vec<T::Block>,
+) -> NodeRef {
+    let n = &b2.nodes[i];
+    if n.is_leaf() {
+        return leaf::<T>(b2, mesh, i, blocks);
+    }
+    // Gather up to 4 children by opening the largest inner child.
+    let mut kids = vec![n.first as usize, n.first as usize + 1];
+    while kids.len() < 4 {
+        let open = kids
+            .iter()
+            .enumerate()
+            .filter(|&(_, &k)| !b2.nodes[k].is_leaf())
+            .max_by(|a, b| {
+                let aa = b2.nodes[*a.1].bounds().half_area();
+                let ab = b2.nodes[*b.1].bounds().half_area();
+                aa.total_cmp(&ab)
+            })
+            .map(|(j, _)| j);
+        let Some(j) = open else { break };
+        let k = kids.swap_remove(j);
+        kids.push(b2.nodes[k].first as usize);
+        kids.push(b2.nodes[k].first as usize + 1);
+    }
+    // Keep the children in a fixed order (by index) so the tree is a
+    // function of the binary tree.
+    kids.sort_unstable();
+    let me = nodes.len();
+    nodes.push(Bvh4Node::default());
+    for (c, &k) in kids.iter().enumerate() {
+        let r = convert::<T>(b2, mesh, k, nodes, blocks);
+        let bounds = b2.nodes[k].bounds();
+        nodes[me].set_child(c, r, bounds);
+    }
+    NodeRef::inner(me)
+}

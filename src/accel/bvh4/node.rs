@@ -1,0 +1,107 @@
+//! The 4-wide node and the node reference encoding.
+
+use crate::math::Aabb;
+use glam::Vec3;
+
+/// A reference to a child: an inner node index, a leaf (a run of triangle
+/// blocks), or empty.
+///
+/// Encoding: `EMPTY = u32::MAX`; a leaf has bit 31 set, the block count minus
+/// one in bits 27..31 (1 to 16 blocks of 4 triangles) and the first block in
+/// bits 0..27; otherwise the value is the index of an inner node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(transparent)]
+pub struct NodeRef(pub u32);
+
+impl NodeRef {
+    pub const EMPTY: NodeRef = NodeRef(u32::MAX);
+    const LEAF: u32 = 1 << 31;
+    const COUNT_SHIFT: u32 = 27;
+    /// The most blocks a leaf holds.
+    pub const MAX_LEAF_BLOCKS: usize = 16;
+    /// The most blocks the pool can hold.
+    pub const MAX_BLOCKS: usize = 1 << Self::COUNT_SHIFT;
+
+    #[inline]
+    pub fn inner(index: usize) -> Self {
+        assert!(index < Self::LEAF as usize, "too many inner nodes");
+        NodeRef(index as u32)
+    }
+    #[inline]
+    pub fn leaf(first_block: usize, blocks: usize) -> Self {
+        assert!((1..=Self::MAX_LEAF_BLOCKS).contains(&blocks), "leaf of {blocks} blocks");
+        assert!(first_block + blocks <= Self::MAX_BLOCKS, "too many leaf blocks");
+        NodeRef(Self::LEAF | ((blocks as u32 - 1) << Self::COUNT_SHIFT) | first_block as u32)
+    }
+    #[inline]
+    pub fn is_empty(self) -> bool {
+        self.0 == u32::MAX
+    }
+    #[inline]
+    pub fn is_inner(self) -> bool {
+        self.0 & Self::LEAF == 0
+    }
+    #[inline]
+    pub fn is_leaf(self) -> bool {
+        !self.is_inner() && !self.is_empty()
+    }
+    #[inline]
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+    #[inline]
+    pub fn first_block(self) -> usize {
+        (self.0 & ((1 << Self::COUNT_SHIFT) - 1)) as usize
+    }
+    #[inline]
+    pub fn leaf_blocks(self) -> usize {
+        (((self.0 >> Self::COUNT_SHIFT) & 0xF) + 1) as usize
+    }
+}
+
+/// Four child boxes in SoA and four child references: 112 bytes of data,
+/// padded to 128 and aligned to 64 so a node spans exactly two cache lines.
+/// `b[0..3]` are the minimum x, y, z of the 4 children, `b[3..6]` the maximum.
+/// An empty slot has the empty box (`+inf`, `-inf`), which no ray hits.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub struct Bvh4Node {
+    pub b: [[f32; 4]; 6],
+    pub child: [NodeRef; 4],
+}
+
+const _: () = assert!(std::mem::size_of::<Bvh4Node>() == 128);
+const _: () = assert!(std::mem::align_of::<Bvh4Node>() == 64);
+
+impl Default for Bvh4Node {
+    fn default() -> Self {
+        Bvh4Node {
+            b: [
+                [f32::INFINITY; 4],
+                [f32::INFINITY; 4],
+                [f32::INFINITY; 4],
+                [f32::NEG_INFINITY; 4],
+                [f32::NEG_INFINITY; 4],
+                [f32::NEG_INFINITY; 4],
+            ],
+            child: [NodeRef::EMPTY; 4],
+        }
+    }
+}
+
+impl Bvh4Node {
+    pub fn set_child(&mut self, c: usize, r: NodeRef, bounds: Aabb) {
+        self.child[c] = r;
+        for a in 0..3 {
+            self.b[a][c] = bounds.min[a];
+            self.b[a + 3][c] = bounds.max[a];
+        }
+    }
+
+    pub fn child_bounds(&self, c: usize) -> Aabb {
+        Aabb::new(
+            Vec3::new(self.b[0][c], self.b[1][c], self.b[2][c]),
+            Vec3::new(self.b[3][c], self.b[4][c], self.b[5][c]),
+        )
+    }
+}

@@ -1,0 +1,160 @@
+//! Single-ray traversal of the 4-wide BVH: one body for closest-hit and
+//! any-hit (`const ANY_HIT`).
+//!
+//! Kept apart, as in Embree's `bvh_traverser1`: the node test (4 slab tests
+//! at once in `f32x4`, near planes chosen by the ray's octant, the far
+//! distance widened by Ize's factor), the child order and stack (closest-hit:
+//! nearest child next, the others pushed far to near with their entry
+//! distance, popped entries behind the closest hit skipped; any-hit: no
+//! ordering), and the leaf test (the triangle test's block form).
+
+use super::{Bvh4, NodeRef};
+use crate::accel::MAX_DEPTH;
+use crate::geometry::TriangleTest;
+use crate::math::aabb::IZE_FAR;
+use crate::math::{Hit, Ray, TravRay};
+use crate::trace::Intersector;
+use wide::f32x4;
+
+/// The node test's per-ray constants.
+struct NodeRay {
+    org: [f32x4; 3],
+    inv: [f32x4; 3],
+    /// Row of `Bvh4Node::b` holding the near / far plane of each axis.
+    near: [usize; 3],
+    far: [usize; 3],
+    tmin: f32x4,
+}
+
+impl NodeRay {
+    #[inline]
+    fn new(r: &TravRay) -> Self {
+        let near = [0, 1, 2].map(|a| a + 3 * r.octant[a]);
+        NodeRay {
+            org: [r.org.x, r.org.y, r.org.z].map(f32x4::splat),
+            inv: [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z].map(f32x4::splat),
+            near,
+            far: [0, 1, 2].map(|a| a + 3 * (1 - r.octant[a])),
+            tmin: f32x4::splat(r.tmin),
+        }
+    }
+
+    /// Entry distances of the 4 children and the bitmask of those hit in
+    /// `[tmin, tmax]`. `(plane - org) * inv` (not an FMA with `org * inv`,
+    /// which gives `inf - inf` for parallel rays); a NaN from `0 * inf` (the
+    /// origin on a plane of a parallel ray) is dropped by `max`/`min`'s
+    /// operand order, so the ray counts as inside that slab.
+    #[inline(always)]
+    fn test(&self, b: &[[f32; 4]; 6], tmax: f32) -> (u32, f32x4) {
+        let mut tn = self.tmin;
+        let mut tf = f32x4::splat(tmax);
+        for a in 0..3 {
+            let n = (f32x4::new(b[self.near[a]]) - self.org[a]) * self.inv[a];
+            let f = (f32x4::new(b[self.far[a]]) - self.org[a]) * self.inv[a] * f32x4::splat(IZE_FAR);
+            // maxps/minps return the second operand when either is NaN.
+            tn = n.fast_max(tn);
+            tf = f.fast_min(tf);
+        }
+        (tn.simd_le(tf).to_bitmask(), tn)
+    }
+}
+
+impl<T: TriangleTest> Intersector for Bvh4<T> {
+    type Test = T;
+
+    fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit {
+        if !ray.is_valid() || self.root.is_empty() {
+            return Hit::MISS;
+        }
+        let r = TravRay::new(ray);
+        let nr = NodeRay::new(&r);
+        let mut best = Hit::MISS;
+        let mut tmax = ray.tmax;
+        let mut stack = [(NodeRef::EMPTY, 0f32); 3 * MAX_DEPTH];
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            // -- descend inner nodes
+            while cur.is_inner() {
+                let node = &self.nodes[cur.index()];
+                let (mut mask, tn) = nr.test(&node.b, tmax);
+                if mask == 0 {
+                    break;
+                }
+                let tn = tn.to_array();
+                let c0 = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                if mask == 0 {
+                    cur = node.child[c0];
+                    continue;
+                }
+                if ANY_HIT {
+                    // no ordering: push all but the first
+                    cur = node.child[c0];
+                    while mask != 0 {
+                        let c = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        stack[sp] = (node.child[c], tn[c]);
+                        sp += 1;
+                    }
+                    continue;
+                }
+                // closest-hit: order the 2..4 hit children by entry distance
+                let mut hit = [(NodeRef::EMPTY, f32::INFINITY); 4];
+                let mut k = 0;
+                hit[k] = (node.child[c0], tn[c0]);
+                k += 1;
+                while mask != 0 {
+                    let c = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    // insertion sort, nearest first
+                    let mut j = k;
+                    while j > 0 && hit[j - 1].1 > tn[c] {
+                        hit[j] = hit[j - 1];
+                        j -= 1;
+                    }
+                    hit[j] = (node.child[c], tn[c]);
+                    k += 1;
+                }
+                for j in (1..k).rev() {
+                    stack[sp] = hit[j];
+                    sp += 1;
+                }
+                cur = hit[0].0;
+            }
+            // -- leaf
+            if cur.is_leaf() {
+                let first = cur.first_block();
+                for blk in &self.blocks[first..first + cur.leaf_blocks()] {
+                    if ANY_HIT {
+                        let (mask, t, u, v) = T::intersect_block(&r, blk, tmax);
+                        if mask != 0 {
+                            let i = mask.trailing_zeros() as usize;
+                            return Hit {
+                                t: t[i],
+                                prim: T::block_ids(blk)[i],
+                                u: u[i],
+                                v: v[i],
+                            };
+                        }
+                    } else if let Some((t, prim, u, v)) = T::closest_in_block(&r, blk, tmax) {
+                        best = Hit { t, prim, u, v };
+                        tmax = t;
+                    }
+                }
+            }
+            // -- pop the next node still in front of the closest hit
+            loop {
+                if sp == 0 {
+                    return best;
+                }
+                sp -= 1;
+                let (node, tn) = stack[sp];
+                if tn <= tmax {
+                    cur = node;
+                    break;
+                }
+            }
+        }
+    }
+}
