@@ -19,6 +19,9 @@
 //!   into the kernels as a type parameter.
 
 pub mod accel;
+pub mod bench;
+pub mod cli;
+pub mod engine;
 pub mod error;
 pub mod geometry;
 pub mod io;

@@ -1,1 +1,629 @@
-//! (in progress)
+//! Ray–sphere intersection, scalar and 8 rays at a time.
+//!
+//! Inserting the ray `o + t d` into `|x - c|² = r²` gives (lecture notes,
+//! "Schnittberechnung Kugel") `a t² + 2 b t + c' = 0` with `f = o - c`,
+//! `a = d·d`, `b = f·d` (half the usual linear coefficient), `c' = f·f - r²`.
+//!
+//! - The roots come from the numerically stable quadratic of the lecture
+//!   notes: `q = -(b + sign(b) sqrt(b² - a c'))`, `t1 = q / a`, `t2 = c' / q`,
+//!   so that no root is computed as the difference of two nearly equal
+//!   numbers (Press et al., *Numerical Recipes*, §5.6).
+//! - The discriminant follows Haines, Günther, Akenine-Möller, "Precision
+//!   Improvements for Ray/Sphere Intersection", *Ray Tracing Gems* (2019),
+//!   ch. 7: `b² - a c' = a (r² - |f - (b/a) d|²)`. The vector
+//!   `f - (b/a) d` is the offset of the centre from its closest point on the
+//!   ray's line, so the subtraction of two huge squares in `b² - a c'` (a far
+//!   sphere: both ~|f|⁴, the difference ~r²|f|²) or of two nearly equal
+//!   numbers (a tiny sphere: `b² ≈ a c'` to within `r²`) is replaced by the
+//!   difference of two quantities of the size of `r²`.
+//! - The normal uses the same decomposition: the hit points are
+//!   `c + (f - (b/a) d) ± (sqrt(a Δ) / a) d` with `Δ = r² - |f - (b/a) d|²`,
+//!   which avoids the cancellation in `o + t d - c` for far spheres.
+//!
+//! The smallest root in `[tmin, tmax]` (both inclusive) is returned, so a ray
+//! starting inside the sphere hits the far root; `t` is in units of `d`
+//! (`d` need not be unit length). A sphere with `r² = 0` is never hit, and no
+//! input produces a NaN `t`: every path that could (`0/0`, `inf/inf`) fails a
+//! comparison and ends in a miss. The scalar and the 8-wide forms perform the
+//! same IEEE operations in the same order, so they agree bit for bit.
+
+use crate::math::{Aabb, Ray};
+use glam::Vec3;
+use wide::f32x8;
+
+/// A ray–surface hit: the ray parameter and the unit geometric normal at the
+/// hit point (outward for closed surfaces, as stored for planes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceHit {
+    pub t: f32,
+    pub normal: Vec3,
+}
+
+/// A sphere with centre `center` and radius `radius` (its sign is ignored).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sphere {
+    pub center: Vec3,
+    pub radius: f32,
+}
+
+/// The quantities shared by the scalar root selection and the normal.
+struct Roots {
+    /// Offset of the centre's closest point on the ray line: `f - (b/a) d`.
+    perp: Vec3,
+    a: f32,
+    /// `sqrt(a Δ)`, so that the half chord in units of `d` is `s / a`.
+    s: f32,
+    t1: f32,
+    t2: f32,
+}
+
+impl Sphere {
+    pub fn new(center: Vec3, radius: f32) -> Self {
+        Sphere { center, radius }
+    }
+
+    /// The bounding box `center ± |radius|`.
+    pub fn bounds(&self) -> Aabb {
+        let r = Vec3::splat(self.radius.abs());
+        Aabb::new(self.center - r, self.center + r)
+    }
+
+    #[inline]
+    fn roots(&self, org: Vec3, dir: Vec3) -> Option<Roots> {
+        let (dx, dy, dz) = (dir.x, dir.y, dir.z);
+        let fx = org.x - self.center.x;
+        let fy = org.y - self.center.y;
+        let fz = org.z - self.center.z;
+        let r2 = self.radius * self.radius;
+        let a = dx * dx + dy * dy + dz * dz;
+        let b = fx * dx + fy * dy + fz * dz;
+        let c = (fx * fx + fy * fy + fz * fz) - r2;
+        let k = b / a;
+        let px = fx - k * dx;
+        let py = fy - k * dy;
+        let pz = fz - k * dz;
+        let disc = r2 - (px * px + py * py + pz * pz);
+        // Written so that NaN anywhere means "miss".
+        let valid = disc >= 0.0 && a > 0.0 && a < f32::INFINITY && r2 > 0.0;
+        if !valid {
+            return None;
+        }
+        let s = (a * disc).sqrt();
+        let sb = if b < 0.0 { -s } else { s };
+        let q = -(b + sb);
+        let t1 = q / a;
+        // q = 0 only when b = 0 and Δ = 0: a double root at t = q / a = 0.
+        let t2 = if q == 0.0 { t1 } else { c / q };
+        Some(Roots {
+            perp: Vec3::new(px, py, pz),
+            a,
+            s,
+            t1,
+            t2,
+        })
+    }
+
+    /// The closest hit with `ray.tmin <= t <= tmax`, and the outward normal.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
+        let Roots { perp, a, s, t1, t2 } = self.roots(ray.org, ray.dir)?;
+        let (lo, hi) = if t1 <= t2 { (t1, t2) } else { (t2, t1) };
+        let lo_ok = lo >= ray.tmin && lo <= tmax;
+        let hi_ok = hi >= ray.tmin && hi <= tmax;
+        let (t, half) = if lo_ok {
+            (lo, -s / a)
+        } else if hi_ok {
+            (hi, s / a)
+        } else {
+            return None;
+        };
+        if !t.is_finite() {
+            return None;
+        }
+        // The hit point relative to the centre: closest point plus or minus
+        // the half chord (the smaller root is the minus side).
+        let n = perp + ray.dir * half;
+        let normal = n
+            .try_normalize()
+            .unwrap_or_else(|| -ray.dir.normalize_or(Vec3::Z));
+        Some(SurfaceHit { t: t + 0.0, normal })
+    }
+
+    /// Eight rays in SoA form against the sphere: the bitmask of the lanes hit
+    /// with `tmin <= t <= tmax`, and per lane `t` (`+inf` in lanes missed).
+    /// Lane `i` equals [`Sphere::intersect`] on ray `i` bit for bit.
+    #[inline]
+    pub fn intersect8(
+        &self,
+        org: [f32x8; 3],
+        dir: [f32x8; 3],
+        tmin: f32x8,
+        tmax: f32x8,
+    ) -> (u32, f32x8) {
+        let zero = f32x8::ZERO;
+        let inf = f32x8::INFINITY;
+        let [dx, dy, dz] = dir;
+        let fx = org[0] - f32x8::splat(self.center.x);
+        let fy = org[1] - f32x8::splat(self.center.y);
+        let fz = org[2] - f32x8::splat(self.center.z);
+        let r2 = f32x8::splat(self.radius * self.radius);
+        let a = dx * dx + dy * dy + dz * dz;
+        let b = fx * dx + fy * dy + fz * dz;
+        let c = (fx * fx + fy * fy + fz * fz) - r2;
+        let k = b / a;
+        let px = fx - k * dx;
+        let py = fy - k * dy;
+        let pz = fz - k * dz;
+        let disc = r2 - (px * px + py * py + pz * pz);
+        let valid = disc.simd_ge(zero) & a.simd_gt(zero) & a.simd_lt(inf) & r2.simd_gt(zero);
+        let s = (a * disc).sqrt();
+        let sb = b.simd_lt(zero).select(-s, s);
+        let q = -(b + sb);
+        let t1 = q / a;
+        let t2 = q.simd_eq(zero).select(t1, c / q);
+        let ord = t1.simd_le(t2);
+        let lo = ord.select(t1, t2);
+        let hi = ord.select(t2, t1);
+        let lo_ok = lo.simd_ge(tmin) & lo.simd_le(tmax);
+        let hi_ok = hi.simd_ge(tmin) & hi.simd_le(tmax);
+        let t = lo_ok.select(lo, hi);
+        let ok = valid & (lo_ok | hi_ok) & t.is_finite();
+        (ok.to_bitmask(), ok.select(t + zero, inf))
+    }
+}
+
+/// Pack up to 8 rays into SoA lanes: origins, directions, `tmin`, `tmax`.
+/// Missing lanes get an empty interval (`tmin = +inf`, `tmax = -inf`), so no
+/// primitive test reports them.
+pub fn pack8(rays: &[Ray]) -> ([f32x8; 3], [f32x8; 3], f32x8, f32x8) {
+    let mut o = [[0.0f32; 8]; 3];
+    let mut d = [[0.0f32; 8]; 3];
+    let mut tmin = [f32::INFINITY; 8];
+    let mut tmax = [f32::NEG_INFINITY; 8];
+    for (i, r) in rays.iter().take(8).enumerate() {
+        for a in 0..3 {
+            o[a][i] = r.org[a];
+            d[a][i] = r.dir[a];
+        }
+        tmin[i] = r.tmin;
+        tmax[i] = r.tmax;
+    }
+    (
+        o.map(f32x8::new),
+        d.map(f32x8::new),
+        f32x8::new(tmin),
+        f32x8::new(tmax),
+    )
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::geometry::procedural::SplitMix64;
+
+    fn ray(o: [f32; 3], d: [f32; 3]) -> Ray {
+        Ray::new(Vec3::from(o), Vec3::from(d), 0.0, f32::INFINITY)
+    }
+
+    fn unit() -> Sphere {
+        Sphere::new(Vec3::ZERO, 1.0)
+    }
+
+    fn near(a: Vec3, b: Vec3, eps: f32) -> bool {
+        (a - b).abs().max_element() <= eps
+    }
+
+    #[test]
+    fn hit_from_outside_known_t_and_normal() {
+        let h = unit()
+            .intersect(&ray([0.0, 0.0, 5.0], [0.0, 0.0, -1.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 4.0);
+        assert!(near(h.normal, Vec3::Z, 1e-7));
+        // Off-centre: the chord at x = 0.6 meets z = ±0.8.
+        let h = unit()
+            .intersect(&ray([0.6, 0.0, 5.0], [0.0, 0.0, -1.0]), f32::INFINITY)
+            .unwrap();
+        assert!((h.t - 4.2).abs() < 1e-6, "{}", h.t);
+        assert!(near(h.normal, Vec3::new(0.6, 0.0, 0.8), 1e-6));
+        // Shifted centre.
+        let s = Sphere::new(Vec3::new(1.0, 2.0, 3.0), 0.5);
+        let h = s
+            .intersect(&ray([1.0, -2.0, 3.0], [0.0, 1.0, 0.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 3.5);
+        assert!(near(h.normal, -Vec3::Y, 1e-7));
+        // Missing rays: beside, behind.
+        assert!(
+            unit()
+                .intersect(&ray([1.5, 0.0, 5.0], [0.0, 0.0, -1.0]), f32::INFINITY)
+                .is_none()
+        );
+        assert!(
+            unit()
+                .intersect(&ray([0.0, 0.0, 5.0], [0.0, 0.0, 1.0]), f32::INFINITY)
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn non_unit_direction_gives_t_in_units_of_dir() {
+        let h = unit()
+            .intersect(&ray([0.0, 0.0, 5.0], [0.0, 0.0, -4.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 1.0);
+        assert!(near(h.normal, Vec3::Z, 1e-7));
+        let h = unit()
+            .intersect(&ray([-3.0, 0.0, 0.0], [0.25, 0.0, 0.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 8.0);
+        assert!(near(h.normal, -Vec3::X, 1e-7));
+    }
+
+    #[test]
+    fn inside_gives_far_root_with_outward_normal() {
+        let h = unit()
+            .intersect(&ray([0.0, 0.0, 0.0], [1.0, 0.0, 0.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 1.0);
+        assert!(near(h.normal, Vec3::X, 1e-7));
+        let h = unit()
+            .intersect(&ray([0.5, 0.0, 0.0], [-2.0, 0.0, 0.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 0.75);
+        assert!(near(h.normal, -Vec3::X, 1e-7));
+    }
+
+    #[test]
+    fn origin_on_surface() {
+        // Pointing inwards: t = 0 with tmin = 0, the far side once tmin > 0.
+        let r = ray([1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]);
+        let h = unit().intersect(&r, f32::INFINITY).unwrap();
+        assert_eq!(h.t, 0.0);
+        assert!(h.t.is_sign_positive());
+        assert!(near(h.normal, Vec3::X, 1e-7));
+        let r2 = Ray { tmin: 1e-4, ..r };
+        let h = unit().intersect(&r2, f32::INFINITY).unwrap();
+        assert_eq!(h.t, 2.0);
+        assert!(near(h.normal, -Vec3::X, 1e-7));
+        // Pointing outwards: only t = 0, no hit once tmin > 0.
+        let r = ray([1.0, 0.0, 0.0], [1.0, 0.0, 0.0]);
+        let h = unit().intersect(&r, f32::INFINITY).unwrap();
+        assert_eq!(h.t, 0.0);
+        assert!(h.t.is_sign_positive());
+        assert!(
+            unit()
+                .intersect(&Ray { tmin: 1e-4, ..r }, f32::INFINITY)
+                .is_none()
+        );
+        // Tangent at the origin (q = 0, double root t = 0): no NaN.
+        let r = ray([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
+        let h = unit().intersect(&r, f32::INFINITY).unwrap();
+        assert_eq!(h.t, 0.0);
+        assert!(h.normal.is_finite());
+    }
+
+    #[test]
+    fn tangent_and_degenerate() {
+        // Exactly tangent: a double root.
+        let h = unit()
+            .intersect(&ray([1.0, 0.0, 5.0], [0.0, 0.0, -1.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 5.0);
+        assert!(near(h.normal, Vec3::X, 1e-7));
+        // Radius 0 is never hit; a zero direction never hits.
+        let p = Sphere::new(Vec3::ZERO, 0.0);
+        assert!(
+            p.intersect(&ray([0.0, 0.0, 5.0], [0.0, 0.0, -1.0]), f32::INFINITY)
+                .is_none()
+        );
+        assert!(
+            unit()
+                .intersect(&ray([0.0, 0.0, 5.0], [0.0, 0.0, 0.0]), f32::INFINITY)
+                .is_none()
+        );
+        // Negative radius: same sphere.
+        let h = Sphere::new(Vec3::ZERO, -1.0)
+            .intersect(&ray([0.0, 0.0, 5.0], [0.0, 0.0, -1.0]), f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 4.0);
+        assert_eq!(
+            Sphere::new(Vec3::ONE, -2.0).bounds(),
+            Aabb::new(Vec3::splat(-1.0), Vec3::splat(3.0))
+        );
+    }
+
+    #[test]
+    fn tmin_tmax_clipping() {
+        let r = ray([0.0, 0.0, 5.0], [0.0, 0.0, -1.0]);
+        // Roots 4 and 6, both ends inclusive.
+        assert_eq!(unit().intersect(&r, 4.0).unwrap().t, 4.0);
+        assert!(unit().intersect(&r, 3.999).is_none());
+        let h = unit()
+            .intersect(&Ray { tmin: 4.5, ..r }, f32::INFINITY)
+            .unwrap();
+        assert_eq!(h.t, 6.0);
+        assert!(near(h.normal, -Vec3::Z, 1e-7));
+        assert_eq!(
+            unit().intersect(&Ray { tmin: 6.0, ..r }, 6.0).unwrap().t,
+            6.0
+        );
+        assert!(unit().intersect(&Ray { tmin: 4.5, ..r }, 5.9).is_none());
+        assert!(
+            unit()
+                .intersect(&Ray { tmin: 6.001, ..r }, f32::INFINITY)
+                .is_none()
+        );
+    }
+
+    /// The f64 reference: the same inputs, widened exactly, solved with the
+    /// stable formula in f64 (29 more bits than the f32 code).
+    fn reference(s: &Sphere, r: &Ray) -> Option<f64> {
+        let o = r.org.as_dvec3();
+        let d = r.dir.as_dvec3();
+        let f = o - s.center.as_dvec3();
+        let rr = (s.radius as f64).powi(2);
+        let a = d.dot(d);
+        let b = f.dot(d);
+        let c = f.dot(f) - rr;
+        let disc = rr - (f - d * (b / a)).length_squared();
+        if disc < 0.0 {
+            return None;
+        }
+        let q = -(b + b.signum() * (a * disc).sqrt());
+        let (t1, t2) = (q / a, c / q);
+        let (lo, hi) = (t1.min(t2), t1.max(t2));
+        [lo, hi]
+            .into_iter()
+            .find(|&t| t >= r.tmin as f64 && t <= r.tmax as f64)
+    }
+
+    /// The textbook formula in f32 (`b² - a c` straight), to show that the
+    /// precision cases below are ones it gets wrong.
+    fn naive(s: &Sphere, r: &Ray) -> Option<f32> {
+        let f = r.org - s.center;
+        let (a, b, c) = (
+            r.dir.dot(r.dir),
+            f.dot(r.dir),
+            f.dot(f) - s.radius * s.radius,
+        );
+        let disc = b * b - a * c;
+        (disc >= 0.0).then(|| (-b - disc.sqrt()) / a)
+    }
+
+    /// Rays from the origin (so that `o - c` is exact in f32) towards points
+    /// of the sphere's central disc within 0.8 r of the centre.
+    fn precision_case(s: &Sphere, rng: &mut SplitMix64, unit_dir: bool) -> Ray {
+        let (u, v) = loop {
+            let (u, v) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+            if u * u + v * v <= 0.64 {
+                break (u, v);
+            }
+        };
+        let target = s.center + Vec3::new(u, v, 0.0) * s.radius;
+        let d = if unit_dir { target.normalize() } else { target };
+        Ray::new(Vec3::ZERO, d, 0.0, f32::INFINITY)
+    }
+
+    /// Relative error bound asserted for far and tiny spheres:
+    /// `|t - t_ref| <= 4 eps |t_ref|` with `eps = f32::EPSILON` (about
+    /// `4.8e-7`; observed worst about `1.2 eps`). The textbook `b² - a c'` in
+    /// f32 misses or exceeds this bound on a large share of the same rays.
+    const REL_BOUND: f64 = 4.0 * f32::EPSILON as f64;
+
+    fn check_precision(s: Sphere, seed: u64) {
+        let mut rng = SplitMix64::new(seed);
+        let mut worst = 0.0f64;
+        let mut naive_bad = 0;
+        for i in 0..2000 {
+            let r = precision_case(&s, &mut rng, i % 2 == 0);
+            let want = reference(&s, &r).expect("the reference hits");
+            let got = s.intersect(&r, f32::INFINITY).expect("the f32 test hits");
+            let err = ((got.t as f64 - want) / want).abs();
+            worst = worst.max(err);
+            assert!(
+                err <= REL_BOUND,
+                "rel err {err:e} > {REL_BOUND:e}: t {} want {want} ({r:?})",
+                got.t
+            );
+            // The normal: closer than 0.25 in angle even far away, where the
+            // offset of the ray from the centre is rounded to eps |o - c|.
+            let p = r.org.as_dvec3() + r.dir.as_dvec3() * want - s.center.as_dvec3();
+            assert!(
+                got.normal.as_dvec3().dot(p.normalize()) > 0.97,
+                "{:?} vs {p:?}",
+                got.normal
+            );
+            assert!((got.normal.length() - 1.0).abs() < 1e-6);
+            if naive(&s, &r).is_none_or(|t| ((t as f64 - want) / want).abs() > REL_BOUND) {
+                naive_bad += 1;
+            }
+        }
+        // The cases are hard ones: the naive discriminant fails on many.
+        assert!(
+            naive_bad > 100,
+            "naive failed only {naive_bad} times (worst ours {worst:e})"
+        );
+    }
+
+    #[test]
+    fn far_sphere_matches_f64_reference() {
+        check_precision(Sphere::new(Vec3::new(0.25, -0.5, 1.0e6), 1.0), 11);
+        check_precision(Sphere::new(Vec3::new(-7.0e5, 3.0e5, 6.0e5), 1.0), 12);
+    }
+
+    #[test]
+    fn tiny_sphere_matches_f64_reference() {
+        check_precision(Sphere::new(Vec3::new(0.3, -0.2, 1.0), 1.0e-4), 13);
+        check_precision(Sphere::new(Vec3::new(2.0, 1.5, -3.0), 1.0e-4), 14);
+    }
+
+    /// Random rays with edge cases mixed in: `±0` direction components,
+    /// origins on the primitive's surface or inside it, non-unit directions,
+    /// clipped, empty and infinite intervals. `surface` gives a point on the
+    /// surface of the primitive under test, `inside` one inside it.
+    pub(crate) fn random_rays(
+        n: usize,
+        seed: u64,
+        surface: impl Fn(&mut SplitMix64) -> Vec3,
+        inside: impl Fn(&mut SplitMix64) -> Vec3,
+    ) -> Vec<Ray> {
+        let mut rng = SplitMix64::new(seed);
+        (0..n)
+            .map(|_| {
+                let mut d = Vec3::new(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                );
+                for a in 0..3 {
+                    match rng.below(8) {
+                        0 => d[a] = 0.0,
+                        1 => d[a] = -0.0,
+                        _ => {}
+                    }
+                }
+                if d == Vec3::ZERO {
+                    d.x = 1.0;
+                }
+                d *= [1.0, 1.0, 0.01, 100.0][rng.below(4) as usize];
+                let o = match rng.below(4) {
+                    0 => surface(&mut rng),
+                    1 => inside(&mut rng),
+                    _ => Vec3::new(
+                        rng.range(-4.0, 4.0),
+                        rng.range(-4.0, 4.0),
+                        rng.range(-4.0, 4.0),
+                    ),
+                };
+                let (tmin, tmax) = match rng.below(6) {
+                    0 => (0.0, f32::INFINITY),
+                    1 => (rng.range(0.0, 2.0), rng.range(0.0, 8.0)),
+                    2 => (0.0, rng.range(0.0, 3.0)),
+                    3 => (rng.range(0.0, 1.0), f32::INFINITY),
+                    4 => (1e-4, f32::INFINITY),
+                    _ => (f32::NEG_INFINITY, f32::INFINITY),
+                };
+                Ray::new(o, d, tmin, tmax)
+            })
+            .collect()
+    }
+
+    /// Run the 8-wide form on `rays` in packets of 8 and compare it lane by
+    /// lane with the scalar form: the same mask, `t` bit for bit, no NaN.
+    pub(crate) fn check_lanes(
+        rays: &[Ray],
+        scalar: impl Fn(&Ray) -> Option<SurfaceHit>,
+        wide: impl Fn([f32x8; 3], [f32x8; 3], f32x8, f32x8) -> (u32, f32x8),
+    ) -> usize {
+        let mut hits = 0;
+        for chunk in rays.chunks(8) {
+            let (o, d, tmin, tmax) = pack8(chunk);
+            let (mask, t) = wide(o, d, tmin, tmax);
+            let t = t.to_array();
+            for (i, r) in chunk.iter().enumerate() {
+                assert!(!t[i].is_nan(), "NaN in lane {i}: {r:?}");
+                let s = scalar(r);
+                if let Some(h) = s {
+                    assert!(h.t.is_finite() && h.normal.is_finite(), "{h:?} {r:?}");
+                    assert!((h.normal.length() - 1.0).abs() < 1e-5, "{h:?} {r:?}");
+                    hits += 1;
+                }
+                assert_eq!(
+                    mask >> i & 1 != 0,
+                    s.is_some(),
+                    "lane {i}: {r:?} scalar {s:?} t8 {}",
+                    t[i]
+                );
+                match s {
+                    Some(h) => assert_eq!(h.t.to_bits(), t[i].to_bits(), "lane {i}: {r:?}"),
+                    None => assert_eq!(t[i], f32::INFINITY),
+                }
+            }
+            // Padding lanes never hit.
+            assert_eq!(mask >> chunk.len(), 0);
+        }
+        hits
+    }
+
+    #[test]
+    fn wide_matches_scalar() {
+        let s = Sphere::new(Vec3::new(0.5, -0.25, 1.0), 1.5);
+        let surface = |rng: &mut SplitMix64| {
+            let v = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            s.center + v.normalize_or(Vec3::X) * s.radius
+        };
+        let inside = |rng: &mut SplitMix64| {
+            s.center
+                + Vec3::new(
+                    rng.range(-0.8, 0.8),
+                    rng.range(-0.8, 0.8),
+                    rng.range(-0.8, 0.8),
+                )
+        };
+        let rays = random_rays(1003, 5, surface, inside);
+        let hits = check_lanes(
+            &rays,
+            |r| s.intersect(r, r.tmax),
+            |o, d, t0, t1| s.intersect8(o, d, t0, t1),
+        );
+        assert!(
+            hits > 200 && hits < 900,
+            "{hits} hits: the mix should have both"
+        );
+        // Exact cases through the 8-wide form too.
+        let exact = [
+            ray([0.0, 0.0, 5.0], [0.0, 0.0, -1.0]),
+            ray([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]),
+            ray([1.0, 0.0, 5.0], [0.0, -0.0, -1.0]),
+            ray([0.0, 0.0, 0.0], [-0.0, 0.0, 1.0]),
+        ];
+        check_lanes(
+            &exact,
+            |r| unit().intersect(r, r.tmax),
+            |o, d, t0, t1| unit().intersect8(o, d, t0, t1),
+        );
+        // Radius 0 and zero directions: no lane hits.
+        let p = Sphere::new(Vec3::ZERO, 0.0);
+        assert_eq!(
+            check_lanes(
+                &exact,
+                |r| p.intersect(r, r.tmax),
+                |o, d, t0, t1| p.intersect8(o, d, t0, t1)
+            ),
+            0
+        );
+        let zero = [ray([0.0, 0.0, 5.0], [0.0, 0.0, 0.0]); 8];
+        assert_eq!(
+            check_lanes(
+                &zero,
+                |r| unit().intersect(r, r.tmax),
+                |o, d, t0, t1| unit().intersect8(o, d, t0, t1)
+            ),
+            0
+        );
+    }
+
+    #[test]
+    fn wide_matches_scalar_on_precision_cases() {
+        for s in [
+            Sphere::new(Vec3::new(0.25, -0.5, 1.0e6), 1.0),
+            Sphere::new(Vec3::new(0.3, -0.2, 1.0), 1.0e-4),
+        ] {
+            let mut rng = SplitMix64::new(3);
+            let rays: Vec<Ray> = (0..256)
+                .map(|i| precision_case(&s, &mut rng, i % 2 == 0))
+                .collect();
+            let hits = check_lanes(
+                &rays,
+                |r| s.intersect(r, r.tmax),
+                |o, d, t0, t1| s.intersect8(o, d, t0, t1),
+            );
+            assert_eq!(hits, 256);
+        }
+    }
+}

@@ -1,0 +1,318 @@
+//! The command line (clap derive): `bench`, `rays`, `trace`, `compare`.
+
+use crate::accel::{Algorithm, BuildOptions};
+use crate::bench::{self, DEFAULT_MESH};
+use crate::engine::{AccelKind, Engine, TriKind, default_threads, with_threads};
+use crate::io::rays::{self, RayKind};
+use crate::io::raysets::{DEFAULT_RESOLUTION, SET_NAMES, write_standard_sets};
+use crate::report::{Table, cpu_model, isa, time};
+use crate::{Error, Result};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Parser, Debug)]
+#[command(name = "strahl", version, about = "A data-oriented SIMD ray tracer: SAH BVH, 4-wide BVH, Embree as the reference")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Build an accelerator and measure Mrays/s on the four standard ray sets.
+    Bench(BenchArgs),
+    /// Write the four standard ray sets of a mesh (primary, shadow, diffuse, random).
+    Rays(RaysArgs),
+    /// Trace a ray file and write the answer file (.hits or .occl, as the ray file's kind says).
+    Trace(TraceArgs),
+    /// Compare two answer files by the protocol's agreement rule.
+    Compare(CompareArgs),
+}
+
+/// The acceleration structure options shared by the commands.
+#[derive(Args, Debug, Clone)]
+pub struct AccelArgs {
+    /// Acceleration structure.
+    #[arg(long, value_enum, default_value = "bvh4")]
+    pub accel: AccelKind,
+    /// Triangle test: fast (Möller–Trumbore) or watertight (Woop et al. 2013).
+    #[arg(long = "triangle", value_enum, default_value = "watertight")]
+    pub triangle: TriKind,
+    /// BVH builder: binned[N] (SAH, N bins, default 32), sweep (exact SAH), median-prim, median-space.
+    #[arg(long, default_value = "binned32")]
+    pub builder: String,
+    /// Largest leaf of the binary BVH (1..=64).
+    #[arg(long, default_value_t = 8)]
+    pub max_leaf: usize,
+    /// SAH cost of a traversal step (the cost of a triangle test is 1).
+    #[arg(long, default_value_t = 1.0)]
+    pub traversal_cost: f32,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+impl AccelArgs {
+    pub fn build_options(&self) -> Result<BuildOptions> {
+        let algorithm = Algorithm::parse(&self.builder).ok_or_else(|| {
+            Error::invalid(format!(
+                "unknown builder '{}' (binned, binnedN with N in 2..=256, sweep, median-prim, median-space)",
+                self.builder
+            ))
+        })?;
+        let o = BuildOptions {
+            algorithm,
+            max_leaf: self.max_leaf,
+            traversal_cost: self.traversal_cost,
+            ..Default::default()
+        };
+        o.check()?;
+        Ok(o)
+    }
+    pub fn threads(&self) -> usize {
+        if self.threads == 0 { default_threads() } else { self.threads }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Mesh: an OBJ file (.obj or .obj.gz) or builtin:NAME (icosphere, soup, terrain, degenerate, quads, box).
+    #[arg(default_value = DEFAULT_MESH)]
+    pub mesh: String,
+    #[command(flatten)]
+    pub accel: AccelArgs,
+    /// Also bench these accelerators (repeatable), e.g. --also bvh2.
+    #[arg(long, value_enum)]
+    pub also: Vec<AccelKind>,
+    /// Timed passes per set (after one warm-up); the median is reported.
+    #[arg(long, default_value_t = 5)]
+    pub passes: usize,
+    /// Resolution of the primary set (the protocol uses 1024).
+    #[arg(long, default_value_t = DEFAULT_RESOLUTION)]
+    pub res: usize,
+    /// Only these sets (repeatable): primary, shadow, diffuse, random.
+    #[arg(long)]
+    pub set: Vec<String>,
+    /// One JSON object per line instead of tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct RaysArgs {
+    /// Mesh: an OBJ file or builtin:NAME.
+    pub mesh: String,
+    /// Output directory; files are NAME.primary.rays, NAME.shadow.rays, ...
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Resolution of the primary set.
+    #[arg(long, default_value_t = DEFAULT_RESOLUTION)]
+    pub res: usize,
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+}
+
+#[derive(Args, Debug)]
+pub struct TraceArgs {
+    /// Mesh: an OBJ file or builtin:NAME.
+    pub mesh: String,
+    /// Ray file (.rays).
+    pub rays: PathBuf,
+    /// Answer file to write (.hits for closest-hit rays, .occl for occlusion rays).
+    #[arg(short, long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub accel: AccelArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    /// First answer file (.hits or .occl).
+    pub a: PathBuf,
+    /// Second answer file, of the same kind and length.
+    pub b: PathBuf,
+    /// Exit with status 1 when the agreeing share is below this (0..=1).
+    #[arg(long, default_value_t = 1.0)]
+    pub min_agree: f64,
+}
+
+/// Run a parsed command; the exit code on success.
+pub fn run(cli: Cli) -> Result<i32> {
+    match cli.command {
+        Command::Bench(a) => cmd_bench(a),
+        Command::Rays(a) => cmd_rays(a),
+        Command::Trace(a) => cmd_trace(a),
+        Command::Compare(a) => cmd_compare(a),
+    }
+}
+
+fn check_res(res: usize) -> Result<()> {
+    if res == 0 || res > 16384 {
+        return Err(Error::invalid(format!("resolution {res} is out of range 1..=16384")));
+    }
+    Ok(())
+}
+
+fn cmd_rays(a: RaysArgs) -> Result<i32> {
+    check_res(a.res)?;
+    let spec = bench::load_mesh(&a.mesh)?;
+    let threads = if a.threads == 0 { default_threads() } else { a.threads };
+    with_threads(threads, || -> Result<i32> {
+        let engine = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, &BuildOptions::default())?;
+        let sets = bench::make_sets(&engine, &spec.view, a.res);
+        write_standard_sets(&a.out, &spec.name, &sets)?;
+        for (name, set) in sets.iter() {
+            println!("{}: {} rays", a.out.join(format!("{}.{name}.rays", spec.name)).display(), set.len());
+        }
+        Ok(0)
+    })?
+}
+
+fn cmd_trace(a: TraceArgs) -> Result<i32> {
+    let opts = a.accel.build_options()?;
+    let spec = bench::load_mesh(&a.mesh)?;
+    let set = rays::read_rays(&a.rays)?;
+    let want = match set.kind {
+        RayKind::Closest => "hits",
+        RayKind::Occlusion => "occl",
+    };
+    if let Some(ext) = a.out.extension().and_then(|e| e.to_str()) {
+        if (ext == "hits" || ext == "occl") && ext != want {
+            return Err(Error::invalid(format!(
+                "{} holds {} rays, so the answer is a .{want} file, not .{ext}",
+                a.rays.display(),
+                set.kind.name()
+            )));
+        }
+    }
+    let threads = a.accel.threads();
+    with_threads(threads, || -> Result<i32> {
+        let engine = Engine::build(&spec.mesh, a.accel.accel, a.accel.triangle, &opts)?;
+        let (ans, secs) = time(|| engine.trace(&set));
+        rays::write_answer(&a.out, &ans)?;
+        eprintln!(
+            "{}: {} {} rays, {} {} single, {threads} threads: {:.3} s, {:.2} Mrays/s",
+            a.out.display(),
+            set.len(),
+            set.kind.name(),
+            engine.accel.name(),
+            engine.tri.name(),
+            secs,
+            set.len() as f64 / secs / 1e6
+        );
+        Ok(0)
+    })?
+}
+
+fn cmd_compare(a: CompareArgs) -> Result<i32> {
+    if !(0.0..=1.0).contains(&a.min_agree) {
+        return Err(Error::invalid(format!("--min-agree {} is not in 0..=1", a.min_agree)));
+    }
+    let x = rays::read_answer(&a.a)?;
+    let y = rays::read_answer(&a.b)?;
+    let c = rays::compare_answers(&x, &y)
+        .map_err(|e| Error::invalid(format!("{} vs {}: {e}", a.a.display(), a.b.display())))?;
+    println!("{} vs {}", a.a.display(), a.b.display());
+    println!("{c}");
+    let share = c.share();
+    if share < a.min_agree {
+        println!(
+            "agreement {:.6}% is below --min-agree {:.6}%",
+            share * 100.0,
+            a.min_agree * 100.0
+        );
+        return Ok(1);
+    }
+    Ok(0)
+}
+
+fn cmd_bench(a: BenchArgs) -> Result<i32> {
+    check_res(a.res)?;
+    for s in &a.set {
+        if !SET_NAMES.contains(&s.as_str()) {
+            return Err(Error::invalid(format!("unknown set '{s}' (primary, shadow, diffuse, random)")));
+        }
+    }
+    if a.passes == 0 || a.passes > 1000 {
+        return Err(Error::invalid("--passes must be in 1..=1000"));
+    }
+    let opts = a.accel.build_options()?;
+    let spec = bench::load_mesh(&a.mesh)?;
+    let threads = a.accel.threads();
+    let mut kinds = vec![a.accel.accel];
+    for k in &a.also {
+        if !kinds.contains(k) {
+            kinds.push(*k);
+        }
+    }
+    with_threads(threads, || -> Result<i32> {
+        if !a.json {
+            println!(
+                "strahl bench: {} ({} triangles, loaded in {:.2} s), {threads} threads, CPU {}, SIMD {}",
+                spec.name,
+                spec.mesh.len(),
+                spec.load_secs,
+                cpu_model(),
+                isa()
+            );
+        }
+        let mut engines = Vec::new();
+        let mut builds = Table::new(&["accel", "triangle", "builder", "build ms", "nodes", "node B", "leaf B", "B/tri", "SAH"]);
+        for &k in &kinds {
+            let e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
+            let bl = bench::build_line(&spec.name, &e, &opts, threads);
+            if a.json {
+                println!("{}", serde_json::to_string(&bl).expect("serialisable"));
+            }
+            builds.row(vec![
+                bl.accel.clone(),
+                bl.triangle.clone(),
+                bl.builder.clone(),
+                format!("{:.1}", bl.build_ms),
+                bl.nodes.to_string(),
+                bl.node_bytes.to_string(),
+                bl.leaf_bytes.to_string(),
+                format!("{:.1}", bl.bytes_per_tri),
+                format!("{:.2}", bl.sah_cost),
+            ]);
+            engines.push(e);
+        }
+        if !a.json {
+            println!("\n{}", builds.markdown());
+        }
+        // The sets are made with the first engine's hits (bvh4 by default).
+        let sets = bench::make_sets(&engines[0], &spec.view, a.res);
+        let mut table = Table::new(&["set", "rays", "accel", "mode", "Mrays/s", "median s", "min s", "max s"]);
+        for (name, set) in sets.iter() {
+            if !a.set.is_empty() && !a.set.iter().any(|s| s == name) {
+                continue;
+            }
+            for e in &engines {
+                if e.accel == AccelKind::Brute && spec.mesh.len() * set.len() > 50_000_000_000 {
+                    eprintln!("skipping brute force on {name}: too slow for this mesh");
+                    continue;
+                }
+                let (_, secs) = bench::time_passes(e, set, a.passes);
+                let tl = bench::trace_line(&spec.name, name, e, "single", threads, set.len(), &secs);
+                if a.json {
+                    println!("{}", serde_json::to_string(&tl).expect("serialisable"));
+                }
+                table.row(vec![
+                    name.to_string(),
+                    set.len().to_string(),
+                    e.accel.name().into(),
+                    tl.mode.clone(),
+                    format!("{:.2}", tl.mrays_per_s),
+                    format!("{:.4}", tl.seconds.median),
+                    format!("{:.4}", tl.seconds.min),
+                    format!("{:.4}", tl.seconds.max),
+                ]);
+            }
+        }
+        if !a.json {
+            println!("{}", table.markdown());
+        }
+        Ok(0)
+    })?
+}
+

@@ -1,0 +1,228 @@
+//! Choosing and building an accelerator, and tracing ray sets through it.
+//!
+//! The command-line choices (`--accel`, `--triangle`) are resolved once
+//! here, into a concrete, monomorphised kernel: [`dispatch!`] matches the
+//! built structure and binds it as a concrete [`Intersector`] type, so the
+//! per-ray code has no `dyn` and no branch on either choice.
+
+use crate::accel::{BuildOptions, Bvh2, Bvh4};
+use crate::geometry::{Fast, TriangleMesh, Watertight};
+use crate::io::rays::{Answer, RayKind, RaySet};
+use crate::math::Hit;
+use crate::trace::{Intersector, driver};
+use std::time::Instant;
+
+/// The acceleration structure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum AccelKind {
+    /// The compact 4-wide BVH (collapsed from the SAH binary BVH).
+    Bvh4,
+    /// The SAH binary BVH (the baseline).
+    Bvh2,
+    /// No structure: every ray against every triangle (the oracle).
+    Brute,
+}
+
+impl AccelKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            AccelKind::Bvh4 => "bvh4",
+            AccelKind::Bvh2 => "bvh2",
+            AccelKind::Brute => "brute",
+        }
+    }
+}
+
+/// The triangle test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TriKind {
+    /// Möller–Trumbore.
+    Fast,
+    /// Woop, Benthin, Wald 2013.
+    Watertight,
+}
+
+impl TriKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            TriKind::Fast => "fast",
+            TriKind::Watertight => "watertight",
+        }
+    }
+}
+
+/// A built structure.
+pub enum Built {
+    Bvh4Fast(Bvh4<Fast>),
+    Bvh4Watertight(Bvh4<Watertight>),
+    Bvh2(Bvh2),
+    Brute,
+}
+
+/// What a build cost and made.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct BuildInfo {
+    /// Seconds for the binary SAH build.
+    pub bvh2_secs: f64,
+    /// Seconds for the conversion to the final layout (0 for bvh2).
+    pub convert_secs: f64,
+    pub nodes: usize,
+    pub node_bytes: usize,
+    pub leaf_bytes: usize,
+    /// SAH cost of the final tree (C_t = C_i = 1).
+    pub sah_cost: f32,
+}
+
+impl BuildInfo {
+    pub fn build_secs(&self) -> f64 {
+        self.bvh2_secs + self.convert_secs
+    }
+    /// Bytes of the structure per triangle (the mesh's own buffers excluded).
+    pub fn bytes_per_tri(&self, tris: usize) -> f64 {
+        (self.node_bytes + self.leaf_bytes) as f64 / tris.max(1) as f64
+    }
+}
+
+/// A mesh with a built accelerator and a triangle test.
+pub struct Engine<'m> {
+    pub mesh: &'m TriangleMesh,
+    pub accel: AccelKind,
+    pub tri: TriKind,
+    pub built: Built,
+    pub info: BuildInfo,
+}
+
+/// Run `$body` with `$a` bound to the engine's concrete intersector.
+#[macro_export]
+macro_rules! dispatch {
+    ($engine:expr, |$a:ident| $body:expr) => {{
+        use $crate::engine::{Built, TriKind};
+        let e = &$engine;
+        match (&e.built, e.tri) {
+            (Built::Bvh4Fast(b), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Bvh4Watertight(b), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Bvh2(b), TriKind::Fast) => {
+                let $a = &b.tracer::<$crate::geometry::Fast>(e.mesh);
+                $body
+            }
+            (Built::Bvh2(b), TriKind::Watertight) => {
+                let $a = &b.tracer::<$crate::geometry::Watertight>(e.mesh);
+                $body
+            }
+            (Built::Brute, TriKind::Fast) => {
+                let $a = &$crate::trace::brute::Brute::<$crate::geometry::Fast>::new(e.mesh);
+                $body
+            }
+            (Built::Brute, TriKind::Watertight) => {
+                let $a = &$crate::trace::brute::Brute::<$crate::geometry::Watertight>::new(e.mesh);
+                $body
+            }
+        }
+    }};
+}
+
+impl<'m> Engine<'m> {
+    /// Build `accel` over `mesh` for triangle test `tri`.
+    pub fn build(mesh: &'m TriangleMesh, accel: AccelKind, tri: TriKind, opts: &BuildOptions) -> crate::Result<Self> {
+        let mut info = BuildInfo::default();
+        let built = match accel {
+            AccelKind::Brute => Built::Brute,
+            AccelKind::Bvh2 | AccelKind::Bvh4 => {
+                let t = Instant::now();
+                let b2 = crate::accel::build::build_mesh(mesh, opts)?;
+                info.bvh2_secs = t.elapsed().as_secs_f64();
+                if accel == AccelKind::Bvh2 {
+                    info.nodes = b2.nodes.len();
+                    info.node_bytes = b2.nodes.len() * std::mem::size_of::<crate::accel::bvh2::Bvh2Node>();
+                    info.leaf_bytes = b2.prim_ids.len() * 4;
+                    info.sah_cost = b2.sah_cost(1.0, 1.0);
+                    Built::Bvh2(b2)
+                } else {
+                    let t = Instant::now();
+                    let built = match tri {
+                        TriKind::Fast => Built::Bvh4Fast(Bvh4::from_bvh2(&b2, mesh)),
+                        TriKind::Watertight => Built::Bvh4Watertight(Bvh4::from_bvh2(&b2, mesh)),
+                    };
+                    info.convert_secs = t.elapsed().as_secs_f64();
+                    let (nodes, nb, lb, sah) = match &built {
+                        Built::Bvh4Fast(b) => (b.nodes.len(), b.node_bytes(), b.leaf_bytes(), b.sah_cost(1.0, 1.0)),
+                        Built::Bvh4Watertight(b) => {
+                            (b.nodes.len(), b.node_bytes(), b.leaf_bytes(), b.sah_cost(1.0, 1.0))
+                        }
+                        _ => unreachable!(),
+                    };
+                    info.nodes = nodes;
+                    info.node_bytes = nb;
+                    info.leaf_bytes = lb;
+                    info.sah_cost = sah;
+                    built
+                }
+            }
+        };
+        Ok(Engine {
+            mesh,
+            accel,
+            tri,
+            built,
+            info,
+        })
+    }
+
+    /// Trace a ray set: closest hits or occlusion, as its kind says.
+    pub fn trace(&self, set: &RaySet) -> Answer {
+        let mut ans = Answer::empty_for(set);
+        self.trace_into(set, &mut ans);
+        ans
+    }
+
+    /// Trace into an answer buffer of the right kind and size.
+    pub fn trace_into(&self, set: &RaySet, ans: &mut Answer) {
+        match ans {
+            Answer::Hits(h) => self.first_hits(&set.rays, h),
+            Answer::Occl(o) => self.any_hits(&set.rays, o),
+        }
+    }
+
+    pub fn first_hits(&self, rays: &[crate::math::Ray], out: &mut [Hit]) {
+        dispatch!(self, |a| driver::first_hits(a, rays, out))
+    }
+
+    pub fn any_hits(&self, rays: &[crate::math::Ray], out: &mut [bool]) {
+        dispatch!(self, |a| driver::any_hits(a, rays, out))
+    }
+
+    /// The engine as a plain closest-hit function (to make ray sets).
+    pub fn first_hit(&self, ray: &crate::math::Ray) -> Hit {
+        dispatch!(self, |a| a.first_hit(ray))
+    }
+}
+
+impl Answer {
+    /// An answer buffer for a ray set.
+    pub fn empty_for(set: &RaySet) -> Answer {
+        match set.kind {
+            RayKind::Closest => Answer::Hits(vec![Hit::MISS; set.len()]),
+            RayKind::Occlusion => Answer::Occl(vec![false; set.len()]),
+        }
+    }
+}
+
+/// Run `f` on a rayon pool of `threads` threads (0: all cores).
+pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> crate::Result<R> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| crate::Error::invalid(format!("cannot start {threads} threads: {e}")))?;
+    Ok(pool.install(f))
+}
+
+/// Threads that a `--threads 0` pool gets.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
