@@ -145,3 +145,95 @@ pub fn trace_line(mesh: &str, set: &str, e: &Engine, mode: &str, threads: usize,
 pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKind)> {
     accels.iter().flat_map(|&a| tris.iter().map(move |&t| (a, t))).collect()
 }
+
+/// One way of tracing a set, timed against the others in the same run.
+pub struct Contender<'a> {
+    pub engine: String,
+    pub accel: String,
+    pub triangle: String,
+    pub mode: String,
+    /// Trace a set into an answer buffer of its kind.
+    #[allow(clippy::type_complexity)]
+    pub run: Box<dyn Fn(&str, &RaySet, &mut Answer) + Sync + 'a>,
+}
+
+impl<'a> Contender<'a> {
+    /// strahl's engine in a mode.
+    pub fn strahl(e: &'a Engine<'a>, mode: &str) -> Self {
+        Contender {
+            engine: "strahl".into(),
+            accel: e.accel.name().into(),
+            triangle: e.tri.name().into(),
+            mode: mode.into(),
+            run: Box::new(move |_, set, ans| e.trace_into(set, ans)),
+        }
+    }
+
+    pub fn label(&self) -> String {
+        format!("{} {} {}", self.engine, self.accel, self.mode)
+    }
+
+    pub fn line(&self, mesh: &str, set: &str, threads: usize, rays: usize, secs: &[f64]) -> TraceLine {
+        let s = Stats::of(secs);
+        TraceLine {
+            mesh: mesh.to_string(),
+            set: set.to_string(),
+            engine: self.engine.clone(),
+            accel: self.accel.clone(),
+            triangle: self.triangle.clone(),
+            mode: self.mode.clone(),
+            threads,
+            rays,
+            mrays_per_s: rays as f64 / s.median / 1e6,
+            seconds: s,
+            isa: crate::report::isa(),
+        }
+    }
+}
+
+/// Time every contender on `set`: one warm-up pass each, then `passes`
+/// rounds in which each contender runs once, interleaved, so that drift on a
+/// shared machine hits all of them alike. Returns each one's last answer and
+/// pass times.
+pub fn run_interleaved_refs(cs: &[&Contender], set_name: &str, set: &RaySet, passes: usize) -> Vec<(Answer, Vec<f64>)> {
+    let mut out: Vec<(Answer, Vec<f64>)> = cs.iter().map(|_| (Answer::empty_for(set), Vec::new())).collect();
+    for (c, (ans, _)) in cs.iter().zip(&mut out) {
+        (c.run)(set_name, set, ans);
+    }
+    for _ in 0..passes.max(1) {
+        for (c, (ans, secs)) in cs.iter().zip(&mut out) {
+            secs.push(time(|| (c.run)(set_name, set, ans)).1);
+        }
+    }
+    out
+}
+
+/// Whether a standard set is coherent (for Embree's stream flag).
+pub fn coherent(set_name: &str) -> bool {
+    matches!(set_name, "primary" | "shadow")
+}
+
+#[cfg(feature = "embree")]
+pub mod vs_embree {
+    //! Embree's side of `strahl bench --vs embree`.
+    use super::Contender;
+    use crate::embree::{EmbreeMode, EmbreeScene};
+    use crate::io::rays::Answer;
+
+    /// One contender per Embree mode.
+    pub fn contenders(scene: &EmbreeScene) -> Vec<Contender<'_>> {
+        EmbreeMode::ALL
+            .iter()
+            .map(|&m| Contender {
+                engine: "embree".into(),
+                accel: "bvh".into(),
+                triangle: if scene.options().robust { "robust".into() } else { "default".into() },
+                mode: m.as_str().into(),
+                run: Box::new(move |name, set, ans| match ans {
+                    Answer::Hits(h) => scene.intersect(&set.rays, m, super::coherent(name), h),
+                    Answer::Occl(o) => scene.occluded(&set.rays, m, super::coherent(name), o),
+                }),
+            })
+            .collect()
+    }
+}

@@ -96,6 +96,15 @@ pub struct BenchArgs {
     /// One JSON object per line instead of tables.
     #[arg(long)]
     pub json: bool,
+    /// Run a reference in the same process, interleaved: `embree` (needs the embree feature).
+    #[arg(long)]
+    pub vs: Option<String>,
+    /// Embree: build quality high instead of medium.
+    #[arg(long)]
+    pub embree_high: bool,
+    /// Embree: the robust scene flag (watertight, tmin handling).
+    #[arg(long)]
+    pub embree_robust: bool,
 }
 
 #[derive(Args, Debug)]
@@ -236,6 +245,17 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
     if a.passes == 0 || a.passes > 1000 {
         return Err(Error::invalid("--passes must be in 1..=1000"));
     }
+    let vs_embree = match a.vs.as_deref() {
+        None => false,
+        Some("embree") => true,
+        Some(other) => return Err(Error::invalid(format!("--vs {other}: the only reference is 'embree'"))),
+    };
+    #[cfg(not(feature = "embree"))]
+    if vs_embree {
+        return Err(Error::invalid(
+            "--vs embree needs a build with the embree feature: cargo build --release --features embree",
+        ));
+    }
     let opts = a.accel.build_options()?;
     let spec = bench::load_mesh(&a.mesh)?;
     let threads = a.accel.threads();
@@ -245,6 +265,11 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             kinds.push(*k);
         }
     }
+    let emit = |v: &dyn erased::Json| {
+        if a.json {
+            println!("{}", v.json());
+        }
+    };
     with_threads(threads, || -> Result<i32> {
         if !a.json {
             println!(
@@ -257,18 +282,18 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             );
         }
         let mut engines = Vec::new();
-        let mut builds = Table::new(&["accel", "triangle", "builder", "build ms", "nodes", "node B", "leaf B", "B/tri", "SAH"]);
+        let mut builds = Table::new(&["engine", "accel", "triangle", "builder", "build ms", "Mtris/s", "nodes", "node B", "leaf B", "B/tri", "SAH"]);
         for &k in &kinds {
             let e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
             let bl = bench::build_line(&spec.name, &e, &opts, threads);
-            if a.json {
-                println!("{}", serde_json::to_string(&bl).expect("serialisable"));
-            }
+            emit(&bl);
             builds.row(vec![
+                "strahl".into(),
                 bl.accel.clone(),
                 bl.triangle.clone(),
                 bl.builder.clone(),
                 format!("{:.1}", bl.build_ms),
+                format!("{:.2}", spec.mesh.len() as f64 / bl.build_ms / 1e3),
                 bl.nodes.to_string(),
                 bl.node_bytes.to_string(),
                 bl.leaf_bytes.to_string(),
@@ -277,42 +302,139 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             ]);
             engines.push(e);
         }
+        #[cfg(feature = "embree")]
+        let embree_scene = if vs_embree {
+            let eo = crate::embree::EmbreeOptions {
+                quality: if a.embree_high { crate::embree::Quality::High } else { crate::embree::Quality::Medium },
+                robust: a.embree_robust,
+                threads: Some(threads),
+            };
+            let (scene, secs) = time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
+            let scene = scene?;
+            let bytes = scene.memory_bytes();
+            let bl = bench::BuildLine {
+                mesh: spec.name.clone(),
+                accel: "embree".into(),
+                triangle: if eo.robust { "robust".into() } else { "default".into() },
+                builder: format!("{:?}", eo.quality).to_lowercase(),
+                threads,
+                triangles: spec.mesh.len(),
+                build_ms: secs * 1e3,
+                bvh2_ms: 0.0,
+                convert_ms: 0.0,
+                nodes: 0,
+                node_bytes: bytes,
+                leaf_bytes: 0,
+                bytes_per_tri: bytes as f64 / spec.mesh.len().max(1) as f64,
+                sah_cost: f32::NAN,
+            };
+            emit(&bl);
+            builds.row(vec![
+                "embree".into(),
+                "bvh".into(),
+                bl.triangle.clone(),
+                bl.builder.clone(),
+                format!("{:.1}", bl.build_ms),
+                format!("{:.2}", spec.mesh.len() as f64 / bl.build_ms / 1e3),
+                "-".into(),
+                format!("{bytes} (all)"),
+                "-".into(),
+                format!("{:.1}", bl.bytes_per_tri),
+                "-".into(),
+            ]);
+            Some(scene)
+        } else {
+            None
+        };
         if !a.json {
             println!("\n{}", builds.markdown());
         }
+        let mut contenders = Vec::new();
+        for e in &engines {
+            for mode in ["single"] {
+                contenders.push(bench::Contender::strahl(e, mode));
+            }
+        }
+        #[cfg(feature = "embree")]
+        if let Some(scene) = &embree_scene {
+            contenders.extend(bench::vs_embree::contenders(scene));
+        }
         // The sets are made with the first engine's hits (bvh4 by default).
         let sets = bench::make_sets(&engines[0], &spec.view, a.res);
-        let mut table = Table::new(&["set", "rays", "accel", "mode", "Mrays/s", "median s", "min s", "max s"]);
+        let mut summary = Table::new(&["set", "rays", "strahl best", "Mrays/s", "embree best", "Mrays/s", "ratio", "agree"]);
         for (name, set) in sets.iter() {
             if !a.set.is_empty() && !a.set.iter().any(|s| s == name) {
                 continue;
             }
-            for e in &engines {
-                if e.accel == AccelKind::Brute && spec.mesh.len() * set.len() > 50_000_000_000 {
-                    eprintln!("skipping brute force on {name}: too slow for this mesh");
-                    continue;
-                }
-                let (_, secs) = bench::time_passes(e, set, a.passes);
-                let tl = bench::trace_line(&spec.name, name, e, "single", threads, set.len(), &secs);
-                if a.json {
-                    println!("{}", serde_json::to_string(&tl).expect("serialisable"));
-                }
+            let cs: Vec<&bench::Contender> = contenders
+                .iter()
+                .filter(|c| !(c.accel == "brute" && spec.mesh.len() * set.len() > 20_000_000_000))
+                .collect();
+            let results = bench::run_interleaved_refs(&cs, name, set, a.passes);
+            let mut table = Table::new(&["engine", "accel", "mode", "Mrays/s", "median s", "min s", "max s"]);
+            let mut lines = Vec::new();
+            for (c, (_, secs)) in cs.iter().zip(&results) {
+                let tl = c.line(&spec.name, name, threads, set.len(), secs);
+                emit(&tl);
                 table.row(vec![
-                    name.to_string(),
-                    set.len().to_string(),
-                    e.accel.name().into(),
-                    tl.mode.clone(),
+                    c.engine.clone(),
+                    c.accel.clone(),
+                    c.mode.clone(),
                     format!("{:.2}", tl.mrays_per_s),
                     format!("{:.4}", tl.seconds.median),
                     format!("{:.4}", tl.seconds.min),
                     format!("{:.4}", tl.seconds.max),
                 ]);
+                lines.push(tl);
+            }
+            if !a.json {
+                println!("{name}: {} {} rays\n{}", set.len(), set.kind.name(), table.markdown());
+            }
+            let best = |engine: &str| {
+                lines
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, l)| l.engine == engine)
+                    .max_by(|x, y| x.1.mrays_per_s.total_cmp(&y.1.mrays_per_s))
+            };
+            if let (Some((si, sl)), Some((ei, el))) = (best("strahl"), best("embree")) {
+                let agree = rays::compare_answers(&results[si].0, &results[ei].0).map(|c| c.share()).unwrap_or(f64::NAN);
+                summary.row(vec![
+                    name.to_string(),
+                    set.len().to_string(),
+                    format!("{} {}", sl.accel, sl.mode),
+                    format!("{:.2}", sl.mrays_per_s),
+                    el.mode.clone(),
+                    format!("{:.2}", el.mrays_per_s),
+                    format!("{:.2}", sl.mrays_per_s / el.mrays_per_s),
+                    format!("{:.4}%", agree * 100.0),
+                ]);
+                if a.json {
+                    println!(
+                        "{}",
+                        serde_json::json!({"mesh": spec.name, "set": name, "summary": true,
+                            "strahl_best": format!("{} {}", sl.accel, sl.mode), "strahl_mrays_per_s": sl.mrays_per_s,
+                            "embree_best": el.mode, "embree_mrays_per_s": el.mrays_per_s,
+                            "ratio": sl.mrays_per_s / el.mrays_per_s, "agreement": agree, "threads": threads})
+                    );
+                }
             }
         }
-        if !a.json {
-            println!("{}", table.markdown());
+        if vs_embree && !a.json {
+            println!("strahl against embree ({threads} threads):\n{}", summary.markdown());
         }
         Ok(0)
     })?
 }
 
+mod erased {
+    /// Anything printed as one JSON line.
+    pub trait Json {
+        fn json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> String {
+            serde_json::to_string(self).expect("report lines serialise")
+        }
+    }
+}

@@ -212,6 +212,29 @@ fn stanford_bunny_counts_and_bounds() {
     assert!((b.max - hi).abs().max_element() < 1e-6, "{:?}", b.max);
 }
 
+#[test]
+fn shared_meshes_with_views_load() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes");
+    for (name, tris) in [
+        ("dabrovic-sponza", 66_445),
+        ("living-room", 143_163),
+        ("wooden-staircase", 262_661),
+        ("contemporary-bathroom", 592_186),
+    ] {
+        let p = dir.join(format!("{name}.obj"));
+        if !p.exists() || !dir.join(format!("{name}.view")).exists() {
+            eprintln!("skipped: {} or its view not found", p.display());
+            continue;
+        }
+        let (m, v) = load_obj_with_view(&p).unwrap();
+        assert_eq!(m.len(), tris, "{name}");
+        assert!(
+            v.eye.is_some() && v.look_at.is_some() && v.light.is_some(),
+            "{name}"
+        );
+    }
+}
+
 /// The 3.5M-triangle crown should load in a few seconds (release/test
 /// profile). Run with `cargo test --test protocol -- --ignored`.
 #[test]

@@ -18,7 +18,10 @@
 //!   difference of two quantities of the size of `r²`.
 //! - The normal uses the same decomposition: the hit points are
 //!   `c + (f - (b/a) d) ± (sqrt(a Δ) / a) d` with `Δ = r² - |f - (b/a) d|²`,
-//!   which avoids the cancellation in `o + t d - c` for far spheres.
+//!   which avoids the cancellation in `o + t d - c` (a huge `t d` minus a
+//!   huge `c - o`): the normal is then as accurate as `f - (b/a) d`, whose
+//!   rounding error is about `eps |f|` (far spheres still get rough normals
+//!   in f32, about `eps |f| / r`).
 //!
 //! The smallest root in `[tmin, tmax]` (both inclusive) is returned, so a ray
 //! starting inside the sphere hits the far root; `t` is in units of `d`

@@ -16,6 +16,7 @@
 //!   read so far are errors. A face with k >= 3 vertices becomes the fan
 //!   (v0, v1, v2), (v0, v2, v3), ... in consecutive triangle numbers; texture
 //!   and normal indices are checked to be integers and otherwise ignored.
+//! - A `#` after a `v` or `f` statement starts a comment.
 //! - Every other statement of the OBJ specification (`vt`, `vn`, `vp`, `o`,
 //!   `g`, `s`, `usemtl`, `mtllib`, `l`, `p`, the free-form curve and surface
 //!   statements, ...), comments and blank lines are skipped. A statement that
@@ -230,14 +231,17 @@ pub fn parse_obj<R: BufRead>(mut reader: R, path: &Path) -> Result<TriangleMesh>
             .position(|b| b.is_ascii_whitespace())
             .unwrap_or(bytes.len());
         let kw = &bytes[..kw_end];
+        // The rest of the line, without a trailing `# comment`.
+        let rest = &bytes[kw_end..];
+        let rest = &rest[..rest.iter().position(|&b| b == b'#').unwrap_or(rest.len())];
         match kw {
             b"v" => {
-                let line = as_str(&bytes[kw_end..], path, line_no)?;
+                let line = as_str(rest, path, line_no)?;
                 let p = parse_vertex(line).map_err(|m| Error::parse(path, line_no, m))?;
                 positions.push(p);
             }
             b"f" => {
-                let line = as_str(&bytes[kw_end..], path, line_no)?;
+                let line = as_str(rest, path, line_no)?;
                 face.clear();
                 for t in line.split_ascii_whitespace() {
                     let i = parse_face_token(t, positions.len())
@@ -378,6 +382,8 @@ mod tests {
         .unwrap();
         assert_eq!(m.indices, vec![[0, 1, 2], [0, 1, 3]]);
         assert_eq!(m.positions[3], Vec3::splat(5.0));
+        let m = parse("v 0 0 0 # a\nv 1 0 0\nv 0 1 0#b\nf 1 2 3 # c\n").unwrap();
+        assert_eq!(m.indices, vec![[0, 1, 2]]);
     }
 
     #[test]
