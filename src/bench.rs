@@ -146,6 +146,9 @@ pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKin
     accels.iter().flat_map(|&a| tris.iter().map(move |&t| (a, t))).collect()
 }
 
+/// strahl's query modes.
+pub const STRAHL_MODES: &[&str] = &["single"];
+
 /// One way of tracing a set, timed against the others in the same run.
 pub struct Contender<'a> {
     pub engine: String,
@@ -158,15 +161,21 @@ pub struct Contender<'a> {
 }
 
 impl<'a> Contender<'a> {
-    /// strahl's engine in a mode.
-    pub fn strahl(e: &'a Engine<'a>, mode: &str) -> Self {
-        Contender {
+    /// strahl's engine in a mode (one of [`STRAHL_MODES`]).
+    pub fn strahl(e: &'a Engine<'a>, mode: &str) -> crate::Result<Self> {
+        if !STRAHL_MODES.contains(&mode) {
+            return Err(crate::Error::invalid(format!(
+                "unknown mode '{mode}' (known: {})",
+                STRAHL_MODES.join(", ")
+            )));
+        }
+        Ok(Contender {
             engine: "strahl".into(),
             accel: e.accel.name().into(),
             triangle: e.tri.name().into(),
             mode: mode.into(),
             run: Box::new(move |_, set, ans| e.trace_into(set, ans)),
-        }
+        })
     }
 
     pub fn label(&self) -> String {

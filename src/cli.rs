@@ -351,8 +351,8 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
         }
         let mut contenders = Vec::new();
         for e in &engines {
-            for mode in ["single"] {
-                contenders.push(bench::Contender::strahl(e, mode));
+            for mode in bench::STRAHL_MODES {
+                contenders.push(bench::Contender::strahl(e, mode)?);
             }
         }
         #[cfg(feature = "embree")]
