@@ -1,1 +1,112 @@
-fn main(){}
+//! Build throughput, in triangles per second: the binary BVH builder with
+//! each split strategy ([`Algorithm`]) on procedural meshes and, where
+//! `../shared/meshes` has it, the Stanford bunny; and the collapse of a
+//! binary BVH into the 4-wide layout on its own.
+//!
+//! The builder runs its top levels on rayon's default pool, as it does in
+//! `strahl bench`; the thread count is rayon's default (all cores).
+//!
+//! Names: `build/<algorithm>/<mesh>` (e.g. `build/binned32/terrain200`) and
+//! `build/collapse-bvh4-<triangle>/<mesh>`.
+
+use criterion::measurement::WallTime;
+use criterion::{
+    BenchmarkGroup, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main,
+};
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Duration;
+use strahl::accel::build::build_mesh;
+use strahl::accel::{Algorithm, BuildOptions, Bvh4};
+use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight, procedural};
+
+/// The split strategies compared, in report order.
+const ALGORITHMS: [Algorithm; 5] = [
+    Algorithm::Binned(32),
+    Algorithm::Binned(8),
+    Algorithm::Sweep,
+    Algorithm::MedianPrim,
+    Algorithm::MedianSpace,
+];
+
+/// The bunny, relative to the package root, where the shared meshes are.
+fn bunny_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/stanford-bunny.obj")
+}
+
+/// The meshes: procedural ones always, the bunny when it can be loaded (a
+/// printed reason otherwise, never a panic).
+fn meshes() -> Vec<(String, TriangleMesh)> {
+    let mut out = vec![
+        ("icosphere5".to_string(), procedural::icosphere(5, 1.0)),
+        ("terrain200".to_string(), procedural::terrain(200, 1)),
+        ("soup50k".to_string(), procedural::triangle_soup(50_000, 1)),
+    ];
+    let path = bunny_path();
+    if !path.exists() {
+        eprintln!(
+            "build bench: skipping the bunny: {} not found",
+            path.display()
+        );
+    } else {
+        match strahl::bench::load_mesh(&path.to_string_lossy()) {
+            Ok(spec) => out.push(("bunny".to_string(), spec.mesh)),
+            Err(e) => eprintln!("build bench: skipping the bunny: {}: {e}", path.display()),
+        }
+    }
+    out
+}
+
+/// The bvh2 -> bvh4 collapse alone, from the default (binned SAH) binary BVH.
+fn collapse<T: TriangleTest>(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    name: &str,
+    mesh: &TriangleMesh,
+) {
+    let bvh2 = match build_mesh(mesh, &BuildOptions::default()) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("build bench: skipping the collapse on {name}: {e}");
+            return;
+        }
+    };
+    g.bench_with_input(
+        BenchmarkId::new(format!("collapse-bvh4-{}", T::NAME), name),
+        &bvh2,
+        |b, bvh2| b.iter(|| Bvh4::<T>::from_bvh2(black_box(bvh2), mesh)),
+    );
+}
+
+fn build(c: &mut Criterion) {
+    let meshes = meshes();
+    let mut g = c.benchmark_group("build");
+    for (name, mesh) in &meshes {
+        g.throughput(Throughput::Elements(mesh.len() as u64));
+        for algorithm in ALGORITHMS {
+            let opts = BuildOptions {
+                algorithm,
+                ..BuildOptions::default()
+            };
+            g.bench_with_input(BenchmarkId::new(algorithm.name(), name), mesh, |b, mesh| {
+                b.iter(|| build_mesh(black_box(mesh), &opts).expect("valid build options"))
+            });
+        }
+        collapse::<Fast>(&mut g, name, mesh);
+        collapse::<Watertight>(&mut g, name, mesh);
+    }
+    g.finish();
+}
+
+fn config() -> Criterion {
+    Criterion::default()
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500))
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = build
+}
+criterion_main!(benches);

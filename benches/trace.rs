@@ -1,1 +1,215 @@
-fn main(){}
+//! Trace throughput, in rays per second, on the four standard ray sets
+//! (primary, shadow, diffuse, random) of `builtin:terrain` and, where
+//! `../shared/meshes` has it, the Stanford bunny, at 256 x 256.
+//!
+//! - One group per ray set, `trace/<set>`: each kernel of [`KERNELS`] on one
+//!   thread, looping over the rays (`first_hit` on the closest-hit sets,
+//!   `any_hit` on the shadow set), so the kernel is measured and not rayon.
+//!   Names: `trace/<set>/<kernel>/<mesh>`, e.g.
+//!   `trace/primary/bvh4-watertight-single/terrain`.
+//! - One group `trace/parallel`: [`Engine::trace_into`] on rayon's default
+//!   pool, for each configuration of [`PARALLEL`]. Names:
+//!   `trace/parallel/<set>/<accel>-<triangle>-rayon/<mesh>`.
+//!
+//! A new kernel (packet, stream) is one more entry in [`KERNELS`].
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Duration;
+use strahl::accel::{BuildOptions, Bvh2, Bvh4};
+use strahl::bench::{MeshSpec, load_mesh, make_sets};
+use strahl::engine::{AccelKind, Engine, TriKind};
+use strahl::geometry::{Fast, TriangleMesh, Watertight};
+use strahl::io::rays::{Answer, RaySet};
+use strahl::io::raysets::{SET_NAMES, StandardSets};
+use strahl::trace::Intersector;
+
+/// Pixels per side of the primary set (the other sets follow from it).
+const RES: usize = 256;
+
+/// Traces a whole ray set into an answer buffer of its kind.
+type RunSet<'a> = Box<dyn Fn(&RaySet, &mut Answer) + 'a>;
+
+/// A kernel under test: its name in the benchmark id, and how to make it
+/// over a mesh from the mesh's binary BVH (built once with the default
+/// options, binned SAH).
+struct Kernel {
+    name: &'static str,
+    make: for<'a> fn(&'a TriangleMesh, &'a Bvh2) -> RunSet<'a>,
+}
+
+/// Every kernel benchmarked on every set, in report order.
+const KERNELS: &[Kernel] = &[
+    Kernel {
+        name: "bvh4-fast-single",
+        make: |mesh, bvh2| single(Bvh4::<Fast>::from_bvh2(bvh2, mesh)),
+    },
+    Kernel {
+        name: "bvh4-watertight-single",
+        make: |mesh, bvh2| single(Bvh4::<Watertight>::from_bvh2(bvh2, mesh)),
+    },
+    Kernel {
+        name: "bvh2-watertight-single",
+        make: |mesh, bvh2| single(bvh2.tracer::<Watertight>(mesh)),
+    },
+];
+
+/// The engine configurations traced in parallel with `Engine::trace_into`.
+const PARALLEL: &[(AccelKind, TriKind)] = &[(AccelKind::Bvh4, TriKind::Watertight)];
+
+/// The single-ray kernel of `accel`: one ray after the other, on the
+/// calling thread.
+fn single<'a, A: Intersector + 'a>(accel: A) -> RunSet<'a> {
+    Box::new(move |set, ans| match ans {
+        Answer::Hits(out) => {
+            for (h, ray) in out.iter_mut().zip(&set.rays) {
+                *h = accel.first_hit(ray);
+            }
+        }
+        Answer::Occl(out) => {
+            for (o, ray) in out.iter_mut().zip(&set.rays) {
+                *o = accel.any_hit(ray);
+            }
+        }
+    })
+}
+
+/// The bunny, relative to the package root, where the shared meshes are.
+fn bunny_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/stanford-bunny.obj")
+}
+
+/// The meshes: the bunny when it can be loaded (a printed reason otherwise,
+/// never a panic), and the built-in terrain.
+fn meshes() -> Vec<MeshSpec> {
+    let mut specs = Vec::new();
+    let bunny = bunny_path();
+    if !bunny.exists() {
+        eprintln!(
+            "trace bench: skipping the bunny: {} not found",
+            bunny.display()
+        );
+    } else {
+        match load_mesh(&bunny.to_string_lossy()) {
+            Ok(spec) => specs.push(spec),
+            Err(e) => eprintln!("trace bench: skipping the bunny: {}: {e}", bunny.display()),
+        }
+    }
+    match load_mesh(strahl::bench::DEFAULT_MESH) {
+        Ok(spec) => specs.push(spec),
+        Err(e) => eprintln!("trace bench: skipping {}: {e}", strahl::bench::DEFAULT_MESH),
+    }
+    specs
+}
+
+/// A mesh with its standard sets and its binary BVH.
+struct Scene<'m> {
+    spec: &'m MeshSpec,
+    sets: StandardSets,
+    bvh2: Bvh2,
+    /// One engine per entry of [`PARALLEL`].
+    engines: Vec<Engine<'m>>,
+}
+
+impl<'m> Scene<'m> {
+    fn new(spec: &'m MeshSpec) -> strahl::Result<Self> {
+        let opts = BuildOptions::default();
+        let engines = PARALLEL
+            .iter()
+            .map(|&(accel, tri)| Engine::build(&spec.mesh, accel, tri, &opts))
+            .collect::<strahl::Result<Vec<_>>>()?;
+        let sets = {
+            let e = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, &opts)?;
+            make_sets(&e, &spec.view, RES)
+        };
+        let bvh2 = strahl::accel::build::build_mesh(&spec.mesh, &opts)?;
+        Ok(Scene {
+            spec,
+            sets,
+            bvh2,
+            engines,
+        })
+    }
+}
+
+fn trace(c: &mut Criterion) {
+    let specs = meshes();
+    let scenes: Vec<Scene> = specs
+        .iter()
+        .filter_map(|spec| match Scene::new(spec) {
+            Ok(s) => Some(s),
+            Err(e) => {
+                eprintln!("trace bench: skipping {}: {e}", spec.name);
+                None
+            }
+        })
+        .collect();
+    let kernels: Vec<Vec<(&str, RunSet)>> = scenes
+        .iter()
+        .map(|s| {
+            KERNELS
+                .iter()
+                .map(|k| (k.name, (k.make)(&s.spec.mesh, &s.bvh2)))
+                .collect()
+        })
+        .collect();
+
+    // -- single-threaded kernels, one group per ray set
+    for set_name in SET_NAMES {
+        let mut g = c.benchmark_group(format!("trace/{set_name}"));
+        for (scene, kernels) in scenes.iter().zip(&kernels) {
+            let Some(set) = scene.sets.get(set_name).filter(|s| !s.rays.is_empty()) else {
+                continue;
+            };
+            g.throughput(Throughput::Elements(set.len() as u64));
+            for (name, run) in kernels {
+                let mut ans = Answer::empty_for(set);
+                g.bench_function(BenchmarkId::new(*name, &scene.spec.name), |b| {
+                    b.iter(|| {
+                        run(black_box(set), &mut ans);
+                        black_box(&mut ans);
+                    })
+                });
+            }
+        }
+        g.finish();
+    }
+
+    // -- the engine on rayon's default pool
+    let mut g = c.benchmark_group("trace/parallel");
+    for scene in &scenes {
+        for (set_name, set) in scene.sets.iter().filter(|(_, s)| !s.rays.is_empty()) {
+            g.throughput(Throughput::Elements(set.len() as u64));
+            for engine in &scene.engines {
+                let id = format!(
+                    "{set_name}/{}-{}-rayon",
+                    engine.accel.name(),
+                    engine.tri.name()
+                );
+                let mut ans = Answer::empty_for(set);
+                g.bench_function(BenchmarkId::new(id, &scene.spec.name), |b| {
+                    b.iter(|| {
+                        engine.trace_into(black_box(set), &mut ans);
+                        black_box(&mut ans);
+                    })
+                });
+            }
+        }
+    }
+    g.finish();
+}
+
+fn config() -> Criterion {
+    Criterion::default()
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(2))
+        .warm_up_time(Duration::from_millis(500))
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = trace
+}
+criterion_main!(benches);

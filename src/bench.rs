@@ -44,8 +44,14 @@ pub fn load_mesh(spec: &str) -> crate::Result<MeshSpec> {
     let path = Path::new(spec);
     let (res, secs) = time(|| crate::io::obj::load_obj_with_view(path));
     let (mesh, view) = res?;
-    let file = path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default();
-    let name = file.trim_end_matches(".gz").trim_end_matches(".obj").to_string();
+    let file = path
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = file
+        .trim_end_matches(".gz")
+        .trim_end_matches(".obj")
+        .to_string();
     Ok(MeshSpec {
         name,
         mesh,
@@ -66,7 +72,9 @@ pub fn make_sets(engine: &Engine, view: &View, res: usize) -> StandardSets {
 pub fn time_passes(engine: &Engine, set: &RaySet, passes: usize) -> (Answer, Vec<f64>) {
     let mut ans = Answer::empty_for(set);
     engine.trace_into(set, &mut ans);
-    let secs = (0..passes.max(1)).map(|_| time(|| engine.trace_into(set, &mut ans)).1).collect();
+    let secs = (0..passes.max(1))
+        .map(|_| time(|| engine.trace_into(set, &mut ans)).1)
+        .collect();
     (ans, secs)
 }
 
@@ -124,7 +132,15 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
     }
 }
 
-pub fn trace_line(mesh: &str, set: &str, e: &Engine, mode: &str, threads: usize, rays: usize, secs: &[f64]) -> TraceLine {
+pub fn trace_line(
+    mesh: &str,
+    set: &str,
+    e: &Engine,
+    mode: &str,
+    threads: usize,
+    rays: usize,
+    secs: &[f64],
+) -> TraceLine {
     let s = Stats::of(secs);
     TraceLine {
         mesh: mesh.to_string(),
@@ -143,7 +159,10 @@ pub fn trace_line(mesh: &str, set: &str, e: &Engine, mode: &str, threads: usize,
 
 /// `(accel, triangle)` pairs in a stable order.
 pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKind)> {
-    accels.iter().flat_map(|&a| tris.iter().map(move |&t| (a, t))).collect()
+    accels
+        .iter()
+        .flat_map(|&a| tris.iter().map(move |&t| (a, t)))
+        .collect()
 }
 
 /// strahl's query modes.
@@ -182,7 +201,14 @@ impl<'a> Contender<'a> {
         format!("{} {} {}", self.engine, self.accel, self.mode)
     }
 
-    pub fn line(&self, mesh: &str, set: &str, threads: usize, rays: usize, secs: &[f64]) -> TraceLine {
+    pub fn line(
+        &self,
+        mesh: &str,
+        set: &str,
+        threads: usize,
+        rays: usize,
+        secs: &[f64],
+    ) -> TraceLine {
         let s = Stats::of(secs);
         TraceLine {
             mesh: mesh.to_string(),
@@ -204,8 +230,16 @@ impl<'a> Contender<'a> {
 /// rounds in which each contender runs once, interleaved, so that drift on a
 /// shared machine hits all of them alike. Returns each one's last answer and
 /// pass times.
-pub fn run_interleaved_refs(cs: &[&Contender], set_name: &str, set: &RaySet, passes: usize) -> Vec<(Answer, Vec<f64>)> {
-    let mut out: Vec<(Answer, Vec<f64>)> = cs.iter().map(|_| (Answer::empty_for(set), Vec::new())).collect();
+pub fn run_interleaved_refs(
+    cs: &[&Contender],
+    set_name: &str,
+    set: &RaySet,
+    passes: usize,
+) -> Vec<(Answer, Vec<f64>)> {
+    let mut out: Vec<(Answer, Vec<f64>)> = cs
+        .iter()
+        .map(|_| (Answer::empty_for(set), Vec::new()))
+        .collect();
     for (c, (ans, _)) in cs.iter().zip(&mut out) {
         (c.run)(set_name, set, ans);
     }
@@ -236,7 +270,11 @@ pub mod vs_embree {
             .map(|&m| Contender {
                 engine: "embree".into(),
                 accel: "bvh".into(),
-                triangle: if scene.options().robust { "robust".into() } else { "default".into() },
+                triangle: if scene.options().robust {
+                    "robust".into()
+                } else {
+                    "default".into()
+                },
                 mode: m.as_str().into(),
                 run: Box::new(move |name, set, ans| match ans {
                     Answer::Hits(h) => scene.intersect(&set.rays, m, super::coherent(name), h),

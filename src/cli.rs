@@ -11,7 +11,11 @@ use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Parser, Debug)]
-#[command(name = "strahl", version, about = "A data-oriented SIMD ray tracer: SAH BVH, 4-wide BVH, Embree as the reference")]
+#[command(
+    name = "strahl",
+    version,
+    about = "A data-oriented SIMD ray tracer: SAH BVH, 4-wide BVH, Embree as the reference"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -70,7 +74,11 @@ impl AccelArgs {
         Ok(o)
     }
     pub fn threads(&self) -> usize {
-        if self.threads == 0 { default_threads() } else { self.threads }
+        if self.threads == 0 {
+            default_threads()
+        } else {
+            self.threads
+        }
     }
 }
 
@@ -157,7 +165,9 @@ pub fn run(cli: Cli) -> Result<i32> {
 
 fn check_res(res: usize) -> Result<()> {
     if res == 0 || res > 16384 {
-        return Err(Error::invalid(format!("resolution {res} is out of range 1..=16384")));
+        return Err(Error::invalid(format!(
+            "resolution {res} is out of range 1..=16384"
+        )));
     }
     Ok(())
 }
@@ -165,13 +175,26 @@ fn check_res(res: usize) -> Result<()> {
 fn cmd_rays(a: RaysArgs) -> Result<i32> {
     check_res(a.res)?;
     let spec = bench::load_mesh(&a.mesh)?;
-    let threads = if a.threads == 0 { default_threads() } else { a.threads };
+    let threads = if a.threads == 0 {
+        default_threads()
+    } else {
+        a.threads
+    };
     with_threads(threads, || -> Result<i32> {
-        let engine = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, &BuildOptions::default())?;
+        let engine = Engine::build(
+            &spec.mesh,
+            AccelKind::Bvh4,
+            TriKind::Watertight,
+            &BuildOptions::default(),
+        )?;
         let sets = bench::make_sets(&engine, &spec.view, a.res);
         write_standard_sets(&a.out, &spec.name, &sets)?;
         for (name, set) in sets.iter() {
-            println!("{}: {} rays", a.out.join(format!("{}.{name}.rays", spec.name)).display(), set.len());
+            println!(
+                "{}: {} rays",
+                a.out.join(format!("{}.{name}.rays", spec.name)).display(),
+                set.len()
+            );
         }
         Ok(0)
     })?
@@ -185,8 +208,11 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
         RayKind::Closest => "hits",
         RayKind::Occlusion => "occl",
     };
-    if let Some(ext) = a.out.extension().and_then(|e| e.to_str()) {
-        if (ext == "hits" || ext == "occl") && ext != want {
+    if let Some(ext) = a.out.extension().and_then(|e| e.to_str())
+        && (ext == "hits" || ext == "occl")
+        && ext != want
+    {
+        {
             return Err(Error::invalid(format!(
                 "{} holds {} rays, so the answer is a .{want} file, not .{ext}",
                 a.rays.display(),
@@ -215,7 +241,10 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
 
 fn cmd_compare(a: CompareArgs) -> Result<i32> {
     if !(0.0..=1.0).contains(&a.min_agree) {
-        return Err(Error::invalid(format!("--min-agree {} is not in 0..=1", a.min_agree)));
+        return Err(Error::invalid(format!(
+            "--min-agree {} is not in 0..=1",
+            a.min_agree
+        )));
     }
     let x = rays::read_answer(&a.a)?;
     let y = rays::read_answer(&a.b)?;
@@ -239,7 +268,9 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
     check_res(a.res)?;
     for s in &a.set {
         if !SET_NAMES.contains(&s.as_str()) {
-            return Err(Error::invalid(format!("unknown set '{s}' (primary, shadow, diffuse, random)")));
+            return Err(Error::invalid(format!(
+                "unknown set '{s}' (primary, shadow, diffuse, random)"
+            )));
         }
     }
     if a.passes == 0 || a.passes > 1000 {
@@ -248,7 +279,11 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
     let vs_embree = match a.vs.as_deref() {
         None => false,
         Some("embree") => true,
-        Some(other) => return Err(Error::invalid(format!("--vs {other}: the only reference is 'embree'"))),
+        Some(other) => {
+            return Err(Error::invalid(format!(
+                "--vs {other}: the only reference is 'embree'"
+            )));
+        }
     };
     #[cfg(not(feature = "embree"))]
     if vs_embree {
@@ -282,7 +317,10 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             );
         }
         let mut engines = Vec::new();
-        let mut builds = Table::new(&["engine", "accel", "triangle", "builder", "build ms", "Mtris/s", "nodes", "node B", "leaf B", "B/tri", "SAH"]);
+        let mut builds = Table::new(&[
+            "engine", "accel", "triangle", "builder", "build ms", "Mtris/s", "nodes", "node B",
+            "leaf B", "B/tri", "SAH",
+        ]);
         for &k in &kinds {
             let e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
             let bl = bench::build_line(&spec.name, &e, &opts, threads);
@@ -305,7 +343,11 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
         #[cfg(feature = "embree")]
         let embree_scene = if vs_embree {
             let eo = crate::embree::EmbreeOptions {
-                quality: if a.embree_high { crate::embree::Quality::High } else { crate::embree::Quality::Medium },
+                quality: if a.embree_high {
+                    crate::embree::Quality::High
+                } else {
+                    crate::embree::Quality::Medium
+                },
                 robust: a.embree_robust,
                 threads: Some(threads),
             };
@@ -315,7 +357,11 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             let bl = bench::BuildLine {
                 mesh: spec.name.clone(),
                 accel: "embree".into(),
-                triangle: if eo.robust { "robust".into() } else { "default".into() },
+                triangle: if eo.robust {
+                    "robust".into()
+                } else {
+                    "default".into()
+                },
                 builder: format!("{:?}", eo.quality).to_lowercase(),
                 threads,
                 triangles: spec.mesh.len(),
@@ -361,7 +407,16 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
         }
         // The sets are made with the first engine's hits (bvh4 by default).
         let sets = bench::make_sets(&engines[0], &spec.view, a.res);
-        let mut summary = Table::new(&["set", "rays", "strahl best", "Mrays/s", "embree best", "Mrays/s", "ratio", "agree"]);
+        let mut summary = Table::new(&[
+            "set",
+            "rays",
+            "strahl best",
+            "Mrays/s",
+            "embree best",
+            "Mrays/s",
+            "ratio",
+            "agree",
+        ]);
         for (name, set) in sets.iter() {
             if !a.set.is_empty() && !a.set.iter().any(|s| s == name) {
                 continue;
@@ -371,7 +426,9 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
                 .filter(|c| !(c.accel == "brute" && spec.mesh.len() * set.len() > 20_000_000_000))
                 .collect();
             let results = bench::run_interleaved_refs(&cs, name, set, a.passes);
-            let mut table = Table::new(&["engine", "accel", "mode", "Mrays/s", "median s", "min s", "max s"]);
+            let mut table = Table::new(&[
+                "engine", "accel", "mode", "Mrays/s", "median s", "min s", "max s",
+            ]);
             let mut lines = Vec::new();
             for (c, (_, secs)) in cs.iter().zip(&results) {
                 let tl = c.line(&spec.name, name, threads, set.len(), secs);
@@ -388,7 +445,12 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
                 lines.push(tl);
             }
             if !a.json {
-                println!("{name}: {} {} rays\n{}", set.len(), set.kind.name(), table.markdown());
+                println!(
+                    "{name}: {} {} rays\n{}",
+                    set.len(),
+                    set.kind.name(),
+                    table.markdown()
+                );
             }
             let best = |engine: &str| {
                 lines
@@ -398,7 +460,9 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
                     .max_by(|x, y| x.1.mrays_per_s.total_cmp(&y.1.mrays_per_s))
             };
             if let (Some((si, sl)), Some((ei, el))) = (best("strahl"), best("embree")) {
-                let agree = rays::compare_answers(&results[si].0, &results[ei].0).map(|c| c.share()).unwrap_or(f64::NAN);
+                let agree = rays::compare_answers(&results[si].0, &results[ei].0)
+                    .map(|c| c.share())
+                    .unwrap_or(f64::NAN);
                 summary.row(vec![
                     name.to_string(),
                     set.len().to_string(),
@@ -421,7 +485,10 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             }
         }
         if vs_embree && !a.json {
-            println!("strahl against embree ({threads} threads):\n{}", summary.markdown());
+            println!(
+                "strahl against embree ({threads} threads):\n{}",
+                summary.markdown()
+            );
         }
         Ok(0)
     })?

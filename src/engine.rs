@@ -129,17 +129,28 @@ macro_rules! dispatch {
 
 impl<'m> Engine<'m> {
     /// Build `accel` over `mesh` for triangle test `tri`.
-    pub fn build(mesh: &'m TriangleMesh, accel: AccelKind, tri: TriKind, opts: &BuildOptions) -> crate::Result<Self> {
+    pub fn build(
+        mesh: &'m TriangleMesh,
+        accel: AccelKind,
+        tri: TriKind,
+        opts: &BuildOptions,
+    ) -> crate::Result<Self> {
         let mut info = BuildInfo::default();
         let built = match accel {
             AccelKind::Brute => Built::Brute,
             AccelKind::Bvh2 | AccelKind::Bvh4 => {
+                let mut opts = *opts;
+                if accel == AccelKind::Bvh4 {
+                    // Leaves are 4-triangle blocks: cost them as such.
+                    opts.block_size = 4;
+                }
                 let t = Instant::now();
-                let b2 = crate::accel::build::build_mesh(mesh, opts)?;
+                let b2 = crate::accel::build::build_mesh(mesh, &opts)?;
                 info.bvh2_secs = t.elapsed().as_secs_f64();
                 if accel == AccelKind::Bvh2 {
                     info.nodes = b2.nodes.len();
-                    info.node_bytes = b2.nodes.len() * std::mem::size_of::<crate::accel::bvh2::Bvh2Node>();
+                    info.node_bytes =
+                        b2.nodes.len() * std::mem::size_of::<crate::accel::bvh2::Bvh2Node>();
                     info.leaf_bytes = b2.prim_ids.len() * 4;
                     info.sah_cost = b2.sah_cost(1.0, 1.0);
                     Built::Bvh2(b2)
@@ -151,10 +162,18 @@ impl<'m> Engine<'m> {
                     };
                     info.convert_secs = t.elapsed().as_secs_f64();
                     let (nodes, nb, lb, sah) = match &built {
-                        Built::Bvh4Fast(b) => (b.nodes.len(), b.node_bytes(), b.leaf_bytes(), b.sah_cost(1.0, 1.0)),
-                        Built::Bvh4Watertight(b) => {
-                            (b.nodes.len(), b.node_bytes(), b.leaf_bytes(), b.sah_cost(1.0, 1.0))
-                        }
+                        Built::Bvh4Fast(b) => (
+                            b.nodes.len(),
+                            b.node_bytes(),
+                            b.leaf_bytes(),
+                            b.sah_cost(1.0, 1.0),
+                        ),
+                        Built::Bvh4Watertight(b) => (
+                            b.nodes.len(),
+                            b.node_bytes(),
+                            b.leaf_bytes(),
+                            b.sah_cost(1.0, 1.0),
+                        ),
                         _ => unreachable!(),
                     };
                     info.nodes = nodes;
@@ -224,5 +243,7 @@ pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> cr
 
 /// Threads that a `--threads 0` pool gets.
 pub fn default_threads() -> usize {
-    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
 }

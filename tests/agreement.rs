@@ -14,7 +14,9 @@ use strahl::trace::brute::Brute;
 /// The protocol's agreement rule.
 fn agree(a: &Hit, b: &Hit) -> bool {
     (!a.is_hit() && !b.is_hit())
-        || (a.is_hit() && b.is_hit() && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)))
+        || (a.is_hit()
+            && b.is_hit()
+            && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)))
 }
 
 fn rand_unit(rng: &mut SplitMix64) -> Vec3 {
@@ -45,7 +47,8 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
         let ray = match i % 4 {
             0 => {
                 let o = c + rand_unit(&mut rng) * d;
-                let target = b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                let target =
+                    b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
                 Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY)
             }
             1 => Ray::new(inside, rand_unit(&mut rng), 0.0, f32::INFINITY),
@@ -55,7 +58,11 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
                 let mut dir = Vec3::splat(if (i / 12) % 2 == 0 { 0.0 } else { -0.0 });
                 dir[axis] = if (i / 24) % 2 == 0 { 1.0 } else { -1.0 };
                 let mut o = inside;
-                o[axis] = if dir[axis] > 0.0 { b.min[axis] - 1.0 } else { b.max[axis] + 1.0 };
+                o[axis] = if dir[axis] > 0.0 {
+                    b.min[axis] - 1.0
+                } else {
+                    b.max[axis] + 1.0
+                };
                 Ray::new(o, dir, 0.0, f32::INFINITY)
             }
         };
@@ -64,7 +71,12 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
     rays
 }
 
-fn check_accel<A: Intersector, T: TriangleTest>(name: &str, accel: &A, mesh: &TriangleMesh, rays: &[Ray]) {
+fn check_accel<A: Intersector, T: TriangleTest>(
+    name: &str,
+    accel: &A,
+    mesh: &TriangleMesh,
+    rays: &[Ray],
+) {
     let brute = Brute::<T>::new(mesh);
     let mut bad = 0;
     for (i, r) in rays.iter().enumerate() {
@@ -73,7 +85,10 @@ fn check_accel<A: Intersector, T: TriangleTest>(name: &str, accel: &A, mesh: &Tr
         if !agree(&want, &got) {
             bad += 1;
             if bad < 5 {
-                eprintln!("{name}/{}: ray {i} {r:?}: brute {want:?}, got {got:?}", T::NAME);
+                eprintln!(
+                    "{name}/{}: ray {i} {r:?}: brute {want:?}, got {got:?}",
+                    T::NAME
+                );
             }
         }
         let occ = accel.any_hit(r);
@@ -81,15 +96,31 @@ fn check_accel<A: Intersector, T: TriangleTest>(name: &str, accel: &A, mesh: &Tr
         if occ != want.is_hit() {
             bad += 1;
             if bad < 5 {
-                eprintln!("{name}/{} any-hit: ray {i}: brute {}, got {occ}", T::NAME, want.is_hit());
+                eprintln!(
+                    "{name}/{} any-hit: ray {i}: brute {}, got {occ}",
+                    T::NAME,
+                    want.is_hit()
+                );
             }
         }
     }
-    assert_eq!(bad, 0, "{name}/{}: {bad} of {} rays disagree with brute force", T::NAME, rays.len());
+    assert_eq!(
+        bad,
+        0,
+        "{name}/{}: {bad} of {} rays disagree with brute force",
+        T::NAME,
+        rays.len()
+    );
 }
 
 fn check_mesh_with<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
-    for alg in [Algorithm::Binned(32), Algorithm::Binned(8), Algorithm::Sweep, Algorithm::MedianPrim, Algorithm::MedianSpace] {
+    for alg in [
+        Algorithm::Binned(32),
+        Algorithm::Binned(8),
+        Algorithm::Sweep,
+        Algorithm::MedianPrim,
+        Algorithm::MedianSpace,
+    ] {
         for max_leaf in [1, 4, 8] {
             let opts = BuildOptions {
                 algorithm: alg,
@@ -142,9 +173,24 @@ fn axis_aligned_quads_with_signed_zero_rays() {
     for i in 0..=12 {
         for z in [0.0f32, -0.0] {
             let x = i as f32 * 0.5;
-            rays.push(Ray::new(Vec3::new(x, x, 5.0), Vec3::new(z, z, -1.0), 0.0, f32::INFINITY));
-            rays.push(Ray::new(Vec3::new(x, -5.0, x), Vec3::new(z, 1.0, z), 0.0, f32::INFINITY));
-            rays.push(Ray::new(Vec3::new(5.0, x, x), Vec3::new(-1.0, z, z), 0.0, f32::INFINITY));
+            rays.push(Ray::new(
+                Vec3::new(x, x, 5.0),
+                Vec3::new(z, z, -1.0),
+                0.0,
+                f32::INFINITY,
+            ));
+            rays.push(Ray::new(
+                Vec3::new(x, -5.0, x),
+                Vec3::new(z, 1.0, z),
+                0.0,
+                f32::INFINITY,
+            ));
+            rays.push(Ray::new(
+                Vec3::new(5.0, x, x),
+                Vec3::new(-1.0, z, z),
+                0.0,
+                f32::INFINITY,
+            ));
         }
     }
     check_mesh_with::<Fast>("quads-grid-lines", &mesh, &rays);
@@ -160,7 +206,12 @@ fn empty_and_tiny_meshes() {
     assert!(!b4.first_hit(&r).is_hit());
     let one = TriangleMesh::new(vec![Vec3::ZERO, Vec3::X, Vec3::Y], vec![[0, 1, 2]]);
     let b4 = Bvh4::<Watertight>::build(&one, &BuildOptions::default()).unwrap();
-    let h = b4.first_hit(&Ray::new(Vec3::new(0.2, 0.2, 1.0), -Vec3::Z, 0.0, f32::INFINITY));
+    let h = b4.first_hit(&Ray::new(
+        Vec3::new(0.2, 0.2, 1.0),
+        -Vec3::Z,
+        0.0,
+        f32::INFINITY,
+    ));
     assert_eq!(h.prim, 0);
     let b2: Bvh2 = strahl::accel::build::build_mesh(&one, &BuildOptions::default()).unwrap();
     validate_bvh2(&b2, &one).unwrap();
@@ -174,10 +225,20 @@ fn invalid_rays_miss() {
     let inf = f32::INFINITY;
     for r in [
         Ray::new(Vec3::new(nan, 0.0, 0.0), Vec3::X, 0.0, inf),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::new(nan, 0.0, 0.0), 0.0, inf),
+        Ray::new(
+            Vec3::new(-5.0, 0.0, 0.0),
+            Vec3::new(nan, 0.0, 0.0),
+            0.0,
+            inf,
+        ),
         Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::ZERO, 0.0, inf),
         Ray::new(Vec3::new(-inf, 0.0, 0.0), Vec3::X, 0.0, inf),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::new(inf, 0.0, 0.0), 0.0, inf),
+        Ray::new(
+            Vec3::new(-5.0, 0.0, 0.0),
+            Vec3::new(inf, 0.0, 0.0),
+            0.0,
+            inf,
+        ),
         Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, nan, inf),
         Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 3.0, 2.0),
     ] {

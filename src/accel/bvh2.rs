@@ -111,7 +111,11 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
         let mut tmax = ray.tmax;
         let mut stack = [(0u32, 0f32); 2 * super::MAX_DEPTH];
         let mut sp = 0;
-        if nodes[0].bounds().intersect(r.org, r.inv_dir, r.tmin, tmax).is_none() {
+        if nodes[0]
+            .bounds()
+            .intersect(r.org, r.inv_dir, r.tmin, tmax)
+            .is_none()
+        {
             return best;
         }
         let mut cur = 0u32;
@@ -120,7 +124,8 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
             if n.is_leaf() {
                 // -- leaf: the triangles through the primitive order
                 for &id in &self.bvh.prim_ids[n.first as usize..(n.first + n.count) as usize] {
-                    if let Some((t, u, v)) = T::intersect(&r, self.mesh.triangle(id as usize), tmax) {
+                    if let Some((t, u, v)) = T::intersect(&r, self.mesh.triangle(id as usize), tmax)
+                    {
                         best = Hit { t, prim: id, u, v };
                         if ANY_HIT {
                             return best;
@@ -132,11 +137,19 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
                 // -- interior: both children, the nearer first
                 let a = n.first;
                 let b = a + 1;
-                let ha = nodes[a as usize].bounds().intersect(r.org, r.inv_dir, r.tmin, tmax);
-                let hb = nodes[b as usize].bounds().intersect(r.org, r.inv_dir, r.tmin, tmax);
+                let ha = nodes[a as usize]
+                    .bounds()
+                    .intersect(r.org, r.inv_dir, r.tmin, tmax);
+                let hb = nodes[b as usize]
+                    .bounds()
+                    .intersect(r.org, r.inv_dir, r.tmin, tmax);
                 match (ha, hb) {
                     (Some(x), Some(y)) => {
-                        let (near, far, tfar) = if ANY_HIT || x.0 <= y.0 { (a, b, y.0) } else { (b, a, x.0) };
+                        let (near, far, tfar) = if ANY_HIT || x.0 <= y.0 {
+                            (a, b, y.0)
+                        } else {
+                            (b, a, x.0)
+                        };
                         stack[sp] = (far, tfar);
                         sp += 1;
                         cur = near;

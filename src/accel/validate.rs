@@ -1,8 +1,8 @@
 //! Invariants of every tree, checked by the tests on every tree they build.
 
+use super::MAX_DEPTH;
 use super::bvh2::Bvh2;
 use super::bvh4::{Bvh4, NodeRef};
-use super::MAX_DEPTH;
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::Aabb;
 
@@ -18,15 +18,24 @@ pub fn validate_bvh2(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
         if d > MAX_DEPTH {
             return Err(format!("node {i} at depth {d} exceeds {MAX_DEPTH}"));
         }
-        let n = b.nodes.get(i).ok_or(format!("node index {i} out of range"))?;
+        let n = b
+            .nodes
+            .get(i)
+            .ok_or(format!("node index {i} out of range"))?;
         let nb = n.bounds();
         if n.is_leaf() {
             let range = n.first as usize..(n.first + n.count) as usize;
-            let ids = b.prim_ids.get(range).ok_or(format!("leaf {i} range out of range"))?;
+            let ids = b
+                .prim_ids
+                .get(range)
+                .ok_or(format!("leaf {i} range out of range"))?;
             for &id in ids {
                 let id = id as usize;
                 if id >= mesh.len() {
-                    return Err(format!("leaf {i} references triangle {id} of {}", mesh.len()));
+                    return Err(format!(
+                        "leaf {i} references triangle {id} of {}",
+                        mesh.len()
+                    ));
                 }
                 seen[id] += 1;
                 if !nb.contains(&mesh.triangle_bounds(id)) {
@@ -35,7 +44,11 @@ pub fn validate_bvh2(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
             }
         } else {
             for c in [n.first as usize, n.first as usize + 1] {
-                let cb = b.nodes.get(c).ok_or(format!("child {c} of {i} out of range"))?.bounds();
+                let cb = b
+                    .nodes
+                    .get(c)
+                    .ok_or(format!("child {c} of {i} out of range"))?
+                    .bounds();
                 if !nb.contains(&cb) {
                     return Err(format!("node {i} box does not contain child {c}"));
                 }
@@ -59,7 +72,11 @@ fn check_once(seen: &[u32]) -> Result<(), String> {
 pub fn validate_bvh4<T: TriangleTest>(b: &Bvh4<T>, mesh: &TriangleMesh) -> Result<(), String> {
     let mut seen = vec![0u32; mesh.len()];
     if b.root.is_empty() {
-        return if mesh.is_empty() { Ok(()) } else { Err("empty root over a non-empty mesh".into()) };
+        return if mesh.is_empty() {
+            Ok(())
+        } else {
+            Err("empty root over a non-empty mesh".into())
+        };
     }
     let mut stack = vec![(b.root, b.bounds, 1usize)];
     while let Some((r, bounds, d)) = stack.pop() {
@@ -102,8 +119,12 @@ pub fn validate_bvh4<T: TriangleTest>(b: &Bvh4<T>, mesh: &TriangleMesh) -> Resul
                     // Fast blocks store edges, so corners are reconstructed
                     // with rounding: compare with a tolerance.
                     let tol = 1e-5 * (1.0 + mb.max.abs().max(mb.min.abs()).max_element());
-                    if (tb.min - mb.min).abs().max_element() > tol || (tb.max - mb.max).abs().max_element() > tol {
-                        return Err(format!("block lane of triangle {id} does not hold its corners"));
+                    if (tb.min - mb.min).abs().max_element() > tol
+                        || (tb.max - mb.max).abs().max_element() > tol
+                    {
+                        return Err(format!(
+                            "block lane of triangle {id} does not hold its corners"
+                        ));
                     }
                 }
             }

@@ -43,10 +43,14 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
 
     /// Intersect the 4 triangles of a block: a bitmask of the lanes hit with
     /// `r.tmin <= t <= tmax`, and per lane `t, u, v`.
-    fn intersect_block(r: &TravRay, b: &Self::Block, tmax: f32) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
+    fn intersect_block(
+        r: &TravRay,
+        b: &Self::Block,
+        tmax: f32,
+    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
 
     /// The closest hit in a block, if any (ties go to the lower lane).
-    #[inline]
+    #[inline(always)]
     fn closest_in_block(r: &TravRay, b: &Self::Block, tmax: f32) -> Option<(f32, u32, f32, f32)> {
         let (mut mask, t, u, v) = Self::intersect_block(r, b, tmax);
         let mut best: Option<(f32, u32, f32, f32)> = None;
@@ -68,14 +72,8 @@ fn lanes(xs: [f32; 4]) -> f32x4 {
 
 /// Split up to 4 triangles into SoA coordinate lanes (`comp(tri)` per lane).
 fn soa(tris: &[([Vec3; 3], u32)], f: impl Fn(&[Vec3; 3]) -> Vec3, pad: Vec3) -> [f32x4; 3] {
-    let mut out = [[0.0f32; 4]; 3];
-    for i in 0..4 {
-        let p = tris.get(i).map(|(t, _)| f(t)).unwrap_or(pad);
-        out[0][i] = p.x;
-        out[1][i] = p.y;
-        out[2][i] = p.z;
-    }
-    [lanes(out[0]), lanes(out[1]), lanes(out[2])]
+    let p: [Vec3; 4] = std::array::from_fn(|i| tris.get(i).map(|(t, _)| f(t)).unwrap_or(pad));
+    [0, 1, 2].map(|a| lanes([p[0][a], p[1][a], p[2][a], p[3][a]]))
 }
 
 fn ids_of(tris: &[([Vec3; 3], u32)]) -> [u32; 4] {
@@ -159,8 +157,12 @@ impl TriangleTest for Fast {
         [v0, v0 + lane(&b.e1, i), v0 + lane(&b.e2, i)]
     }
 
-    #[inline]
-    fn intersect_block(r: &TravRay, b: &FastBlock, tmax: f32) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+    #[inline(always)]
+    fn intersect_block(
+        r: &TravRay,
+        b: &FastBlock,
+        tmax: f32,
+    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
         let [dx, dy, dz] = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
         let [e1x, e1y, e1z] = b.e1;
         let [e2x, e2y, e2z] = b.e2;
@@ -229,7 +231,9 @@ fn watertight_rel(r: &TravRay, a: Vec3, b: Vec3, c: Vec3, tmax: f32) -> Option<(
     if uu == 0.0 || vv == 0.0 || ww == 0.0 {
         // An edge function is exactly zero in f32: decide it in f64, where the
         // products of f32 values are exact.
-        let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
+        let (ax, ay, bx, by, cx, cy) = (
+            ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64,
+        );
         uu = (cx * by - cy * bx) as f32;
         vv = (ax * cy - ay * cx) as f32;
         ww = (bx * ay - by * ax) as f32;
@@ -277,8 +281,12 @@ impl TriangleTest for Watertight {
         [lane(&b.p0, i), lane(&b.p1, i), lane(&b.p2, i)]
     }
 
-    #[inline]
-    fn intersect_block(r: &TravRay, b: &ExactBlock, tmax: f32) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+    #[inline(always)]
+    fn intersect_block(
+        r: &TravRay,
+        b: &ExactBlock,
+        tmax: f32,
+    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
         let [kx, ky, kz] = r.k;
         let o = [r.org.x, r.org.y, r.org.z].map(f32x4::splat);
         let sx = f32x4::splat(r.shear.x);
@@ -299,7 +307,8 @@ impl TriangleTest for Watertight {
         let ww = bx * ay - by * ax;
         let zero = f32x4::ZERO;
         let pad = pad_mask(&b.ids);
-        let exact_zero = (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & pad;
+        let exact_zero =
+            (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & pad;
         let neg = uu.simd_lt(zero) | vv.simd_lt(zero) | ww.simd_lt(zero);
         let pos = uu.simd_gt(zero) | vv.simd_gt(zero) | ww.simd_gt(zero);
         let det = uu + vv + ww;
@@ -331,31 +340,46 @@ impl TriangleTest for Watertight {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::math::Ray;
 
     fn tri() -> [Vec3; 3] {
-        [Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 1.0, 0.0)]
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ]
     }
 
     fn both(ray: Ray, p: [Vec3; 3]) -> [Option<(f32, f32, f32)>; 4] {
         let r = TravRay::new(&ray);
         let fb = Fast::make_block(&[(p, 7)]);
         let wb = Watertight::make_block(&[(p, 7)]);
-        let blk = |m: u32, t: [f32; 4], u: [f32; 4], v: [f32; 4]| (m & 1 != 0).then_some((t[0], u[0], v[0]));
+        let blk = |m: u32, t: [f32; 4], u: [f32; 4], v: [f32; 4]| {
+            (m & 1 != 0).then_some((t[0], u[0], v[0]))
+        };
         let (m, t, u, v) = Fast::intersect_block(&r, &fb, ray.tmax);
         let f4 = blk(m, t, u, v);
         let (m, t, u, v) = Watertight::intersect_block(&r, &wb, ray.tmax);
         let w4 = blk(m, t, u, v);
-        [Fast::intersect(&r, p, ray.tmax), Watertight::intersect(&r, p, ray.tmax), f4, w4]
+        [
+            Fast::intersect(&r, p, ray.tmax),
+            Watertight::intersect(&r, p, ray.tmax),
+            f4,
+            w4,
+        ]
     }
 
     #[test]
     fn hit_gives_protocol_barycentrics() {
-        let ray = Ray::new(Vec3::new(0.25, 0.5, 1.0), Vec3::new(0.0, 0.0, -2.0), 0.0, f32::INFINITY);
+        let ray = Ray::new(
+            Vec3::new(0.25, 0.5, 1.0),
+            Vec3::new(0.0, 0.0, -2.0),
+            0.0,
+            f32::INFINITY,
+        );
         for h in both(ray, tri()) {
             let (t, u, v) = h.expect("hit");
             assert!((t - 0.5).abs() < 1e-6);
@@ -363,7 +387,12 @@ mod tests {
             assert!((v - 0.5).abs() < 1e-6, "v is the weight of p2");
         }
         // from below, negative winding: still a hit
-        let ray = Ray::new(Vec3::new(0.25, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0), 0.0, f32::INFINITY);
+        let ray = Ray::new(
+            Vec3::new(0.25, 0.5, -1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            0.0,
+            f32::INFINITY,
+        );
         for h in both(ray, tri()) {
             assert!((h.unwrap().0 - 1.0).abs() < 1e-6);
         }
@@ -371,36 +400,74 @@ mod tests {
 
     #[test]
     fn miss_outside_and_clipped() {
-        let out = Ray::new(Vec3::new(0.75, 0.75, 1.0), Vec3::new(0.0, 0.0, -1.0), 0.0, f32::INFINITY);
+        let out = Ray::new(
+            Vec3::new(0.75, 0.75, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            0.0,
+            f32::INFINITY,
+        );
         assert!(both(out, tri()).iter().all(|h| h.is_none()));
-        let short = Ray::new(Vec3::new(0.2, 0.2, 1.0), Vec3::new(0.0, 0.0, -1.0), 0.0, 0.999);
+        let short = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            0.0,
+            0.999,
+        );
         assert!(both(short, tri()).iter().all(|h| h.is_none()));
-        let late = Ray::new(Vec3::new(0.2, 0.2, 1.0), Vec3::new(0.0, 0.0, -1.0), 1.001, 5.0);
+        let late = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            1.001,
+            5.0,
+        );
         assert!(both(late, tri()).iter().all(|h| h.is_none()));
         // tmin and tmax are inclusive
-        let exact = Ray::new(Vec3::new(0.2, 0.2, 1.0), Vec3::new(0.0, 0.0, -1.0), 1.0, 1.0);
+        let exact = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            1.0,
+            1.0,
+        );
         assert!(both(exact, tri()).iter().all(|h| h.is_some()));
     }
 
     #[test]
     fn parallel_and_in_plane_rays_miss_without_nan() {
-        let par = Ray::new(Vec3::new(0.2, 0.2, 1.0), Vec3::new(1.0, 0.0, 0.0), 0.0, f32::INFINITY);
+        let par = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            0.0,
+            f32::INFINITY,
+        );
         assert!(both(par, tri()).iter().all(|h| h.is_none()));
-        let inplane = Ray::new(Vec3::new(-1.0, 0.2, 0.0), Vec3::new(1.0, 0.0, 0.0), 0.0, f32::INFINITY);
-        for h in both(inplane, tri()) {
-            if let Some((t, u, v)) = h {
-                assert!(t.is_finite() && u.is_finite() && v.is_finite());
-            }
+        let inplane = Ray::new(
+            Vec3::new(-1.0, 0.2, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            0.0,
+            f32::INFINITY,
+        );
+        for (t, u, v) in both(inplane, tri()).into_iter().flatten() {
+            assert!(t.is_finite() && u.is_finite() && v.is_finite());
         }
     }
 
     #[test]
     fn origin_on_surface() {
-        let ray = Ray::new(Vec3::new(0.2, 0.2, 0.0), Vec3::new(0.0, 0.0, 1.0), 0.0, f32::INFINITY);
+        let ray = Ray::new(
+            Vec3::new(0.2, 0.2, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            0.0,
+            f32::INFINITY,
+        );
         for h in both(ray, tri()) {
             assert_eq!(h.unwrap().0, 0.0);
         }
-        let ray = Ray::new(Vec3::new(0.2, 0.2, 0.0), Vec3::new(0.0, 0.0, 1.0), 1e-4, f32::INFINITY);
+        let ray = Ray::new(
+            Vec3::new(0.2, 0.2, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            1e-4,
+            f32::INFINITY,
+        );
         assert!(both(ray, tri()).iter().all(|h| h.is_none()));
     }
 
@@ -409,11 +476,23 @@ mod tests {
         let p = Vec3::new(0.3, 0.3, 0.0);
         let degenerate = [
             [p, p, p],
-            [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::new(2.0, 2.0, 0.0)],
-            [Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0)],
+            [
+                Vec3::ZERO,
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(2.0, 2.0, 0.0),
+            ],
+            [
+                Vec3::ZERO,
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(1.0, 0.0, 0.0),
+            ],
         ];
         for d in degenerate {
-            for dir in [Vec3::new(0.0, 0.0, -1.0), Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.1, -0.3, -1.0)] {
+            for dir in [
+                Vec3::new(0.0, 0.0, -1.0),
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(0.1, -0.3, -1.0),
+            ] {
                 let ray = Ray::new(Vec3::new(0.3, 0.3, 1.0) - dir, dir, 0.0, f32::INFINITY);
                 assert!(both(ray, d).iter().all(|h| h.is_none()), "{d:?} {dir:?}");
             }
@@ -424,26 +503,52 @@ mod tests {
     fn watertight_shared_edge_and_vertex() {
         // Two triangles sharing the diagonal of the unit square; rays exactly
         // through the diagonal and through the shared vertex must hit one.
-        let a = [Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0)];
-        let b = [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)];
+        let a = [
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+        ];
+        let b = [
+            Vec3::ZERO,
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
         for k in 0..=64 {
             let s = k as f32 / 64.0;
-            let ray = Ray::new(Vec3::new(s, s, 3.0), Vec3::new(0.013, -0.007, -1.0), 0.0, f32::INFINITY);
+            let ray = Ray::new(
+                Vec3::new(s, s, 3.0),
+                Vec3::new(0.013, -0.007, -1.0),
+                0.0,
+                f32::INFINITY,
+            );
             let r = TravRay::new(&ray);
             let hit = Watertight::intersect(&r, a, f32::INFINITY).is_some()
                 || Watertight::intersect(&r, b, f32::INFINITY).is_some();
-            let ray2 = Ray::new(Vec3::new(s, s, 3.0), Vec3::new(0.0, 0.0, -1.0), 0.0, f32::INFINITY);
+            let ray2 = Ray::new(
+                Vec3::new(s, s, 3.0),
+                Vec3::new(0.0, 0.0, -1.0),
+                0.0,
+                f32::INFINITY,
+            );
             let r2 = TravRay::new(&ray2);
             let hit2 = Watertight::intersect(&r2, a, f32::INFINITY).is_some()
                 && Watertight::intersect(&r2, b, f32::INFINITY).is_some();
-            assert!(hit2, "a ray straight down the shared edge hits both (edge function 0)");
+            assert!(
+                hit2,
+                "a ray straight down the shared edge hits both (edge function 0)"
+            );
             let _ = hit;
         }
     }
 
     #[test]
     fn block_padding_never_hits() {
-        let ray = Ray::new(Vec3::new(0.0, 0.0, 1.0), Vec3::new(0.0, 0.0, -1.0), 0.0, f32::INFINITY);
+        let ray = Ray::new(
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            0.0,
+            f32::INFINITY,
+        );
         let r = TravRay::new(&ray);
         let (m, ..) = Fast::intersect_block(&r, &Fast::make_block(&[]), f32::INFINITY);
         assert_eq!(m, 0);

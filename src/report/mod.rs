@@ -56,7 +56,11 @@ impl Stats {
         let mut v = xs.to_vec();
         v.sort_by(f64::total_cmp);
         let n = v.len();
-        let median = if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) };
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
         Stats {
             median,
             min: v[0],
@@ -101,7 +105,11 @@ impl Table {
             let cells: Vec<String> = (0..n)
                 .map(|i| {
                     let c = r.get(i).map(String::as_str).unwrap_or("");
-                    if i == 0 { format!("{c:<w$}", w = w[i]) } else { format!("{c:>w$}", w = w[i]) }
+                    if i == 0 {
+                        format!("{c:<w$}", w = w[i])
+                    } else {
+                        format!("{c:>w$}", w = w[i])
+                    }
                 })
                 .collect();
             format!("| {} |", cells.join(" | "))
@@ -109,7 +117,13 @@ impl Table {
         let mut s = line(&self.header);
         s.push('\n');
         let sep: Vec<String> = (0..n)
-            .map(|i| if i == 0 { "-".repeat(w[i]) } else { format!("{}:", "-".repeat(w[i] - 1)) })
+            .map(|i| {
+                if i == 0 {
+                    "-".repeat(w[i])
+                } else {
+                    format!("{}:", "-".repeat(w[i] - 1))
+                }
+            })
             .collect();
         s.push_str(&format!("| {} |\n", sep.join(" | ")));
         for r in &self.rows {

@@ -32,8 +32,10 @@ impl<T: TriangleTest> Intersector for Brute<'_, T> {
         let mut best = Hit::MISS;
         let mut tmax = ray.tmax;
         for i in 0..self.mesh.len() {
-            if let Some((t, u, v)) = T::intersect(&r, self.mesh.triangle(i), tmax) {
-                if t < best.t || !best.is_hit() {
+            if let Some((t, u, v)) = T::intersect(&r, self.mesh.triangle(i), tmax)
+                && (t < best.t || !best.is_hit())
+            {
+                {
                     best = Hit {
                         t,
                         prim: i as u32,

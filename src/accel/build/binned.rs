@@ -10,9 +10,15 @@ struct Bin {
 }
 
 /// Choose the best binned SAH split of a node, or a leaf.
-pub(crate) fn choose(prims: &[BuildPrim], bounds: &Aabb, cbounds: &Aabb, nbins: usize, opts: &BuildOptions) -> Split {
+pub(crate) fn choose(
+    prims: &[BuildPrim],
+    bounds: &Aabb,
+    cbounds: &Aabb,
+    nbins: usize,
+    opts: &BuildOptions,
+) -> Split {
     let n = prims.len();
-    let leaf_cost = opts.intersect_cost * n as f32;
+    let leaf_cost = opts.intersect_cost * opts.blocks(n);
     let area = bounds.half_area();
     let mut best: Option<(f32, usize, f32)> = None; // cost, axis, position
     let mut bins = [Bin {
@@ -24,7 +30,7 @@ pub(crate) fn choose(prims: &[BuildPrim], bounds: &Aabb, cbounds: &Aabb, nbins: 
     for axis in 0..3 {
         let lo = cbounds.min[axis];
         let ext = cbounds.max[axis] - lo;
-        if !(ext > 0.0) {
+        if ext.is_nan() || ext <= 0.0 {
             continue;
         }
         let scale = nbins as f32 / ext;
@@ -56,7 +62,9 @@ pub(crate) fn choose(prims: &[BuildPrim], bounds: &Aabb, cbounds: &Aabb, nbins: 
                 continue;
             }
             let cost = opts.traversal_cost
-                + opts.intersect_cost * (acc.half_area() * cnt as f32 + right_area[i] * right_count[i] as f32)
+                + opts.intersect_cost
+                    * (acc.half_area() * opts.blocks(cnt as usize)
+                        + right_area[i] * opts.blocks(right_count[i] as usize))
                     / area.max(f32::MIN_POSITIVE);
             if best.is_none_or(|b| cost < b.0) {
                 best = Some((cost, axis, lo + i as f32 / scale));

@@ -82,6 +82,10 @@ pub struct BuildOptions {
     pub intersect_cost: f32,
     /// The largest leaf; bigger nodes are always split.
     pub max_leaf: usize,
+    /// Primitives tested together in a leaf (4 for the 4-wide BVH's blocks):
+    /// a leaf of `n` costs `C_i ceil(n / block_size)`, in the split costs too,
+    /// so the SAH packs leaves to fill blocks (as Embree's builders do).
+    pub block_size: usize,
 }
 
 impl Default for BuildOptions {
@@ -91,6 +95,7 @@ impl Default for BuildOptions {
             traversal_cost: 1.0,
             intersect_cost: 1.0,
             max_leaf: 8,
+            block_size: 1,
         }
     }
 }
@@ -104,17 +109,37 @@ impl BuildOptions {
                 self.max_leaf
             )));
         }
-        if !(self.traversal_cost.is_finite() && self.traversal_cost >= 0.0)
-            || !(self.intersect_cost.is_finite() && self.intersect_cost > 0.0)
-        {
-            return Err(crate::Error::invalid("SAH cost constants must be finite and positive"));
+        let costs_ok = self.traversal_cost.is_finite()
+            && self.traversal_cost >= 0.0
+            && self.intersect_cost.is_finite()
+            && self.intersect_cost > 0.0;
+        if !costs_ok {
+            return Err(crate::Error::invalid(
+                "SAH cost constants must be finite and positive",
+            ));
         }
-        if let Algorithm::Binned(b) = self.algorithm {
-            if !(2..=256).contains(&b) {
-                return Err(crate::Error::invalid(format!("bin count {b} is out of range 2..=256")));
-            }
+        if !(1..=16).contains(&self.block_size) {
+            return Err(crate::Error::invalid(format!(
+                "block size {} is out of range 1..=16",
+                self.block_size
+            )));
+        }
+        if let Algorithm::Binned(b) = self.algorithm
+            && !(2..=256).contains(&b)
+        {
+            return Err(crate::Error::invalid(format!(
+                "bin count {b} is out of range 2..=256"
+            )));
         }
         Ok(())
+    }
+}
+
+impl BuildOptions {
+    /// The cost-model size of `n` primitives: the number of blocks they fill.
+    #[inline]
+    pub fn blocks(&self, n: usize) -> f32 {
+        n.div_ceil(self.block_size) as f32
     }
 }
 
@@ -206,7 +231,14 @@ impl Ctx<'_> {
         nodes
     }
 
-    fn node(&self, prims: &mut [BuildPrim], offset: usize, depth: usize, at: usize, nodes: &mut Vec<Bvh2Node>) {
+    fn node(
+        &self,
+        prims: &mut [BuildPrim],
+        offset: usize,
+        depth: usize,
+        at: usize,
+        nodes: &mut Vec<Bvh2Node>,
+    ) {
         let (bounds, cbounds) = bounds_of(prims);
         let n = prims.len();
         let split = if n <= 1 {
@@ -215,13 +247,21 @@ impl Ctx<'_> {
             if n <= self.opts.max_leaf {
                 Split::Leaf
             } else {
-                Split::Median { axis: cbounds.largest_axis() }
+                Split::Median {
+                    axis: cbounds.largest_axis(),
+                }
             }
         } else {
             match self.opts.algorithm {
-                Algorithm::Binned(bins) => binned::choose(prims, &bounds, &cbounds, bins, self.opts),
-                Algorithm::MedianPrim | Algorithm::MedianSpace if n <= self.opts.max_leaf => Split::Leaf,
-                Algorithm::MedianPrim => Split::Median { axis: cbounds.largest_axis() },
+                Algorithm::Binned(bins) => {
+                    binned::choose(prims, &bounds, &cbounds, bins, self.opts)
+                }
+                Algorithm::MedianPrim | Algorithm::MedianSpace if n <= self.opts.max_leaf => {
+                    Split::Leaf
+                }
+                Algorithm::MedianPrim => Split::Median {
+                    axis: cbounds.largest_axis(),
+                },
                 Algorithm::MedianSpace => {
                     let axis = cbounds.largest_axis();
                     Split::Plane {

@@ -50,7 +50,14 @@ impl Ctx<'_> {
         nodes
     }
 
-    fn node(&self, mut idx: [&mut [u32]; 3], offset: usize, depth: usize, at: usize, nodes: &mut Vec<Bvh2Node>) {
+    fn node(
+        &self,
+        mut idx: [&mut [u32]; 3],
+        offset: usize,
+        depth: usize,
+        at: usize,
+        nodes: &mut Vec<Bvh2Node>,
+    ) {
         let n = idx[0].len();
         let bounds = idx[0]
             .iter()
@@ -74,14 +81,21 @@ impl Ctx<'_> {
                 for k in 1..n {
                     acc = acc.union(self.prims[list[k - 1] as usize].bounds);
                     let cost = self.opts.traversal_cost
-                        + self.opts.intersect_cost * (acc.half_area() * k as f32 + right[k] * (n - k) as f32) / area;
+                        + self.opts.intersect_cost
+                            * (acc.half_area() * self.opts.blocks(k)
+                                + right[k] * self.opts.blocks(n - k))
+                            / area;
                     if best.is_none_or(|b| cost < b.0) {
                         best = Some((cost, axis, k));
                     }
                 }
             }
             match best {
-                Some((cost, _, _)) if leaf_ok && cost >= self.opts.intersect_cost * n as f32 => None,
+                Some((cost, _, _))
+                    if leaf_ok && cost >= self.opts.intersect_cost * self.opts.blocks(n) =>
+                {
+                    None
+                }
                 Some((_, axis, k)) => Some((axis, k)),
                 None => None,
             }
@@ -100,8 +114,16 @@ impl Ctx<'_> {
                 continue;
             }
             scratch.clear();
-            scratch.extend(list.iter().copied().filter(|&i| self.left[i as usize].load(Ordering::Relaxed)));
-            scratch.extend(list.iter().copied().filter(|&i| !self.left[i as usize].load(Ordering::Relaxed)));
+            scratch.extend(
+                list.iter()
+                    .copied()
+                    .filter(|&i| self.left[i as usize].load(Ordering::Relaxed)),
+            );
+            scratch.extend(
+                list.iter()
+                    .copied()
+                    .filter(|&i| !self.left[i as usize].load(Ordering::Relaxed)),
+            );
             list.copy_from_slice(&scratch);
         }
         let left = nodes.len();

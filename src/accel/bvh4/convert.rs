@@ -25,12 +25,20 @@ pub(super) fn collapse<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh) -> Bvh4<
     out
 }
 
-fn leaf<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh, i: usize, blocks: &mut Vec<T::Block>) -> NodeRef {
+fn leaf<T: TriangleTest>(
+    b2: &Bvh2,
+    mesh: &TriangleMesh,
+    i: usize,
+    blocks: &mut Vec<T::Block>,
+) -> NodeRef {
     let n = &b2.nodes[i];
     let ids = &b2.prim_ids[n.first as usize..(n.first + n.count) as usize];
     let first = blocks.len();
     for chunk in ids.chunks(4) {
-        let tris: Vec<_> = chunk.iter().map(|&id| (mesh.triangle(id as usize), id)).collect();
+        let tris: Vec<_> = chunk
+            .iter()
+            .map(|&id| (mesh.triangle(id as usize), id))
+            .collect();
         blocks.push(T::make_block(&tris));
     }
     NodeRef::leaf(first, blocks.len() - first)

@@ -29,8 +29,14 @@ impl NodeRef {
     }
     #[inline]
     pub fn leaf(first_block: usize, blocks: usize) -> Self {
-        assert!((1..=Self::MAX_LEAF_BLOCKS).contains(&blocks), "leaf of {blocks} blocks");
-        assert!(first_block + blocks <= Self::MAX_BLOCKS, "too many leaf blocks");
+        assert!(
+            (1..=Self::MAX_LEAF_BLOCKS).contains(&blocks),
+            "leaf of {blocks} blocks"
+        );
+        assert!(
+            first_block + blocks <= Self::MAX_BLOCKS,
+            "too many leaf blocks"
+        );
         NodeRef(Self::LEAF | ((blocks as u32 - 1) << Self::COUNT_SHIFT) | first_block as u32)
     }
     #[inline]

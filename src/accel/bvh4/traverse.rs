@@ -14,6 +14,7 @@ use crate::geometry::TriangleTest;
 use crate::math::aabb::IZE_FAR;
 use crate::math::{Hit, Ray, TravRay};
 use crate::trace::Intersector;
+use std::mem::MaybeUninit;
 use wide::f32x4;
 
 /// The node test's per-ray constants.
@@ -50,7 +51,8 @@ impl NodeRay {
         let mut tf = f32x4::splat(tmax);
         for a in 0..3 {
             let n = (f32x4::new(b[self.near[a]]) - self.org[a]) * self.inv[a];
-            let f = (f32x4::new(b[self.far[a]]) - self.org[a]) * self.inv[a] * f32x4::splat(IZE_FAR);
+            let f =
+                (f32x4::new(b[self.far[a]]) - self.org[a]) * self.inv[a] * f32x4::splat(IZE_FAR);
             // maxps/minps return the second operand when either is NaN.
             tn = n.fast_max(tn);
             tf = f.fast_min(tf);
@@ -70,7 +72,8 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
         let nr = NodeRay::new(&r);
         let mut best = Hit::MISS;
         let mut tmax = ray.tmax;
-        let mut stack = [(NodeRef::EMPTY, 0f32); 3 * MAX_DEPTH];
+        // Not initialised: a 1.5 KB fill per ray is measurable.
+        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
         let mut sp = 0usize;
         let mut cur = self.root;
         loop {
@@ -94,7 +97,7 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
                     while mask != 0 {
                         let c = mask.trailing_zeros() as usize;
                         mask &= mask - 1;
-                        stack[sp] = (node.child[c], tn[c]);
+                        stack[sp].write((node.child[c], tn[c]));
                         sp += 1;
                     }
                     continue;
@@ -117,7 +120,7 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
                     k += 1;
                 }
                 for j in (1..k).rev() {
-                    stack[sp] = hit[j];
+                    stack[sp].write(hit[j]);
                     sp += 1;
                 }
                 cur = hit[0].0;
@@ -149,7 +152,8 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
                     return best;
                 }
                 sp -= 1;
-                let (node, tn) = stack[sp];
+                // SAFETY: entries below `sp` were written by the pushes above.
+                let (node, tn) = unsafe { stack[sp].assume_init() };
                 if tn <= tmax {
                     cur = node;
                     break;
