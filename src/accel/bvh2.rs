@@ -125,6 +125,7 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
                 // -- leaf: the triangles through the primitive order
                 for &id in &self.bvh.prim_ids[n.first as usize..(n.first + n.count) as usize] {
                     if let Some((t, u, v)) = T::intersect(&r, self.mesh.triangle(id as usize), tmax)
+                        && best.closer(t, id)
                     {
                         best = Hit { t, prim: id, u, v };
                         if ANY_HIT {

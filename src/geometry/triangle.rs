@@ -57,8 +57,9 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
         while mask != 0 {
             let i = mask.trailing_zeros() as usize;
             mask &= mask - 1;
-            if best.is_none_or(|b| t[i] < b.0) {
-                best = Some((t[i], Self::block_ids(b)[i], u[i], v[i]));
+            let id = Self::block_ids(b)[i];
+            if best.is_none_or(|b| t[i] < b.0 || (t[i] == b.0 && id < b.1)) {
+                best = Some((t[i], id, u[i], v[i]));
             }
         }
         best

@@ -64,6 +64,15 @@ impl Hit {
     pub fn is_hit(&self) -> bool {
         self.prim != u32::MAX
     }
+
+    /// Whether a hit at `(t, prim)` beats this one: smaller `t`, and on a tie
+    /// the lower triangle number. Every kernel keeps the closest hit by this
+    /// order, so the answer does not depend on the order in which a kernel
+    /// meets the triangles (single rays, packets and streams agree exactly).
+    #[inline(always)]
+    pub fn closer(&self, t: f32, prim: u32) -> bool {
+        t < self.t || (t == self.t && prim < self.prim)
+    }
 }
 
 impl Default for Hit {

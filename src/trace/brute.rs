@@ -33,7 +33,7 @@ impl<T: TriangleTest> Intersector for Brute<'_, T> {
         let mut tmax = ray.tmax;
         for i in 0..self.mesh.len() {
             if let Some((t, u, v)) = T::intersect(&r, self.mesh.triangle(i), tmax)
-                && (t < best.t || !best.is_hit())
+                && best.closer(t, i as u32)
             {
                 {
                     best = Hit {

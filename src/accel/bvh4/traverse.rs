@@ -140,7 +140,9 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
                                 v: v[i],
                             };
                         }
-                    } else if let Some((t, prim, u, v)) = T::closest_in_block(&r, blk, tmax) {
+                    } else if let Some((t, prim, u, v)) = T::closest_in_block(&r, blk, tmax)
+                        && best.closer(t, prim)
+                    {
                         best = Hit { t, prim, u, v };
                         tmax = t;
                     }
