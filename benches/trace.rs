@@ -190,7 +190,7 @@ fn trace(c: &mut Criterion) {
                 let mut ans = Answer::empty_for(set);
                 g.bench_function(BenchmarkId::new(id, &scene.spec.name), |b| {
                     b.iter(|| {
-                        engine.trace_into(black_box(set), &mut ans);
+                        engine.trace_into(black_box(set), &mut ans, strahl::engine::Mode::Single);
                         black_box(&mut ans);
                     })
                 });

@@ -68,16 +68,6 @@ pub fn make_sets(engine: &Engine, view: &View, res: usize) -> StandardSets {
     sets_from_primary_hits(engine.mesh, view, primary, &hits, res * res)
 }
 
-/// Trace `set` `passes` times after one warm-up; the seconds of each pass.
-pub fn time_passes(engine: &Engine, set: &RaySet, passes: usize) -> (Answer, Vec<f64>) {
-    let mut ans = Answer::empty_for(set);
-    engine.trace_into(set, &mut ans);
-    let secs = (0..passes.max(1))
-        .map(|_| time(|| engine.trace_into(set, &mut ans)).1)
-        .collect();
-    (ans, secs)
-}
-
 /// One timed trace of one set.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct TraceLine {
@@ -166,7 +156,7 @@ pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKin
 }
 
 /// strahl's query modes.
-pub const STRAHL_MODES: &[&str] = &["single"];
+pub const STRAHL_MODES: &[&str] = &["single", "packet", "stream"];
 
 /// One way of tracing a set, timed against the others in the same run.
 pub struct Contender<'a> {
@@ -182,18 +172,15 @@ pub struct Contender<'a> {
 impl<'a> Contender<'a> {
     /// strahl's engine in a mode (one of [`STRAHL_MODES`]).
     pub fn strahl(e: &'a Engine<'a>, mode: &str) -> crate::Result<Self> {
-        if !STRAHL_MODES.contains(&mode) {
-            return Err(crate::Error::invalid(format!(
-                "unknown mode '{mode}' (known: {})",
-                STRAHL_MODES.join(", ")
-            )));
-        }
+        let m = crate::engine::Mode::parse(mode).ok_or_else(|| {
+            crate::Error::invalid(format!("unknown mode '{mode}' (known: {})", STRAHL_MODES.join(", ")))
+        })?;
         Ok(Contender {
             engine: "strahl".into(),
             accel: e.accel.name().into(),
             triangle: e.tri.name().into(),
             mode: mode.into(),
-            run: Box::new(move |_, set, ans| e.trace_into(set, ans)),
+            run: Box::new(move |_, set, ans| e.trace_into(set, ans, m)),
         })
     }
 

@@ -2,7 +2,7 @@
 
 use crate::accel::{Algorithm, BuildOptions};
 use crate::bench::{self, DEFAULT_MESH};
-use crate::engine::{AccelKind, Engine, TriKind, default_threads, with_threads};
+use crate::engine::{AccelKind, Engine, Mode, TriKind, default_threads, with_threads};
 use crate::io::rays::{self, RayKind};
 use crate::io::raysets::{DEFAULT_RESOLUTION, SET_NAMES, write_standard_sets};
 use crate::report::{Table, cpu_model, isa, time};
@@ -31,6 +31,10 @@ pub enum Command {
     Trace(TraceArgs),
     /// Compare two answer files by the protocol's agreement rule.
     Compare(CompareArgs),
+    /// Run the performance regression suite (perf/suite.toml): each case timed as a ratio to a
+    /// reference in the same run, a growth ladder, results as JSON lines, perf/REPORT.md;
+    /// --against a saved run exits with status 1 on a regression beyond the noise band.
+    Perf(crate::perf::PerfArgs),
 }
 
 /// The acceleration structure options shared by the commands.
@@ -140,6 +144,9 @@ pub struct TraceArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub accel: AccelArgs,
+    /// Query mode: single rays, packets of 8 consecutive rays, or sorted streams.
+    #[arg(long, value_enum, default_value = "single")]
+    pub mode: Mode,
 }
 
 #[derive(Args, Debug)]
@@ -160,6 +167,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Rays(a) => cmd_rays(a),
         Command::Trace(a) => cmd_trace(a),
         Command::Compare(a) => cmd_compare(a),
+        Command::Perf(a) => crate::perf::run(a),
     }
 }
 
@@ -223,15 +231,16 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
     let threads = a.accel.threads();
     with_threads(threads, || -> Result<i32> {
         let engine = Engine::build(&spec.mesh, a.accel.accel, a.accel.triangle, &opts)?;
-        let (ans, secs) = time(|| engine.trace(&set));
+        let (ans, secs) = time(|| engine.trace(&set, a.mode));
         rays::write_answer(&a.out, &ans)?;
         eprintln!(
-            "{}: {} {} rays, {} {} single, {threads} threads: {:.3} s, {:.2} Mrays/s",
+            "{}: {} {} rays, {} {} {}, {threads} threads: {:.3} s, {:.2} Mrays/s",
             a.out.display(),
             set.len(),
             set.kind.name(),
             engine.accel.name(),
             engine.tri.name(),
+            a.mode.name(),
             secs,
             set.len() as f64 / secs / 1e6
         );

@@ -9,6 +9,7 @@ use crate::accel::{BuildOptions, Bvh2, Bvh4};
 use crate::geometry::{Fast, TriangleMesh, Watertight};
 use crate::io::rays::{Answer, RayKind, RaySet};
 use crate::math::Hit;
+use crate::trace::stream::{self, StreamPolicy};
 use crate::trace::{Intersector, driver};
 use std::time::Instant;
 
@@ -51,6 +52,32 @@ impl TriKind {
     }
 }
 
+/// How a ray set is traced.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// One ray at a time.
+    Single,
+    /// Packets of 8 consecutive rays.
+    Packet,
+    /// Sorted wavefronts cut into packets of one octant; packets or single
+    /// rays per batch by the measured coherence.
+    Stream,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 3] = [Mode::Single, Mode::Packet, Mode::Stream];
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Single => "single",
+            Mode::Packet => "packet",
+            Mode::Stream => "stream",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Mode> {
+        Mode::ALL.into_iter().find(|m| m.name() == s)
+    }
+}
+
 /// A built structure.
 pub enum Built {
     Bvh4Fast(Bvh4<Fast>),
@@ -90,6 +117,8 @@ pub struct Engine<'m> {
     pub tri: TriKind,
     pub built: Built,
     pub info: BuildInfo,
+    /// How the stream mode picks packets or single rays per batch.
+    pub stream_policy: StreamPolicy,
 }
 
 /// Run `$body` with `$a` bound to the engine's concrete intersector.
@@ -190,30 +219,53 @@ impl<'m> Engine<'m> {
             tri,
             built,
             info,
+            stream_policy: StreamPolicy::Auto,
         })
     }
 
     /// Trace a ray set: closest hits or occlusion, as its kind says.
-    pub fn trace(&self, set: &RaySet) -> Answer {
+    pub fn trace(&self, set: &RaySet, mode: Mode) -> Answer {
         let mut ans = Answer::empty_for(set);
-        self.trace_into(set, &mut ans);
+        self.trace_into(set, &mut ans, mode);
         ans
     }
 
     /// Trace into an answer buffer of the right kind and size.
-    pub fn trace_into(&self, set: &RaySet, ans: &mut Answer) {
+    pub fn trace_into(&self, set: &RaySet, ans: &mut Answer, mode: Mode) {
         match ans {
-            Answer::Hits(h) => self.first_hits(&set.rays, h),
-            Answer::Occl(o) => self.any_hits(&set.rays, o),
+            Answer::Hits(h) => self.first_hits_mode(&set.rays, h, mode),
+            Answer::Occl(o) => self.any_hits_mode(&set.rays, o, mode),
         }
     }
 
+    /// Closest hits, one ray at a time.
     pub fn first_hits(&self, rays: &[crate::math::Ray], out: &mut [Hit]) {
-        dispatch!(self, |a| driver::first_hits(a, rays, out))
+        self.first_hits_mode(rays, out, Mode::Single)
     }
 
-    pub fn any_hits(&self, rays: &[crate::math::Ray], out: &mut [bool]) {
-        dispatch!(self, |a| driver::any_hits(a, rays, out))
+    pub fn first_hits_mode(&self, rays: &[crate::math::Ray], out: &mut [Hit], mode: Mode) {
+        dispatch!(self, |a| match mode {
+            Mode::Single => driver::first_hits(a, rays, out),
+            Mode::Packet => stream::trace_packets::<_, false, _>(a, rays, out, |h| *h),
+            Mode::Stream => stream::trace::<_, false, _>(a, rays, out, self.stream_policy, |h| *h),
+        })
+    }
+
+    pub fn any_hits_mode(&self, rays: &[crate::math::Ray], out: &mut [bool], mode: Mode) {
+        dispatch!(self, |a| match mode {
+            Mode::Single => driver::any_hits(a, rays, out),
+            Mode::Packet => stream::trace_packets::<_, true, _>(a, rays, out, |h| h.is_hit()),
+            Mode::Stream => stream::trace::<_, true, _>(a, rays, out, self.stream_policy, |h| h.is_hit()),
+        })
+    }
+
+    /// Set the packet kernel's switch to single rays (bvh4 only).
+    pub fn set_single_below(&mut self, n: u32) {
+        match &mut self.built {
+            Built::Bvh4Fast(b) => b.single_below = n,
+            Built::Bvh4Watertight(b) => b.single_below = n,
+            _ => {}
+        }
     }
 
     /// The engine as a plain closest-hit function (to make ray sets).

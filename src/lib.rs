@@ -26,6 +26,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod math;
+pub mod perf;
 pub mod report;
 pub mod trace;
 

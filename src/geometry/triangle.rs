@@ -15,8 +15,9 @@
 //! never produces NaN.
 
 use crate::math::TravRay;
+use crate::trace::packet8::Packet8;
 use glam::Vec3;
-use wide::f32x4;
+use wide::{f32x4, f32x8};
 
 /// The id of a padding lane in a block.
 pub const NO_PRIM: u32 = u32::MAX;
@@ -49,7 +50,13 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
         tmax: f32,
     ) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
 
-    /// The closest hit in a block, if any (ties go to the lower lane).
+    /// Intersect triangle `i` of a block with the rays of a packet: the
+    /// bitmask of the lanes of `active` hit with `tmin <= t <= tmax`, and per
+    /// lane `t, u, v`. The arithmetic is the block form's, lane for lane, so
+    /// a packet finds bit-identical hits to a single ray.
+    fn intersect8(p: &Packet8, b: &Self::Block, i: usize, tmax: f32x8, active: u32) -> (u32, f32x8, f32x8, f32x8);
+
+    /// The closest hit in a block, if any (ties go to the lower triangle number).
     #[inline(always)]
     fn closest_in_block(r: &TravRay, b: &Self::Block, tmax: f32) -> Option<(f32, u32, f32, f32)> {
         let (mut mask, t, u, v) = Self::intersect_block(r, b, tmax);
@@ -194,6 +201,36 @@ impl TriangleTest for Fast {
         let mask = ok.to_bitmask() & pad_mask(&b.ids);
         (mask, t.to_array(), u.to_array(), v.to_array())
     }
+
+    #[inline(always)]
+    fn intersect8(p: &Packet8, b: &FastBlock, i: usize, tmax: f32x8, active: u32) -> (u32, f32x8, f32x8, f32x8) {
+        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
+        let [e1x, e1y, e1z] = s(&b.e1);
+        let [e2x, e2y, e2z] = s(&b.e2);
+        let [v0x, v0y, v0z] = s(&b.v0);
+        let [dx, dy, dz] = p.dir;
+        let px = dy * e2z - dz * e2y;
+        let py = dz * e2x - dx * e2z;
+        let pz = dx * e2y - dy * e2x;
+        let det = e1x * px + e1y * py + e1z * pz;
+        let inv = f32x8::ONE / det;
+        let tx = p.org[0] - v0x;
+        let ty = p.org[1] - v0y;
+        let tz = p.org[2] - v0z;
+        let u = (tx * px + ty * py + tz * pz) * inv;
+        let qx = ty * e1z - tz * e1y;
+        let qy = tz * e1x - tx * e1z;
+        let qz = tx * e1y - ty * e1x;
+        let v = (dx * qx + dy * qy + dz * qz) * inv;
+        let t = (e2x * qx + e2y * qy + e2z * qz) * inv;
+        let ok = !det.simd_eq(f32x8::ZERO)
+            & u.simd_ge(f32x8::ZERO)
+            & v.simd_ge(f32x8::ZERO)
+            & (u + v).simd_le(f32x8::ONE)
+            & t.simd_ge(p.tmin)
+            & t.simd_le(tmax);
+        (ok.to_bitmask() & active, t, u, v)
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -335,6 +372,57 @@ impl TriangleTest for Watertight {
                 t[i] = ti;
                 u[i] = ui;
                 v[i] = vi;
+            }
+        }
+        (mask, t, u, v)
+    }
+
+    #[inline(always)]
+    fn intersect8(p: &Packet8, b: &ExactBlock, i: usize, tmax: f32x8, active: u32) -> (u32, f32x8, f32x8, f32x8) {
+        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
+        let rel = |q: [f32x8; 3]| {
+            [0, 1, 2].map(|k| p.permute(k, q[0], q[1], q[2]) - p.org_k[k])
+        };
+        let [a_x, a_y, a_z] = rel(s(&b.p0));
+        let [b_x, b_y, b_z] = rel(s(&b.p1));
+        let [c_x, c_y, c_z] = rel(s(&b.p2));
+        let [sx, sy, sz] = p.shear;
+        let ax = a_x - sx * a_z;
+        let ay = a_y - sy * a_z;
+        let bx = b_x - sx * b_z;
+        let by = b_y - sy * b_z;
+        let cx = c_x - sx * c_z;
+        let cy = c_y - sy * c_z;
+        let uu = cx * by - cy * bx;
+        let vv = ax * cy - ay * cx;
+        let ww = bx * ay - by * ax;
+        let zero = f32x8::ZERO;
+        let exact_zero = (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & active;
+        let neg = uu.simd_lt(zero) | vv.simd_lt(zero) | ww.simd_lt(zero);
+        let pos = uu.simd_gt(zero) | vv.simd_gt(zero) | ww.simd_gt(zero);
+        let det = uu + vv + ww;
+        let t = (uu * (sz * a_z) + vv * (sz * b_z) + ww * (sz * c_z)) / det;
+        let rcp = f32x8::ONE / det;
+        let u = vv * rcp;
+        let v = ww * rcp;
+        let ok = !(neg & pos) & !det.simd_eq(zero) & t.simd_ge(p.tmin) & t.simd_le(tmax);
+        let mut mask = ok.to_bitmask() & active & !exact_zero;
+        if exact_zero == 0 {
+            return (mask, t, u, v);
+        }
+        // As in the block form: lanes with an edge function exactly zero are
+        // decided by the scalar test (in f64).
+        let (mut t, mut u, mut v) = (t, u, v);
+        let tri = Self::block_triangle(b, i);
+        let mut rest = exact_zero;
+        while rest != 0 {
+            let l = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            if let Some((tl, ul, vl)) = Self::intersect(&p.trav[l], tri, tmax.as_array()[l]) {
+                mask |= 1 << l;
+                t.as_mut_array()[l] = tl;
+                u.as_mut_array()[l] = ul;
+                v.as_mut_array()[l] = vl;
             }
         }
         (mask, t, u, v)

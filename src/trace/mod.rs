@@ -3,9 +3,12 @@
 
 pub mod brute;
 pub mod driver;
+pub mod packet8;
+pub mod stream;
 
 use crate::geometry::TriangleTest;
 use crate::math::{Hit, Ray};
+use packet8::{LANES, Packet8};
 
 /// The query interface of every accelerator. Monomorphised: the triangle test
 /// and the query kind are type and const parameters, so there is no `dyn` and
@@ -29,5 +32,18 @@ pub trait Intersector: Sync {
     #[inline]
     fn any_hit(&self, ray: &Ray) -> bool {
         self.trace1::<true>(ray).is_hit()
+    }
+
+    /// A packet of 8 rays: `hits[l]` gets the answer of every valid lane `l`
+    /// (invalid lanes are left untouched). The default traces the lanes one
+    /// by one; structures with a packet kernel override it.
+    fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
+        let mut m = p.valid;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let t = &p.trav[l];
+            hits[l] = self.trace1::<ANY_HIT>(&Ray::new(t.org, t.dir, t.tmin, t.tmax));
+        }
     }
 }

@@ -4,7 +4,10 @@
 
 mod convert;
 pub mod node;
+mod packet;
 mod traverse;
+
+pub use packet::SINGLE_BELOW;
 
 pub use node::{Bvh4Node, NodeRef};
 
@@ -19,6 +22,9 @@ pub struct Bvh4<T: TriangleTest> {
     pub bounds: Aabb,
     pub nodes: Vec<Bvh4Node>,
     pub blocks: Vec<T::Block>,
+    /// The packet kernel traces the rest of a subtree one ray at a time when
+    /// fewer lanes than this are active (0: never).
+    pub single_below: u32,
 }
 
 impl<T: TriangleTest> Bvh4<T> {

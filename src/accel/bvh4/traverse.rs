@@ -18,7 +18,7 @@ use std::mem::MaybeUninit;
 use wide::f32x4;
 
 /// The node test's per-ray constants.
-struct NodeRay {
+pub(crate) struct NodeRay {
     org: [f32x4; 3],
     inv: [f32x4; 3],
     /// Row of `Bvh4Node::b` holding the near / far plane of each axis.
@@ -64,18 +64,35 @@ impl NodeRay {
 impl<T: TriangleTest> Intersector for Bvh4<T> {
     type Test = T;
 
+    #[inline]
     fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit {
         if !ray.is_valid() || self.root.is_empty() {
             return Hit::MISS;
         }
         let r = TravRay::new(ray);
-        let nr = NodeRay::new(&r);
         let mut best = Hit::MISS;
-        let mut tmax = ray.tmax;
+        self.traverse1::<ANY_HIT>(self.root, &r, &mut best);
+        best
+    }
+
+    #[inline]
+    fn trace8<const ANY_HIT: bool>(&self, p: &crate::trace::packet8::Packet8, hits: &mut [Hit; 8]) {
+        self.trace8::<ANY_HIT>(p, hits, self.single_below);
+    }
+}
+
+impl<T: TriangleTest> Bvh4<T> {
+    /// The single-ray kernel from node `start`, keeping the closest hit in
+    /// `best` (which may hold a hit already: its `t` bounds the search).
+    /// Packet kernels call it for their last few active lanes.
+    #[inline(always)]
+    pub(crate) fn traverse1<const ANY_HIT: bool>(&self, start: NodeRef, r: &TravRay, best: &mut Hit) {
+        let nr = NodeRay::new(r);
+        let mut tmax = if best.is_hit() { best.t } else { r.tmax };
         // Not initialised: a 1.5 KB fill per ray is measurable.
         let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
         let mut sp = 0usize;
-        let mut cur = self.root;
+        let mut cur = start;
         loop {
             // -- descend inner nodes
             while cur.is_inner() {
@@ -133,17 +150,18 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
                         let (mask, t, u, v) = T::intersect_block(&r, blk, tmax);
                         if mask != 0 {
                             let i = mask.trailing_zeros() as usize;
-                            return Hit {
+                            *best = Hit {
                                 t: t[i],
                                 prim: T::block_ids(blk)[i],
                                 u: u[i],
                                 v: v[i],
                             };
+                            return;
                         }
                     } else if let Some((t, prim, u, v)) = T::closest_in_block(&r, blk, tmax)
                         && best.closer(t, prim)
                     {
-                        best = Hit { t, prim, u, v };
+                        *best = Hit { t, prim, u, v };
                         tmax = t;
                     }
                 }
@@ -151,7 +169,7 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
             // -- pop the next node still in front of the closest hit
             loop {
                 if sp == 0 {
-                    return best;
+                    return;
                 }
                 sp -= 1;
                 // SAFETY: entries below `sp` were written by the pushes above.

@@ -1,0 +1,186 @@
+//! The 8-wide packet kernel over the 4-wide BVH: one body for closest-hit
+//! and any-hit (`const ANY_HIT`).
+//!
+//! - Node test: each of the 4 child boxes against the 8 rays (`f32x8`), with
+//!   the near planes of the packet's common octant; a child is visited when
+//!   any active ray hits it. Packets whose lanes differ in octant are traced
+//!   once per octant group, the other lanes masked off.
+//! - Order and stack: children visited nearest first by the smallest entry
+//!   distance over the rays that hit them; a popped entry is skipped when no
+//!   active ray's closest hit lies beyond it.
+//! - Leaf: each triangle of a block against the active rays
+//!   ([`TriangleTest::intersect8`], bit-identical to the single-ray test).
+//! - Policy: inactive lanes are never written; the any-hit kernel retires a
+//!   lane at its first hit and returns when none is left; when fewer than
+//!   `single_below` lanes remain active, the rest of the subtree is traced
+//!   one ray at a time with the single-ray kernel (Embree's hybrid
+//!   traversal switches the same way).
+
+use super::{Bvh4, NodeRef};
+use crate::accel::MAX_DEPTH;
+use crate::geometry::TriangleTest;
+use crate::geometry::triangle::NO_PRIM;
+use crate::math::Hit;
+use crate::math::aabb::IZE_FAR;
+use crate::trace::packet8::{LANES, Packet8, lane_mask};
+use std::mem::MaybeUninit;
+use wide::f32x8;
+
+/// The default switch to single rays: fewer active lanes than this. Measured
+/// on the standard sets (see the README's packet table).
+pub const SINGLE_BELOW: u32 = 3;
+
+#[inline(always)]
+fn hmin(v: f32x8) -> f32 {
+    let a = v.to_array();
+    a[0].min(a[1]).min(a[2].min(a[3])).min(a[4].min(a[5]).min(a[6].min(a[7])))
+}
+
+#[inline(always)]
+fn hmax(v: f32x8) -> f32 {
+    let a = v.to_array();
+    a[0].max(a[1]).max(a[2].max(a[3])).max(a[4].max(a[5]).max(a[6].max(a[7])))
+}
+
+impl<T: TriangleTest> Bvh4<T> {
+    /// Trace a packet: `hits[l]` receives lane `l`'s answer for every valid
+    /// lane; other lanes of `hits` are left as they are.
+    pub fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES], single_below: u32) {
+        if self.root.is_empty() {
+            return;
+        }
+        for l in 0..LANES {
+            if p.valid >> l & 1 != 0 {
+                hits[l] = Hit::MISS;
+            }
+        }
+        for (octant, lanes) in p.octant_groups(p.valid) {
+            self.trace8_octant::<ANY_HIT>(p, octant, lanes, hits, single_below);
+        }
+    }
+
+    fn trace8_octant<const ANY_HIT: bool>(
+        &self,
+        p: &Packet8,
+        octant: u8,
+        lanes: u32,
+        hits: &mut [Hit; LANES],
+        single_below: u32,
+    ) {
+        let oct = [0, 1, 2].map(|a| ((octant >> a) & 1) as usize);
+        let near = [0, 1, 2].map(|a| a + 3 * oct[a]);
+        let far = [0, 1, 2].map(|a| a + 3 * (1 - oct[a]));
+        let ize = f32x8::splat(IZE_FAR);
+        let mut active = lanes;
+        let mut active_v = lane_mask(active);
+        let inf = f32x8::splat(f32::INFINITY);
+        let mut tmax = p.tmax;
+        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            // -- descend inner nodes
+            while cur.is_inner() {
+                if active.count_ones() < single_below {
+                    // -- few lanes left: the rest of this subtree one ray at a time
+                    let mut m = active;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        self.traverse1::<ANY_HIT>(cur, &p.trav[l], &mut hits[l]);
+                        if hits[l].is_hit() {
+                            tmax.as_mut_array()[l] = hits[l].t;
+                            if ANY_HIT {
+                                active &= !(1 << l);
+                            }
+                        }
+                    }
+                    active_v = lane_mask(active);
+                    cur = NodeRef::EMPTY;
+                    break;
+                }
+                let node = &self.nodes[cur.index()];
+                let mut kids = [(NodeRef::EMPTY, f32::INFINITY); 4];
+                let mut k = 0;
+                for c in 0..4 {
+                    let mut tn = p.tmin;
+                    let mut tf = tmax;
+                    for a in 0..3 {
+                        let n = (f32x8::splat(node.b[near[a]][c]) - p.org[a]) * p.inv[a];
+                        let f = (f32x8::splat(node.b[far[a]][c]) - p.org[a]) * p.inv[a] * ize;
+                        tn = n.fast_max(tn);
+                        tf = f.fast_min(tf);
+                    }
+                    let hm = tn.simd_le(tf) & active_v;
+                    if hm.any() {
+                        let d = if ANY_HIT { 0.0 } else { hmin(hm.select(tn, inf)) };
+                        // insertion by distance, nearest first
+                        let mut j = k;
+                        while !ANY_HIT && j > 0 && kids[j - 1].1 > d {
+                            kids[j] = kids[j - 1];
+                            j -= 1;
+                        }
+                        kids[j] = (node.child[c], if ANY_HIT { f32::NEG_INFINITY } else { d });
+                        k += 1;
+                    }
+                }
+                if k == 0 {
+                    break;
+                }
+                for j in (1..k).rev() {
+                    stack[sp].write(kids[j]);
+                    sp += 1;
+                }
+                cur = kids[0].0;
+            }
+            // -- leaf: each triangle against the active rays
+            if cur.is_leaf() {
+                let first = cur.first_block();
+                for blk in &self.blocks[first..first + cur.leaf_blocks()] {
+                    let ids = T::block_ids(blk);
+                    for (i, &id) in ids.iter().enumerate() {
+                        if id == NO_PRIM {
+                            break;
+                        }
+                        let (mut m, t, u, v) = T::intersect8(p, blk, i, tmax, active);
+                        while m != 0 {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            let (t, u, v) = (t.as_array()[l], u.as_array()[l], v.as_array()[l]);
+                            if ANY_HIT {
+                                hits[l] = Hit { t, prim: id, u, v };
+                                active &= !(1 << l);
+                            } else if hits[l].closer(t, id) {
+                                hits[l] = Hit { t, prim: id, u, v };
+                                tmax.as_mut_array()[l] = t;
+                            }
+                        }
+                    }
+                    if ANY_HIT {
+                        if active == 0 {
+                            return;
+                        }
+                        active_v = lane_mask(active);
+                    }
+                }
+            }
+            if ANY_HIT && active == 0 {
+                return;
+            }
+            // -- pop the next node some active ray may still hit in front of its closest hit
+            let reach = hmax(active_v.select(tmax, f32x8::splat(f32::NEG_INFINITY)));
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                // SAFETY: entries below `sp` were written by the pushes above.
+                let (node, d) = unsafe { stack[sp].assume_init() };
+                if d <= reach {
+                    cur = node;
+                    break;
+                }
+            }
+        }
+    }
+}

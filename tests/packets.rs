@@ -1,0 +1,206 @@
+//! Packet and stream kernels give exactly the single-ray answers (bit for
+//! bit: t, triangle, u, v), for every ray count, with NaN and infinite rays
+//! mixed in, with masked-off lanes left untouched.
+
+use glam::Vec3;
+use strahl::accel::{BuildOptions, Bvh4};
+use strahl::bench::{load_mesh, make_sets};
+use strahl::engine::{AccelKind, Engine, Mode, TriKind};
+use strahl::geometry::procedural::{self, SplitMix64};
+use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::math::{Hit, Ray};
+use strahl::trace::Intersector;
+use strahl::trace::packet8::Packet8;
+use strahl::trace::stream::{self, StreamPolicy};
+
+fn same(a: &Hit, b: &Hit) -> bool {
+    a.prim == b.prim && a.t.to_bits() == b.t.to_bits() && a.u.to_bits() == b.u.to_bits() && a.v.to_bits() == b.v.to_bits()
+}
+
+fn rand_dir(rng: &mut SplitMix64) -> Vec3 {
+    loop {
+        let v = Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+        if v.length_squared() > 1e-3 && v.length_squared() <= 1.0 {
+            return v.normalize();
+        }
+    }
+}
+
+/// Coherent rays (a small camera), incoherent ones, and a few bad ones.
+fn rays_for(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
+    let b = mesh.bounds();
+    let c = b.center();
+    let d = b.extent().length();
+    let mut rng = SplitMix64::new(seed);
+    let eye = c + Vec3::new(0.3, 0.4, 1.0) * d;
+    (0..n)
+        .map(|i| match i % 5 {
+            0 | 1 => {
+                let target = c + Vec3::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), 0.0) * d;
+                Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
+            }
+            2 => Ray::new(rng.point_in(b.min, b.max), rand_dir(&mut rng), 0.0, f32::INFINITY),
+            3 => Ray::new(rng.point_in(b.min, b.max), rand_dir(&mut rng) * d, 1e-3, 0.5),
+            _ => match (i / 5) % 9 {
+                0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
+                1 => Ray::new(eye, Vec3::ZERO, 0.0, f32::INFINITY),
+                2 => Ray::new(eye, Vec3::new(f32::INFINITY, 0.0, 0.0), 0.0, f32::INFINITY),
+                3 => Ray::new(eye, (c - eye).normalize(), 2.0 * d, d),
+                4 => Ray::new(Vec3::new(c.x, c.y, b.max.z + 1.0), Vec3::new(0.0, -0.0, -1.0), 0.0, f32::INFINITY),
+                _ => Ray::new(eye, (c - eye).normalize(), 0.0, f32::INFINITY),
+            },
+        })
+        .collect()
+}
+
+fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
+    let opts = BuildOptions {
+        block_size: 4,
+        ..Default::default()
+    };
+    let mut bvh = Bvh4::<T>::build(mesh, &opts).unwrap();
+    let single: Vec<Hit> = rays.iter().map(|r| bvh.first_hit(r)).collect();
+    let occl: Vec<bool> = rays.iter().map(|r| bvh.any_hit(r)).collect();
+    for single_below in [0, 3, 8] {
+        bvh.single_below = single_below;
+        // packets of every size 1..=8 at every offset pattern
+        for width in 1..=8 {
+            for (k, chunk) in rays.chunks(width).enumerate() {
+                let p = Packet8::new(chunk);
+                let sentinel = Hit {
+                    t: -7.0,
+                    prim: 12345,
+                    u: 0.5,
+                    v: 0.5,
+                };
+                let mut h = [sentinel; 8];
+                bvh.trace8::<false>(&p, &mut h, single_below);
+                let mut o = [sentinel; 8];
+                bvh.trace8::<true>(&p, &mut o, single_below);
+                for l in 0..8 {
+                    let i = k * width + l;
+                    if l >= chunk.len() || !chunk[l].is_valid() {
+                        assert!(same(&h[l], &sentinel), "{label}: masked lane {l} was written");
+                        assert!(same(&o[l], &sentinel), "{label}: masked lane {l} was written (any-hit)");
+                        continue;
+                    }
+                    assert!(
+                        same(&h[l], &single[i]),
+                        "{label} {} width {width} below {single_below}: ray {i} {:?}: packet {:?}, single {:?}",
+                        T::NAME,
+                        chunk[l],
+                        h[l],
+                        single[i]
+                    );
+                    assert_eq!(o[l].is_hit(), occl[i], "{label}: any-hit ray {i}");
+                }
+            }
+        }
+    }
+    // streams with each policy, at every length 1..=29 and the whole set
+    let mut lens: Vec<usize> = (1..=29).collect();
+    lens.push(rays.len());
+    for policy in [StreamPolicy::Auto, StreamPolicy::Packets, StreamPolicy::Single] {
+        for &n in &lens {
+            let mut h = vec![Hit::MISS; n];
+            stream::trace::<_, false, _>(&bvh, &rays[..n], &mut h, policy, |h| *h);
+            let mut o = vec![false; n];
+            stream::trace::<_, true, _>(&bvh, &rays[..n], &mut o, policy, |h| h.is_hit());
+            for i in 0..n {
+                assert!(same(&h[i], &single[i]), "{label} stream {policy:?} n {n}: ray {i}: {:?} vs {:?}", h[i], single[i]);
+                assert_eq!(o[i], occl[i], "{label} stream {policy:?} any-hit ray {i}");
+            }
+        }
+    }
+    // the packet mode driver (consecutive packets)
+    let mut h = vec![Hit::MISS; rays.len()];
+    stream::trace_packets::<_, false, _>(&bvh, rays, &mut h, |h| *h);
+    assert!(h.iter().zip(&single).all(|(a, b)| same(a, b)), "{label}: packet driver");
+}
+
+fn check(label: &str, mesh: &TriangleMesh, n: usize) {
+    let rays = rays_for(mesh, n, 99);
+    check_bvh4::<Fast>(label, mesh, &rays);
+    check_bvh4::<Watertight>(label, mesh, &rays);
+}
+
+#[test]
+fn icosphere() {
+    check("icosphere", &procedural::icosphere(3, 1.0), 600);
+}
+
+#[test]
+fn soup() {
+    check("soup", &procedural::triangle_soup(2000, 3), 600);
+}
+
+#[test]
+fn terrain() {
+    check("terrain", &procedural::terrain(30, 2), 600);
+}
+
+#[test]
+fn degenerate() {
+    check("degenerate", &procedural::degenerate_mix(4), 600);
+}
+
+#[test]
+fn quads() {
+    check("quads", &procedural::quad_grid(8), 600);
+}
+
+#[test]
+fn bad_rays_in_packets_do_not_change_other_lanes() {
+    let mesh = procedural::icosphere(3, 1.0);
+    let bvh = Bvh4::<Watertight>::build(&mesh, &BuildOptions::default()).unwrap();
+    let good = Ray::new(Vec3::new(0.1, 0.2, 5.0), Vec3::new(0.0, 0.0, -1.0), 0.0, f32::INFINITY);
+    let want = bvh.first_hit(&good);
+    assert!(want.is_hit());
+    let bad = [
+        Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
+        Ray::new(Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0), 0.0, f32::INFINITY),
+        Ray::new(Vec3::ZERO, Vec3::ZERO, 0.0, f32::INFINITY),
+        Ray::new(Vec3::splat(f32::INFINITY), Vec3::X, 0.0, f32::INFINITY),
+        Ray::new(Vec3::ZERO, Vec3::X, f32::NAN, f32::INFINITY),
+    ];
+    for mix in 0..32u32 {
+        let rays: Vec<Ray> = (0..8).map(|l| if mix >> (l % 5) & 1 == 1 { bad[l % 5] } else { good }).collect();
+        let mut h = vec![Hit::MISS; 8];
+        stream::trace_packets::<_, false, _>(&bvh, &rays, &mut h, |h| *h);
+        for (r, h) in rays.iter().zip(&h) {
+            if r.is_valid() {
+                assert!(same(h, &want));
+            } else {
+                assert!(!h.is_hit());
+            }
+        }
+    }
+}
+
+#[test]
+fn engine_modes_agree_on_bunny_sets() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes/stanford-bunny.obj");
+    if !std::path::Path::new(path).exists() {
+        eprintln!("skipping: {path} not found (../shared is absent)");
+        return;
+    }
+    let spec = load_mesh(path).unwrap();
+    for tri in [TriKind::Fast, TriKind::Watertight] {
+        let e = Engine::build(&spec.mesh, AccelKind::Bvh4, tri, &BuildOptions::default()).unwrap();
+        let sets = make_sets(&e, &spec.view, 160);
+        for (name, set) in sets.iter() {
+            let single = e.trace(set, Mode::Single);
+            for mode in [Mode::Packet, Mode::Stream] {
+                let other = e.trace(set, mode);
+                match (&single, &other) {
+                    (strahl::io::rays::Answer::Hits(a), strahl::io::rays::Answer::Hits(b)) => {
+                        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                            assert!(same(x, y), "{name} {mode:?} {tri:?}: ray {i}: {x:?} vs {y:?}");
+                        }
+                    }
+                    (a, b) => assert_eq!(a, b, "{name} {mode:?} {tri:?}"),
+                }
+            }
+        }
+    }
+}

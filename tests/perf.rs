@@ -1,0 +1,349 @@
+//! The performance regression suite (`strahl perf`): the quick suite runs in
+//! process and writes well-formed results, a report and a plot; a run
+//! compared with itself has no regression; the verdict rule flags a drop
+//! beyond the noise band and only such a drop. Nothing here depends on how
+//! fast the machine is.
+
+use clap::Parser;
+use std::path::{Path, PathBuf};
+use strahl::perf::{self, Figure, Output, PerfArgs, Results, Status, Suite};
+
+/// A fresh scratch folder for one test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("strahl-perf-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn quick_suite() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(perf::QUICK_SUITE)
+}
+
+fn fig(median: f64, min: f64, max: f64) -> Figure {
+    Figure { median, min, max }
+}
+
+fn check_figure(v: &serde_json::Value, what: &str) {
+    for k in ["median", "min", "max"] {
+        let x = v[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{what}.{k} missing in {v}"));
+        assert!(x.is_finite() && x > 0.0, "{what}.{k} = {x}");
+    }
+    assert!(
+        v["min"].as_f64() <= v["median"].as_f64() && v["median"].as_f64() <= v["max"].as_f64(),
+        "{what}: {v}"
+    );
+}
+
+/// Every line parses, has its kind's fields, and the kinds are all there.
+fn check_jsonl(path: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}")))
+        .collect();
+    assert_eq!(lines[0]["kind"], "machine", "the machine line comes first");
+    let m = &lines[0];
+    for k in ["cpu", "isa", "commit", "date", "suite", "reference"] {
+        assert!(
+            m[k].as_str().is_some_and(|s| !s.is_empty()),
+            "machine.{k}: {m}"
+        );
+    }
+    assert!(m["cores"].as_u64().unwrap() >= 1);
+    assert_eq!(m["embree"].as_bool(), Some(cfg!(feature = "embree")));
+    for l in &lines {
+        let kind = l["kind"].as_str().expect("every line has a kind");
+        match kind {
+            "machine" => {}
+            "case" | "growth" => {
+                for k in ["case", "mesh", "set", "engine", "accel", "triangle", "mode"] {
+                    assert!(
+                        l[k].as_str().is_some_and(|s| !s.is_empty()),
+                        "{kind}.{k}: {l}"
+                    );
+                }
+                for k in ["triangles", "threads", "rays", "passes"] {
+                    assert!(l[k].as_u64().is_some_and(|n| n >= 1), "{kind}.{k}: {l}");
+                }
+                check_figure(&l["mrays_per_s"], "mrays_per_s");
+                check_figure(&l["ratio"], "ratio");
+                check_figure(&l["reference"]["mrays_per_s"], "reference.mrays_per_s");
+                let re = l["reference"]["engine"].as_str().unwrap();
+                assert_eq!(
+                    re,
+                    if cfg!(feature = "embree") {
+                        "embree"
+                    } else {
+                        "strahl"
+                    },
+                    "{l}"
+                );
+                assert!(l["reference"]["mode"].as_str().is_some());
+                assert_eq!(
+                    l["pass_ratios"].as_array().unwrap().len() as u64,
+                    l["passes"].as_u64().unwrap()
+                );
+                if kind == "growth" {
+                    assert!(l["build_ms"].as_f64().is_some_and(|x| x > 0.0), "{l}");
+                    assert!(l["bytes_per_tri"].as_f64().is_some_and(|x| x > 0.0), "{l}");
+                    assert!(l["family"].as_str().is_some(), "{l}");
+                }
+            }
+            "fit" => {
+                assert!(l["family"].as_str().is_some() && l["engine"].as_str().is_some());
+                assert!(
+                    l["build_exponent"].as_f64().is_some_and(f64::is_finite),
+                    "{l}"
+                );
+                assert!(!l["slopes"].as_array().unwrap().is_empty());
+            }
+            "skipped" => assert!(l["reason"].as_str().is_some()),
+            other => panic!("unknown kind {other}"),
+        }
+    }
+    lines
+}
+
+#[test]
+fn quick_suite_writes_results_report_and_plot() {
+    let dir = scratch("quick");
+    let out = dir.to_string_lossy().into_owned();
+    let suite = quick_suite().to_string_lossy().into_owned();
+    let cli = strahl::cli::Cli::try_parse_from([
+        "strahl", "perf", "--suite", &suite, "--save", "base", "--out", &out,
+    ])
+    .unwrap();
+    let t = std::time::Instant::now();
+    assert_eq!(strahl::cli::run(cli).unwrap(), 0);
+    eprintln!("quick suite: {:.1} s", t.elapsed().as_secs_f64());
+
+    let o = Output::new(&dir);
+    let base = o.result("base");
+    let latest = o.result(perf::LATEST);
+    assert_eq!(
+        std::fs::read(&base).unwrap(),
+        std::fs::read(&latest).unwrap()
+    );
+    let lines = check_jsonl(&base);
+    let s = Suite::load(&quick_suite()).unwrap();
+    let count = |k: &str| lines.iter().filter(|l| l["kind"] == k).count();
+    assert_eq!(count("case"), s.cases.len(), "every quick case runs");
+    let g = s.growth.as_ref().unwrap();
+    let engines = if cfg!(feature = "embree") { 3 } else { 2 };
+    assert_eq!(count("growth"), g.meshes.len() * g.sets.len() * engines);
+    assert_eq!(count("fit"), 2 * engines, "two families");
+    // The growth exponent of a build is roughly linear to N log N.
+    for f in lines.iter().filter(|l| l["kind"] == "fit") {
+        let k = f["build_exponent"].as_f64().unwrap();
+        assert!((0.3..2.5).contains(&k), "build exponent {k}: {f}");
+    }
+
+    let report = std::fs::read_to_string(o.report()).unwrap();
+    for want in [
+        "## Cases",
+        "## Growth",
+        "### Fits",
+        "growth.png",
+        "terrain64-primary-bvh4",
+    ] {
+        assert!(report.contains(want), "REPORT.md lacks {want}");
+    }
+    let png = std::fs::read(o.plot()).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let img = image::load_from_memory(&png).unwrap();
+    assert!(img.width() >= 800 && img.height() >= 600);
+
+    // The same results against the just-saved baseline: no regression.
+    let r = perf::load_results(&base).unwrap();
+    let vs = perf::compare(&r, &r);
+    assert_eq!(vs.len(), s.cases.len());
+    assert!(
+        vs.iter()
+            .all(|v| v.status == Status::Same && v.change == Some(0.0)),
+        "{vs:?}"
+    );
+    let cli = strahl::cli::Cli::try_parse_from([
+        "strahl",
+        "perf",
+        "--from",
+        "base",
+        "--against",
+        "base",
+        "--out",
+        &out,
+    ])
+    .unwrap();
+    assert_eq!(strahl::cli::run(cli).unwrap(), 0);
+    assert!(
+        std::fs::read_to_string(o.report())
+            .unwrap()
+            .contains("No regression beyond the noise band")
+    );
+
+    // A synthetic 30% drop of one case fails the command and names it. The
+    // figures are set, not measured, so the band is known (2%).
+    let m = r.cases[0].ratio.median;
+    let mut tight: Results = r.clone();
+    tight.cases[0].ratio = fig(m, 0.995 * m, 1.005 * m);
+    let mut slow: Results = r.clone();
+    slow.cases[0].ratio = fig(0.7 * m, 0.7 * 0.995 * m, 0.7 * 1.005 * m);
+    let name = slow.cases[0].case.clone();
+    perf::save_results(&o.result("tight"), &tight).unwrap();
+    perf::save_results(&o.result("slow"), &slow).unwrap();
+    let mut args = PerfArgs::new(&dir);
+    args.from = Some("slow".into());
+    args.against = Some("tight".into());
+    assert_eq!(perf::run(args).unwrap(), 1);
+    let report = std::fs::read_to_string(o.report()).unwrap();
+    assert!(
+        report.contains("REGRESSION") && report.contains(&name),
+        "{report}"
+    );
+    // A drop inside the band passes.
+    let mut near = tight.clone();
+    near.cases[0].ratio = fig(0.99 * m, 0.99 * 0.995 * m, 0.99 * 1.005 * m);
+    perf::save_results(&o.result("near"), &near).unwrap();
+    let mut args = PerfArgs::new(&dir);
+    args.from = Some("near".into());
+    args.against = Some("tight".into());
+    assert_eq!(perf::run(args).unwrap(), 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn verdicts_follow_the_noise_band() {
+    // Baseline ratio 1.0 with a 6% spread.
+    let base = fig(1.0, 0.97, 1.03);
+    // A 30% drop is a regression.
+    let (s, change, band) = perf::judge(&base, &fig(0.7, 0.69, 0.71), 0.02);
+    assert_eq!(s, Status::Regression);
+    assert!((change + 0.3).abs() < 1e-12 && (band - 0.06).abs() < 1e-12);
+    // A 4% drop inside the 6% band is not.
+    assert_eq!(
+        perf::judge(&base, &fig(0.96, 0.95, 0.97), 0.02).0,
+        Status::Same
+    );
+    // The wider spread of the two counts: a quiet baseline, a noisy run.
+    let quiet = fig(1.0, 0.995, 1.005);
+    assert_eq!(
+        perf::judge(&quiet, &fig(0.9, 0.8, 1.0), 0.02).0,
+        Status::Same
+    );
+    assert_eq!(
+        perf::judge(&quiet, &fig(0.9, 0.89, 0.91), 0.02).0,
+        Status::Regression
+    );
+    // Never narrower than the smallest band.
+    assert_eq!(
+        perf::judge(&quiet, &fig(0.985, 0.985, 0.985), 0.02).0,
+        Status::Same
+    );
+    assert_eq!(
+        perf::judge(&quiet, &fig(0.97, 0.97, 0.97), 0.02).0,
+        Status::Regression
+    );
+    // A rise beyond the band is reported as faster, never as a failure.
+    assert_eq!(
+        perf::judge(&base, &fig(1.3, 1.29, 1.31), 0.02).0,
+        Status::Faster
+    );
+    assert_eq!(perf::noise_band(&base, &quiet, 0.1), 0.1);
+}
+
+#[test]
+fn suite_errors_name_the_file() {
+    let p = Path::new("perf/bad.toml");
+    let bad = |text: &str| perf::Suite::parse(text, p).unwrap_err().to_string();
+    let ok = "[[case]]\nname = \"a\"\nmesh = \"builtin:terrain:8\"\nset = \"primary\"\n";
+    assert!(perf::Suite::parse(ok, p).is_ok());
+    for (text, want) in [
+        (format!("{ok}colour = 1\n"), "colour"),
+        ("[settings]\npasess = 3\n".to_string(), "pasess"),
+        (ok.replace("primary", "secondary"), "secondary"),
+        (ok.replace("terrain:8", "teapot"), "teapot"),
+        (format!("{ok}mode = \"warp\"\n"), "warp"),
+        (format!("{ok}accel = \"kd\"\n"), "kd"),
+        (
+            format!("{ok}[[case]]\nname = \"a\"\nmesh = \"builtin:box\"\nset = \"random\"\n"),
+            "twice",
+        ),
+        (
+            "[settings]\npasses = 0\n[growth]\nmeshes = [\"builtin:icosphere:2\"]\n".to_string(),
+            "passes",
+        ),
+        (
+            "[growth]\nmeshes = [\"builtin:icosphere:99\"]\n".to_string(),
+            "icosphere:99",
+        ),
+        ("".to_string(), "no [[case]]"),
+        ("[[case]]\nname = \"a\"\n".to_string(), "mesh"),
+    ] {
+        let e = bad(&text);
+        assert!(
+            e.contains("perf/bad.toml") && e.contains(want),
+            "{want}: {e}"
+        );
+    }
+    let e = perf::Suite::load(Path::new("perf/none.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("perf/none.toml"), "{e}");
+    let e = perf::load_results(Path::new("perf/results/none.jsonl"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("none.jsonl"), "{e}");
+}
+
+#[test]
+fn missing_meshes_are_skipped_and_results_round_trip() {
+    let text = "[settings]\npasses = 2\nres = 16\nthreads = 1\n\
+        [[case]]\nname = \"tiny\"\nmesh = \"builtin:icosphere:1\"\nset = \"primary\"\n\
+        [[case]]\nname = \"gone\"\nmesh = \"no/such/mesh.obj\"\nset = \"primary\"\n";
+    let suite = perf::Suite::parse(text, Path::new("inline.toml")).unwrap();
+    let r = perf::run_suite(&suite, &perf::RunOptions::default()).unwrap();
+    assert_eq!(r.cases.len(), 1);
+    assert_eq!(r.skipped.len(), 1);
+    assert!(r.skipped[0].reason.contains("no/such/mesh.obj"));
+    let back = Results::from_jsonl(&r.to_jsonl(), Path::new("x.jsonl")).unwrap();
+    assert_eq!(back.machine, r.machine);
+    assert_eq!(back.skipped, r.skipped);
+    assert_eq!(back.cases.len(), r.cases.len());
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+    for (b, c) in back.cases.iter().zip(&r.cases) {
+        assert_eq!(
+            (&b.case, &b.mesh, &b.set, b.rays, &b.reference.engine),
+            (&c.case, &c.mesh, &c.set, c.rays, &c.reference.engine)
+        );
+        assert!(
+            close(b.ratio.median, c.ratio.median) && close(b.mrays_per_s.max, c.mrays_per_s.max)
+        );
+    }
+    // Against a baseline that lacks a case, and one that has a case this run skipped.
+    let vs = perf::compare(&r, &r);
+    assert_eq!(vs.len(), 1);
+    let mut base = r.clone();
+    let mut gone = base.cases[0].clone();
+    gone.case = "gone".into();
+    base.cases.push(gone);
+    base.cases[0].case = "renamed".into();
+    let vs = perf::compare(&r, &base);
+    let status = |n: &str| vs.iter().find(|v| v.case == n).unwrap().status;
+    assert_eq!(status("tiny"), Status::New);
+    assert_eq!(status("gone"), Status::Skipped);
+    assert_eq!(status("renamed"), Status::Missing);
+    // A differently measured case is not judged.
+    let mut other = r.clone();
+    other.cases[0].rays += 1;
+    assert_eq!(perf::compare(&r, &other)[0].status, Status::Changed);
+    // A malformed line is an error naming the file and line.
+    let e = Results::from_jsonl(
+        &format!("{}{{\"kind\": \"case\"}}\n", r.to_jsonl()),
+        Path::new("x.jsonl"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.starts_with("x.jsonl:"), "{e}");
+}
