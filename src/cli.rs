@@ -31,9 +31,13 @@ pub enum Command {
     Trace(TraceArgs),
     /// Compare two answer files by the protocol's agreement rule.
     Compare(CompareArgs),
-    /// Run the performance regression suite (perf/suite.toml): each case timed as a ratio to a
-    /// reference in the same run, a growth ladder, results as JSON lines, perf/REPORT.md;
-    /// --against a saved run exits with status 1 on a regression beyond the noise band.
+    /// Run the performance regression suite (perf/suite.toml) and regenerate perf/REPORT.md.
+    ///
+    /// Every case is timed as a ratio to a reference measured in the same run (Embree where
+    /// built, else strahl's bvh2 single-ray kernel), over interleaved passes; a growth ladder
+    /// fits build time and Mrays/s against triangle count. Results are JSON lines under
+    /// perf/results/; --against a saved run exits with status 1 on a regression beyond the
+    /// noise band. See perf/README.md.
     Perf(crate::perf::PerfArgs),
 }
 
@@ -105,6 +109,12 @@ pub struct BenchArgs {
     /// Only these sets (repeatable): primary, shadow, diffuse, random.
     #[arg(long)]
     pub set: Vec<String>,
+    /// Only these modes of strahl's (repeatable; default all).
+    #[arg(long, value_enum)]
+    pub mode: Vec<Mode>,
+    /// Packet kernel: trace the rest of a subtree one ray at a time when fewer lanes than this are active.
+    #[arg(long)]
+    pub single_below: Option<u32>,
     /// One JSON object per line instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -331,7 +341,10 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             "leaf B", "B/tri", "SAH",
         ]);
         for &k in &kinds {
-            let e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
+            let mut e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
+            if let Some(n) = a.single_below {
+                e.set_single_below(n);
+            }
             let bl = bench::build_line(&spec.name, &e, &opts, threads);
             emit(&bl);
             builds.row(vec![
@@ -407,7 +420,9 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
         let mut contenders = Vec::new();
         for e in &engines {
             for mode in bench::STRAHL_MODES {
-                contenders.push(bench::Contender::strahl(e, mode)?);
+                if a.mode.is_empty() || a.mode.iter().any(|m| m.name() == *mode) {
+                    contenders.push(bench::Contender::strahl(e, mode)?);
+                }
             }
         }
         #[cfg(feature = "embree")]

@@ -1593,8 +1593,16 @@ pub fn compare(current: &Results, baseline: &Results) -> Vec<Verdict> {
         .iter()
         .filter(|(_, x, y)| x != y)
         .map(|(k, x, y)| format!("{k} {x} -> {y}"))
-        .chain((b.threads != c.threads).then(|| format!("threads {} -> {}", b.threads, c.threads)))
-        .chain((b.rays != c.rays).then(|| format!("rays {} -> {}", b.rays, c.rays)))
+        .chain(
+            [
+                ("threads", b.threads, c.threads),
+                ("triangles", b.triangles, c.triangles),
+                ("rays", b.rays, c.rays),
+            ]
+            .iter()
+            .filter(|(_, x, y)| x != y)
+            .map(|(k, x, y)| format!("{k} {x} -> {y}")),
+        )
         .collect();
         if !diffs.is_empty() {
             v.push(Verdict {

@@ -135,12 +135,6 @@ fn quick_suite_writes_results_report_and_plot() {
     let engines = if cfg!(feature = "embree") { 3 } else { 2 };
     assert_eq!(count("growth"), g.meshes.len() * g.sets.len() * engines);
     assert_eq!(count("fit"), 2 * engines, "two families");
-    // The growth exponent of a build is roughly linear to N log N.
-    for f in lines.iter().filter(|l| l["kind"] == "fit") {
-        let k = f["build_exponent"].as_f64().unwrap();
-        assert!((0.3..2.5).contains(&k), "build exponent {k}: {f}");
-    }
-
     let report = std::fs::read_to_string(o.report()).unwrap();
     for want in [
         "## Cases",

@@ -418,7 +418,7 @@ impl TriangleTest for Watertight {
         while rest != 0 {
             let l = rest.trailing_zeros() as usize;
             rest &= rest - 1;
-            if let Some((tl, ul, vl)) = Self::intersect(&p.trav[l], tri, tmax.as_array()[l]) {
+            if let Some((tl, ul, vl)) = Self::intersect(&p.trav(l), tri, tmax.as_array()[l]) {
                 mask |= 1 << l;
                 t.as_mut_array()[l] = tl;
                 u.as_mut_array()[l] = ul;

@@ -5,6 +5,7 @@ use glam::Vec3;
 /// A ray: the points `org + t * dir` for `tmin <= t <= tmax` (both inclusive, as
 /// the benchmark protocol defines them). `dir` need not be unit length.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     pub org: Vec3,
     pub dir: Vec3,

@@ -42,8 +42,7 @@ pub trait Intersector: Sync {
         while m != 0 {
             let l = m.trailing_zeros() as usize;
             m &= m - 1;
-            let t = &p.trav[l];
-            hits[l] = self.trace1::<ANY_HIT>(&Ray::new(t.org, t.dir, t.tmin, t.tmax));
+            hits[l] = self.trace1::<ANY_HIT>(&p.ray(l));
         }
     }
 }

@@ -32,8 +32,8 @@ pub struct Packet8 {
     /// Lanes that hold a valid ray ([`Ray::is_valid`]); the others are never
     /// touched.
     pub valid: u32,
-    /// The octant of each lane (bit a set: inverse direction negative on axis a).
-    pub octant: [u8; LANES],
+    /// Per axis, the lanes whose inverse direction is negative (sign bit set).
+    pub neg: [u32; 3],
     /// Watertight test: per lane, the origin permuted to (kx, ky, kz) ...
     pub org_k: [f32x8; 3],
     /// ... the shear (Sx, Sy, Sz) ...
@@ -41,54 +41,117 @@ pub struct Packet8 {
     /// ... and masks selecting axis 0 / axis 1 for kx, ky, kz (else axis 2).
     pub k_is0: [f32x8; 3],
     pub k_is1: [f32x8; 3],
-    /// The scalar setups, for single-ray fallbacks.
-    pub trav: [TravRay; LANES],
 }
+
+/// The rows of a packet: ox, oy, oz, dx, dy, dz, tmin, tmax.
+type Rows = [f32x8; 8];
+
+/// A lane that is never valid (empty interval).
+const PAD: [f32; 8] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0];
 
 impl Packet8 {
     /// Pack up to 8 rays; lanes past `rays.len()` are invalid.
+    #[inline]
     pub fn new(rays: &[Ray]) -> Self {
         assert!(rays.len() <= LANES, "a packet holds at most 8 rays");
-        let dummy = Ray::new(glam::Vec3::ZERO, glam::Vec3::X, 0.0, -1.0);
-        let mut valid = 0;
-        let mut trav = [TravRay::new(&dummy); LANES];
-        for (i, r) in rays.iter().enumerate() {
-            trav[i] = TravRay::new(r);
-            valid |= (r.is_valid() as u32) << i;
-        }
-        let mut a = [[0f32; LANES]; 19];
-        let mut k0 = [0u32; 3];
-        let mut k1 = [0u32; 3];
-        let mut octant = [0u8; LANES];
-        for (l, t) in trav.iter().enumerate() {
-            let rows = [
-                t.org.x, t.org.y, t.org.z, t.dir.x, t.dir.y, t.dir.z, t.inv_dir.x, t.inv_dir.y, t.inv_dir.z, t.tmin,
-                t.tmax, t.org[t.k[0]], t.org[t.k[1]], t.org[t.k[2]], t.shear.x, t.shear.y, t.shear.z, 0.0, 0.0,
-            ];
-            for (row, v) in a.iter_mut().zip(rows) {
-                row[l] = v;
+        let row = |i: usize| -> f32x8 {
+            match rays.get(i) {
+                // Ray is repr(C): [ox, oy, oz, dx, dy, dz, tmin, tmax].
+                Some(r) => f32x8::new([r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax]),
+                None => f32x8::new(PAD),
             }
-            for k in 0..3 {
-                k0[k] |= ((t.k[k] == 0) as u32) << l;
-                k1[k] |= ((t.k[k] == 1) as u32) << l;
+        };
+        let aos: Rows = std::array::from_fn(row);
+        Self::from_rows(f32x8::transpose(aos))
+    }
+
+    /// Pack lanes `start .. start + n` (n <= 8) of SoA arrays
+    /// `[ox, oy, oz, dx, dy, dz, tmin, tmax]`.
+    #[inline]
+    pub fn from_soa(cols: [&[f32]; 8], start: usize, n: usize) -> Self {
+        assert!(n <= LANES, "a packet holds at most 8 rays");
+        let rows: Rows = std::array::from_fn(|k| {
+            if n == LANES {
+                f32x8::from(&cols[k][start..start + LANES])
+            } else {
+                f32x8::new(std::array::from_fn(|l| if l < n { cols[k][start + l] } else { PAD[k] }))
             }
-            octant[l] = (t.octant[0] | t.octant[1] << 1 | t.octant[2] << 2) as u8;
-        }
-        let v = |r: usize| f32x8::new(a[r]);
+        });
+        Self::from_rows(rows)
+    }
+
+    /// The setup, computed 8 lanes at a time with the same IEEE operations
+    /// as [`TravRay::new`] per lane.
+    #[inline]
+    fn from_rows(rows: Rows) -> Self {
+        let [ox, oy, oz, dx, dy, dz, tmin, tmax] = rows;
+        let zero = f32x8::ZERO;
+        let one = f32x8::ONE;
+        let inv = [one / dx, one / dy, one / dz];
+        let dir_zero = dx.simd_eq(zero) & dy.simd_eq(zero) & dz.simd_eq(zero);
+        let ok = ox.is_finite()
+            & oy.is_finite()
+            & oz.is_finite()
+            & dx.is_finite()
+            & dy.is_finite()
+            & dz.is_finite()
+            & !dir_zero
+            & tmin.simd_le(tmax);
+        // kz: the largest |d| component (ties to the lower axis, as TravRay).
+        let (ax, ay, az) = (dx.abs(), dy.abs(), dz.abs());
+        let m0 = ax.simd_ge(ay) & ax.simd_ge(az);
+        let m1 = !m0 & ay.simd_ge(az);
+        let m2 = !m0 & !m1;
+        let d_kz = m0.select(dx, m1.select(dy, dz));
+        let neg = d_kz.simd_lt(zero);
+        let pos = !neg;
+        // kx = kz + 1, ky = kz + 2 (mod 3), swapped when d[kz] < 0.
+        let kx0 = (m1 & neg) | (m2 & pos);
+        let kx1 = (m0 & pos) | (m2 & neg);
+        let ky0 = (m1 & pos) | (m2 & neg);
+        let ky1 = (m0 & neg) | (m2 & pos);
+        let k_is0 = [kx0, ky0, m0];
+        let k_is1 = [kx1, ky1, m1];
+        let perm = |k: usize, x: f32x8, y: f32x8, z: f32x8| k_is0[k].select(x, k_is1[k].select(y, z));
+        let shear = [perm(0, dx, dy, dz) / d_kz, perm(1, dx, dy, dz) / d_kz, one / d_kz];
+        let org_k = [perm(0, ox, oy, oz), perm(1, ox, oy, oz), perm(2, ox, oy, oz)];
         Packet8 {
-            org: [v(0), v(1), v(2)],
-            dir: [v(3), v(4), v(5)],
-            inv: [v(6), v(7), v(8)],
-            tmin: v(9),
-            tmax: v(10),
-            valid,
-            octant,
-            org_k: [v(11), v(12), v(13)],
-            shear: [v(14), v(15), v(16)],
-            k_is0: k0.map(lane_mask),
-            k_is1: k1.map(lane_mask),
-            trav,
+            org: [ox, oy, oz],
+            dir: [dx, dy, dz],
+            neg: [inv[0].to_bitmask(), inv[1].to_bitmask(), inv[2].to_bitmask()],
+            inv,
+            tmin,
+            tmax,
+            valid: ok.to_bitmask(),
+            org_k,
+            shear,
+            k_is0,
+            k_is1,
         }
+    }
+
+    /// Lane `l` as a ray.
+    #[inline]
+    pub fn ray(&self, l: usize) -> Ray {
+        let g = |v: &f32x8| v.as_array()[l];
+        Ray::new(
+            glam::Vec3::new(g(&self.org[0]), g(&self.org[1]), g(&self.org[2])),
+            glam::Vec3::new(g(&self.dir[0]), g(&self.dir[1]), g(&self.dir[2])),
+            g(&self.tmin),
+            g(&self.tmax),
+        )
+    }
+
+    /// Lane `l`'s single-ray setup (for single-ray fallbacks).
+    #[inline]
+    pub fn trav(&self, l: usize) -> TravRay {
+        TravRay::new(&self.ray(l))
+    }
+
+    /// The octant of lane `l` (bit a set: inverse direction negative on axis a).
+    #[inline]
+    pub fn octant(&self, l: usize) -> u8 {
+        ((self.neg[0] >> l & 1) | (self.neg[1] >> l & 1) << 1 | (self.neg[2] >> l & 1) << 2) as u8
     }
 
     /// The lanes of `mask` grouped by octant: `(octant, lanes)` pairs.
@@ -98,16 +161,9 @@ impl Packet8 {
             if rest == 0 {
                 return None;
             }
-            let o = self.octant[rest.trailing_zeros() as usize];
-            let mut group = 0;
-            let mut m = rest;
-            while m != 0 {
-                let i = m.trailing_zeros() as usize;
-                m &= m - 1;
-                if self.octant[i] == o {
-                    group |= 1 << i;
-                }
-            }
+            let o = self.octant(rest.trailing_zeros() as usize);
+            let pick = |a: usize| if o >> a & 1 != 0 { self.neg[a] } else { !self.neg[a] };
+            let group = rest & pick(0) & pick(1) & pick(2);
             rest &= !group;
             Some((o, group))
         })

@@ -201,17 +201,16 @@ fn trace_batch<A: Intersector, const ANY_HIT: bool>(
     // Cut into packets of up to 8 rays of one octant.
     let octant = |i: usize| keys[i] >> 60;
     let mut start = 0;
-    let mut lane_rays = [Ray::new(Vec3::ZERO, Vec3::X, 0.0, 0.0); LANES];
+    let cols = [
+        &*wf.org[0], &*wf.org[1], &*wf.org[2], &*wf.dir[0], &*wf.dir[1], &*wf.dir[2], &*wf.tmin, &*wf.tmax,
+    ];
     while start < n {
         let o = octant(start);
         let mut end = start + 1;
         while end < n && end - start < LANES && octant(end) == o {
             end += 1;
         }
-        for (l, i) in (start..end).enumerate() {
-            lane_rays[l] = wf.ray(i);
-        }
-        let p = Packet8::new(&lane_rays[..end - start]);
+        let p = Packet8::from_soa(cols, start, end - start);
         let mut hits = [Hit::MISS; LANES];
         accel.trace8::<ANY_HIT>(&p, &mut hits);
         for (l, i) in (start..end).enumerate() {
