@@ -9,11 +9,12 @@
 //!    of the direction quantised to 9 bits per axis (27 bits) — with the
 //!    ray's index in the low 12 bits, one `u64` sort orders the batch;
 //! 2. the sorted rays gathered into a [`Wavefront`] (SoA) in the arena;
-//! 3. coherence measured on the sorted batch (the mean extent of the unit
-//!    directions within runs of 8): coherent batches are cut into packets of
-//!    8 rays of one octant and traced by the packet kernel, incoherent ones
-//!    one ray at a time (packets do not pay for incoherent rays: the same
-//!    lesson that led Embree 4 to drop streams);
+//! 3. coherence measured first, on the batch as given (the mean extent of the
+//!    unit directions within runs of 8): incoherent batches are traced one ray
+//!    at a time, unsorted (packets do not pay for incoherent rays — the lesson
+//!    that led Embree 4 to drop streams — and sorting them costs more than it
+//!    buys, measured); coherent batches are sorted, gathered and cut into
+//!    packets of 8 rays of one octant for the packet kernel;
 //! 4. the answers scattered back to the caller's order.
 
 use super::Intersector;
@@ -96,27 +97,25 @@ impl<'a> Wavefront<'a> {
             self.tmax[i],
         )
     }
+}
 
-    /// The mean extent of the unit directions over runs of 8 rays.
-    pub fn direction_spread(&self) -> f32 {
-        let n = self.len();
-        if n == 0 {
-            return 0.0;
+/// The coherence measure of a batch: the mean extent of the unit
+/// directions over runs of 8 consecutive rays, sampled on every fourth run.
+/// Primary and shadow sets in pixel order measure well below
+/// [`COHERENT_BELOW`], diffuse and random sets far above.
+pub fn direction_spread(rays: &[Ray]) -> f32 {
+    let mut sum = 0.0;
+    let mut runs = 0;
+    for run in rays.chunks(LANES).step_by(4) {
+        let mut b = Aabb::EMPTY;
+        for r in run {
+            b = b.grow(r.dir.normalize_or_zero());
         }
-        let mut sum = 0.0;
-        let mut runs = 0;
-        for start in (0..n).step_by(LANES) {
-            let mut b = Aabb::EMPTY;
-            for i in start..(start + LANES).min(n) {
-                let d = Vec3::new(self.dir[0][i], self.dir[1][i], self.dir[2][i]).normalize_or_zero();
-                b = b.grow(d);
-            }
-            let e = b.extent();
-            sum += e.x + e.y + e.z;
-            runs += 1;
-        }
-        sum / runs as f32
+        let e = b.extent();
+        sum += e.x + e.y + e.z;
+        runs += 1;
     }
+    if runs == 0 { 0.0 } else { sum / runs as f32 }
 }
 
 /// Spread the bits of a 7-bit value to every third bit.
@@ -145,14 +144,51 @@ fn key(r: &Ray, lo: Vec3, scale: Vec3, index: u32) -> u64 {
     (oct << 60) | (morton_o << 39) | (morton_d << 12) | (index as u64 & 0xfff)
 }
 
-/// Spread the bits of a 9-bit value to every third bit.
+/// Spread the bits of a 10-bit value to every third bit.
 #[inline]
 fn part1by3x9(x: u32) -> u64 {
-    let mut r = 0u64;
-    for b in 0..9 {
-        r |= (((x >> b) & 1) as u64) << (3 * b);
+    let mut x = x & 0x3ff;
+    x = (x | (x << 16)) & 0x0300_00ff;
+    x = (x | (x << 8)) & 0x0300_f00f;
+    x = (x | (x << 4)) & 0x030c_30c3;
+    x = (x | (x << 2)) & 0x0924_9249;
+    x as u64
+}
+
+/// LSD radix sort of `keys` on bits 12..64 (the index in the low 12 bits is
+/// unique, so the order is total), 8 bits a pass; passes in which every key
+/// has the same digit are skipped (the octant of a primary set, say).
+pub fn radix_sort(keys: &mut [u64], scratch: &mut [u64]) {
+    assert_eq!(keys.len(), scratch.len());
+    let mut src: &mut [u64] = keys;
+    let mut dst: &mut [u64] = scratch;
+    let mut swapped = false;
+    for shift in (12..64).step_by(8) {
+        let mut count = [0usize; 256];
+        for &k in src.iter() {
+            count[((k >> shift) & 0xff) as usize] += 1;
+        }
+        if count.iter().any(|&c| c == src.len()) {
+            continue;
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = sum;
+            sum += n;
+        }
+        for &k in src.iter() {
+            let d = ((k >> shift) & 0xff) as usize;
+            dst[count[d]] = k;
+            count[d] += 1;
+        }
+        std::mem::swap(&mut src, &mut dst);
+        swapped = !swapped;
     }
-    r
+    if swapped {
+        // the sorted keys are in `scratch`
+        dst.copy_from_slice(src);
+    }
 }
 
 /// Sort a batch of rays: the order, as indices into `rays`.
@@ -170,7 +206,8 @@ pub fn sort_batch<'a>(arena: &'a Bump, rays: &[Ray]) -> &'a [u64] {
         (b.min, Vec3::splat(127.99) / e)
     };
     let keys = arena.alloc_slice_fill_iter(rays.iter().enumerate().map(|(i, r)| key(r, lo, scale, i as u32)));
-    keys.sort_unstable();
+    let scratch = arena.alloc_slice_fill_copy(keys.len(), 0u64);
+    radix_sort(keys, scratch);
     keys
 }
 
@@ -183,21 +220,21 @@ fn trace_batch<A: Intersector, const ANY_HIT: bool>(
     out: &mut dyn FnMut(usize, &Hit),
 ) {
     arena.reset();
-    let keys = sort_batch(arena, rays);
-    let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
     let packets = match policy {
         StreamPolicy::Packets => true,
         StreamPolicy::Single => false,
-        StreamPolicy::Auto => wf.direction_spread() < COHERENT_BELOW,
+        StreamPolicy::Auto => direction_spread(rays) < COHERENT_BELOW,
     };
-    let n = wf.len();
     if !packets {
-        for i in 0..n {
-            let h = accel.trace1::<ANY_HIT>(&wf.ray(i));
-            out(wf.index[i] as usize, &h);
+        // Incoherent: sorting would not make packets pay; trace in order.
+        for (i, r) in rays.iter().enumerate() {
+            out(i, &accel.trace1::<ANY_HIT>(r));
         }
         return;
     }
+    let keys = sort_batch(arena, rays);
+    let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
+    let n = wf.len();
     // Cut into packets of up to 8 rays of one octant.
     let octant = |i: usize| keys[i] >> 60;
     let mut start = 0;
@@ -258,4 +295,37 @@ pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
                 }
             }
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn radix_sort_matches_comparison_sort() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for n in [0usize, 1, 2, 7, 100, 4096] {
+            let mut keys: Vec<u64> = (0..n)
+                .map(|i| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    // few distinct high digits, like real keys
+                    (x & 0xf0ff_ff00_0000_0000) | ((x >> 20) & 0x0000_00ff_ffff_f000) | i as u64
+                })
+                .collect();
+            let mut want = keys.clone();
+            want.sort_unstable();
+            let mut scratch = vec![0; n];
+            radix_sort(&mut keys, &mut scratch);
+            assert_eq!(keys, want);
+        }
+    }
+
+    #[test]
+    fn morton_spreads_bits() {
+        assert_eq!(part1by3x9(0b111), 0b1001001);
+        assert_eq!(part1by3x9(0x3ff), 0x0924_9249);
+        assert_eq!(part1by2(0x7f), 0x0004_9249);
+    }
 }
