@@ -39,6 +39,9 @@ pub enum Command {
     /// perf/results/; --against a saved run exits with status 1 on a regression beyond the
     /// noise band. See perf/README.md.
     Perf(crate::perf::PerfArgs),
+    /// Render a scene file (TOML, see scenes/) to a PNG and/or PFM image with the wavefront
+    /// Whitted ray tracer: shadows (transparent ones through glass), mirrors, refraction.
+    Render(crate::render::RenderArgs),
 }
 
 /// The acceleration structure options shared by the commands.
@@ -115,6 +118,9 @@ pub struct BenchArgs {
     /// Packet kernel: trace the rest of a subtree one ray at a time when fewer lanes than this are active.
     #[arg(long)]
     pub single_below: Option<u32>,
+    /// Stream mode: pick packets or single rays per batch by coherence (auto), or force one.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub stream_policy: crate::trace::stream::StreamPolicy,
     /// One JSON object per line instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -178,6 +184,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Trace(a) => cmd_trace(a),
         Command::Compare(a) => cmd_compare(a),
         Command::Perf(a) => crate::perf::run(a),
+        Command::Render(a) => crate::render::run(a),
     }
 }
 
@@ -345,6 +352,7 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             if let Some(n) = a.single_below {
                 e.set_single_below(n);
             }
+            e.stream_policy = a.stream_policy;
             let bl = bench::build_line(&spec.name, &e, &opts, threads);
             emit(&bl);
             builds.row(vec![

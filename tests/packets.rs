@@ -100,7 +100,7 @@ fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
     // streams with each policy, at every length 1..=29 and the whole set
     let mut lens: Vec<usize> = (1..=29).collect();
     lens.push(rays.len());
-    for policy in [StreamPolicy::Auto, StreamPolicy::Packets, StreamPolicy::Single] {
+    for policy in [StreamPolicy::Auto, StreamPolicy::Sorted, StreamPolicy::Packets, StreamPolicy::Single] {
         for &n in &lens {
             let mut h = vec![Hit::MISS; n];
             stream::trace::<_, false, _>(&bvh, &rays[..n], &mut h, policy, |h| *h);

@@ -1,21 +1,29 @@
-//! Streams: a ray set traced as sorted SoA wavefronts cut into packets.
+//! Streams: a ray set traced in batches, as packets or single rays by the
+//! measured coherence, optionally sorted into SoA wavefronts.
 //!
 //! A ray set is split into batches of [`BATCH`] rays (sized so that a
 //! batch's SoA arrays and answers stay in L2), traced in parallel with
 //! rayon, each worker with its own bumpalo arena, reset per batch and reused
 //! (no allocation per batch after the first). Per batch:
-//! 1. a key per ray: the direction octant (3 bits), then a Morton code of the
-//!    origin quantised to 7 bits per axis in the batch's bounds (21 bits) and
-//!    of the direction quantised to 9 bits per axis (27 bits) — with the
-//!    ray's index in the low 12 bits, one `u64` sort orders the batch;
-//! 2. the sorted rays gathered into a [`Wavefront`] (SoA) in the arena;
-//! 3. coherence measured first, on the batch as given (the mean extent of the
-//!    unit directions within runs of 8): incoherent batches are traced one ray
-//!    at a time, unsorted (packets do not pay for incoherent rays — the lesson
-//!    that led Embree 4 to drop streams — and sorting them costs more than it
-//!    buys, measured); coherent batches are sorted, gathered and cut into
-//!    packets of 8 rays of one octant for the packet kernel;
+//! 1. the batch's coherence is measured ([`direction_spread`]: the mean
+//!    extent of the unit directions within runs of 8 rays);
+//! 2. [`StreamPolicy::Auto`]: coherent batches go to the packet kernel in the
+//!    order given, incoherent ones ray by ray (packets do not pay for
+//!    incoherent rays — the lesson that led Embree 4 to drop streams);
+//! 3. [`StreamPolicy::Sorted`]: a key per ray — the direction octant (3
+//!    bits), a Morton code of the origin quantised to 7 bits per axis in the
+//!    batch's bounds (21 bits) and of the direction quantised to 9 bits per
+//!    axis (27 bits), the ray's index in the low 12 bits — radix-sorted, the
+//!    rays gathered into a [`Wavefront`] (SoA) in the arena and cut into
+//!    packets of 8 rays of one octant;
 //! 4. the answers scattered back to the caller's order.
+//!
+//! Measured on the bunny (README): sorting makes the packets of a primary
+//! set about 10% faster to trace, but the key and the radix sort cost more
+//! than that (about a third of the sorted stream's time), and sorted diffuse
+//! or random rays are still too incoherent for packets; so `Auto` does not
+//! sort. Sorting pays where the input order is not coherent but the rays are
+//! (a shuffled primary set, secondary rays gathered from many tiles).
 
 use super::Intersector;
 use super::packet8::{LANES, Packet8};
@@ -23,6 +31,14 @@ use crate::math::{Aabb, Hit, Ray};
 use bumpalo::Bump;
 use glam::Vec3;
 use rayon::prelude::*;
+
+thread_local! {
+    /// One arena per worker thread, reset per batch and kept for the thread's
+    /// life: after the first batch no batch allocates (`for_each_init` would
+    /// make a fresh arena per rayon split, and with it fresh pages: measured
+    /// 2x slower on the primary set).
+    static ARENA: std::cell::RefCell<Bump> = std::cell::RefCell::new(Bump::new());
+}
 
 /// Rays per batch.
 pub const BATCH: usize = 4096;
@@ -35,13 +51,16 @@ const _: () = assert!(BATCH <= 4096, "the sort key holds a 12-bit index");
 pub const COHERENT_BELOW: f32 = 0.5;
 
 /// How a stream picks its kernel per batch.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum StreamPolicy {
-    /// By the measured coherence of the sorted batch.
+    /// By the measured coherence of the batch: coherent batches as packets in
+    /// the given order, incoherent ones ray by ray.
     Auto,
-    /// Always packets.
+    /// Always sorted into a wavefront and cut into packets of one octant.
+    Sorted,
+    /// Always packets, in the given order.
     Packets,
-    /// Always single rays (sorted).
+    /// Always single rays.
     Single,
 }
 
@@ -220,17 +239,30 @@ fn trace_batch<A: Intersector, const ANY_HIT: bool>(
     out: &mut dyn FnMut(usize, &Hit),
 ) {
     arena.reset();
-    let packets = match policy {
-        StreamPolicy::Packets => true,
-        StreamPolicy::Single => false,
-        StreamPolicy::Auto => direction_spread(rays) < COHERENT_BELOW,
+    let policy = match policy {
+        StreamPolicy::Auto if direction_spread(rays) < COHERENT_BELOW => StreamPolicy::Packets,
+        StreamPolicy::Auto => StreamPolicy::Single,
+        p => p,
     };
-    if !packets {
-        // Incoherent: sorting would not make packets pay; trace in order.
-        for (i, r) in rays.iter().enumerate() {
-            out(i, &accel.trace1::<ANY_HIT>(r));
+    match policy {
+        StreamPolicy::Single => {
+            for (i, r) in rays.iter().enumerate() {
+                out(i, &accel.trace1::<ANY_HIT>(r));
+            }
+            return;
         }
-        return;
+        StreamPolicy::Packets => {
+            for (k, chunk) in rays.chunks(LANES).enumerate() {
+                let p = Packet8::new(chunk);
+                let mut hits = [Hit::MISS; LANES];
+                accel.trace8::<ANY_HIT>(&p, &mut hits);
+                for (l, h) in hits[..chunk.len()].iter().enumerate() {
+                    out(k * LANES + l, h);
+                }
+            }
+            return;
+        }
+        _ => {}
     }
     let keys = sort_batch(arena, rays);
     let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
@@ -267,11 +299,11 @@ pub fn trace<A: Intersector, const ANY_HIT: bool, O: Send>(
     conv: impl Fn(&Hit) -> O + Sync,
 ) {
     assert_eq!(rays.len(), out.len());
-    out.par_chunks_mut(BATCH)
-        .zip(rays.par_chunks(BATCH))
-        .for_each_init(Bump::new, |arena, (o, r)| {
+    out.par_chunks_mut(BATCH).zip(rays.par_chunks(BATCH)).for_each(|(o, r)| {
+        ARENA.with_borrow_mut(|arena| {
             trace_batch::<A, ANY_HIT>(accel, arena, r, policy, &mut |i, h| o[i] = conv(h));
-        });
+        })
+    });
 }
 
 /// Answers of a ray set by packets of 8 consecutive rays, unsorted, in
