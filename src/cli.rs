@@ -121,6 +121,13 @@ pub struct BenchArgs {
     /// Stream mode: pick packets or single rays per batch by coherence (auto), or force one.
     #[arg(long, value_enum, default_value = "auto")]
     pub stream_policy: crate::trace::stream::StreamPolicy,
+    /// Packet kernel: turn off the whole-packet interval early-out (to measure it).
+    #[arg(long)]
+    pub no_packet_interval: bool,
+    /// Also time a variant of the first accelerator, interleaved with the others (repeatable):
+    /// comma-separated settings interval=on|off, single-below=N, stream=auto|sorted|packets|single.
+    #[arg(long)]
+    pub variant: Vec<String>,
     /// One JSON object per line instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -347,12 +354,20 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             "engine", "accel", "triangle", "builder", "build ms", "Mtris/s", "nodes", "node B",
             "leaf B", "B/tri", "SAH",
         ]);
-        for &k in &kinds {
+        let mut labels: Vec<String> = kinds.iter().map(|_| String::new()).collect();
+        let mut kinds = kinds.clone();
+        for v in &a.variant {
+            kinds.push(kinds[0]);
+            labels.push(v.clone());
+        }
+        for (&k, label) in kinds.iter().zip(&labels) {
             let mut e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
             if let Some(n) = a.single_below {
                 e.set_single_below(n);
             }
             e.stream_policy = a.stream_policy;
+            e.set_packet_interval(!a.no_packet_interval);
+            apply_variant(&mut e, label)?;
             let bl = bench::build_line(&spec.name, &e, &opts, threads);
             emit(&bl);
             builds.row(vec![
@@ -426,10 +441,14 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             println!("\n{}", builds.markdown());
         }
         let mut contenders = Vec::new();
-        for e in &engines {
+        for (e, label) in engines.iter().zip(&labels) {
             for mode in bench::STRAHL_MODES {
                 if a.mode.is_empty() || a.mode.iter().any(|m| m.name() == *mode) {
-                    contenders.push(bench::Contender::strahl(e, mode)?);
+                    let mut c = bench::Contender::strahl(e, mode)?;
+                    if !label.is_empty() {
+                        c.mode = format!("{mode} [{label}]");
+                    }
+                    contenders.push(c);
                 }
             }
         }
@@ -524,6 +543,24 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
         }
         Ok(0)
     })?
+}
+
+/// Apply `--variant` settings to an engine.
+fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
+    for kv in spec.split(',').filter(|s| !s.is_empty()) {
+        let bad = || Error::invalid(format!("--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single)"));
+        let (k, v) = kv.split_once('=').ok_or_else(bad)?;
+        match (k, v) {
+            ("interval", "on") => e.set_packet_interval(true),
+            ("interval", "off") => e.set_packet_interval(false),
+            ("single-below", n) => e.set_single_below(n.parse().map_err(|_| bad())?),
+            ("stream", p) => {
+                e.stream_policy = <crate::trace::stream::StreamPolicy as clap::ValueEnum>::from_str(p, true).map_err(|_| bad())?
+            }
+            _ => return Err(bad()),
+        }
+    }
+    Ok(())
 }
 
 mod erased {

@@ -268,6 +268,15 @@ impl<'m> Engine<'m> {
         }
     }
 
+    /// Turn the packet kernel's whole-packet interval early-out on or off (bvh4 only).
+    pub fn set_packet_interval(&mut self, on: bool) {
+        match &mut self.built {
+            Built::Bvh4Fast(b) => b.packet_interval = on,
+            Built::Bvh4Watertight(b) => b.packet_interval = on,
+            _ => {}
+        }
+    }
+
     /// The engine as a plain closest-hit function (to make ray sets).
     pub fn first_hit(&self, ray: &crate::math::Ray) -> Hit {
         dispatch!(self, |a| a.first_hit(ray))

@@ -28,6 +28,8 @@ pub mod io;
 pub mod math;
 pub mod perf;
 pub mod report;
+pub mod render;
+pub mod scene;
 pub mod trace;
 
 #[cfg(feature = "embree")]

@@ -1305,11 +1305,8 @@ fn growth_mesh(
             },
         )
     })?;
-    let mut entrants = Vec::with_capacity(3);
-    entrants.push(strahl_entrant(&bvh4, ms4)?);
-    entrants.push(strahl_entrant(&bvh2, ms2)?);
     #[cfg(feature = "embree")]
-    entrants.push(Entrant {
+    let embree = Some(Entrant {
         engine: "embree".into(),
         accel: "bvh".into(),
         triangle: "default".into(),
@@ -1317,6 +1314,13 @@ fn growth_mesh(
         bytes_per_tri: scene.memory_bytes() as f64 / mesh.len().max(1) as f64,
         contenders: bench::vs_embree::contenders(&scene),
     });
+    #[cfg(not(feature = "embree"))]
+    let embree: Option<Entrant> = None;
+    // strahl bvh4, strahl bvh2, then Embree (the reference) where built.
+    let entrants: Vec<Entrant> = [strahl_entrant(&bvh4, ms4)?, strahl_entrant(&bvh2, ms2)?]
+        .into_iter()
+        .chain(embree)
+        .collect();
     // All contenders in one list, with each one's entrant.
     let mut all: Vec<&Contender> = Vec::new();
     let mut owner: Vec<usize> = Vec::new();
@@ -2116,13 +2120,11 @@ pub fn plot_growth(path: &Path, growth: &[Measure]) -> Result<bool> {
         }
     }
     let mut labels: Vec<&str> = Vec::new();
-    for (l, _) in &series {
+    let mut families: Vec<&str> = Vec::new();
+    for (l, f) in &series {
         if !labels.contains(&l.as_str()) {
             labels.push(l);
         }
-    }
-    let mut families: Vec<&str> = Vec::new();
-    for (_, f) in &series {
         if !families.contains(&f.as_str()) {
             families.push(f);
         }
@@ -2135,17 +2137,54 @@ pub fn plot_growth(path: &Path, growth: &[Measure]) -> Result<bool> {
         RGBColor(148, 103, 189),
         RGBColor(140, 86, 75),
     ];
+    // Colour by structure, marker by family (circle, triangle, cross,
+    // square); the real meshes are different scenes, so they get no line.
+    let look = |label: &str, family: &str| {
+        let ci = labels.iter().position(|l| *l == label).unwrap_or(0);
+        let fi = families.iter().position(|f| *f == family).unwrap_or(0);
+        let color = colors[ci % colors.len()];
+        (color, fi % 4, family != "real")
+    };
+    macro_rules! with_marker {
+        ($kind:expr, $color:expr, $m:ident => $body:expr) => {
+            match $kind {
+                0 => {
+                    let $m = || Circle::new((0, 0), 4, $color.filled());
+                    $body
+                }
+                1 => {
+                    let $m = || TriangleMarker::new((0, 0), 5, $color.filled());
+                    $body
+                }
+                2 => {
+                    let $m = || Cross::new((0, 0), 4, ShapeStyle::from(&$color).stroke_width(2));
+                    $body
+                }
+                _ => {
+                    let $m = || Rectangle::new([(-4, -4), (4, 4)], $color.filled());
+                    $body
+                }
+            }
+        };
+    }
+    // The legend: a row per family, a column per structure.
+    let legend_h = if labelled {
+        (families.len() * 24 + 16) as u32
+    } else {
+        0
+    };
     let mut buf = vec![255u8; (W * H * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (W, H)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+        let (plots, legend) = root.split_vertically(H - legend_h);
         let cols = if sets.len() > 1 { 2 } else { 1 };
         let rows = sets.len().div_ceil(cols).max(1);
-        let panels = root.split_evenly((rows, cols));
+        let panels = plots.split_evenly((rows, cols));
         let tmin = growth.iter().map(|g| g.triangles).min().unwrap_or(1).max(1) as f64;
         let tmax = growth.iter().map(|g| g.triangles).max().unwrap_or(1).max(1) as f64;
         let (x0, x1) = (tmin / 1.5, (tmax * 1.5).max(tmin * 2.0));
-        for (pi, (set, panel)) in sets.iter().zip(&panels).enumerate() {
+        for (set, panel) in sets.iter().zip(&panels) {
             let ymax = growth
                 .iter()
                 .filter(|g| g.set == *set)
@@ -2167,7 +2206,7 @@ pub fn plot_growth(path: &Path, growth: &[Measure]) -> Result<bool> {
                 chart
                     .configure_mesh()
                     .x_desc("triangles")
-                    .y_desc("Mrays/s")
+                    .y_desc("Mrays/s (best mode)")
                     .x_label_formatter(&|x| human(*x))
                     .label_style(("sans-serif", 15))
                     .draw()
@@ -2191,56 +2230,49 @@ pub fn plot_growth(path: &Path, growth: &[Measure]) -> Result<bool> {
                     .map_err(|e| fail(e.to_string()))?;
             }
             for (label, family) in &series {
-                let ci = labels.iter().position(|l| l == label).unwrap_or(0);
-                let fi = families.iter().position(|f| f == family).unwrap_or(0);
-                let color = colors[ci % colors.len()];
+                let (color, marker, line) = look(label, family);
                 let mut pts: Vec<(f64, f64)> = growth
                     .iter()
                     .filter(|g| {
                         g.set == *set
                             && format!("{} {}", g.engine, g.accel) == *label
-                            && g.family.clone().unwrap_or_default() == *family
+                            && g.family.as_deref().unwrap_or("") == family.as_str()
                     })
                     .map(|g| (g.triangles.max(1) as f64, g.mrays_per_s.median))
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-                let style = ShapeStyle::from(&color).stroke_width(2);
-                let fill = color.filled();
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), style))
-                    .map_err(|e| fail(e.to_string()))?;
-                // The families differ by marker (circle, triangle, cross,
-                // square); the legend shows the line with its marker.
-                macro_rules! markers {
-                    ($marker:expr) => {{
-                        let anno = chart
-                            .draw_series(pts.iter().map(|&p| EmptyElement::at(p) + $marker))
-                            .map_err(|e| fail(e.to_string()))?;
-                        if labelled && pi == 0 {
-                            anno.label(format!("{label} · {family}"))
-                                .legend(move |(x, y)| {
-                                    EmptyElement::at((x + 10, y))
-                                        + PathElement::new(vec![(-10, 0), (10, 0)], style)
-                                        + $marker
-                                });
-                        }
-                    }};
+                if line {
+                    let style = ShapeStyle::from(&color).stroke_width(2);
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), style))
+                        .map_err(|e| fail(e.to_string()))?;
                 }
-                match fi % 4 {
-                    0 => markers!(Circle::new((0, 0), 4, fill)),
-                    1 => markers!(TriangleMarker::new((0, 0), 5, fill)),
-                    2 => markers!(Cross::new((0, 0), 4, style)),
-                    _ => markers!(Rectangle::new([(-4, -4), (4, 4)], fill)),
-                }
+                with_marker!(marker, color, m => chart
+                    .draw_series(pts.iter().map(|&p| EmptyElement::at(p) + m()))
+                    .map(|_| ())
+                    .map_err(|e| fail(e.to_string()))?);
             }
-            if labelled && pi == 0 {
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 14))
-                    .draw()
+        }
+        // One legend for all panels, in a strip below them.
+        if labelled {
+            for (label, family) in &series {
+                let (color, marker, line) = look(label, family);
+                let col = labels.iter().position(|l| l == label).unwrap_or(0) as i32;
+                let row = families.iter().position(|f| f == family).unwrap_or(0) as i32;
+                let x = 60 + col * (W as i32 - 120) / labels.len().max(1) as i32;
+                let y = 12 + row * 24;
+                if line {
+                    let style = ShapeStyle::from(&color).stroke_width(2);
+                    legend
+                        .draw(&PathElement::new(vec![(x, y), (x + 30, y)], style))
+                        .map_err(|e| fail(e.to_string()))?;
+                }
+                with_marker!(marker, color, m => legend
+                    .draw(&(EmptyElement::at((x + 15, y)) + m()))
+                    .map_err(|e| fail(e.to_string()))?);
+                let text = format!("{label} · {family}{}", if line { "" } else { " (points)" });
+                legend
+                    .draw(&Text::new(text, (x + 40, y - 9), ("sans-serif", 16)))
                     .map_err(|e| fail(e.to_string()))?;
             }
         }

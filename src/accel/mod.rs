@@ -6,6 +6,8 @@
 pub mod build;
 pub mod bvh2;
 pub mod bvh4;
+pub mod grid;
+pub mod kdtree;
 pub mod validate;
 
 pub use build::{Algorithm, BuildOptions};

@@ -18,6 +18,7 @@ pub(super) fn collapse<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh) -> Bvh4<
         nodes: Vec::with_capacity(b2.nodes.len() / 3 + 1),
         blocks: Vec::with_capacity(b2.prim_ids.len() / 3 + 1),
         single_below: super::SINGLE_BELOW,
+        packet_interval: true,
     };
     if b2.prim_ids.is_empty() {
         return out;

@@ -25,6 +25,9 @@ pub struct Bvh4<T: TriangleTest> {
     /// The packet kernel traces the rest of a subtree one ray at a time when
     /// fewer lanes than this are active (0: never).
     pub single_below: u32,
+    /// The packet kernel's whole-packet interval early-out (on by default;
+    /// measured in the README).
+    pub packet_interval: bool,
 }
 
 impl<T: TriangleTest> Bvh4<T> {

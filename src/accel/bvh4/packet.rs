@@ -24,22 +24,53 @@ use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
 use crate::trace::packet8::{LANES, Packet8, lane_mask};
 use std::mem::MaybeUninit;
-use wide::f32x8;
+use wide::{f32x4, f32x8};
 
 /// The default switch to single rays: fewer active lanes than this. Measured
 /// on the standard sets (see the README's packet table).
 pub const SINGLE_BELOW: u32 = 3;
 
+/// The smallest lane (no NaN in the input: callers select `inf` into the
+/// lanes that do not count).
 #[inline(always)]
 fn hmin(v: f32x8) -> f32 {
-    let a = v.to_array();
-    a[0].min(a[1]).min(a[2].min(a[3])).min(a[4].min(a[5]).min(a[6].min(a[7])))
+    #[cfg(target_feature = "avx")]
+    {
+        use std::arch::x86_64::*;
+        let x: __m256 = v.into();
+        // SAFETY: the `avx` target feature is enabled for this build.
+        unsafe {
+            let m = _mm_min_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
+            let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+            _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps(m, m, 1)))
+        }
+    }
+    #[cfg(not(target_feature = "avx"))]
+    {
+        let a = v.to_array();
+        a.iter().fold(f32::INFINITY, |m, &x| if x < m { x } else { m })
+    }
 }
 
+/// The largest lane (no NaN in the input).
 #[inline(always)]
 fn hmax(v: f32x8) -> f32 {
-    let a = v.to_array();
-    a[0].max(a[1]).max(a[2].max(a[3])).max(a[4].max(a[5]).max(a[6].max(a[7])))
+    #[cfg(target_feature = "avx")]
+    {
+        use std::arch::x86_64::*;
+        let x: __m256 = v.into();
+        // SAFETY: the `avx` target feature is enabled for this build.
+        unsafe {
+            let m = _mm_max_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
+            let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+            _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps(m, m, 1)))
+        }
+    }
+    #[cfg(not(target_feature = "avx"))]
+    {
+        let a = v.to_array();
+        a.iter().fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
+    }
 }
 
 impl<T: TriangleTest> Bvh4<T> {
@@ -74,7 +105,20 @@ impl<T: TriangleTest> Bvh4<T> {
         let mut active = lanes;
         let mut active_v = lane_mask(active);
         let inf = f32x8::splat(f32::INFINITY);
+        let ninf = f32x8::splat(f32::NEG_INFINITY);
         let mut tmax = p.tmax;
+        // -- the packet's interval bounds (origin and inverse direction per
+        // axis, over the active lanes) for the whole-packet early-out below;
+        // off when an inverse direction is infinite (a zero component).
+        let lo = |v: f32x8| hmin(active_v.select(v, inf));
+        let hi = |v: f32x8| hmax(active_v.select(v, ninf));
+        let o_lo = [0, 1, 2].map(|a| lo(p.org[a]));
+        let o_hi = [0, 1, 2].map(|a| hi(p.org[a]));
+        let i_lo = [0, 1, 2].map(|a| lo(p.inv[a]));
+        let i_hi = [0, 1, 2].map(|a| hi(p.inv[a]));
+        let interval = self.packet_interval && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
+        let tmin_lo = lo(p.tmin);
+        let mut reach = hi(tmax);
         let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
         let mut sp = 0usize;
         let mut cur = self.root;
@@ -102,7 +146,34 @@ impl<T: TriangleTest> Bvh4<T> {
                 let node = &self.nodes[cur.index()];
                 let mut kids = [(NodeRef::EMPTY, f32::INFINITY); 4];
                 let mut k = 0;
-                for c in 0..4 {
+                // -- whole-packet early-out: interval arithmetic over the
+                // packet's origins and inverse directions bounds every lane's
+                // entry distance from below and exit distance from above
+                // (rounding is monotone, so the bounds hold in f32 too).
+                let mut cand = 0b1111u32;
+                if interval {
+                    let mut tn4 = f32x4::splat(tmin_lo);
+                    let mut tf4 = f32x4::splat(reach);
+                    for a in 0..3 {
+                        let (il, ih) = (f32x4::splat(i_lo[a]), f32x4::splat(i_hi[a]));
+                        let (ol, oh) = (f32x4::splat(o_lo[a]), f32x4::splat(o_hi[a]));
+                        let n = f32x4::new(node.b[near[a]]);
+                        let f = f32x4::new(node.b[far[a]]);
+                        let (d0, d1) = (n - oh, n - ol);
+                        let nlo = (d0 * il).fast_min(d0 * ih).fast_min((d1 * il).fast_min(d1 * ih));
+                        let (e0, e1) = (f - oh, f - ol);
+                        let fhi = (e0 * il).fast_max(e0 * ih).fast_max((e1 * il).fast_max(e1 * ih));
+                        tn4 = tn4.fast_max(nlo);
+                        tf4 = tf4.fast_min(fhi.fast_max(fhi * f32x4::splat(IZE_FAR)));
+                    }
+                    cand = tn4.simd_le(tf4).to_bitmask();
+                    if cand == 0 {
+                        break;
+                    }
+                }
+                while cand != 0 {
+                    let c = cand.trailing_zeros() as usize;
+                    cand &= cand - 1;
                     let mut tn = p.tmin;
                     let mut tf = tmax;
                     for a in 0..3 {
@@ -168,7 +239,7 @@ impl<T: TriangleTest> Bvh4<T> {
                 return;
             }
             // -- pop the next node some active ray may still hit in front of its closest hit
-            let reach = hmax(active_v.select(tmax, f32x8::splat(f32::NEG_INFINITY)));
+            reach = hmax(active_v.select(tmax, ninf));
             loop {
                 if sp == 0 {
                     return;

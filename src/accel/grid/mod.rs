@@ -1,0 +1,637 @@
+//! Uniform grids: one level ([`Grid`]) and two levels ([`Grid2`]).
+//!
+//! - Resolution: the lecture's rule, about `∛n` cells per axis, here
+//!   `density · n` cells in all, shared out by the box's aspect (per axis
+//!   `e_a · ∛(density · n / V)`; flat axes get one cell and the rule is
+//!   applied to the others), capped at `max_cells` before anything is
+//!   allocated.
+//! - Insertion: a triangle goes into every cell that it really overlaps
+//!   (Akenine-Möller's separating-axis test, [`overlap`], against the cell
+//!   grown by a hair), not every cell of its bounding box. Cells are a
+//!   compressed list (offsets and one array of triangle numbers), filled in
+//!   two passes (count, then fill) so that the reference count is checked
+//!   before it is allocated.
+//! - Traversal: the 3D-DDA of Amanatides and Woo ("A Fast Voxel Traversal
+//!   Algorithm for Ray Tracing", Eurographics 1987): per axis the cell
+//!   index, the step and the `t` of the next crossing, always the nearest
+//!   crossing next. The crossing `t` is recomputed from the cell index (no
+//!   accumulated `t += Δt` drift), and the start cell, found from the entry
+//!   point, is moved back where the `t` of its planes says the ray may not
+//!   be in it yet. A cell's triangles are tested with the mailbox; the walk
+//!   stops when the closest hit (or the ray's end) lies before the cell's
+//!   exit, the exit rounded down a few ulps.
+//! - Mailboxing: the lecture's mailbox keeps a ray id per triangle, which
+//!   is shared state and breaks with threads; here each query keeps a small
+//!   direct-mapped table of the triangles it tested, on its own stack
+//!   (32 entries): correct with any number of threads, no allocation.
+//! - Two levels ([`Grid2`]): the lecture's remedy for "a football in a
+//!   stadium". A coarse grid (a quarter of the density), and each coarse
+//!   cell with more than [`SUB_MIN`] triangles holds a finer grid over the
+//!   exact bounds of its triangles clipped to the cell, at the full density
+//!   for its count; the walk descends into it over the ray's interval in
+//!   the cell.
+//!
+//! Measured dead ends are in the README's grid notes (mailbox off, other
+//! densities).
+
+pub(crate) mod overlap;
+mod two;
+
+pub use two::{Grid2, SUB_MIN};
+
+use crate::accel::kdtree::traverse::{Mailbox, T_UP, widen};
+use crate::accel::kdtree::{copy_triangles, finite};
+use crate::geometry::{TriangleMesh, TriangleTest};
+use crate::math::{Aabb, Hit, Ray, TravRay};
+use crate::trace::Intersector;
+use glam::Vec3;
+use overlap::tri_box_overlap64;
+use std::marker::PhantomData;
+
+/// The mailbox of the grid kernels (entries; a power of two).
+pub(crate) const GRID_MAILBOX: usize = 32;
+
+/// The most cells a grid may have at all.
+pub const MAX_GRID_CELLS: usize = 1 << 30;
+
+/// A grid holds at most `REF_LIMIT_FACTOR · (cells + triangles)` list
+/// entries, or [`REF_LIMIT_MIN`] where that is more (ordinary meshes need
+/// 2–8 per triangle); past it the build is an error, found while counting,
+/// before the lists are allocated.
+const REF_LIMIT_FACTOR: usize = 64;
+/// 2^27 entries: 512 MiB of lists.
+const REF_LIMIT_MIN: usize = 1 << 27;
+
+/// Options of the grid builds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridOptions {
+    /// Cells per triangle (the rule's factor): `density · n` cells in all.
+    pub density: f32,
+    /// The cap on the number of cells (at most [`MAX_GRID_CELLS`]).
+    pub max_cells: usize,
+}
+
+impl Default for GridOptions {
+    fn default() -> Self {
+        GridOptions {
+            density: 2.0,
+            max_cells: 1 << 24,
+        }
+    }
+}
+
+impl GridOptions {
+    /// Bad options are errors.
+    pub fn check(&self) -> crate::Result<()> {
+        if !(self.density.is_finite() && self.density > 0.0) {
+            return Err(crate::Error::invalid(format!(
+                "grid density {} must be finite and positive",
+                self.density
+            )));
+        }
+        if self.max_cells == 0 || self.max_cells > MAX_GRID_CELLS {
+            return Err(crate::Error::invalid(format!(
+                "grid cell limit {} is out of range 1..={MAX_GRID_CELLS}",
+                self.max_cells
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The resolution for `n` triangles in `b`: about `density · n` cells in
+/// all (at least 1, at most `max_cells`), shared by the box's aspect.
+pub fn resolution(n: usize, b: &Aabb, density: f32, max_cells: usize) -> [u32; 3] {
+    let max_cells = max_cells.max(1);
+    if b.is_empty() || n == 0 {
+        return [1; 3];
+    }
+    let e = b.extent();
+    let e = [e.x as f64, e.y as f64, e.z as f64];
+    if !e.iter().all(|x| x.is_finite()) {
+        return [1; 3];
+    }
+    let target = (density as f64 * n as f64).clamp(1.0, max_cells as f64);
+    let mut res = [1u32; 3];
+    let mut active: Vec<usize> = (0..3).filter(|&a| e[a] > 0.0).collect();
+    // Axes the rule gives less than one cell get one; the rule is then
+    // applied to the others.
+    loop {
+        if active.is_empty() {
+            break;
+        }
+        let vol: f64 = active.iter().map(|&a| e[a]).product();
+        let s = (target / vol).powf(1.0 / active.len() as f64);
+        let thin: Vec<usize> = active.iter().copied().filter(|&a| e[a] * s < 1.0).collect();
+        if thin.is_empty() {
+            for &a in &active {
+                res[a] = (e[a] * s).round().clamp(1.0, max_cells as f64) as u32;
+            }
+            break;
+        }
+        active.retain(|a| !thin.contains(a));
+    }
+    // Rounding may overshoot the cap: shrink the largest axis until it fits.
+    while res.iter().map(|&r| r as u64).product::<u64>() > max_cells as u64 {
+        let a = (0..3).max_by_key(|&a| res[a]).unwrap_or(0);
+        res[a] = (res[a] - (res[a] / 8).max(1)).max(1);
+    }
+    res
+}
+
+/// One grid level: its box and resolution, and per cell a list of
+/// triangle numbers (`refs[start[c]..start[c + 1]]`, ascending).
+#[derive(Clone, Debug)]
+pub(crate) struct Level {
+    pub bounds: Aabb,
+    pub res: [u32; 3],
+    pub cell: Vec3,
+    pub inv_cell: Vec3,
+    pub start: Vec<u32>,
+    pub refs: Vec<u32>,
+    /// How much the cells are grown for insertion (and shrunk by validate).
+    pub slack: f64,
+}
+
+impl Level {
+    /// A level over `bounds` with resolution `res` and no lists yet.
+    pub fn new(bounds: Aabb, res: [u32; 3]) -> Self {
+        let e = if bounds.is_empty() { Vec3::ZERO } else { bounds.extent() };
+        let r = Vec3::new(res[0] as f32, res[1] as f32, res[2] as f32);
+        let cell = e / r;
+        let inv_cell = Vec3::select(cell.cmpgt(Vec3::ZERO), r / e, Vec3::ZERO);
+        let scale = if bounds.is_empty() {
+            0.0
+        } else {
+            bounds.min.abs().max(bounds.max.abs()).max_element() as f64
+        };
+        let slack = e.max_element() as f64 * (2f64).powi(-16) + scale * (2f64).powi(-22) + 1e-30;
+        Level {
+            bounds,
+            res,
+            cell,
+            inv_cell,
+            start: Vec::new(),
+            refs: Vec::new(),
+            slack,
+        }
+    }
+
+    pub fn cells(&self) -> usize {
+        self.res.iter().map(|&r| r as usize).product()
+    }
+
+    pub fn bytes(&self) -> usize {
+        std::mem::size_of::<Self>() + self.start.len() * 4 + self.refs.len() * 4
+    }
+
+    /// Plane `i` of axis `a`: the lower face of cell `i` (`res` is the
+    /// upper face of the last cell, the box's face exactly).
+    #[inline(always)]
+    pub fn plane(&self, a: usize, i: u32) -> f32 {
+        if i >= self.res[a] {
+            self.bounds.max[a]
+        } else {
+            self.bounds.min[a] + i as f32 * self.cell[a]
+        }
+    }
+
+    #[inline(always)]
+    pub fn index(&self, c: [u32; 3]) -> usize {
+        (c[2] as usize * self.res[1] as usize + c[1] as usize) * self.res[0] as usize + c[0] as usize
+    }
+
+    pub fn coords(&self, i: usize) -> [u32; 3] {
+        let (rx, ry) = (self.res[0] as usize, self.res[1] as usize);
+        [(i % rx) as u32, (i / rx % ry) as u32, (i / (rx * ry)) as u32]
+    }
+
+    pub fn cell_box(&self, c: [u32; 3]) -> Aabb {
+        let lo = Vec3::new(self.plane(0, c[0]), self.plane(1, c[1]), self.plane(2, c[2]));
+        let hi = Vec3::new(self.plane(0, c[0] + 1), self.plane(1, c[1] + 1), self.plane(2, c[2] + 1));
+        Aabb::new(lo, hi)
+    }
+
+    #[inline(always)]
+    pub fn list(&self, cell: usize) -> &[u32] {
+        &self.refs[self.start[cell] as usize..self.start[cell + 1] as usize]
+    }
+
+    /// The cells of axis `a` whose closed extent meets `[lo, hi]`.
+    pub fn range(&self, a: usize, lo: f32, hi: f32) -> (u32, u32) {
+        let n = self.res[a];
+        let guess = |x: f32| {
+            let f = ((x - self.bounds.min[a]) * self.inv_cell[a]).floor();
+            if f >= 0.0 { (f as u32).min(n - 1) } else { 0 }
+        };
+        let mut i = guess(lo);
+        while i > 0 && self.plane(a, i) >= lo {
+            i -= 1;
+        }
+        while i + 1 < n && self.plane(a, i + 1) < lo {
+            i += 1;
+        }
+        let mut j = guess(hi).max(i);
+        while j + 1 < n && self.plane(a, j + 1) <= hi {
+            j += 1;
+        }
+        while j > i && self.plane(a, j) > hi {
+            j -= 1;
+        }
+        (i, j)
+    }
+
+    /// The cells a triangle is inserted into: those of its bounds (grown by
+    /// the slack) that it overlaps, grown by the slack.
+    pub fn for_each_cell(&self, t: &[Vec3; 3], mut f: impl FnMut(usize)) {
+        let b = Aabb::from_points(t);
+        let s = self.slack as f32;
+        let r = [0, 1, 2].map(|a| self.range(a, b.min[a] - s, b.max[a] + s));
+        let single = r.iter().all(|&(i, j)| i == j);
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    let c = [x, y, z];
+                    if !single {
+                        let (lo, hi) = overlap::grown(&self.cell_box(c), self.slack);
+                        if !tri_box_overlap64(t, lo, hi) {
+                            continue;
+                        }
+                    }
+                    f(self.index(c));
+                }
+            }
+        }
+    }
+
+    /// Fill the lists with `ids` (ascending), in two passes so that the
+    /// number of references is checked before the list is allocated.
+    pub fn fill(&mut self, tris: &[[Vec3; 3]], ids: &[u32]) -> crate::Result<()> {
+        let cells = self.cells();
+        let mut count = vec![0u32; cells + 1];
+        let mut total = 0usize;
+        let limit = REF_LIMIT_FACTOR
+            .saturating_mul(cells + ids.len())
+            .max(REF_LIMIT_MIN)
+            .min(u32::MAX as usize);
+        for &id in ids {
+            self.for_each_cell(&tris[id as usize], |c| {
+                count[c] += 1;
+                total += 1;
+            });
+            if total > limit {
+                return Err(crate::Error::invalid(format!(
+                    "the grid would hold more than {limit} triangle references; lower the density"
+                )));
+            }
+        }
+        // prefix sums: start[c] is the first entry of cell c
+        let mut acc = 0u32;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = acc;
+            acc += n;
+        }
+        let mut refs = vec![0u32; total];
+        let mut cursor = count.clone();
+        for &id in ids {
+            self.for_each_cell(&tris[id as usize], |c| {
+                refs[cursor[c] as usize] = id;
+                cursor[c] += 1;
+            });
+        }
+        self.start = count;
+        self.refs = refs;
+        Ok(())
+    }
+
+    /// The `t` at which the ray crosses plane `i` of axis `a` (the box's
+    /// upper face as `min + res · cell`, which may differ from `max` by a
+    /// rounding: only the last cell's exit, where nothing lies beyond).
+    #[inline(always)]
+    fn t_plane(&self, r: &TravRay, a: usize, i: u32) -> f32 {
+        (self.bounds.min[a] + i as f32 * self.cell[a] - r.org[a]) * r.inv_dir[a]
+    }
+
+    /// The 3D-DDA from `t0` (the ray's entry into the box): `visit(cell,
+    /// t_enter, t_exit)` for each cell along the ray, front to back, until
+    /// it returns `true` (then the walk returns `true`) or the ray leaves
+    /// the box (`false`).
+    #[inline(always)]
+    pub fn walk(&self, r: &TravRay, t0: f32, mut visit: impl FnMut(usize, f32, f32) -> bool) -> bool {
+        let p = r.org + r.dir * t0;
+        let mut c = [0u32; 3];
+        // per axis: +1, -1 or 0 (parallel), the plane ahead is c + ahead
+        let mut step = [0i32; 3];
+        let mut ahead = [0u32; 3];
+        let mut next = [f32::INFINITY; 3];
+        for a in 0..3 {
+            let n = self.res[a];
+            let f = ((p[a] - self.bounds.min[a]) * self.inv_cell[a]).floor();
+            let mut ci = if f >= 0.0 { (f as u32).min(n - 1) } else { 0 };
+            if r.inv_dir[a].is_infinite() {
+                // parallel to the axis's planes: the index stays
+            } else if r.dir[a] > 0.0 {
+                // back to the cell the ray is in at t0 by the planes' t
+                while ci > 0 && widen(self.t_plane(r, a, ci)).1 >= t0 {
+                    ci -= 1;
+                }
+                step[a] = 1;
+                ahead[a] = 1;
+                next[a] = self.t_plane(r, a, ci + 1);
+            } else {
+                while ci + 1 < n && widen(self.t_plane(r, a, ci + 1)).1 >= t0 {
+                    ci += 1;
+                }
+                step[a] = -1;
+                next[a] = self.t_plane(r, a, ci);
+            }
+            c[a] = ci;
+        }
+        let stride = [1, self.res[0] as isize, self.res[0] as isize * self.res[1] as isize];
+        let stride = [0, 1, 2].map(|a| stride[a] * step[a] as isize);
+        let mut idx = self.index(c) as isize;
+        let mut t_enter = t0;
+        loop {
+            let a = if next[0] <= next[1] && next[0] <= next[2] {
+                0
+            } else if next[1] <= next[2] {
+                1
+            } else {
+                2
+            };
+            let t_exit = next[a];
+            if visit(idx as usize, t_enter, t_exit) {
+                return true;
+            }
+            if step[a] == 0 {
+                return false;
+            }
+            c[a] = c[a].wrapping_add_signed(step[a]);
+            if c[a] >= self.res[a] {
+                // past the last cell, or wrapped below the first
+                return false;
+            }
+            idx += stride[a];
+            next[a] = self.t_plane(r, a, c[a] + ahead[a]);
+            t_enter = t_exit;
+        }
+    }
+}
+
+/// `t` rounded down by a few ulps (NaN for infinite `t`, which no
+/// comparison passes).
+#[inline(always)]
+pub(crate) fn lower(t: f32) -> f32 {
+    t - t.abs() * (T_UP - 1.0)
+}
+
+/// Test the triangles of one cell: the closest hit into `best` (`tmax`
+/// follows it); `true` when `ANY_HIT` and one was found.
+#[inline(always)]
+pub(crate) fn test_list<T: TriangleTest, const ANY_HIT: bool, const MB: usize>(
+    tris: &[[Vec3; 3]],
+    ids: &[u32],
+    r: &TravRay,
+    best: &mut Hit,
+    tmax: &mut f32,
+    mb: &mut Mailbox<MB>,
+) -> bool {
+    for &id in ids {
+        if mb.seen(id) {
+            continue;
+        }
+        if let Some((t, u, v)) = T::intersect(r, tris[id as usize], *tmax)
+            && best.closer(t, id)
+        {
+            *best = Hit { t, prim: id, u, v };
+            *tmax = t;
+            if ANY_HIT {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// The finite triangles' numbers and their bounds.
+pub(crate) fn finite_ids(tris: &[[Vec3; 3]]) -> (Vec<u32>, Aabb) {
+    let mut ids = Vec::with_capacity(tris.len());
+    let mut b = Aabb::EMPTY;
+    for (i, t) in tris.iter().enumerate() {
+        if finite(t) {
+            ids.push(i as u32);
+            b = b.union(Aabb::from_points(t));
+        }
+    }
+    (ids, b)
+}
+
+/// A uniform grid over a triangle mesh, with triangle test `T`. Owns a copy
+/// of the triangles.
+#[derive(Clone, Debug)]
+pub struct Grid<T: TriangleTest> {
+    pub(crate) level: Level,
+    pub tris: Vec<[Vec3; 3]>,
+    /// Whether the kernels use the stack mailbox.
+    pub mailbox: bool,
+    _t: PhantomData<T>,
+}
+
+impl<T: TriangleTest> Grid<T> {
+    /// Build over `mesh`. Triangles with a non-finite corner are left out.
+    pub fn build(mesh: &TriangleMesh, opts: &GridOptions) -> crate::Result<Self> {
+        opts.check()?;
+        let tris = copy_triangles(mesh)?;
+        let (ids, bounds) = finite_ids(&tris);
+        let res = resolution(ids.len(), &bounds, opts.density, opts.max_cells);
+        let mut level = Level::new(bounds, res);
+        level.fill(&tris, &ids)?;
+        Ok(Grid {
+            level,
+            tris,
+            mailbox: true,
+            _t: PhantomData,
+        })
+    }
+
+    /// Cells per axis.
+    pub fn resolution(&self) -> [u32; 3] {
+        self.level.res
+    }
+
+    pub fn cell_count(&self) -> usize {
+        self.level.cells()
+    }
+
+    /// Entries in the cells' lists.
+    pub fn ref_count(&self) -> usize {
+        self.level.refs.len()
+    }
+
+    /// Bytes of the cell offsets, the lists and the copied triangles.
+    pub fn bytes(&self) -> usize {
+        self.level.bytes() + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+    }
+
+    /// Check the grid against `mesh`: lists well formed and ascending, no
+    /// triangle listed in a cell it misses, every triangle listed in every
+    /// cell it overlaps (cells shrunk by the insertion slack).
+    pub fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
+        check_copy(&self.tris, mesh)?;
+        let (ids, bounds) = finite_ids(&self.tris);
+        if bounds != self.level.bounds {
+            return Err(format!("grid box {:?}, the triangles' {bounds:?}", self.level.bounds));
+        }
+        check_level(&self.level, &self.tris, "grid")?;
+        for &id in &ids {
+            let t = &self.tris[id as usize];
+            covered(&self.level, t, |c| listed(&self.level, c, id, "grid"))?;
+        }
+        Ok(())
+    }
+
+    #[inline(always)]
+    fn trace_mb<const ANY_HIT: bool, const MB: usize>(&self, r: &TravRay, t0: f32) -> Hit {
+        let mut best = Hit::MISS;
+        let mut tmax = r.tmax;
+        let mut mb = Mailbox::<MB>::new();
+        self.level.walk(r, t0, |cell, _, t_exit| {
+            if test_list::<T, ANY_HIT, MB>(&self.tris, self.level.list(cell), r, &mut best, &mut tmax, &mut mb) {
+                return true;
+            }
+            tmax < lower(t_exit)
+        });
+        best
+    }
+}
+
+impl<T: TriangleTest> Intersector for Grid<T> {
+    type Test = T;
+
+    #[inline]
+    fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit {
+        if !ray.is_valid() {
+            return Hit::MISS;
+        }
+        let r = TravRay::new(ray);
+        let Some((t0, _)) = self.level.bounds.intersect(r.org, r.inv_dir, r.tmin, r.tmax) else {
+            return Hit::MISS;
+        };
+        if self.mailbox {
+            self.trace_mb::<ANY_HIT, GRID_MAILBOX>(&r, t0)
+        } else {
+            self.trace_mb::<ANY_HIT, 0>(&r, t0)
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// validation helpers, shared with the two-level grid
+// ---------------------------------------------------------------------------
+
+pub(crate) fn check_copy(tris: &[[Vec3; 3]], mesh: &TriangleMesh) -> Result<(), String> {
+    if tris.len() != mesh.len() {
+        return Err(format!("{} triangles copied of {}", tris.len(), mesh.len()));
+    }
+    for (i, t) in tris.iter().enumerate() {
+        let m = mesh.triangle(i);
+        if t.iter().zip(&m).any(|(a, b)| a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits)) {
+            return Err(format!("triangle {i} is not the mesh's"));
+        }
+    }
+    Ok(())
+}
+
+/// Offsets and lists well formed, lists ascending, every entry a finite
+/// triangle that overlaps its cell (grown by twice the slack).
+pub(crate) fn check_level(l: &Level, tris: &[[Vec3; 3]], what: &str) -> Result<(), String> {
+    let cells = l.cells();
+    if l.start.len() != cells + 1 || l.start[0] != 0 || l.start[cells] as usize != l.refs.len() {
+        return Err(format!("{what}: cell offsets malformed"));
+    }
+    if l.res.contains(&0) {
+        return Err(format!("{what}: resolution {:?}", l.res));
+    }
+    for c in 0..cells {
+        if l.start[c] > l.start[c + 1] {
+            return Err(format!("{what}: offsets of cell {c} decrease"));
+        }
+        let ids = l.list(c);
+        let (lo, hi) = overlap::grown(&l.cell_box(l.coords(c)), 2.0 * l.slack);
+        for (j, &id) in ids.iter().enumerate() {
+            if j > 0 && ids[j - 1] >= id {
+                return Err(format!("{what}: cell {c}: list not strictly ascending"));
+            }
+            let t = tris.get(id as usize).ok_or(format!("{what}: cell {c} lists triangle {id}"))?;
+            if !finite(t) {
+                return Err(format!("{what}: cell {c} lists the non-finite triangle {id}"));
+            }
+            if !tri_box_overlap64(t, lo, hi) {
+                return Err(format!("{what}: cell {c} lists triangle {id}, which misses it"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Call `f` for every cell of `l` that `t` overlaps with the cell shrunk by
+/// the slack.
+pub(crate) fn covered(
+    l: &Level,
+    t: &[Vec3; 3],
+    mut f: impl FnMut(usize) -> Result<(), String>,
+) -> Result<(), String> {
+    let b = Aabb::from_points(t);
+    let r = [0, 1, 2].map(|a| l.range(a, b.min[a], b.max[a]));
+    for z in r[2].0..=r[2].1 {
+        for y in r[1].0..=r[1].1 {
+            for x in r[0].0..=r[0].1 {
+                let c = [x, y, z];
+                let (lo, hi) = overlap::grown(&l.cell_box(c), -l.slack);
+                if tri_box_overlap64(t, lo, hi) {
+                    f(l.index(c))?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn listed(l: &Level, c: usize, id: u32, what: &str) -> Result<(), String> {
+    if l.list(c).binary_search(&id).is_ok() {
+        Ok(())
+    } else {
+        Err(format!("{what}: triangle {id} overlaps cell {c} {:?} but is not listed there", l.cell_box(l.coords(c))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolution_follows_the_aspect() {
+        let b = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 2.0, 1.0));
+        let r = resolution(1000, &b, 1.0, 1 << 20);
+        // 1000 cells for a 4:2:1 box: 20 x 10 x 5
+        assert_eq!(r, [20, 10, 5]);
+        // a flat box: one cell across, the rule in 2D
+        let flat = Aabb::new(Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0));
+        assert_eq!(resolution(100, &flat, 1.0, 1 << 20), [10, 10, 1]);
+        // the cap
+        let r = resolution(1_000_000, &b, 4.0, 1000);
+        assert!(r.iter().map(|&x| x as usize).product::<usize>() <= 1000, "{r:?}");
+        assert_eq!(resolution(0, &b, 1.0, 100), [1, 1, 1]);
+    }
+
+    #[test]
+    fn range_is_exact() {
+        let mut l = Level::new(Aabb::new(Vec3::ZERO, Vec3::splat(4.0)), [4, 4, 4]);
+        l.start = vec![0; 65];
+        assert_eq!(l.range(0, 0.5, 0.7), (0, 0));
+        assert_eq!(l.range(0, 1.0, 1.0), (0, 1), "a point on a plane touches both cells");
+        assert_eq!(l.range(0, -3.0, 9.0), (0, 3));
+        assert_eq!(l.range(0, 2.5, 3.0), (2, 3));
+    }
+}

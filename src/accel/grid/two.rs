@@ -1,0 +1,259 @@
+//! The two-level grid: a coarse uniform grid whose dense cells hold finer
+//! grids (the lecture's "geschachtelte Gitter"; Jevans and Wyvill,
+//! "Adaptive voxel subdivision for ray tracing", GI 1989, with one level of
+//! nesting).
+//!
+//! The coarse level uses [`TOP_FACTOR`] times the density; a coarse cell
+//! with more than [`SUB_MIN`] triangles gets a finer grid, at the full
+//! density for its count, over the exact bounds of its triangles clipped to
+//! the cell (not the whole cell: a small detailed object in one huge cell
+//! gets its resolution where it is). The walk over the coarse level enters
+//! a cell's fine grid over the ray's interval in both; the mailbox and the
+//! closest hit are shared by the two levels.
+
+use super::{
+    GRID_MAILBOX, GridOptions, Level, check_copy, check_level, covered, finite_ids, listed, lower,
+    overlap, resolution, test_list,
+};
+use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
+use crate::accel::kdtree::copy_triangles;
+use crate::accel::kdtree::traverse::{Mailbox, fmin, widen};
+use crate::geometry::{TriangleMesh, TriangleTest};
+use crate::math::{Aabb, Hit, Ray, TravRay};
+use crate::trace::Intersector;
+use glam::Vec3;
+use std::marker::PhantomData;
+
+/// Coarse cells with more triangles than this hold a finer grid.
+pub const SUB_MIN: usize = 12;
+
+/// The coarse level's density relative to the options' density.
+pub const TOP_FACTOR: f32 = 0.125;
+
+const NO_SUB: u32 = u32::MAX;
+
+/// A two-level grid over a triangle mesh, with triangle test `T`. Owns a
+/// copy of the triangles.
+#[derive(Clone, Debug)]
+pub struct Grid2<T: TriangleTest> {
+    pub(crate) top: Level,
+    /// Per coarse cell: [`NO_SUB`] (its own list) or the index of its fine grid.
+    pub(crate) sub_of: Vec<u32>,
+    pub(crate) subs: Vec<Level>,
+    pub tris: Vec<[Vec3; 3]>,
+    /// Whether the kernels use the stack mailbox.
+    pub mailbox: bool,
+    _t: PhantomData<T>,
+}
+
+/// `b` grown by `d` on each side, rounded outward to `f32`.
+fn grow_f32(b: &Aabb, d: f64) -> Aabb {
+    let (lo, hi) = overlap::grown(b, d);
+    Aabb::new(
+        Vec3::new(f32_down(lo[0]), f32_down(lo[1]), f32_down(lo[2])),
+        Vec3::new(f32_up(hi[0]), f32_up(hi[1]), f32_up(hi[2])),
+    )
+}
+
+impl<T: TriangleTest> Grid2<T> {
+    /// Build over `mesh`. Triangles with a non-finite corner are left out.
+    /// `opts.max_cells` bounds the cells of both levels together.
+    pub fn build(mesh: &TriangleMesh, opts: &GridOptions) -> crate::Result<Self> {
+        opts.check()?;
+        let tris = copy_triangles(mesh)?;
+        let (ids, bounds) = finite_ids(&tris);
+        let res = resolution(ids.len(), &bounds, opts.density * TOP_FACTOR, opts.max_cells);
+        let mut top = Level::new(bounds, res);
+        top.fill(&tris, &ids)?;
+        let cells = top.cells();
+        let mut budget = opts.max_cells.saturating_sub(cells);
+        let mut sub_of = vec![NO_SUB; cells];
+        let mut subs = Vec::new();
+        for (c, sub) in sub_of.iter_mut().enumerate() {
+            let list = top.list(c);
+            if list.len() <= SUB_MIN || budget < 2 {
+                continue;
+            }
+            // -- the exact bounds of the cell's triangles inside the cell
+            let cell = grow_f32(&top.cell_box(top.coords(c)), top.slack);
+            let tight = list
+                .iter()
+                .filter_map(|&id| clip_bounds(&tris[id as usize], &cell))
+                .fold(Aabb::EMPTY, Aabb::union);
+            if tight.is_empty() {
+                continue;
+            }
+            let res = resolution(list.len(), &tight, opts.density, budget);
+            let n: usize = res.iter().map(|&r| r as usize).product();
+            if n < 2 {
+                continue;
+            }
+            let list = list.to_vec();
+            let mut fine = Level::new(tight, res);
+            fine.fill(&tris, &list)?;
+            budget -= n;
+            *sub = subs.len() as u32;
+            subs.push(fine);
+        }
+        // -- the coarse lists of cells with a fine grid are not needed
+        if !subs.is_empty() {
+            let mut start = Vec::with_capacity(cells + 1);
+            let mut refs = Vec::new();
+            for (c, &s) in sub_of.iter().enumerate() {
+                start.push(refs.len() as u32);
+                if s == NO_SUB {
+                    refs.extend_from_slice(top.list(c));
+                }
+            }
+            start.push(refs.len() as u32);
+            top.start = start;
+            top.refs = refs;
+        }
+        Ok(Grid2 {
+            top,
+            sub_of,
+            subs,
+            tris,
+            mailbox: true,
+            _t: PhantomData,
+        })
+    }
+
+    /// Cells of the coarse level per axis.
+    pub fn resolution(&self) -> [u32; 3] {
+        self.top.res
+    }
+
+    /// Cells of both levels.
+    pub fn cell_count(&self) -> usize {
+        self.top.cells() + self.subs.iter().map(Level::cells).sum::<usize>()
+    }
+
+    /// The number of fine grids.
+    pub fn sub_count(&self) -> usize {
+        self.subs.len()
+    }
+
+    /// Entries in the cells' lists, both levels.
+    pub fn ref_count(&self) -> usize {
+        self.top.refs.len() + self.subs.iter().map(|s| s.refs.len()).sum::<usize>()
+    }
+
+    /// Bytes of both levels and the copied triangles.
+    pub fn bytes(&self) -> usize {
+        self.top.bytes()
+            + self.sub_of.len() * 4
+            + self.subs.iter().map(Level::bytes).sum::<usize>()
+            + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+    }
+
+    /// Check both levels against `mesh`: as [`Grid::validate`](super::Grid::validate)
+    /// for each, every fine grid inside its coarse cell and holding the
+    /// whole part of every triangle inside the cell, and each fine grid
+    /// used by one cell.
+    pub fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
+        check_copy(&self.tris, mesh)?;
+        let (ids, bounds) = finite_ids(&self.tris);
+        if bounds != self.top.bounds {
+            return Err(format!("grid2 box {:?}, the triangles' {bounds:?}", self.top.bounds));
+        }
+        check_level(&self.top, &self.tris, "grid2 coarse")?;
+        if self.sub_of.len() != self.top.cells() {
+            return Err("grid2: one fine-grid slot per coarse cell expected".into());
+        }
+        let mut used = vec![false; self.subs.len()];
+        for (c, &s) in self.sub_of.iter().enumerate() {
+            if s == NO_SUB {
+                continue;
+            }
+            let sub = self.subs.get(s as usize).ok_or(format!("grid2: cell {c} has fine grid {s}"))?;
+            if std::mem::replace(&mut used[s as usize], true) {
+                return Err(format!("grid2: fine grid {s} used twice"));
+            }
+            if !self.top.list(c).is_empty() {
+                return Err(format!("grid2: cell {c} has a fine grid and a list"));
+            }
+            let cell = grow_f32(&self.top.cell_box(self.top.coords(c)), 2.0 * self.top.slack);
+            if !cell.contains(&sub.bounds) {
+                return Err(format!("grid2: fine grid {s} {:?} leaves its cell {cell:?}", sub.bounds));
+            }
+            check_level(sub, &self.tris, "grid2 fine")?;
+        }
+        if let Some(s) = used.iter().position(|&u| !u) {
+            return Err(format!("grid2: fine grid {s} is used by no cell"));
+        }
+        for &id in &ids {
+            let t = &self.tris[id as usize];
+            covered(&self.top, t, |c| {
+                let s = self.sub_of[c];
+                if s == NO_SUB {
+                    return listed(&self.top, c, id, "grid2 coarse");
+                }
+                let sub = &self.subs[s as usize];
+                let cell = grow_f32(&self.top.cell_box(self.top.coords(c)), -self.top.slack);
+                if let Some(part) = clip_bounds(t, &cell)
+                    && !grow_f32(&sub.bounds, sub.slack).contains(&part)
+                {
+                    return Err(format!(
+                        "grid2: triangle {id} in cell {c} reaches {part:?}, outside its fine grid {:?}",
+                        sub.bounds
+                    ));
+                }
+                covered(sub, t, |c2| listed(sub, c2, id, "grid2 fine"))
+            })?;
+        }
+        Ok(())
+    }
+
+    #[inline(always)]
+    fn trace_mb<const ANY_HIT: bool, const MB: usize>(&self, r: &TravRay, t0: f32) -> Hit {
+        let mut best = Hit::MISS;
+        let mut tmax = r.tmax;
+        let mut mb = Mailbox::<MB>::new();
+        self.top.walk(r, t0, |cell, t_enter, t_exit| {
+            let s = self.sub_of[cell];
+            if s == NO_SUB {
+                if test_list::<T, ANY_HIT, MB>(&self.tris, self.top.list(cell), r, &mut best, &mut tmax, &mut mb) {
+                    return true;
+                }
+            } else {
+                // -- the fine grid, over the ray's interval in it and in the cell
+                let sub = &self.subs[s as usize];
+                let clip = sub.bounds.intersect(r.org, r.inv_dir, widen(t_enter).0, fmin(tmax, widen(t_exit).1));
+                if let Some((a, _)) = clip {
+                    let stop = sub.walk(r, a, |c, _, t_out| {
+                        if test_list::<T, ANY_HIT, MB>(&self.tris, sub.list(c), r, &mut best, &mut tmax, &mut mb) {
+                            return true;
+                        }
+                        tmax < lower(fmin(t_out, t_exit))
+                    });
+                    if stop {
+                        return true;
+                    }
+                }
+            }
+            tmax < lower(t_exit)
+        });
+        best
+    }
+}
+
+impl<T: TriangleTest> Intersector for Grid2<T> {
+    type Test = T;
+
+    #[inline]
+    fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit {
+        if !ray.is_valid() {
+            return Hit::MISS;
+        }
+        let r = TravRay::new(ray);
+        let Some((t0, _)) = self.top.bounds.intersect(r.org, r.inv_dir, r.tmin, r.tmax) else {
+            return Hit::MISS;
+        };
+        if self.mailbox {
+            self.trace_mb::<ANY_HIT, GRID_MAILBOX>(&r, t0)
+        } else {
+            self.trace_mb::<ANY_HIT, 0>(&r, t0)
+        }
+    }
+}
