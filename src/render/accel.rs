@@ -1,0 +1,637 @@
+//! The scene's accelerators and the one query interface over them.
+//!
+//! - Triangles: the 4-wide BVH ([`Bvh4`], watertight test, 4-triangle
+//!   leaf blocks), with its 8-ray packet kernel.
+//! - Spheres and axis-aligned boxes: a binary BVH each, from the same SAH
+//!   builder over their bounding boxes ([`crate::accel::build::build`]),
+//!   primitives reordered into leaf order; single-ray traversal (near child
+//!   first), the primitives' own tests in the leaves.
+//! - Planes (unbounded): tested one by one.
+//!
+//! [`SceneGeom`] combines the layers into one [`Intersector`], with one
+//! `const bool` per layer: the layers a scene does not have are not in the
+//! code at all (no sphere test, not even an empty-tree check, in a
+//! triangle-only scene). Primitive ids are global: triangles first, then
+//! spheres, boxes, planes. [`SceneTracer`] is the interface the integrator
+//! sees: whole wavefronts at a time (one dynamic call per wavefront, never
+//! per ray), answered as [`Surf`] records built once per final hit.
+
+use crate::accel::build::{BuildPrim, build};
+use crate::accel::bvh2::Bvh2Node;
+use crate::accel::{BuildOptions, Bvh4, MAX_DEPTH};
+use crate::geometry::Watertight;
+use crate::geometry::aabox::AaBox;
+use crate::geometry::plane::Plane;
+use crate::geometry::sphere::Sphere;
+use crate::math::{Aabb, Hit, Ray};
+use crate::scene::Scene;
+use crate::trace::Intersector;
+use crate::trace::packet8::{LANES, Packet8};
+use crate::trace::stream::{BATCH, COHERENT_BELOW, Wavefront, direction_spread, sort_batch};
+use bumpalo::Bump;
+use glam::Vec3;
+use wide::f32x8;
+
+/// A bounded analytic primitive.
+pub trait Shape: Copy + Send + Sync {
+    fn bounds(&self) -> Aabb;
+    /// The closest hit with `ray.tmin <= t <= tmax`.
+    fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32>;
+    /// The unit outward normal at the hit of `ray` at `t`.
+    fn normal(&self, ray: &Ray, t: f32) -> Vec3;
+}
+
+impl Shape for Sphere {
+    fn bounds(&self) -> Aabb {
+        Sphere::bounds(self)
+    }
+    #[inline(always)]
+    fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
+        self.intersect(ray, tmax).map(|h| h.t)
+    }
+    fn normal(&self, ray: &Ray, t: f32) -> Vec3 {
+        // The same root again, with the test's accurate normal.
+        self.intersect(ray, t)
+            .map(|h| h.normal)
+            .unwrap_or_else(|| (ray.at(t) - self.center).normalize_or(Vec3::Z))
+    }
+}
+
+impl Shape for AaBox {
+    fn bounds(&self) -> Aabb {
+        AaBox::bounds(self)
+    }
+    #[inline(always)]
+    fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
+        self.intersect(ray, tmax).map(|h| h.t)
+    }
+    fn normal(&self, ray: &Ray, t: f32) -> Vec3 {
+        self.intersect(ray, t).map_or(Vec3::Z, |h| h.normal)
+    }
+}
+
+/// A binary BVH over analytic primitives, which are stored in leaf order.
+#[derive(Clone, Debug)]
+pub struct ShapeBvh<T: Shape> {
+    pub nodes: Vec<Bvh2Node>,
+    pub prims: Vec<T>,
+    /// The material of each primitive (in leaf order).
+    pub materials: Vec<u32>,
+}
+
+impl<T: Shape> ShapeBvh<T> {
+    pub fn build(items: &[T], materials: &[u32]) -> Self {
+        let prims: Vec<BuildPrim> = items
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let b = s.bounds();
+                BuildPrim {
+                    bounds: b,
+                    centroid: b.center(),
+                    id: i as u32,
+                }
+            })
+            .collect();
+        let opts = BuildOptions {
+            max_leaf: 4,
+            ..Default::default()
+        };
+        let b2 = build(prims, &opts);
+        ShapeBvh {
+            nodes: b2.nodes,
+            prims: b2.prim_ids.iter().map(|&i| items[i as usize]).collect(),
+            materials: b2.prim_ids.iter().map(|&i| materials[i as usize]).collect(),
+        }
+    }
+
+    /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index)`.
+    #[inline]
+    pub fn trace<const ANY_HIT: bool>(
+        &self,
+        ray: &Ray,
+        inv: Vec3,
+        tmax: f32,
+    ) -> Option<(f32, u32)> {
+        let nodes = &self.nodes;
+        let org = ray.org;
+        nodes[0].bounds().intersect(org, inv, ray.tmin, tmax)?;
+        let mut tmax = tmax;
+        let mut best = None;
+        let mut stack = [(0u32, 0f32); MAX_DEPTH];
+        let mut sp = 0;
+        let mut cur = 0usize;
+        loop {
+            let n = &nodes[cur];
+            if n.is_leaf() {
+                // -- leaf: the primitives' own tests
+                for i in n.first..n.first + n.count {
+                    if let Some(t) = self.prims[i as usize].hit(ray, tmax) {
+                        best = Some((t, i));
+                        if ANY_HIT {
+                            return best;
+                        }
+                        tmax = t;
+                    }
+                }
+            } else {
+                // -- interior: both children, the nearer first
+                let a = n.first as usize;
+                let ha = nodes[a].bounds().intersect(org, inv, ray.tmin, tmax);
+                let hb = nodes[a + 1].bounds().intersect(org, inv, ray.tmin, tmax);
+                match (ha, hb) {
+                    (Some(x), Some(y)) => {
+                        let (near, far, tfar) = if ANY_HIT || x.0 <= y.0 {
+                            (a, a + 1, y.0)
+                        } else {
+                            (a + 1, a, x.0)
+                        };
+                        stack[sp] = (far as u32, tfar);
+                        sp += 1;
+                        cur = near;
+                        continue;
+                    }
+                    (Some(_), None) => {
+                        cur = a;
+                        continue;
+                    }
+                    (None, Some(_)) => {
+                        cur = a + 1;
+                        continue;
+                    }
+                    (None, None) => {}
+                }
+            }
+            // -- pop the next node still in front of the closest hit
+            loop {
+                if sp == 0 {
+                    return best;
+                }
+                sp -= 1;
+                let (node, tn) = stack[sp];
+                if tn <= tmax {
+                    cur = node as usize;
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Every accelerator of a scene, built once.
+pub struct SceneAccel {
+    pub mesh: Bvh4<Watertight>,
+    pub spheres: ShapeBvh<Sphere>,
+    pub boxes: ShapeBvh<AaBox>,
+    pub planes: Vec<Plane>,
+    pub plane_materials: Vec<u32>,
+    pub sphere_base: u32,
+    pub box_base: u32,
+    pub plane_base: u32,
+}
+
+impl SceneAccel {
+    pub fn build(scene: &Scene) -> crate::Result<Self> {
+        if scene.primitive_count() >= u32::MAX as usize - 1 {
+            return Err(crate::Error::invalid("the scene has too many primitives"));
+        }
+        let opts = BuildOptions {
+            block_size: 4,
+            ..Default::default()
+        };
+        let mesh = Bvh4::<Watertight>::build(&scene.mesh, &opts)?;
+        let sphere_base = scene.mesh.len() as u32;
+        let box_base = sphere_base + scene.spheres.len() as u32;
+        let plane_base = box_base + scene.boxes.len() as u32;
+        Ok(SceneAccel {
+            mesh,
+            spheres: ShapeBvh::build(&scene.spheres, &scene.sphere_materials),
+            boxes: ShapeBvh::build(&scene.boxes, &scene.box_materials),
+            planes: scene.planes.clone(),
+            plane_materials: scene.plane_materials.clone(),
+            sphere_base,
+            box_base,
+            plane_base,
+        })
+    }
+}
+
+/// The surface at a ray's closest hit: what shading needs, built once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Surf {
+    /// `+inf` on a miss.
+    pub t: f32,
+    /// Global primitive id; `u32::MAX` on a miss.
+    pub prim: u32,
+    pub material: u32,
+    /// Unit geometric normal: outward for closed primitives, the winding's
+    /// for triangles, the stored one for planes.
+    pub ng: Vec3,
+    /// Unit shading normal, on the same side as `ng`.
+    pub ns: Vec3,
+    /// Whether the primitive bounds a volume (spheres, boxes, triangles;
+    /// not planes), so that crossing it enters or leaves a medium.
+    pub closed: bool,
+}
+
+impl Surf {
+    pub const MISS: Surf = Surf {
+        t: f32::INFINITY,
+        prim: u32::MAX,
+        material: 0,
+        ng: Vec3::Z,
+        ns: Vec3::Z,
+        closed: false,
+    };
+    #[inline]
+    pub fn is_hit(&self) -> bool {
+        self.prim != u32::MAX
+    }
+}
+
+/// Whole wavefronts against the scene: what the integrator calls.
+pub trait SceneTracer: Sync {
+    /// Closest hits of `rays` and their surfaces. `coherent`: the rays are
+    /// in an order where runs of 8 are coherent (primary rays of a tile),
+    /// so they are traced as packets without sorting.
+    fn closest(
+        &self,
+        arena: &mut Bump,
+        rays: &[Ray],
+        coherent: bool,
+        hits: &mut [Hit],
+        out: &mut [Surf],
+    );
+    /// Whether anything lies on each ray's interval.
+    fn occluded(
+        &self,
+        arena: &mut Bump,
+        rays: &[Ray],
+        coherent: bool,
+        hits: &mut [Hit],
+        out: &mut [bool],
+    );
+    /// Which layers this tracer tests (for the summary).
+    fn layers(&self) -> [bool; 4];
+}
+
+/// The scene's layers as one intersector, with the layers that are present
+/// chosen at compile time: `M` triangles, `S` spheres, `B` boxes, `P` planes.
+pub struct SceneGeom<'a, const M: bool, const S: bool, const B: bool, const P: bool> {
+    pub accel: &'a SceneAccel,
+    pub scene: &'a Scene,
+}
+
+impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
+    for SceneGeom<'_, M, S, B, P>
+{
+    type Test = Watertight;
+
+    #[inline]
+    fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit {
+        let a = self.accel;
+        let mut best = Hit::MISS;
+        if M {
+            best = a.mesh.trace1::<ANY_HIT>(ray);
+            if ANY_HIT && best.is_hit() {
+                return best;
+            }
+        }
+        if S || B || P {
+            if !ray.is_valid() {
+                return Hit::MISS;
+            }
+            let inv = Vec3::ONE / ray.dir;
+            self.analytic1::<ANY_HIT>(ray, inv, &mut best);
+        }
+        best
+    }
+
+    #[inline]
+    fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
+        let a = self.accel;
+        if M {
+            <Bvh4<Watertight> as Intersector>::trace8::<ANY_HIT>(&a.mesh, p, hits);
+        }
+        if S || B {
+            let mut m = p.valid;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if ANY_HIT && hits[l].is_hit() {
+                    continue;
+                }
+                let ray = p.ray(l);
+                self.bounded1::<ANY_HIT>(&ray, Vec3::ONE / ray.dir, &mut hits[l]);
+            }
+        }
+        if P {
+            // Planes, 8 lanes at a time, below each lane's closest hit so far.
+            let mut tmax = [f32::NEG_INFINITY; LANES];
+            let ray_tmax = p.tmax.to_array();
+            for (l, tm) in tmax.iter_mut().enumerate() {
+                if p.valid >> l & 1 != 0 && !(ANY_HIT && hits[l].is_hit()) {
+                    *tm = ray_tmax[l].min(hits[l].t);
+                }
+            }
+            let mut tmax = f32x8::new(tmax);
+            for (k, plane) in a.planes.iter().enumerate() {
+                let (mask, t) = plane.intersect8(p.org, p.dir, p.tmin, tmax);
+                if mask == 0 {
+                    continue;
+                }
+                let ta = t.to_array();
+                let mut mm = mask;
+                while mm != 0 {
+                    let l = mm.trailing_zeros() as usize;
+                    mm &= mm - 1;
+                    hits[l] = Hit {
+                        t: ta[l],
+                        prim: a.plane_base + k as u32,
+                        u: 0.0,
+                        v: 0.0,
+                    };
+                }
+                if ANY_HIT {
+                    tmax = crate::trace::packet8::lane_mask(mask).select(f32x8::NEG_INFINITY, tmax);
+                } else {
+                    tmax = tmax.min(t);
+                }
+            }
+        }
+    }
+}
+
+impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M, S, B, P> {
+    /// Spheres and boxes for one ray, below `best`.
+    #[inline(always)]
+    fn bounded1<const ANY_HIT: bool>(&self, ray: &Ray, inv: Vec3, best: &mut Hit) {
+        let a = self.accel;
+        let mut tmax = ray.tmax.min(best.t);
+        if S && let Some((t, i)) = a.spheres.trace::<ANY_HIT>(ray, inv, tmax) {
+            *best = Hit {
+                t,
+                prim: a.sphere_base + i,
+                u: 0.0,
+                v: 0.0,
+            };
+            if ANY_HIT {
+                return;
+            }
+            tmax = t;
+        }
+        if B && let Some((t, i)) = a.boxes.trace::<ANY_HIT>(ray, inv, tmax) {
+            *best = Hit {
+                t,
+                prim: a.box_base + i,
+                u: 0.0,
+                v: 0.0,
+            };
+        }
+    }
+
+    /// Every analytic layer for one ray, below `best`.
+    #[inline(always)]
+    fn analytic1<const ANY_HIT: bool>(&self, ray: &Ray, inv: Vec3, best: &mut Hit) {
+        if S || B {
+            self.bounded1::<ANY_HIT>(ray, inv, best);
+            if ANY_HIT && best.is_hit() {
+                return;
+            }
+        }
+        if P {
+            let a = self.accel;
+            let mut tmax = ray.tmax.min(best.t);
+            for (k, plane) in a.planes.iter().enumerate() {
+                if let Some(h) = plane.intersect(ray, tmax) {
+                    *best = Hit {
+                        t: h.t,
+                        prim: a.plane_base + k as u32,
+                        u: 0.0,
+                        v: 0.0,
+                    };
+                    if ANY_HIT {
+                        return;
+                    }
+                    tmax = h.t;
+                }
+            }
+        }
+    }
+
+    /// The surface record of a final hit.
+    #[inline]
+    fn surface(&self, ray: &Ray, h: &Hit) -> Surf {
+        if !h.is_hit() {
+            return Surf::MISS;
+        }
+        let a = self.accel;
+        let sc = self.scene;
+        let id = h.prim;
+        if M && id < a.sphere_base {
+            let i = id as usize;
+            let ng = sc.mesh.geometric_normal(i).normalize_or(Vec3::Z);
+            let mut ns = ng;
+            if !sc.vertex_normals.is_empty() {
+                let [i0, i1, i2] = sc.mesh.indices[i];
+                let n = [i0, i1, i2].map(|k| sc.vertex_normals[k as usize]);
+                if n.iter().all(|n| *n != Vec3::ZERO) {
+                    let b = [1.0 - h.u - h.v, h.u, h.v];
+                    let sn = (n[0] * b[0] + n[1] * b[1] + n[2] * b[2]).normalize_or(ng);
+                    // Keep the shading normal on the geometric normal's side.
+                    ns = if sn.dot(ng) > 0.0 { sn } else { ng };
+                }
+            }
+            return Surf {
+                t: h.t,
+                prim: id,
+                material: sc.triangle_materials[i],
+                ng,
+                ns,
+                closed: true,
+            };
+        }
+        if S && id >= a.sphere_base && id < a.box_base {
+            let i = (id - a.sphere_base) as usize;
+            let n = a.spheres.prims[i].normal(ray, h.t);
+            return Surf {
+                t: h.t,
+                prim: id,
+                material: a.spheres.materials[i],
+                ng: n,
+                ns: n,
+                closed: true,
+            };
+        }
+        if B && id >= a.box_base && id < a.plane_base {
+            let i = (id - a.box_base) as usize;
+            let n = a.boxes.prims[i].normal(ray, h.t);
+            return Surf {
+                t: h.t,
+                prim: id,
+                material: a.boxes.materials[i],
+                ng: n,
+                ns: n,
+                closed: true,
+            };
+        }
+        let i = (id - a.plane_base) as usize;
+        let n = a.planes[i].normal;
+        Surf {
+            t: h.t,
+            prim: id,
+            material: a.plane_materials[i],
+            ng: n,
+            ns: n,
+            closed: false,
+        }
+    }
+}
+
+/// Trace up to [`BATCH`] rays into `hits`: runs of 8 as packets when the
+/// caller says they are coherent (primary rays in tile order); otherwise by
+/// the stream kernel's policy: coherence measured first
+/// ([`direction_spread`] below [`COHERENT_BELOW`]), and a coherent batch
+/// sorted into a wavefront (octant, then Morton order of origin and
+/// direction, [`sort_batch`]) and cut into packets of one octant, an
+/// incoherent one traced one ray at a time in its own order.
+pub fn trace_chunk<I: Intersector, const ANY_HIT: bool>(
+    accel: &I,
+    arena: &mut Bump,
+    rays: &[Ray],
+    hits: &mut [Hit],
+    coherent: bool,
+) {
+    assert!(rays.len() <= BATCH && rays.len() == hits.len());
+    if coherent {
+        for (r8, h8) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
+            let p = Packet8::new(r8);
+            let mut h = [Hit::MISS; LANES];
+            accel.trace8::<ANY_HIT>(&p, &mut h);
+            h8.copy_from_slice(&h[..r8.len()]);
+        }
+        return;
+    }
+    if direction_spread(rays) >= COHERENT_BELOW {
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = accel.trace1::<ANY_HIT>(r);
+        }
+        return;
+    }
+    arena.reset();
+    let keys = sort_batch(arena, rays);
+    let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
+    let n = wf.len();
+    let cols = [
+        &*wf.org[0],
+        &*wf.org[1],
+        &*wf.org[2],
+        &*wf.dir[0],
+        &*wf.dir[1],
+        &*wf.dir[2],
+        &*wf.tmin,
+        &*wf.tmax,
+    ];
+    let octant = |i: usize| keys[i] >> 60;
+    let mut start = 0;
+    while start < n {
+        let o = octant(start);
+        let mut end = start + 1;
+        while end < n && end - start < LANES && octant(end) == o {
+            end += 1;
+        }
+        let p = Packet8::from_soa(cols, start, end - start);
+        let mut h = [Hit::MISS; LANES];
+        accel.trace8::<ANY_HIT>(&p, &mut h);
+        for (l, i) in (start..end).enumerate() {
+            hits[wf.index[i] as usize] = h[l];
+        }
+        start = end;
+    }
+}
+
+impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
+    for SceneGeom<'_, M, S, B, P>
+{
+    fn closest(
+        &self,
+        arena: &mut Bump,
+        rays: &[Ray],
+        coherent: bool,
+        hits: &mut [Hit],
+        out: &mut [Surf],
+    ) {
+        assert!(rays.len() == hits.len() && rays.len() == out.len());
+        for ((r, h), o) in rays
+            .chunks(BATCH)
+            .zip(hits.chunks_mut(BATCH))
+            .zip(out.chunks_mut(BATCH))
+        {
+            trace_chunk::<Self, false>(self, arena, r, h, coherent);
+            for ((ray, hit), s) in r.iter().zip(h.iter()).zip(o.iter_mut()) {
+                *s = self.surface(ray, hit);
+            }
+        }
+    }
+
+    fn occluded(
+        &self,
+        arena: &mut Bump,
+        rays: &[Ray],
+        coherent: bool,
+        hits: &mut [Hit],
+        out: &mut [bool],
+    ) {
+        assert!(rays.len() == hits.len() && rays.len() == out.len());
+        for ((r, h), o) in rays
+            .chunks(BATCH)
+            .zip(hits.chunks_mut(BATCH))
+            .zip(out.chunks_mut(BATCH))
+        {
+            trace_chunk::<Self, true>(self, arena, r, h, coherent);
+            for (hit, b) in h.iter().zip(o.iter_mut()) {
+                *b = hit.is_hit();
+            }
+        }
+    }
+
+    fn layers(&self) -> [bool; 4] {
+        [M, S, B, P]
+    }
+}
+
+/// Run `f` with the tracer whose layers are `layers` (triangles, spheres,
+/// boxes, planes): the one place where the 16 combinations are
+/// instantiated. The choice is made once per render.
+pub fn with_tracer<R>(
+    layers: [bool; 4],
+    accel: &SceneAccel,
+    scene: &Scene,
+    f: impl FnOnce(&dyn SceneTracer) -> R,
+) -> R {
+    macro_rules! arms {
+        ($(($m:literal, $s:literal, $b:literal, $p:literal)),*) => {
+            match layers {
+                $([$m, $s, $b, $p] => f(&SceneGeom::<$m, $s, $b, $p> { accel, scene }),)*
+            }
+        };
+    }
+    arms!(
+        (false, false, false, false),
+        (false, false, false, true),
+        (false, false, true, false),
+        (false, false, true, true),
+        (false, true, false, false),
+        (false, true, false, true),
+        (false, true, true, false),
+        (false, true, true, true),
+        (true, false, false, false),
+        (true, false, false, true),
+        (true, false, true, false),
+        (true, false, true, true),
+        (true, true, false, false),
+        (true, true, false, true),
+        (true, true, true, false),
+        (true, true, true, true)
+    )
+}

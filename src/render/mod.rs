@@ -1,0 +1,332 @@
+//! Rendering: a [`Scene`] to a [`Film`] of linear radiance, and the
+//! `strahl render` command.
+//!
+//! ```text
+//!  scene ──> SceneFeatures ──> accelerators (only those the scene needs)
+//!                 │
+//!                 └──> one monomorphised path: SceneGeom<M, S, B, P> (layers)
+//!                      × Whitted::render::<TRANSPARENT, TEXTURES>
+//!  tiles ──> primary wavefront ──> closest hits ──> shading ──> shadow wavefront
+//!                  ^                                   │
+//!                  └──── reflection / refraction ──────┘   (until max depth or empty)
+//! ```
+//!
+//! - [`camera`]: the pinhole; [`sampling`]: pixel sample positions.
+//! - [`accel`]: the accelerators per primitive kind and the combined
+//!   intersector, one const flag per kind.
+//! - [`integrator::whitted`]: the wavefront integrator.
+//! - [`shading`], [`lights`]: the lecture's local illumination, mirror and
+//!   refraction directions, light samples.
+//! - [`offset`]: where secondary rays start (Wächter and Binder 2019).
+//! - [`film`]: PNG (sRGB or the card's linear mapping) and PFM output.
+
+pub mod accel;
+pub mod camera;
+pub mod film;
+pub mod integrator;
+pub mod lights;
+pub mod offset;
+pub mod sampling;
+pub mod shading;
+
+use crate::engine::{default_threads, with_threads};
+use crate::error::{Error, Result};
+use crate::report::time;
+use crate::scene::{self, Scene};
+use accel::{SceneAccel, with_tracer};
+use clap::Args;
+pub use film::Film;
+use film::ImageFormat;
+use integrator::whitted::Whitted;
+pub use integrator::whitted::{OffsetMode, RayCounts};
+use std::path::PathBuf;
+
+/// What to render: the scene's `[render]` settings, possibly overridden.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub max_depth: u32,
+    /// Test every primitive layer (triangles, spheres, boxes, planes)
+    /// whatever the scene has: for measuring what specialising saves.
+    pub general_layers: bool,
+    /// Run the general shading path (transparent shadows, refraction,
+    /// textures) whatever the scene uses. The image is the same either way.
+    pub general_shading: bool,
+    pub offset: OffsetMode,
+}
+
+impl RenderOptions {
+    /// The scene's own settings.
+    pub fn of(scene: &Scene) -> Self {
+        let s = &scene.settings;
+        RenderOptions {
+            width: s.width,
+            height: s.height,
+            spp: s.spp,
+            max_depth: s.max_depth,
+            general_layers: false,
+            general_shading: false,
+            offset: OffsetMode::Robust,
+        }
+    }
+}
+
+/// What a render measured.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct RenderStats {
+    pub rays: RayCounts,
+    /// Seconds to build the accelerators.
+    pub build_secs: f64,
+    /// Seconds to trace and shade.
+    pub render_secs: f64,
+    pub threads: usize,
+    /// The code path: the layers tested and the shading variant.
+    pub path: String,
+}
+
+impl RenderStats {
+    pub fn mrays_per_s(&self) -> f64 {
+        self.rays.total() as f64 / self.render_secs.max(1e-12) / 1e6
+    }
+}
+
+/// A rendered image and its statistics.
+#[derive(Clone, Debug)]
+pub struct RenderOutput {
+    pub film: Film,
+    pub stats: RenderStats,
+}
+
+/// Render `scene` on the current rayon pool; `progress(k)` is called as
+/// tiles finish (with the number finished since the last call), `tiles` is
+/// told the total first.
+pub fn render(
+    scene: &Scene,
+    opts: &RenderOptions,
+    tiles: &dyn Fn(u64),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<RenderOutput> {
+    scene::check_limits(
+        opts.width as u64,
+        opts.height as u64,
+        opts.spp as u64,
+        opts.max_depth as u64,
+    )?;
+    let f = &scene.features;
+    if f.area_lights || f.depth_of_field || f.motion {
+        return Err(Error::invalid(
+            "area lights, depth of field and motion come with distribution ray tracing",
+        ));
+    }
+    let (accel, build_secs) = time(|| SceneAccel::build(scene));
+    let accel = accel?;
+    let layers = if opts.general_layers {
+        [true; 4]
+    } else {
+        [f.triangles, f.spheres, f.boxes, f.planes]
+    };
+    let transparent = opts.general_shading || f.transparency;
+    let textures = opts.general_shading || f.textures;
+    let mut path: Vec<&str> = ["triangles", "spheres", "boxes", "planes"]
+        .iter()
+        .zip(layers)
+        .filter(|x| x.1)
+        .map(|x| *x.0)
+        .collect();
+    path.push(if transparent {
+        "transparent shadows"
+    } else {
+        "any-hit shadows"
+    });
+    if textures {
+        path.push("textures");
+    }
+    let threads = rayon::current_num_threads();
+    let ((film, rays), render_secs) = time(|| {
+        with_tracer(layers, &accel, scene, |tracer| {
+            let w = Whitted {
+                scene,
+                tracer,
+                camera: camera::Camera::new(&scene.camera, opts.width, opts.height),
+                width: opts.width,
+                height: opts.height,
+                spp: opts.spp,
+                max_depth: opts.max_depth,
+                offset: opts.offset,
+            };
+            tiles(w.tile_count());
+            match (transparent, textures) {
+                (false, false) => w.render::<false, false>(progress),
+                (false, true) => w.render::<false, true>(progress),
+                (true, false) => w.render::<true, false>(progress),
+                (true, true) => w.render::<true, true>(progress),
+            }
+        })
+    });
+    Ok(RenderOutput {
+        film,
+        stats: RenderStats {
+            rays,
+            build_secs,
+            render_secs,
+            threads,
+            path: format!(
+                "{} ({})",
+                match (opts.general_layers, opts.general_shading) {
+                    (false, false) => "specialised",
+                    (true, true) => "general",
+                    (true, false) => "general layers",
+                    (false, true) => "general shading",
+                },
+                path.join(", ")
+            ),
+        },
+    })
+}
+
+/// `strahl render`.
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    /// Scene file (TOML; see scenes/*.toml).
+    pub scene: PathBuf,
+    /// Output image: .png (8-bit, as the scene's [film] says) or .pfm (linear radiance, HDR).
+    #[arg(short, long)]
+    pub out: PathBuf,
+    /// Also write the linear radiance to this HDR file (.pfm).
+    #[arg(long)]
+    pub hdr: Option<PathBuf>,
+    /// Image width (default: the scene's; the height follows the scene's aspect unless given).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height (default: the scene's; the width follows the scene's aspect unless given).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Samples per pixel (default: the scene's).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Reflection and refraction bounces (default: the scene's).
+    #[arg(long)]
+    pub max_depth: Option<u32>,
+    /// Run the general code path (all primitive kinds, transparent shadows,
+    /// textures) instead of the one specialised to the scene: to measure
+    /// what specialising saves.
+    #[arg(long)]
+    pub general: bool,
+}
+
+/// Options from the scene and the command line's overrides.
+pub fn options(scene: &Scene, a: &RenderArgs) -> Result<RenderOptions> {
+    let mut o = RenderOptions::of(scene);
+    let (sw, sh) = (o.width as u64, o.height as u64);
+    let (w, h) = match (a.width, a.height) {
+        (Some(w), Some(h)) => (w as u64, h as u64),
+        (Some(w), None) => (w as u64, ((w as u64 * sh + sw / 2) / sw).max(1)),
+        (None, Some(h)) => (((h as u64 * sw + sh / 2) / sh).max(1), h as u64),
+        (None, None) => (sw, sh),
+    };
+    let spp = a.spp.map_or(o.spp as u64, |s| s as u64);
+    let depth = a.max_depth.map_or(o.max_depth as u64, |d| d as u64);
+    scene::check_limits(w, h, spp, depth)?;
+    (o.width, o.height, o.spp, o.max_depth) = (w as u32, h as u32, spp as u32, depth as u32);
+    o.general_layers = a.general;
+    o.general_shading = a.general;
+    Ok(o)
+}
+
+/// Run `strahl render`: load, build, render with a progress bar on stderr
+/// (hidden when stderr is not a terminal), write the image(s), print a
+/// summary. Nothing is written when anything fails.
+pub fn run(a: RenderArgs) -> Result<i32> {
+    // Check the outputs before the work: a bad extension or a missing
+    // directory should not cost a render.
+    let mut outputs = vec![(a.out.clone(), ImageFormat::of(&a.out)?)];
+    if let Some(h) = &a.hdr {
+        if ImageFormat::of(h)? != ImageFormat::Pfm {
+            return Err(Error::invalid(format!(
+                "--hdr {}: the HDR output is a .pfm file",
+                h.display()
+            )));
+        }
+        outputs.push((h.clone(), ImageFormat::Pfm));
+    }
+    for (p, _) in &outputs {
+        if let Some(dir) = p.parent()
+            && !dir.as_os_str().is_empty()
+            && !dir.is_dir()
+        {
+            return Err(Error::invalid(format!(
+                "{}: the directory {} does not exist",
+                p.display(),
+                dir.display()
+            )));
+        }
+    }
+    let (scene, load_secs) = time(|| scene::load(&a.scene));
+    let scene = scene?;
+    let opts = options(&scene, &a)?;
+    for n in &scene.notes {
+        eprintln!("note: {n}");
+    }
+    let threads = if a.threads == 0 {
+        default_threads()
+    } else {
+        a.threads
+    };
+    let bar =
+        indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let out = with_threads(threads, || {
+        render(&scene, &opts, &|n| bar.set_length(n), &|k| bar.inc(k))
+    })??;
+    bar.finish_and_clear();
+    for (p, fmt) in &outputs {
+        match fmt {
+            ImageFormat::Png => out.film.write_png(p, &scene.film)?,
+            ImageFormat::Pfm => out.film.write_pfm(p)?,
+        }
+    }
+    let s = &out.stats;
+    let r = &s.rays;
+    let names: Vec<String> = outputs.iter().map(|o| o.0.display().to_string()).collect();
+    println!(
+        "{}: {} x {}, {} spp, depth {}, {} primitives, {} threads",
+        names.join(", "),
+        opts.width,
+        opts.height,
+        opts.spp,
+        opts.max_depth,
+        scene.primitive_count(),
+        s.threads
+    );
+    println!("features: {}", scene.features);
+    println!("path: {}", s.path);
+    println!(
+        "time: load {:.3} s, build {:.3} s, render {:.3} s",
+        load_secs, s.build_secs, s.render_secs
+    );
+    println!(
+        "rays: {} primary, {} shadow, {} reflection, {} refraction, {} in all{}; {:.2} Mrays/s",
+        r.primary,
+        r.shadow,
+        r.reflection,
+        r.refraction,
+        r.total(),
+        if r.dropped > 0 {
+            format!(" ({} dropped at the wavefront limit)", r.dropped)
+        } else {
+            String::new()
+        },
+        s.mrays_per_s()
+    );
+    Ok(0)
+}

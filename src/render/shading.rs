@@ -1,0 +1,82 @@
+//! The lecture's local illumination and the directions of the secondary
+//! rays (Gumhold, "Raytracing": "Berechnung der Sekundärstrahlen").
+//!
+//! - Mirror direction: `v_r = v - 2 <n, v> n`.
+//! - Refraction (Snell's law, derived from `sin² + cos² = 1`):
+//!   `v_t = (n1/n2) (v - <n, v> n) - sqrt(1 - (n1/n2)² (1 - <n, v>²)) n`
+//!   for a unit `v` and the unit normal `n` on the side the ray comes from
+//!   (`<n, v> < 0`); a negative radicand is total internal reflection.
+//! - Local illumination: `r_a L_a + sum over unblocked lights of
+//!   V L_i (r_d <n, l> + r_s <v_r, l>^s)` (Phong, with the reflected view
+//!   direction against the light direction).
+
+use glam::Vec3;
+
+/// The mirror direction of `v` at a surface with unit normal `n` (either side).
+#[inline]
+pub fn reflect(v: Vec3, n: Vec3) -> Vec3 {
+    v - n * (2.0 * n.dot(v))
+}
+
+/// The refracted direction of the unit direction `v` at a surface whose unit
+/// normal `n` faces the incoming ray (`n·v <= 0`), with `eta = n1 / n2` (the
+/// index of the medium the ray is in over the index of the one it enters).
+/// `None` on total internal reflection.
+#[inline]
+pub fn refract(v: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
+    let c = n.dot(v);
+    let k = 1.0 - eta * eta * (1.0 - c * c);
+    if k < 0.0 {
+        return None;
+    }
+    Some((v - n * c) * eta - n * k.sqrt())
+}
+
+/// The critical angle (radians, from the normal) for light going from index
+/// `n1` into `n2`; `None` when `n1 <= n2` (no total internal reflection).
+pub fn critical_angle(n1: f32, n2: f32) -> Option<f32> {
+    (n1 > n2).then(|| (n2 / n1).asin())
+}
+
+/// The factor of one light's radiance: `r_d <n, l> + r_s max(0, <v_r, l>)^s`
+/// for `<n, l> > 0` (else 0), with `v_r` the mirror direction of the view ray.
+#[inline]
+pub fn phong(kd: Vec3, ks: Vec3, shininess: f32, n: Vec3, l: Vec3, v_r: Vec3) -> Vec3 {
+    let cos = n.dot(l);
+    if cos <= 0.0 {
+        return Vec3::ZERO;
+    }
+    let mut f = kd * cos;
+    if ks != Vec3::ZERO {
+        let c = v_r.dot(l);
+        if c > 0.0 {
+            f += ks * c.powf(shininess);
+        }
+    }
+    f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn snell_and_tir() {
+        let n = Vec3::Y;
+        let theta = 30f32.to_radians();
+        let v = Vec3::new(theta.sin(), -theta.cos(), 0.0);
+        let t = refract(v, n, 1.0 / 1.5).unwrap();
+        assert!((t.length() - 1.0).abs() < 1e-6);
+        let sin_t = t.x;
+        assert!((sin_t - theta.sin() / 1.5).abs() < 1e-6);
+        assert!(t.y < 0.0);
+        // From glass to air beyond the critical angle (41.8 degrees).
+        let crit = critical_angle(1.5, 1.0).unwrap();
+        assert!((crit.to_degrees() - 41.81).abs() < 0.01);
+        let a = crit + 0.01;
+        assert!(refract(Vec3::new(a.sin(), -a.cos(), 0.0), n, 1.5).is_none());
+        let a = crit - 0.01;
+        assert!(refract(Vec3::new(a.sin(), -a.cos(), 0.0), n, 1.5).is_some());
+        assert_eq!(reflect(v, n), Vec3::new(v.x, -v.y, 0.0));
+    }
+}

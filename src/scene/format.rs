@@ -1,0 +1,241 @@
+//! The scene file as written: the TOML tables, deserialised with serde
+//! before any checking. Every table rejects unknown keys
+//! (`deny_unknown_fields`); values that later checks may reject carry their
+//! span ([`Spanned`]) so that the error can name the line.
+//!
+//! The layout (see `scenes/*.toml` for complete files):
+//!
+//! ```toml
+//! [render]      # width, height, spp, max_depth, ambient (light), ior (of the scene)
+//! [film]        # encoding = "srgb" | "linear", exposure, offset
+//! [camera]      # eye, look_at | direction, up, fov (vertical, degrees), aperture, focus_distance
+//! [background]  # color = [r, g, b] | sky = { zenith, horizon, up, exponent }
+//! [[lights]]    # type = "point" (position) | "directional" (direction), color, intensity, falloff
+//! [textures.NAME]   # type = "checker", size, colors, axes, offset
+//! [materials.NAME]  # ambient, diffuse, specular, shininess, mirror, transmission, ior,
+//!                   # absorption, texture (or the lecture's r_a, r_d, r_s, s, r_r, r_t, n, sigma)
+//! [[shapes]]    # type = "sphere" | "plane" | "box" | "mesh", material, translate, scale, rotate
+//! ```
+
+use serde::Deserialize;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use std::collections::BTreeMap;
+use std::fmt;
+use toml::Spanned;
+
+/// Three numbers.
+pub type V3 = [f32; 3];
+
+/// A colour or a scale: one number (the same on all three channels or axes)
+/// or an array of three.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triple(pub [f32; 3]);
+
+impl<'de> Deserialize<'de> for Triple {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Triple;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a number or an array of 3 numbers")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<Triple, E> {
+                Ok(Triple([v as f32; 3]))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<Triple, E> {
+                Ok(Triple([v as f32; 3]))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<Triple, E> {
+                Ok(Triple([v as f32; 3]))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Triple, A::Error> {
+                let mut out = [0f32; 3];
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = seq
+                        .next_element::<f32>()?
+                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                if seq.next_element::<de::IgnoredAny>()?.is_some() {
+                    return Err(de::Error::invalid_length(4, &self));
+                }
+                Ok(Triple(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// The whole file.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    pub render: Option<Spanned<RenderDef>>,
+    pub film: Option<Spanned<FilmDef>>,
+    pub camera: Option<Spanned<CameraDef>>,
+    pub background: Option<Spanned<BackgroundDef>>,
+    #[serde(default)]
+    pub lights: Vec<Spanned<LightDef>>,
+    #[serde(default)]
+    pub textures: BTreeMap<String, Spanned<TextureDef>>,
+    #[serde(default)]
+    pub materials: BTreeMap<String, Spanned<MaterialDef>>,
+    #[serde(default)]
+    pub shapes: Vec<Spanned<ShapeDef>>,
+}
+
+/// `[render]`: image size, samples, recursion, global light and medium.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RenderDef {
+    pub width: Option<Spanned<u64>>,
+    pub height: Option<Spanned<u64>>,
+    /// Samples per pixel.
+    pub spp: Option<Spanned<u64>>,
+    /// Bounces of reflection and refraction rays after the primary hit.
+    pub max_depth: Option<Spanned<u64>>,
+    /// The ambient light `L_a` that each material's `r_a` reflects.
+    pub ambient: Option<Spanned<Triple>>,
+    /// The refractive index of the space between the objects (`n_scene`).
+    pub ior: Option<Spanned<f32>>,
+}
+
+/// `[film]`: how linear radiance becomes 8-bit PNG values.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub struct FilmDef {
+    /// `"srgb"` (the sRGB curve) or `"linear"` (`byte = offset + 255 * exposure * L`).
+    pub encoding: Option<Spanned<String>>,
+    pub exposure: Option<Spanned<f32>>,
+    /// Added to the byte value in the linear encoding (the card starts each pixel at 13).
+    pub offset: Option<Spanned<f32>>,
+}
+
+/// `[camera]`.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct CameraDef {
+    pub eye: V3,
+    pub look_at: Option<V3>,
+    pub direction: Option<V3>,
+    pub up: Option<V3>,
+    /// The vertical field of view in degrees.
+    pub fov: Option<Spanned<f32>>,
+    /// The lens radius (depth of field; 0 is a pinhole).
+    pub aperture: Option<Spanned<f32>>,
+    /// The distance of the plane in focus (default: the distance to `look_at`).
+    pub focus_distance: Option<Spanned<f32>>,
+}
+
+/// `[background]`: a colour or a sky gradient.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct BackgroundDef {
+    pub color: Option<Triple>,
+    pub sky: Option<Spanned<SkyDef>>,
+}
+
+/// A sky gradient: `zenith + (horizon - zenith) * (1 - d·up)^exponent` for
+/// the unit ray direction `d`; the card's sky is `horizon = [0.7, 0.6, 1]`,
+/// `zenith = 0`, `up = +z`, `exponent = 4`.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct SkyDef {
+    pub zenith: Triple,
+    pub horizon: Triple,
+    pub up: Option<V3>,
+    pub exponent: Option<Spanned<f32>>,
+}
+
+/// `[[lights]]`.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct LightDef {
+    #[serde(rename = "type")]
+    pub kind: Spanned<String>,
+    pub position: Option<V3>,
+    /// The direction the light travels in (directional lights).
+    pub direction: Option<V3>,
+    pub color: Option<Triple>,
+    pub intensity: Option<Spanned<f32>>,
+    /// Point lights: `"inverse_square"` (the default) or `"none"`.
+    pub falloff: Option<Spanned<String>>,
+}
+
+/// `[textures.NAME]`.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct TextureDef {
+    #[serde(rename = "type")]
+    pub kind: Spanned<String>,
+    /// The edge of a checker cell.
+    pub size: Option<Spanned<f32>>,
+    /// The colours of the even and the odd cells.
+    pub colors: Option<[Triple; 2]>,
+    /// The world axes the pattern varies along: `"xyz"` (default), `"xy"`, `"xz"`, ...
+    pub axes: Option<Spanned<String>>,
+    pub offset: Option<V3>,
+}
+
+/// `[materials.NAME]`: the lecture's parameters, under their names or their
+/// symbols.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialDef {
+    #[serde(alias = "r_a")]
+    pub ambient: Option<Spanned<Triple>>,
+    #[serde(alias = "r_d")]
+    pub diffuse: Option<Spanned<Triple>>,
+    #[serde(alias = "r_s")]
+    pub specular: Option<Spanned<Triple>>,
+    #[serde(alias = "s")]
+    pub shininess: Option<Spanned<f32>>,
+    #[serde(alias = "r_r")]
+    pub mirror: Option<Spanned<f32>>,
+    #[serde(alias = "r_t")]
+    pub transmission: Option<Spanned<f32>>,
+    #[serde(alias = "n")]
+    pub ior: Option<Spanned<f32>>,
+    #[serde(alias = "sigma")]
+    pub absorption: Option<Spanned<f32>>,
+    pub texture: Option<Spanned<String>>,
+}
+
+/// `[[shapes]]`: one table for every kind; which keys a kind takes is checked
+/// after parsing (so that the error can say "a plane has no `radius`").
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct ShapeDef {
+    #[serde(rename = "type")]
+    pub kind: Spanned<String>,
+    pub material: Option<Spanned<String>>,
+    // sphere
+    pub center: Option<V3>,
+    /// Several spheres of one radius and material.
+    pub centers: Option<Vec<V3>>,
+    pub radius: Option<Spanned<f32>>,
+    // plane
+    pub normal: Option<Spanned<V3>>,
+    pub point: Option<V3>,
+    // box
+    pub min: Option<V3>,
+    pub max: Option<Spanned<V3>>,
+    // mesh
+    pub file: Option<Spanned<String>>,
+    pub fallback: Option<Spanned<FallbackDef>>,
+    pub smooth: Option<bool>,
+    // every kind
+    pub translate: Option<V3>,
+    pub scale: Option<Spanned<Triple>>,
+    pub rotate: Option<V3>,
+}
+
+/// The mesh used when a mesh's `file` is missing, with its own placement
+/// (applied before the shape's).
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub struct FallbackDef {
+    pub file: String,
+    pub translate: Option<V3>,
+    pub scale: Option<Spanned<Triple>>,
+    pub rotate: Option<V3>,
+}

@@ -1,0 +1,645 @@
+//! The renderer: an analytic scene against its closed form, refraction
+//! through a glass slab and total internal reflection, bitwise-equal images
+//! for 1 and 2 threads, golden images of every scene in scenes/ (regenerate
+//! with `STRAHL_BLESS=1 cargo test --release --test render`), no acne far
+//! from the origin, and clear errors for bad scene files.
+
+use glam::{DVec3, Vec3};
+use std::path::{Path, PathBuf};
+use strahl::engine::with_threads;
+use strahl::geometry::aabox::AaBox;
+use strahl::math::Ray;
+use strahl::render::shading::{critical_angle, reflect, refract};
+use strahl::render::{self, Film, OffsetMode, RenderArgs, RenderOptions};
+use strahl::scene::{self, Scene};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn render_film(scene: &Scene, opts: &RenderOptions) -> Film {
+    render::render(scene, opts, &|_| {}, &|_| {})
+        .expect("render")
+        .film
+}
+
+fn sized(scene: &Scene, w: u32, h: u32) -> RenderOptions {
+    RenderOptions {
+        width: w,
+        height: h,
+        ..RenderOptions::of(scene)
+    }
+}
+
+// ---------------------------------------------------------------- analytic
+
+/// The camera's ray through pixel centre (x, y), in f64, as the camera
+/// defines it (unit direction through the image plane at unit distance).
+fn pixel_dir(scene: &Scene, w: u32, h: u32, x: u32, y: u32) -> DVec3 {
+    let c = &scene.camera;
+    let f = c.forward.as_dvec3();
+    let right = f.cross(c.up.as_dvec3()).normalize();
+    let up = right.cross(f).normalize();
+    let th = (c.fov as f64 * 0.5).to_radians().tan();
+    let u = (2.0 * (x as f64 + 0.5) / w as f64 - 1.0) * th * (w as f64 / h as f64);
+    let v = (1.0 - 2.0 * (y as f64 + 0.5) / h as f64) * th;
+    (f + right * u + up * v).normalize()
+}
+
+/// The entry of a unit ray into a sphere and the impact parameter.
+fn sphere_hit(o: DVec3, d: DVec3, c: DVec3, r: f64) -> (Option<f64>, f64) {
+    let f = o - c;
+    let b = f.dot(d);
+    let perp = (f - d * b).length();
+    let disc = r * r - perp * perp;
+    if disc < 0.0 {
+        return (None, perp);
+    }
+    (Some(-b - disc.sqrt()), perp)
+}
+
+const ANALYTIC: &str = r#"
+[render]
+width = 64
+height = 48
+ambient = 0.5
+
+[camera]
+eye = [0.3, 0.2, 5]
+look_at = [0, 0, 0]
+fov = 30
+
+[background]
+color = [0.05, 0.1, 0.2]
+
+[[lights]]
+type = "point"
+position = [3, 4, 5]
+color = [1, 0.9, 0.8]
+intensity = 40
+
+[materials.matte]
+ambient = [0.2, 0.1, 0.1]
+diffuse = [0.7, 0.6, 0.5]
+
+[[shapes]]
+type = "sphere"
+center = [0, 0, 0]
+radius = 1
+material = "matte"
+"#;
+
+#[test]
+fn diffuse_sphere_matches_the_closed_form() {
+    let scene = scene::parse(ANALYTIC, Path::new("analytic.toml")).unwrap();
+    let (w, h) = (64, 48);
+    let film = render_film(&scene, &RenderOptions::of(&scene));
+    let eye = scene.camera.eye.as_dvec3();
+    let light = DVec3::new(3.0, 4.0, 5.0);
+    let lc = DVec3::new(1.0, 0.9, 0.8) * 40.0;
+    let (ka, kd, la) = (DVec3::new(0.2, 0.1, 0.1), DVec3::new(0.7, 0.6, 0.5), 0.5);
+    let (mut on, mut off) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let d = pixel_dir(&scene, w, h, x, y);
+            let got = film.get(x, y).as_dvec3();
+            let (t, perp) = sphere_hit(eye, d, DVec3::ZERO, 1.0);
+            if (perp - 1.0).abs() < 2e-3 {
+                continue; // the silhouette: f32 and f64 may disagree
+            }
+            let want = match t {
+                None => {
+                    off += 1;
+                    DVec3::new(0.05, 0.1, 0.2)
+                }
+                Some(t) => {
+                    on += 1;
+                    let p = eye + d * t;
+                    let n = p.normalize();
+                    let l = light - p;
+                    let cos = n.dot(l.normalize()).max(0.0);
+                    ka * la + kd * lc * cos / l.length_squared()
+                }
+            };
+            let err = (got - want).abs().max_element();
+            assert!(
+                err <= 1e-4 * want.max_element() + 1e-6,
+                "pixel ({x}, {y}): rendered {got}, closed form {want}"
+            );
+        }
+    }
+    assert!(on > 500 && off > 500, "{on} on the sphere, {off} off it");
+}
+
+// ------------------------------------------------- reflection, refraction
+
+#[test]
+fn glass_slab_output_is_parallel_and_offset_as_snell_says() {
+    let n_glass = 1.5f32;
+    let thickness = 1.0f32;
+    let slab = AaBox::new(
+        Vec3::new(-50.0, 0.0, -50.0),
+        Vec3::new(50.0, thickness, 50.0),
+    );
+    for deg in [0.0f32, 10.0, 30.0, 45.0, 60.0, 80.0] {
+        let th = deg.to_radians();
+        let v = Vec3::new(th.sin(), -th.cos(), 0.0);
+        let o = Vec3::new(0.0, 3.0, 0.0) - v * 1.0;
+        let entry = slab
+            .intersect(&Ray::new(o, v, 0.0, f32::INFINITY), f32::INFINITY)
+            .unwrap();
+        assert_eq!(entry.normal, Vec3::Y);
+        let p1 = o + v * entry.t;
+        let t = refract(v, entry.normal, 1.0 / n_glass).unwrap().normalize();
+        // Snell: sin(theta_t) = sin(theta_i) / n.
+        assert!((t.x - th.sin() / n_glass).abs() < 1e-6, "{deg}: {t}");
+        // Leave through the bottom face (from inside, the exit face's
+        // outward normal is -y; the normal facing the ray is +y).
+        let inside = Ray::new(p1, t, 1e-3, f32::INFINITY);
+        let exit = slab.intersect(&inside, f32::INFINITY).unwrap();
+        assert_eq!(exit.normal, -Vec3::Y);
+        let p2 = inside.org + t * exit.t;
+        let out = refract(t, -exit.normal, n_glass).unwrap().normalize();
+        assert!((out - v).length() < 2e-6, "{deg}: out {out}, in {v}");
+        // The lateral offset between the lines: d sin(th - th_t) / cos(th_t).
+        let th_t = (th.sin() / n_glass).asin();
+        let want = thickness * (th - th_t).sin() / th_t.cos();
+        let w = p2 - o;
+        let got = (w - v * w.dot(v)).length();
+        assert!(
+            (got - want).abs() < 1e-5,
+            "{deg}: offset {got}, Snell {want}"
+        );
+    }
+}
+
+#[test]
+fn total_internal_reflection_above_the_critical_angle() {
+    let n = Vec3::Y; // facing the ray, which travels inside glass (n = 1.5)
+    let crit = critical_angle(1.5, 1.0).unwrap();
+    assert!((crit - (1.0f32 / 1.5).asin()).abs() < 1e-7);
+    assert!(critical_angle(1.0, 1.5).is_none());
+    for deg in [5.0f32, 20.0, 40.0, 41.5] {
+        let a = deg.to_radians();
+        let v = Vec3::new(a.sin(), -a.cos(), 0.0);
+        let t = refract(v, n, 1.5).expect("below the critical angle");
+        assert!((t.x - 1.5 * a.sin()).abs() < 1e-6);
+    }
+    for deg in [42.0f32, 50.0, 70.0, 89.0] {
+        let a = deg.to_radians();
+        let v = Vec3::new(a.sin(), -a.cos(), 0.0);
+        assert!(
+            refract(v, n, 1.5).is_none(),
+            "{deg} degrees should reflect totally"
+        );
+        let r = reflect(v, n);
+        assert!((r - Vec3::new(v.x, -v.y, 0.0)).length() < 1e-7);
+    }
+    // From air into glass there is always a refracted ray.
+    for deg in [0.0f32, 45.0, 89.9] {
+        let a = deg.to_radians();
+        assert!(refract(Vec3::new(a.sin(), -a.cos(), 0.0), n, 1.0 / 1.5).is_some());
+    }
+}
+
+// ------------------------------------------------------------ determinism
+
+#[test]
+fn images_are_bitwise_equal_for_1_and_2_threads() {
+    for name in ["whitted", "card"] {
+        let scene = scene::load(&root().join(format!("scenes/{name}.toml"))).unwrap();
+        let opts = sized(&scene, 96, 80);
+        let a = with_threads(1, || render_film(&scene, &opts)).unwrap();
+        let b = with_threads(2, || render_film(&scene, &opts)).unwrap();
+        let bits = |f: &Film| -> Vec<u32> {
+            f.pixels
+                .iter()
+                .flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()])
+                .collect()
+        };
+        assert!(bits(&a) == bits(&b), "{name}: 1 and 2 threads differ");
+    }
+}
+
+#[test]
+fn the_general_path_renders_the_same_image() {
+    for name in ["card", "bunny"] {
+        let scene = scene::load(&root().join(format!("scenes/{name}.toml"))).unwrap();
+        let opts = sized(&scene, 64, 64);
+        let a = render_film(&scene, &opts);
+        let b = render_film(
+            &scene,
+            &RenderOptions {
+                general_layers: true,
+                general_shading: true,
+                ..opts
+            },
+        );
+        assert!(a == b, "{name}: the general path gives another image");
+    }
+}
+
+/// A triangle-only scene: the bunny (or its stand-in) on a floor slab of
+/// 49,152 triangles, two lights.
+fn triangle_only_scene() -> Scene {
+    let bunny = root().join("../shared/meshes/stanford-bunny.obj");
+    let text = format!(
+        r#"
+[render]
+width = 512
+height = 512
+max_depth = 4
+
+[camera]
+eye = [0.6, 1.5, 4.2]
+look_at = [0, 0.72, 0]
+fov = 32
+
+[background]
+color = [0.2, 0.22, 0.3]
+
+[[lights]]
+type = "point"
+position = [-3, 5, 3]
+intensity = 30
+
+[[lights]]
+type = "directional"
+direction = [1.5, -1, -1]
+color = 0.5
+
+[materials.clay]
+ambient = 0.05
+diffuse = [0.75, 0.55, 0.4]
+specular = 0.25
+shininess = 40
+
+[materials.floor]
+ambient = 0.04
+diffuse = 0.3
+specular = 0.6
+shininess = 120
+mirror = 0.35
+
+[[shapes]]
+type = "mesh"
+file = "builtin:box"
+scale = [20, 0.01, 20]
+translate = [0, -0.01, 0]
+material = "floor"
+
+[[shapes]]
+type = "mesh"
+file = "{}"
+fallback = {{ file = "builtin:icosphere", scale = 0.072, translate = [-0.017, 0.105, 0] }}
+smooth = true
+material = "clay"
+scale = 10
+translate = [0.17, -0.33, 0]
+"#,
+        bunny.display()
+    );
+    scene::parse(&text, Path::new("triangles.toml")).unwrap()
+}
+
+/// What specialising saves on a triangle-only scene: each variant rendered
+/// five times (the fastest counts), with 1 and 2 threads. Run with
+/// `cargo test --release --test render -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_specialisation() {
+    let scene = triangle_only_scene();
+    assert!(scene.features.triangles && !scene.features.planes && !scene.features.spheres);
+    println!(
+        "scene: {} triangles, features: {}",
+        scene.mesh.len(),
+        scene.features
+    );
+    for n in &scene.notes {
+        println!("note: {n}");
+    }
+    let base = RenderOptions::of(&scene);
+    let variants = [
+        ("specialised", false, false),
+        ("general layers", true, false),
+        ("general shading", false, true),
+        ("general", true, true),
+    ];
+    for threads in [1, 2] {
+        let mut first = 0.0;
+        for (name, layers, shading) in variants {
+            let opts = RenderOptions {
+                general_layers: layers,
+                general_shading: shading,
+                ..base
+            };
+            let mut best = f64::INFINITY;
+            let mut rays = 0;
+            for _ in 0..5 {
+                let out = with_threads(threads, || render::render(&scene, &opts, &|_| {}, &|_| {}))
+                    .unwrap()
+                    .unwrap();
+                best = best.min(out.stats.render_secs);
+                rays = out.stats.rays.total();
+            }
+            if first == 0.0 {
+                first = best;
+            }
+            println!(
+                "{threads} threads, {name:16}: {:.4} s, {:.2} Mrays/s, {:+.1}% time",
+                best,
+                rays as f64 / best / 1e6,
+                (best / first - 1.0) * 100.0
+            );
+        }
+    }
+}
+
+// ----------------------------------------------------------------- goldens
+
+fn rmse(a: &[u8], b: &[u8]) -> f64 {
+    let s: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(&x, &y)| (x as f64 - y as f64).powi(2))
+        .sum();
+    (s / a.len() as f64).sqrt()
+}
+
+/// Render at 128 x 128 and compare with tests/data/golden/NAME.png by RMSE
+/// (8-bit units); with STRAHL_BLESS=1 write the golden instead.
+fn golden(name: &str, scene: &Scene) {
+    let opts = sized(scene, 128, 128);
+    let film = render_film(scene, &opts);
+    let bytes = film.to_rgb8(&scene.film);
+    let path = root().join(format!("tests/data/golden/{name}.png"));
+    if std::env::var_os("STRAHL_BLESS").is_some_and(|v| v == "1") {
+        film.write_png(&path, &scene.film).unwrap();
+        eprintln!("blessed {}", path.display());
+        return;
+    }
+    let img = image::open(&path)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e} (make it with STRAHL_BLESS=1 cargo test --release --test render)",
+                path.display()
+            )
+        })
+        .to_rgb8();
+    assert_eq!((img.width(), img.height()), (128, 128));
+    let e = rmse(img.as_raw(), &bytes);
+    assert!(
+        e <= 1.5,
+        "{name}: RMSE {e:.3} against {} (> 1.5)",
+        path.display()
+    );
+}
+
+#[test]
+fn golden_card() {
+    golden(
+        "card",
+        &scene::load(&root().join("scenes/card.toml")).unwrap(),
+    );
+}
+
+#[test]
+fn golden_whitted() {
+    golden(
+        "whitted",
+        &scene::load(&root().join("scenes/whitted.toml")).unwrap(),
+    );
+}
+
+#[test]
+fn golden_bunny() {
+    let path = root().join("scenes/bunny.toml");
+    let scene = scene::load(&path).unwrap();
+    if !scene.notes.is_empty() {
+        eprintln!("skipping the bunny golden: {}", scene.notes.join("; "));
+        return;
+    }
+    golden("bunny", &scene);
+}
+
+#[test]
+fn golden_bunny_fallback() {
+    // The same scene with the bunny's file missing: the icosphere stands in.
+    let path = root().join("scenes/bunny.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let old = "file = \"../../shared/meshes/stanford-bunny.obj\"";
+    assert!(text.contains(old));
+    let text = text.replace(old, "file = \"no-such-dir/stanford-bunny.obj\"");
+    let scene = scene::parse(&text, &path).unwrap();
+    assert_eq!(scene.notes.len(), 1, "{:?}", scene.notes);
+    assert!(scene.notes[0].contains("builtin:icosphere"));
+    golden("bunny-fallback", &scene);
+}
+
+// -------------------------------------------------------------------- acne
+
+/// A matte floor and sphere around (1e4, 1e4, 1e4), where an ulp is about
+/// 0.001: floor pixels not in the sphere's shadow and sphere pixels facing
+/// the light must all be lit exactly as the closed form says.
+const FAR: &str = r#"
+[render]
+width = 96
+height = 72
+ambient = 0.2
+
+[camera]
+eye = [10025, 10030, 10060]
+look_at = [10000, 10005, 10000]
+fov = 50
+
+[background]
+color = 0
+
+[[lights]]
+type = "directional"
+direction = [-0.3, -1, -0.2]
+color = 1
+
+[materials.matte]
+ambient = 0.5
+diffuse = 0.8
+
+[[shapes]]
+type = "plane"
+normal = [0, 1, 0]
+point = [10000, 10000, 10000]
+material = "matte"
+
+[[shapes]]
+type = "sphere"
+center = [10000, 10010, 10000]
+radius = 10
+material = "matte"
+"#;
+
+/// Pixels that the closed form says are lit but that came out darker.
+fn acne_pixels(offset: OffsetMode) -> (usize, usize) {
+    let scene = scene::parse(FAR, Path::new("far.toml")).unwrap();
+    let (w, h) = (96, 72);
+    let film = render_film(
+        &scene,
+        &RenderOptions {
+            offset,
+            ..RenderOptions::of(&scene)
+        },
+    );
+    let eye = scene.camera.eye.as_dvec3();
+    let c = DVec3::new(10000.0, 10010.0, 10000.0);
+    let l = -DVec3::new(-0.3, -1.0, -0.2).normalize();
+    let (mut lit, mut bad) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let d = pixel_dir(&scene, w, h, x, y);
+            let (ts, perp) = sphere_hit(eye, d, c, 10.0);
+            if (perp - 10.0).abs() < 0.05 {
+                continue;
+            }
+            let cos = match ts {
+                Some(t) => {
+                    let n = (eye + d * t - c) / 10.0;
+                    n.dot(l)
+                }
+                None => {
+                    if d.y >= 0.0 {
+                        continue;
+                    }
+                    let p = eye + d * ((10000.0 - eye.y) / d.y);
+                    let (shadow, perp) = sphere_hit(p, l, c, 10.0);
+                    if shadow.is_some() || (perp - 10.0).abs() < 0.5 {
+                        continue; // in the sphere's shadow, or near its edge
+                    }
+                    l.y
+                }
+            };
+            if cos < 0.05 {
+                continue;
+            }
+            lit += 1;
+            let want = 0.5 * 0.2 + 0.8 * cos;
+            let got = film.get(x, y).x as f64;
+            if (got - want).abs() > 1e-3 * want {
+                bad += 1;
+            }
+        }
+    }
+    (lit, bad)
+}
+
+#[test]
+fn no_acne_far_from_the_origin() {
+    let (lit, bad) = acne_pixels(OffsetMode::Robust);
+    assert!(lit > 3000, "{lit} lit pixels");
+    assert_eq!(
+        bad, 0,
+        "{bad} of {lit} lit pixels are dark (self-shadowing)"
+    );
+    // The test sees acne where there is some: a global epsilon fails here.
+    let (lit, bad) = acne_pixels(OffsetMode::Epsilon(1e-4));
+    eprintln!("global epsilon 1e-4: {bad} of {lit} lit pixels dark");
+    assert!(
+        bad > lit / 50,
+        "a global epsilon gave only {bad} of {lit} dark pixels"
+    );
+}
+
+// --------------------------------------------------------- bad scene files
+
+#[test]
+fn bad_scene_files_give_clear_errors() {
+    let dir = root().join("tests/data/bad_scenes");
+    // (file, line, what the message must say)
+    let cases: &[(&str, usize, &[&str])] = &[
+        (
+            "missing_key.toml",
+            9,
+            &["missing key `radius`", "shapes[0] (sphere)"],
+        ),
+        (
+            "unknown_material.toml",
+            13,
+            &["unknown material `glass`", "known: red"],
+        ),
+        (
+            "negative_radius.toml",
+            12,
+            &["`radius` must be positive", "-1.5"],
+        ),
+        (
+            "missing_mesh.toml",
+            11,
+            &[
+                "cannot read mesh `meshes/no-such-mesh.obj`",
+                "no-such-mesh.obj",
+            ],
+        ),
+        ("unknown_key.toml", 12, &["unknown field `radus`", "radius"]),
+        ("missing_camera_key.toml", 2, &["missing field `eye`"]),
+        ("wrong_type.toml", 5, &["invalid type", "fov = \"wide\""]),
+        ("syntax_error.toml", 5, &["fov = 40 degrees"]),
+        ("unknown_texture.toml", 8, &["unknown texture `checkers`"]),
+        ("huge_image.toml", 3, &["out of range"]),
+        (
+            "plane_with_radius.toml",
+            9,
+            &["a plane has no key `radius`"],
+        ),
+    ];
+    for (file, line, needles) in cases {
+        let path = dir.join(file);
+        let e = scene::load(&path).expect_err(file).to_string();
+        let prefix = format!("{}:{line}:", path.display());
+        assert!(
+            e.starts_with(&prefix),
+            "{file}: `{e}` does not start with `{prefix}`"
+        );
+        for n in *needles {
+            assert!(e.contains(n), "{file}: `{e}` does not say `{n}`");
+        }
+    }
+}
+
+#[test]
+fn failed_renders_leave_existing_files_alone() {
+    let dir = std::env::temp_dir().join(format!("strahl-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("out.png");
+    std::fs::write(&out, b"keep me").unwrap();
+    let args = |scene: PathBuf, out: PathBuf, hdr: Option<PathBuf>| RenderArgs {
+        scene,
+        out,
+        hdr,
+        width: Some(32),
+        height: None,
+        spp: None,
+        threads: 1,
+        max_depth: None,
+        general: false,
+    };
+    let bad = root().join("tests/data/bad_scenes/negative_radius.toml");
+    assert!(render::run(args(bad, out.clone(), None)).is_err());
+    assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
+    // Limits are checked before anything is allocated or written.
+    let mut a = args(root().join("scenes/card.toml"), out.clone(), None);
+    a.spp = Some(1 << 30);
+    assert!(render::run(a).is_err());
+    assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
+    // A good render replaces it, and the PFM holds the film.
+    let pfm = dir.join("out.pfm");
+    render::run(args(
+        root().join("scenes/card.toml"),
+        out.clone(),
+        Some(pfm.clone()),
+    ))
+    .unwrap();
+    let png = image::open(&out).unwrap().to_rgb8();
+    assert_eq!((png.width(), png.height()), (32, 32));
+    let film = render::film::read_pfm(&pfm).unwrap();
+    let scene = scene::load(&root().join("scenes/card.toml")).unwrap();
+    assert_eq!(film.to_rgb8(&scene.film), png.into_raw());
+    std::fs::remove_dir_all(&dir).ok();
+}
