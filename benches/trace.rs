@@ -19,11 +19,15 @@ use std::path::PathBuf;
 use std::time::Duration;
 use strahl::accel::{BuildOptions, Bvh2, Bvh4};
 use strahl::bench::{MeshSpec, load_mesh, make_sets};
+use strahl::engine::Mode;
 use strahl::engine::{AccelKind, Engine, TriKind};
 use strahl::geometry::{Fast, TriangleMesh, Watertight};
 use strahl::io::rays::{Answer, RaySet};
 use strahl::io::raysets::{SET_NAMES, StandardSets};
+use strahl::math::Hit;
 use strahl::trace::Intersector;
+use strahl::trace::packet8::Packet8;
+use strahl::trace::stream;
 
 /// Pixels per side of the primary set (the other sets follow from it).
 const RES: usize = 256;
@@ -53,9 +57,41 @@ const KERNELS: &[Kernel] = &[
         name: "bvh2-watertight-single",
         make: |mesh, bvh2| single(bvh2.tracer::<Watertight>(mesh)),
     },
+    Kernel {
+        name: "bvh4-fast-packet",
+        make: |mesh, bvh2| packets(Bvh4::<Fast>::from_bvh2(bvh2, mesh)),
+    },
+    Kernel {
+        name: "bvh4-watertight-packet",
+        make: |mesh, bvh2| packets(Bvh4::<Watertight>::from_bvh2(bvh2, mesh)),
+    },
 ];
 
-/// The engine configurations traced in parallel with `Engine::trace_into`.
+/// The packet kernel of `accel`: packets of 8 consecutive rays, on the
+/// calling thread.
+fn packets<'a, A: Intersector + 'a>(accel: A) -> RunSet<'a> {
+    Box::new(move |set, ans| {
+        let mut h = [Hit::MISS; 8];
+        for (k, chunk) in set.rays.chunks(8).enumerate() {
+            let p = Packet8::new(chunk);
+            match ans {
+                Answer::Hits(out) => {
+                    accel.trace8::<false>(&p, &mut h);
+                    out[k * 8..k * 8 + chunk.len()].copy_from_slice(&h[..chunk.len()]);
+                }
+                Answer::Occl(out) => {
+                    accel.trace8::<true>(&p, &mut h);
+                    for (o, x) in out[k * 8..k * 8 + chunk.len()].iter_mut().zip(&h) {
+                        *o = x.is_hit();
+                    }
+                }
+            }
+        }
+    })
+}
+
+/// The engine configurations traced in parallel with `Engine::trace_into`,
+/// each in every mode (single, packet, stream).
 const PARALLEL: &[(AccelKind, TriKind)] = &[(AccelKind::Bvh4, TriKind::Watertight)];
 
 /// The single-ray kernel of `accel`: one ray after the other, on the
@@ -123,7 +159,15 @@ impl<'m> Scene<'m> {
             let e = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, &opts)?;
             make_sets(&e, &spec.view, RES)
         };
-        let bvh2 = strahl::accel::build::build_mesh(&spec.mesh, &opts)?;
+        // The 4-wide kernels are collapsed from a binary BVH built with the
+        // engine's cost model for 4-triangle leaf blocks.
+        let bvh2 = strahl::accel::build::build_mesh(
+            &spec.mesh,
+            &BuildOptions {
+                block_size: 4,
+                ..opts
+            },
+        )?;
         Ok(Scene {
             spec,
             sets,
@@ -182,19 +226,46 @@ fn trace(c: &mut Criterion) {
         for (set_name, set) in scene.sets.iter().filter(|(_, s)| !s.rays.is_empty()) {
             g.throughput(Throughput::Elements(set.len() as u64));
             for engine in &scene.engines {
-                let id = format!(
-                    "{set_name}/{}-{}-rayon",
-                    engine.accel.name(),
-                    engine.tri.name()
-                );
-                let mut ans = Answer::empty_for(set);
-                g.bench_function(BenchmarkId::new(id, &scene.spec.name), |b| {
-                    b.iter(|| {
-                        engine.trace_into(black_box(set), &mut ans, strahl::engine::Mode::Single);
-                        black_box(&mut ans);
-                    })
-                });
+                for mode in Mode::ALL {
+                    let id = format!(
+                        "{set_name}/{}-{}-{}-rayon",
+                        engine.accel.name(),
+                        engine.tri.name(),
+                        mode.name()
+                    );
+                    let mut ans = Answer::empty_for(set);
+                    g.bench_function(BenchmarkId::new(id, &scene.spec.name), |b| {
+                        b.iter(|| {
+                            engine.trace_into(black_box(set), &mut ans, mode);
+                            black_box(&mut ans);
+                        })
+                    });
+                }
             }
+        }
+    }
+    g.finish();
+
+    // -- the stream's sort: keys and radix sort of one batch
+    let mut g = c.benchmark_group("sort");
+    for scene in &scenes {
+        for (set_name, set) in scene
+            .sets
+            .iter()
+            .filter(|(_, s)| s.rays.len() >= stream::BATCH)
+        {
+            let batch = &set.rays[..stream::BATCH];
+            g.throughput(Throughput::Elements(batch.len() as u64));
+            let mut arena = bumpalo::Bump::new();
+            g.bench_function(
+                BenchmarkId::new(format!("{set_name}/keys+radix"), &scene.spec.name),
+                |b| {
+                    b.iter(|| {
+                        arena.reset();
+                        black_box(stream::sort_batch(&arena, black_box(batch)).len());
+                    })
+                },
+            );
         }
     }
     g.finish();

@@ -173,7 +173,10 @@ impl<'a> Contender<'a> {
     /// strahl's engine in a mode (one of [`STRAHL_MODES`]).
     pub fn strahl(e: &'a Engine<'a>, mode: &str) -> crate::Result<Self> {
         let m = crate::engine::Mode::parse(mode).ok_or_else(|| {
-            crate::Error::invalid(format!("unknown mode '{mode}' (known: {})", STRAHL_MODES.join(", ")))
+            crate::Error::invalid(format!(
+                "unknown mode '{mode}' (known: {})",
+                STRAHL_MODES.join(", ")
+            ))
         })?;
         Ok(Contender {
             engine: "strahl".into(),

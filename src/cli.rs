@@ -167,9 +167,21 @@ pub struct TraceArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub accel: AccelArgs,
-    /// Query mode: single rays, packets of 8 consecutive rays, or sorted streams.
+    /// Query mode: single rays, packets of 8 consecutive rays, or streams.
     #[arg(long, value_enum, default_value = "single")]
     pub mode: Mode,
+    /// Tracer: strahl, or embree (the reference; needs the embree feature).
+    #[arg(long, default_value = "strahl")]
+    pub engine: String,
+    /// Embree's query mode: single, packet8, packet16 or stream (coherent flag for files named *primary* or *shadow*).
+    #[arg(long, default_value = "single")]
+    pub embree_mode: String,
+    /// Embree: the robust scene flag.
+    #[arg(long)]
+    pub embree_robust: bool,
+    /// Embree: build quality high instead of medium.
+    #[arg(long)]
+    pub embree_high: bool,
 }
 
 #[derive(Args, Debug)]
@@ -244,15 +256,22 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
         && (ext == "hits" || ext == "occl")
         && ext != want
     {
-        {
-            return Err(Error::invalid(format!(
-                "{} holds {} rays, so the answer is a .{want} file, not .{ext}",
-                a.rays.display(),
-                set.kind.name()
-            )));
-        }
+        return Err(Error::invalid(format!(
+            "{} holds {} rays, so the answer is a .{want} file, not .{ext}",
+            a.rays.display(),
+            set.kind.name()
+        )));
     }
     let threads = a.accel.threads();
+    if a.engine == "embree" {
+        return trace_embree(&a, &spec.mesh, &set, threads);
+    }
+    if a.engine != "strahl" {
+        return Err(Error::invalid(format!(
+            "--engine {}: strahl or embree",
+            a.engine
+        )));
+    }
     with_threads(threads, || -> Result<i32> {
         let engine = Engine::build(&spec.mesh, a.accel.accel, a.accel.triangle, &opts)?;
         let (ans, secs) = time(|| engine.trace(&set, a.mode));
@@ -265,6 +284,71 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
             engine.accel.name(),
             engine.tri.name(),
             a.mode.name(),
+            secs,
+            set.len() as f64 / secs / 1e6
+        );
+        Ok(0)
+    })?
+}
+
+#[cfg(not(feature = "embree"))]
+fn trace_embree(
+    _: &TraceArgs,
+    _: &crate::geometry::TriangleMesh,
+    _: &rays::RaySet,
+    _: usize,
+) -> Result<i32> {
+    Err(Error::invalid(
+        "--engine embree needs a build with the embree feature: cargo build --release --features embree",
+    ))
+}
+
+#[cfg(feature = "embree")]
+fn trace_embree(
+    a: &TraceArgs,
+    mesh: &crate::geometry::TriangleMesh,
+    set: &rays::RaySet,
+    threads: usize,
+) -> Result<i32> {
+    use crate::embree::{EmbreeMode, EmbreeOptions, EmbreeScene, Quality};
+    let mode: EmbreeMode = a.embree_mode.parse().map_err(|_| {
+        Error::invalid(format!(
+            "--embree-mode {}: single, packet8, packet16 or stream",
+            a.embree_mode
+        ))
+    })?;
+    let opts = EmbreeOptions {
+        quality: if a.embree_high {
+            Quality::High
+        } else {
+            Quality::Medium
+        },
+        robust: a.embree_robust,
+        threads: Some(threads),
+    };
+    with_threads(threads, || -> Result<i32> {
+        let scene = EmbreeScene::new(mesh, opts)?;
+        let coherent = a.rays.to_string_lossy().contains("primary")
+            || a.rays.to_string_lossy().contains("shadow");
+        let (ans, secs) = time(|| match set.kind {
+            RayKind::Closest => {
+                let mut h = vec![crate::math::Hit::MISS; set.len()];
+                scene.intersect(&set.rays, mode, coherent, &mut h);
+                rays::Answer::Hits(h)
+            }
+            RayKind::Occlusion => {
+                let mut o = vec![false; set.len()];
+                scene.occluded(&set.rays, mode, coherent, &mut o);
+                rays::Answer::Occl(o)
+            }
+        });
+        rays::write_answer(&a.out, &ans)?;
+        eprintln!(
+            "{}: {} {} rays, embree {}, {threads} threads: {:.3} s, {:.2} Mrays/s",
+            a.out.display(),
+            set.len(),
+            set.kind.name(),
+            mode.as_str(),
             secs,
             set.len() as f64 / secs / 1e6
         );
@@ -548,14 +632,20 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
 /// Apply `--variant` settings to an engine.
 fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
-        let bad = || Error::invalid(format!("--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single)"));
+        let bad = || {
+            Error::invalid(format!(
+                "--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single)"
+            ))
+        };
         let (k, v) = kv.split_once('=').ok_or_else(bad)?;
         match (k, v) {
             ("interval", "on") => e.set_packet_interval(true),
             ("interval", "off") => e.set_packet_interval(false),
             ("single-below", n) => e.set_single_below(n.parse().map_err(|_| bad())?),
             ("stream", p) => {
-                e.stream_policy = <crate::trace::stream::StreamPolicy as clap::ValueEnum>::from_str(p, true).map_err(|_| bad())?
+                e.stream_policy =
+                    <crate::trace::stream::StreamPolicy as clap::ValueEnum>::from_str(p, true)
+                        .map_err(|_| bad())?
             }
             _ => return Err(bad()),
         }

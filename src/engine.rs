@@ -255,7 +255,8 @@ impl<'m> Engine<'m> {
         dispatch!(self, |a| match mode {
             Mode::Single => driver::any_hits(a, rays, out),
             Mode::Packet => stream::trace_packets::<_, true, _>(a, rays, out, |h| h.is_hit()),
-            Mode::Stream => stream::trace::<_, true, _>(a, rays, out, self.stream_policy, |h| h.is_hit()),
+            Mode::Stream =>
+                stream::trace::<_, true, _>(a, rays, out, self.stream_policy, |h| h.is_hit()),
         })
     }
 

@@ -27,8 +27,8 @@ pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod perf;
-pub mod report;
 pub mod render;
+pub mod report;
 pub mod scene;
 pub mod trace;
 

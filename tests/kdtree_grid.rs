@@ -27,17 +27,26 @@ use strahl::trace::packet8::Packet8;
 /// The protocol's agreement rule.
 fn agree(a: &Hit, b: &Hit) -> bool {
     (!a.is_hit() && !b.is_hit())
-        || (a.is_hit() && b.is_hit() && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)))
+        || (a.is_hit()
+            && b.is_hit()
+            && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)))
 }
 
 /// Bit for bit.
 fn same(a: &Hit, b: &Hit) -> bool {
-    a.prim == b.prim && a.t.to_bits() == b.t.to_bits() && a.u.to_bits() == b.u.to_bits() && a.v.to_bits() == b.v.to_bits()
+    a.prim == b.prim
+        && a.t.to_bits() == b.t.to_bits()
+        && a.u.to_bits() == b.u.to_bits()
+        && a.v.to_bits() == b.v.to_bits()
 }
 
 fn rand_unit(rng: &mut SplitMix64) -> Vec3 {
     loop {
-        let v = Vec3::new(rng.next_f32() * 2.0 - 1.0, rng.next_f32() * 2.0 - 1.0, rng.next_f32() * 2.0 - 1.0);
+        let v = Vec3::new(
+            rng.next_f32() * 2.0 - 1.0,
+            rng.next_f32() * 2.0 - 1.0,
+            rng.next_f32() * 2.0 - 1.0,
+        );
         let l = v.length_squared();
         if l > 1e-4 && l <= 1.0 {
             return v / l.sqrt();
@@ -59,7 +68,8 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
         let ray = match i % 4 {
             0 => {
                 let o = c + rand_unit(&mut rng) * d;
-                let target = b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+                let target =
+                    b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
                 Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY)
             }
             1 => Ray::new(inside, rand_unit(&mut rng), 0.0, f32::INFINITY),
@@ -69,7 +79,11 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
                 let mut dir = Vec3::splat(if (i / 12) % 2 == 0 { 0.0 } else { -0.0 });
                 dir[axis] = if (i / 24) % 2 == 0 { 1.0 } else { -1.0 };
                 let mut o = inside;
-                o[axis] = if dir[axis] > 0.0 { b.min[axis] - 1.0 } else { b.max[axis] + 1.0 };
+                o[axis] = if dir[axis] > 0.0 {
+                    b.min[axis] - 1.0
+                } else {
+                    b.max[axis] + 1.0
+                };
                 Ray::new(o, dir, 0.0, f32::INFINITY)
             }
         };
@@ -99,18 +113,29 @@ fn check_against<A: Intersector>(name: &str, accel: &A, rays: &[Ray], want: &Wan
         if !agree(&want.hits[i], &got) {
             bad += 1;
             if bad < 5 {
-                eprintln!("{name}: ray {i} {r:?}: brute {:?}, got {got:?}", want.hits[i]);
+                eprintln!(
+                    "{name}: ray {i} {r:?}: brute {:?}, got {got:?}",
+                    want.hits[i]
+                );
             }
         }
         let occ = accel.any_hit(r);
         if occ != want.occl[i] {
             bad += 1;
             if bad < 5 {
-                eprintln!("{name} any-hit: ray {i} {r:?}: brute {}, got {occ}", want.occl[i]);
+                eprintln!(
+                    "{name} any-hit: ray {i} {r:?}: brute {}, got {occ}",
+                    want.occl[i]
+                );
             }
         }
     }
-    assert_eq!(bad, 0, "{name}: {bad} of {} rays disagree with brute force", rays.len());
+    assert_eq!(
+        bad,
+        0,
+        "{name}: {bad} of {} rays disagree with brute force",
+        rays.len()
+    );
 }
 
 /// Coherent rays (a small camera), incoherent ones, and invalid ones.
@@ -126,14 +151,29 @@ fn packet_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
                 let target = c + Vec3::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), 0.0) * d;
                 Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
             }
-            2 => Ray::new(rng.point_in(b.min, b.max), rand_unit(&mut rng), 0.0, f32::INFINITY),
-            3 => Ray::new(rng.point_in(b.min, b.max), rand_unit(&mut rng) * d, 1e-3, 0.5),
+            2 => Ray::new(
+                rng.point_in(b.min, b.max),
+                rand_unit(&mut rng),
+                0.0,
+                f32::INFINITY,
+            ),
+            3 => Ray::new(
+                rng.point_in(b.min, b.max),
+                rand_unit(&mut rng) * d,
+                1e-3,
+                0.5,
+            ),
             _ => match (i / 5) % 9 {
                 0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
                 1 => Ray::new(eye, Vec3::ZERO, 0.0, f32::INFINITY),
                 2 => Ray::new(eye, Vec3::new(f32::INFINITY, 0.0, 0.0), 0.0, f32::INFINITY),
                 3 => Ray::new(eye, (c - eye).normalize(), 2.0 * d, d),
-                4 => Ray::new(Vec3::new(c.x, c.y, b.max.z + 1.0), Vec3::new(0.0, -0.0, -1.0), 0.0, f32::INFINITY),
+                4 => Ray::new(
+                    Vec3::new(c.x, c.y, b.max.z + 1.0),
+                    Vec3::new(0.0, -0.0, -1.0),
+                    0.0,
+                    f32::INFINITY,
+                ),
                 _ => Ray::new(eye, (c - eye).normalize(), 0.0, f32::INFINITY),
             },
         })
@@ -166,8 +206,14 @@ fn check_packets<T: TriangleTest>(label: &str, kd: &KdTree<T>, rays: &[Ray]) {
                     for l in 0..8 {
                         let i = offset + k * 8 + l;
                         if l >= chunk.len() || !chunk[l].is_valid() {
-                            assert!(same(&h[l], &sentinel), "{label}: masked lane {l} was written");
-                            assert!(same(&o[l], &sentinel), "{label}: masked lane {l} was written (any-hit)");
+                            assert!(
+                                same(&h[l], &sentinel),
+                                "{label}: masked lane {l} was written"
+                            );
+                            assert!(
+                                same(&o[l], &sentinel),
+                                "{label}: masked lane {l} was written (any-hit)"
+                            );
                             continue;
                         }
                         assert!(
@@ -191,7 +237,11 @@ fn check_packets<T: TriangleTest>(label: &str, kd: &KdTree<T>, rays: &[Ray]) {
         Intersector::trace8::<false>(kd, &p, &mut h);
         for (l, r) in chunk.iter().enumerate() {
             if r.is_valid() {
-                assert!(same(&h[l], &single[k * 8 + l]), "{label}: trace8 ray {}", k * 8 + l);
+                assert!(
+                    same(&h[l], &single[k * 8 + l]),
+                    "{label}: trace8 ray {}",
+                    k * 8 + l
+                );
             }
         }
     }
@@ -230,7 +280,8 @@ fn check_mesh_with<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ra
         ),
     ] {
         let mut kd = KdTree::<T>::build(mesh, &opts).unwrap();
-        kd.validate(mesh).unwrap_or_else(|e| panic!("{}: {e}", name(tag)));
+        kd.validate(mesh)
+            .unwrap_or_else(|e| panic!("{}: {e}", name(tag)));
         check_against(&name(tag), &kd, rays, &want);
         kd.mailbox = !kd.mailbox;
         check_against(&name(&format!("{tag} mailbox toggled")), &kd, rays, &want);
@@ -241,15 +292,27 @@ fn check_mesh_with<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ra
             ..Default::default()
         };
         let mut g = Grid::<T>::build(mesh, &opts).unwrap();
-        g.validate(mesh).unwrap_or_else(|e| panic!("{}: {e}", name("grid")));
+        g.validate(mesh)
+            .unwrap_or_else(|e| panic!("{}: {e}", name("grid")));
         check_against(&name(&format!("grid {density}")), &g, rays, &want);
         g.mailbox = false;
-        check_against(&name(&format!("grid {density} no mailbox")), &g, rays, &want);
+        check_against(
+            &name(&format!("grid {density} no mailbox")),
+            &g,
+            rays,
+            &want,
+        );
         let mut g2 = Grid2::<T>::build(mesh, &opts).unwrap();
-        g2.validate(mesh).unwrap_or_else(|e| panic!("{}: {e}", name("grid2")));
+        g2.validate(mesh)
+            .unwrap_or_else(|e| panic!("{}: {e}", name("grid2")));
         check_against(&name(&format!("grid2 {density}")), &g2, rays, &want);
         g2.mailbox = false;
-        check_against(&name(&format!("grid2 {density} no mailbox")), &g2, rays, &want);
+        check_against(
+            &name(&format!("grid2 {density} no mailbox")),
+            &g2,
+            rays,
+            &want,
+        );
     }
     // a tiny cell budget
     let opts = GridOptions {
@@ -277,7 +340,11 @@ fn check_mesh(label: &str, mesh: &TriangleMesh, n: usize) {
             ..Default::default()
         };
         check_packets(label, &KdTree::<Fast>::build(mesh, &opts).unwrap(), &prays);
-        check_packets(label, &KdTree::<Watertight>::build(mesh, &opts).unwrap(), &prays);
+        check_packets(
+            label,
+            &KdTree::<Watertight>::build(mesh, &opts).unwrap(),
+            &prays,
+        );
     }
 }
 
@@ -303,7 +370,11 @@ fn degenerate_and_duplicate_triangles() {
 
 #[test]
 fn box_mesh() {
-    check_mesh("box", &procedural::box_mesh(Vec3::splat(-1.0), Vec3::new(2.0, 1.0, 0.5), 6), 2000);
+    check_mesh(
+        "box",
+        &procedural::box_mesh(Vec3::splat(-1.0), Vec3::new(2.0, 1.0, 0.5), 6),
+        2000,
+    );
 }
 
 #[test]
@@ -315,16 +386,40 @@ fn axis_aligned_quads_with_signed_zero_rays() {
     for i in 0..=12 {
         for z in [0.0f32, -0.0] {
             let x = i as f32 * 0.5;
-            rays.push(Ray::new(Vec3::new(x, x, 5.0), Vec3::new(z, z, -1.0), 0.0, f32::INFINITY));
-            rays.push(Ray::new(Vec3::new(x, -5.0, x), Vec3::new(z, 1.0, z), 0.0, f32::INFINITY));
-            rays.push(Ray::new(Vec3::new(5.0, x, x), Vec3::new(-1.0, z, z), 0.0, f32::INFINITY));
+            rays.push(Ray::new(
+                Vec3::new(x, x, 5.0),
+                Vec3::new(z, z, -1.0),
+                0.0,
+                f32::INFINITY,
+            ));
+            rays.push(Ray::new(
+                Vec3::new(x, -5.0, x),
+                Vec3::new(z, 1.0, z),
+                0.0,
+                f32::INFINITY,
+            ));
+            rays.push(Ray::new(
+                Vec3::new(5.0, x, x),
+                Vec3::new(-1.0, z, z),
+                0.0,
+                f32::INFINITY,
+            ));
             // in a split or cell plane, along it
-            rays.push(Ray::new(Vec3::new(x - 3.0, -7.0, 0.0), Vec3::new(z, 1.0, z), 0.0, f32::INFINITY));
+            rays.push(Ray::new(
+                Vec3::new(x - 3.0, -7.0, 0.0),
+                Vec3::new(z, 1.0, z),
+                0.0,
+                f32::INFINITY,
+            ));
         }
     }
     check_mesh_with::<Fast>("quads-grid-lines", &mesh, &rays);
     check_mesh_with::<Watertight>("quads-grid-lines", &mesh, &rays);
-    check_packets("quads-grid-lines", &KdTree::<Watertight>::build(&mesh, &KdOptions::default()).unwrap(), &rays);
+    check_packets(
+        "quads-grid-lines",
+        &KdTree::<Watertight>::build(&mesh, &KdOptions::default()).unwrap(),
+        &rays,
+    );
 }
 
 /// A small detailed mesh in a large box of few triangles: an icosphere of
@@ -349,7 +444,11 @@ fn teapot_in_a_stadium() {
         rays.push(Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY));
     }
     let want = oracle::<Watertight>(&mesh, &rays);
-    let on_ball = want.hits.iter().filter(|h| h.prim >= 12 && h.is_hit()).count();
+    let on_ball = want
+        .hits
+        .iter()
+        .filter(|h| h.prim >= 12 && h.is_hit())
+        .count();
     assert!(on_ball > 1000, "{on_ball} rays hit the ball");
 
     let kd = KdTree::<Watertight>::build(&mesh, &KdOptions::default()).unwrap();
@@ -369,7 +468,12 @@ fn teapot_in_a_stadium() {
     let fine = g2.cell_count() - g2.resolution().iter().product::<u32>() as usize;
     assert!(fine >= 1000, "the fine grids hold {fine} cells");
     let b = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
-    check_against("stadium grid2 fast", &b, &rays, &oracle::<Fast>(&mesh, &rays));
+    check_against(
+        "stadium grid2 fast",
+        &b,
+        &rays,
+        &oracle::<Fast>(&mesh, &rays),
+    );
 }
 
 #[test]
@@ -406,7 +510,8 @@ fn empty_tiny_and_bad_meshes() {
     // non-finite corners: left out, the rest still agrees with the oracle
     let mut mesh = procedural::icosphere(2, 1.0);
     let k = mesh.positions.len() as u32;
-    mesh.positions.extend([Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, Vec3::Y]);
+    mesh.positions
+        .extend([Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, Vec3::Y]);
     mesh.indices.push([k, k + 1, k + 2]);
     let rays = test_rays(&mesh, 500, 1);
     let want = oracle::<Watertight>(&mesh, &rays);
@@ -476,10 +581,20 @@ fn invalid_rays_miss() {
     let (nan, inf) = (f32::NAN, f32::INFINITY);
     for r in [
         Ray::new(Vec3::new(nan, 0.0, 0.0), Vec3::X, 0.0, inf),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::new(nan, 0.0, 0.0), 0.0, inf),
+        Ray::new(
+            Vec3::new(-5.0, 0.0, 0.0),
+            Vec3::new(nan, 0.0, 0.0),
+            0.0,
+            inf,
+        ),
         Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::ZERO, 0.0, inf),
         Ray::new(Vec3::new(-inf, 0.0, 0.0), Vec3::X, 0.0, inf),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::new(inf, 0.0, 0.0), 0.0, inf),
+        Ray::new(
+            Vec3::new(-5.0, 0.0, 0.0),
+            Vec3::new(inf, 0.0, 0.0),
+            0.0,
+            inf,
+        ),
         Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, nan, inf),
         Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 3.0, 2.0),
     ] {
@@ -488,7 +603,12 @@ fn invalid_rays_miss() {
         assert!(!g2.first_hit(&r).is_hit() && !g2.any_hit(&r));
     }
     // a tiny but valid direction (1/d overflows to inf on every axis)
-    let tiny = Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::new(1e-40, 0.0, 0.0), 0.0, inf);
+    let tiny = Ray::new(
+        Vec3::new(-5.0, 0.0, 0.0),
+        Vec3::new(1e-40, 0.0, 0.0),
+        0.0,
+        inf,
+    );
     let want = Brute::<Fast>::new(&mesh).first_hit(&tiny);
     assert!(agree(&want, &kd.first_hit(&tiny)));
     assert!(agree(&want, &g.first_hit(&tiny)));
@@ -505,12 +625,18 @@ fn builds_are_deterministic() {
     a.validate(&mesh).unwrap();
     let g = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
     let h = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
-    assert_eq!((g.cell_count(), g.ref_count(), g.bytes()), (h.cell_count(), h.ref_count(), h.bytes()));
+    assert_eq!(
+        (g.cell_count(), g.ref_count(), g.bytes()),
+        (h.cell_count(), h.ref_count(), h.bytes())
+    );
     g.validate(&mesh).unwrap();
 }
 
 fn bunny() -> Option<strahl::bench::MeshSpec> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes/stanford-bunny.obj");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/meshes/stanford-bunny.obj"
+    );
     if !std::path::Path::new(path).exists() {
         eprintln!("skipping: {path} not found (../shared is absent)");
         return None;
@@ -524,7 +650,11 @@ fn sample(set: &RaySet, n: usize) -> Vec<Ray> {
     set.rays.iter().step_by(step).copied().collect()
 }
 
-fn check_bunny_with<T: TriangleTest>(mesh: &TriangleMesh, sets: &strahl::io::raysets::StandardSets, n: usize) {
+fn check_bunny_with<T: TriangleTest>(
+    mesh: &TriangleMesh,
+    sets: &strahl::io::raysets::StandardSets,
+    n: usize,
+) {
     let kd = KdTree::<T>::build(mesh, &KdOptions::default()).unwrap();
     kd.validate(mesh).unwrap();
     let g = Grid::<T>::build(mesh, &GridOptions::default()).unwrap();
@@ -540,7 +670,11 @@ fn check_bunny_with<T: TriangleTest>(mesh: &TriangleMesh, sets: &strahl::io::ray
             // occlusion sets: only the any-hit answer is asked for
             let occl: Vec<bool> = rays.iter().map(|r| brute.any_hit(r)).collect();
             for (i, r) in rays.iter().enumerate() {
-                for (label, got) in [("kd", kd.any_hit(r)), ("grid", g.any_hit(r)), ("grid2", g2.any_hit(r))] {
+                for (label, got) in [
+                    ("kd", kd.any_hit(r)),
+                    ("grid", g.any_hit(r)),
+                    ("grid2", g2.any_hit(r)),
+                ] {
                     assert_eq!(got, occl[i], "bunny {name} {label} {}: ray {i}", T::NAME);
                 }
             }
@@ -548,7 +682,12 @@ fn check_bunny_with<T: TriangleTest>(mesh: &TriangleMesh, sets: &strahl::io::ray
         };
         check_against(&format!("bunny {name} kd {}", T::NAME), &kd, &rays, &want);
         check_against(&format!("bunny {name} grid {}", T::NAME), &g, &rays, &want);
-        check_against(&format!("bunny {name} grid2 {}", T::NAME), &g2, &rays, &want);
+        check_against(
+            &format!("bunny {name} grid2 {}", T::NAME),
+            &g2,
+            &rays,
+            &want,
+        );
         check_packets(&format!("bunny {name}"), &kd, &rays[..rays.len().min(300)]);
     }
 }
@@ -558,7 +697,13 @@ fn bunny_standard_sets() {
     let Some(spec) = bunny() else {
         return;
     };
-    let e = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, &Default::default()).unwrap();
+    let e = Engine::build(
+        &spec.mesh,
+        AccelKind::Bvh4,
+        TriKind::Watertight,
+        &Default::default(),
+    )
+    .unwrap();
     let sets = make_sets(&e, &spec.view, 96);
     check_bunny_with::<Watertight>(&spec.mesh, &sets, 1500);
     check_bunny_with::<Fast>(&spec.mesh, &sets, 300);
@@ -590,7 +735,11 @@ fn single<'a, A: Intersector>(accel: &'a A) -> Run<'a> {
     Box::new(move |set, out| {
         let any = set.kind != RayKind::Closest;
         for (o, r) in out.iter_mut().zip(&set.rays) {
-            *o = if any { accel.trace1::<true>(r) } else { accel.trace1::<false>(r) };
+            *o = if any {
+                accel.trace1::<true>(r)
+            } else {
+                accel.trace1::<false>(r)
+            };
         }
     })
 }
@@ -637,7 +786,11 @@ fn table(sets: &strahl::io::raysets::StandardSets, runs: &[(String, Run)], passe
         w = 1
     );
     for ((label, _), b) in runs.iter().zip(&best) {
-        let figs: String = sets.iter().zip(b).map(|((_, s), t)| format!("{:>9.2}", s.len() as f64 / t / 1e6)).collect();
+        let figs: String = sets
+            .iter()
+            .zip(b)
+            .map(|((_, s), t)| format!("{:>9.2}", s.len() as f64 / t / 1e6))
+            .collect();
         println!("{label:<44}{figs}");
     }
 }
@@ -649,10 +802,21 @@ fn bunny_figures() {
         return;
     };
     let mesh = &spec.mesh;
-    let env = |k: &str, d: usize| std::env::var(k).ok().and_then(|s| s.parse().ok()).unwrap_or(d);
+    let env = |k: &str, d: usize| {
+        std::env::var(k)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(d)
+    };
     let res = env("STRAHL_RES", 512);
     let passes = env("STRAHL_PASSES", 5);
-    let e = Engine::build(mesh, AccelKind::Bvh4, TriKind::Watertight, &Default::default()).unwrap();
+    let e = Engine::build(
+        mesh,
+        AccelKind::Bvh4,
+        TriKind::Watertight,
+        &Default::default(),
+    )
+    .unwrap();
     let sets = make_sets(&e, &spec.view, res);
     let n = mesh.len() as f64;
     println!(
@@ -664,7 +828,8 @@ fn bunny_figures() {
 
     let ms = |f: &mut dyn FnMut()| best_secs(3, f) * 1e3;
     let mut kd = None;
-    let t = ms(&mut || kd = Some(KdTree::<Watertight>::build(mesh, &KdOptions::default()).unwrap()));
+    let t =
+        ms(&mut || kd = Some(KdTree::<Watertight>::build(mesh, &KdOptions::default()).unwrap()));
     let kd = kd.unwrap();
     println!(
         "kdtree build {t:.1} ms, {} nodes, {} refs ({:.2}/tri), {:.1} bytes/tri, SAH {:.1}, depth limit {}",
@@ -686,7 +851,8 @@ fn bunny_figures() {
         g.bytes() as f64 / n
     );
     let mut g2 = None;
-    let t = ms(&mut || g2 = Some(Grid2::<Watertight>::build(mesh, &GridOptions::default()).unwrap()));
+    let t =
+        ms(&mut || g2 = Some(Grid2::<Watertight>::build(mesh, &GridOptions::default()).unwrap()));
     let g2 = g2.unwrap();
     println!(
         "grid2  build {t:.1} ms, top {:?}, {} fine grids, {} cells, {} refs ({:.2}/tri), {:.1} bytes/tri",
@@ -704,7 +870,10 @@ fn bunny_figures() {
     let sweep = std::env::var("STRAHL_SWEEP").is_ok();
     let mut grids = Vec::new();
     let mut grid2s = Vec::new();
-    for density in [0.5, 1.0, 4.0, 8.0].into_iter().filter(|_| sweep) {
+    for density in [0.5, 1.0, 4.0, 8.0]
+        .into_iter()
+        .filter(|_| sweep && std::env::var("STRAHL_ONLY_KD").is_err())
+    {
         let o = GridOptions {
             density,
             ..Default::default()
@@ -712,15 +881,35 @@ fn bunny_figures() {
         grids.push((density, Grid::<Watertight>::build(mesh, &o).unwrap()));
         grid2s.push((density, Grid2::<Watertight>::build(mesh, &o).unwrap()));
     }
+    let mut grid2_levels = Vec::new();
+    for (top, sub_min) in [
+        (1.0 / 27.0, 12),
+        (1.0 / 64.0, 12),
+        (1.0 / 125.0, 12),
+        (1.0 / 27.0, 4),
+        (1.0 / 64.0, 4),
+        (1.0 / 27.0, 24),
+    ]
+    .into_iter()
+    .filter(|_| sweep && std::env::var("STRAHL_ONLY_KD").is_err())
+    {
+        let g =
+            Grid2::<Watertight>::build_levels(mesh, &GridOptions::default(), top, sub_min).unwrap();
+        let label = format!(
+            "grid2 top {top:.3} sub>{sub_min} {:.0}B",
+            g.bytes() as f64 / n
+        );
+        grid2_levels.push((label, g));
+    }
     let mut kds = Vec::new();
     for (kt, ki, bonus, leaf) in [
         (1.0, 80.0, 0.5, 1),
         (15.0, 20.0, 0.5, 1),
-        (15.0, 20.0, 0.0, 1),
-        (15.0, 20.0, 0.2, 2),
         (20.0, 20.0, 0.2, 1),
-        (10.0, 20.0, 0.2, 1),
         (30.0, 20.0, 0.2, 1),
+        (30.0, 20.0, 0.1, 1),
+        (40.0, 20.0, 0.2, 1),
+        (60.0, 20.0, 0.2, 1),
     ]
     .into_iter()
     .filter(|_| sweep)
@@ -757,23 +946,32 @@ fn bunny_figures() {
     g_nomb.mailbox = false;
     let mut g2_nomb = g2.clone();
     g2_nomb.mailbox = false;
+    let only_kd = std::env::var("STRAHL_ONLY_KD").is_ok();
     let mut runs: Vec<(String, Run)> = vec![
         ("bvh4 (reference)".into(), single(&bvh)),
         ("kdtree, mailbox".into(), single(&kd)),
         ("kdtree, no mailbox".into(), single(&kd_nomb)),
     ];
     for k in &kd_below {
-        runs.push((format!("kdtree packets, single below {}", k.single_below), packets(k)));
+        runs.push((
+            format!("kdtree packets, single below {}", k.single_below),
+            packets(k),
+        ));
     }
-    runs.push(("grid, mailbox".into(), single(&g)));
-    runs.push(("grid, no mailbox".into(), single(&g_nomb)));
-    runs.push(("grid2, mailbox".into(), single(&g2)));
-    runs.push(("grid2, no mailbox".into(), single(&g2_nomb)));
+    if !only_kd {
+        runs.push(("grid, mailbox".into(), single(&g)));
+        runs.push(("grid, no mailbox".into(), single(&g_nomb)));
+        runs.push(("grid2, mailbox".into(), single(&g2)));
+        runs.push(("grid2, no mailbox".into(), single(&g2_nomb)));
+    }
     for (d, g) in &grids {
         runs.push((format!("grid density {d}"), single(g)));
     }
     for (d, g) in &grid2s {
         runs.push((format!("grid2 density {d}"), single(g)));
+    }
+    for (label, g) in &grid2_levels {
+        runs.push((label.clone(), single(g)));
     }
     for (label, k) in &kds {
         runs.push((label.clone(), single(k)));

@@ -14,12 +14,19 @@ use strahl::trace::packet8::Packet8;
 use strahl::trace::stream::{self, StreamPolicy};
 
 fn same(a: &Hit, b: &Hit) -> bool {
-    a.prim == b.prim && a.t.to_bits() == b.t.to_bits() && a.u.to_bits() == b.u.to_bits() && a.v.to_bits() == b.v.to_bits()
+    a.prim == b.prim
+        && a.t.to_bits() == b.t.to_bits()
+        && a.u.to_bits() == b.u.to_bits()
+        && a.v.to_bits() == b.v.to_bits()
 }
 
 fn rand_dir(rng: &mut SplitMix64) -> Vec3 {
     loop {
-        let v = Vec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+        let v = Vec3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        );
         if v.length_squared() > 1e-3 && v.length_squared() <= 1.0 {
             return v.normalize();
         }
@@ -39,14 +46,29 @@ fn rays_for(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
                 let target = c + Vec3::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), 0.0) * d;
                 Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
             }
-            2 => Ray::new(rng.point_in(b.min, b.max), rand_dir(&mut rng), 0.0, f32::INFINITY),
-            3 => Ray::new(rng.point_in(b.min, b.max), rand_dir(&mut rng) * d, 1e-3, 0.5),
+            2 => Ray::new(
+                rng.point_in(b.min, b.max),
+                rand_dir(&mut rng),
+                0.0,
+                f32::INFINITY,
+            ),
+            3 => Ray::new(
+                rng.point_in(b.min, b.max),
+                rand_dir(&mut rng) * d,
+                1e-3,
+                0.5,
+            ),
             _ => match (i / 5) % 9 {
                 0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
                 1 => Ray::new(eye, Vec3::ZERO, 0.0, f32::INFINITY),
                 2 => Ray::new(eye, Vec3::new(f32::INFINITY, 0.0, 0.0), 0.0, f32::INFINITY),
                 3 => Ray::new(eye, (c - eye).normalize(), 2.0 * d, d),
-                4 => Ray::new(Vec3::new(c.x, c.y, b.max.z + 1.0), Vec3::new(0.0, -0.0, -1.0), 0.0, f32::INFINITY),
+                4 => Ray::new(
+                    Vec3::new(c.x, c.y, b.max.z + 1.0),
+                    Vec3::new(0.0, -0.0, -1.0),
+                    0.0,
+                    f32::INFINITY,
+                ),
                 _ => Ray::new(eye, (c - eye).normalize(), 0.0, f32::INFINITY),
             },
         })
@@ -80,8 +102,14 @@ fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
                 for l in 0..8 {
                     let i = k * width + l;
                     if l >= chunk.len() || !chunk[l].is_valid() {
-                        assert!(same(&h[l], &sentinel), "{label}: masked lane {l} was written");
-                        assert!(same(&o[l], &sentinel), "{label}: masked lane {l} was written (any-hit)");
+                        assert!(
+                            same(&h[l], &sentinel),
+                            "{label}: masked lane {l} was written"
+                        );
+                        assert!(
+                            same(&o[l], &sentinel),
+                            "{label}: masked lane {l} was written (any-hit)"
+                        );
                         continue;
                     }
                     assert!(
@@ -100,14 +128,24 @@ fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
     // streams with each policy, at every length 1..=29 and the whole set
     let mut lens: Vec<usize> = (1..=29).collect();
     lens.push(rays.len());
-    for policy in [StreamPolicy::Auto, StreamPolicy::Sorted, StreamPolicy::Packets, StreamPolicy::Single] {
+    for policy in [
+        StreamPolicy::Auto,
+        StreamPolicy::Sorted,
+        StreamPolicy::Packets,
+        StreamPolicy::Single,
+    ] {
         for &n in &lens {
             let mut h = vec![Hit::MISS; n];
             stream::trace::<_, false, _>(&bvh, &rays[..n], &mut h, policy, |h| *h);
             let mut o = vec![false; n];
             stream::trace::<_, true, _>(&bvh, &rays[..n], &mut o, policy, |h| h.is_hit());
             for i in 0..n {
-                assert!(same(&h[i], &single[i]), "{label} stream {policy:?} n {n}: ray {i}: {:?} vs {:?}", h[i], single[i]);
+                assert!(
+                    same(&h[i], &single[i]),
+                    "{label} stream {policy:?} n {n}: ray {i}: {:?} vs {:?}",
+                    h[i],
+                    single[i]
+                );
                 assert_eq!(o[i], occl[i], "{label} stream {policy:?} any-hit ray {i}");
             }
         }
@@ -115,7 +153,10 @@ fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
     // the packet mode driver (consecutive packets)
     let mut h = vec![Hit::MISS; rays.len()];
     stream::trace_packets::<_, false, _>(&bvh, rays, &mut h, |h| *h);
-    assert!(h.iter().zip(&single).all(|(a, b)| same(a, b)), "{label}: packet driver");
+    assert!(
+        h.iter().zip(&single).all(|(a, b)| same(a, b)),
+        "{label}: packet driver"
+    );
 }
 
 fn check(label: &str, mesh: &TriangleMesh, n: usize) {
@@ -153,18 +194,36 @@ fn quads() {
 fn bad_rays_in_packets_do_not_change_other_lanes() {
     let mesh = procedural::icosphere(3, 1.0);
     let bvh = Bvh4::<Watertight>::build(&mesh, &BuildOptions::default()).unwrap();
-    let good = Ray::new(Vec3::new(0.1, 0.2, 5.0), Vec3::new(0.0, 0.0, -1.0), 0.0, f32::INFINITY);
+    let good = Ray::new(
+        Vec3::new(0.1, 0.2, 5.0),
+        Vec3::new(0.0, 0.0, -1.0),
+        0.0,
+        f32::INFINITY,
+    );
     let want = bvh.first_hit(&good);
     assert!(want.is_hit());
     let bad = [
         Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
-        Ray::new(Vec3::ZERO, Vec3::new(0.0, f32::NAN, 0.0), 0.0, f32::INFINITY),
+        Ray::new(
+            Vec3::ZERO,
+            Vec3::new(0.0, f32::NAN, 0.0),
+            0.0,
+            f32::INFINITY,
+        ),
         Ray::new(Vec3::ZERO, Vec3::ZERO, 0.0, f32::INFINITY),
         Ray::new(Vec3::splat(f32::INFINITY), Vec3::X, 0.0, f32::INFINITY),
         Ray::new(Vec3::ZERO, Vec3::X, f32::NAN, f32::INFINITY),
     ];
     for mix in 0..32u32 {
-        let rays: Vec<Ray> = (0..8).map(|l| if mix >> (l % 5) & 1 == 1 { bad[l % 5] } else { good }).collect();
+        let rays: Vec<Ray> = (0..8)
+            .map(|l| {
+                if mix >> (l % 5) & 1 == 1 {
+                    bad[l % 5]
+                } else {
+                    good
+                }
+            })
+            .collect();
         let mut h = vec![Hit::MISS; 8];
         stream::trace_packets::<_, false, _>(&bvh, &rays, &mut h, |h| *h);
         for (r, h) in rays.iter().zip(&h) {
@@ -179,7 +238,10 @@ fn bad_rays_in_packets_do_not_change_other_lanes() {
 
 #[test]
 fn engine_modes_agree_on_bunny_sets() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/meshes/stanford-bunny.obj");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/meshes/stanford-bunny.obj"
+    );
     if !std::path::Path::new(path).exists() {
         eprintln!("skipping: {path} not found (../shared is absent)");
         return;
@@ -195,7 +257,10 @@ fn engine_modes_agree_on_bunny_sets() {
                 match (&single, &other) {
                     (strahl::io::rays::Answer::Hits(a), strahl::io::rays::Answer::Hits(b)) => {
                         for (i, (x, y)) in a.iter().zip(b).enumerate() {
-                            assert!(same(x, y), "{name} {mode:?} {tri:?}: ray {i}: {x:?} vs {y:?}");
+                            assert!(
+                                same(x, y),
+                                "{name} {mode:?} {tri:?}: ray {i}: {x:?} vs {y:?}"
+                            );
                         }
                     }
                     (a, b) => assert_eq!(a, b, "{name} {mode:?} {tri:?}"),

@@ -54,7 +54,13 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
     /// bitmask of the lanes of `active` hit with `tmin <= t <= tmax`, and per
     /// lane `t, u, v`. The arithmetic is the block form's, lane for lane, so
     /// a packet finds bit-identical hits to a single ray.
-    fn intersect8(p: &Packet8, b: &Self::Block, i: usize, tmax: f32x8, active: u32) -> (u32, f32x8, f32x8, f32x8);
+    fn intersect8(
+        p: &Packet8,
+        b: &Self::Block,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8);
 
     /// The closest hit in a block, if any (ties go to the lower triangle number).
     #[inline(always)]
@@ -203,7 +209,13 @@ impl TriangleTest for Fast {
     }
 
     #[inline(always)]
-    fn intersect8(p: &Packet8, b: &FastBlock, i: usize, tmax: f32x8, active: u32) -> (u32, f32x8, f32x8, f32x8) {
+    fn intersect8(
+        p: &Packet8,
+        b: &FastBlock,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8) {
         let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
         let [e1x, e1y, e1z] = s(&b.e1);
         let [e2x, e2y, e2z] = s(&b.e2);
@@ -378,11 +390,15 @@ impl TriangleTest for Watertight {
     }
 
     #[inline(always)]
-    fn intersect8(p: &Packet8, b: &ExactBlock, i: usize, tmax: f32x8, active: u32) -> (u32, f32x8, f32x8, f32x8) {
+    fn intersect8(
+        p: &Packet8,
+        b: &ExactBlock,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8) {
         let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
-        let rel = |q: [f32x8; 3]| {
-            [0, 1, 2].map(|k| p.permute(k, q[0], q[1], q[2]) - p.org_k[k])
-        };
+        let rel = |q: [f32x8; 3]| [0, 1, 2].map(|k| p.permute(k, q[0], q[1], q[2]) - p.org_k[k]);
         let [a_x, a_y, a_z] = rel(s(&b.p0));
         let [b_x, b_y, b_z] = rel(s(&b.p1));
         let [c_x, c_y, c_z] = rel(s(&b.p2));
@@ -397,7 +413,8 @@ impl TriangleTest for Watertight {
         let vv = ax * cy - ay * cx;
         let ww = bx * ay - by * ax;
         let zero = f32x8::ZERO;
-        let exact_zero = (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & active;
+        let exact_zero =
+            (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & active;
         let neg = uu.simd_lt(zero) | vv.simd_lt(zero) | ww.simd_lt(zero);
         let pos = uu.simd_gt(zero) | vv.simd_gt(zero) | ww.simd_gt(zero);
         let det = uu + vv + ww;

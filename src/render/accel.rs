@@ -23,10 +23,11 @@ use crate::geometry::Watertight;
 use crate::geometry::aabox::AaBox;
 use crate::geometry::plane::Plane;
 use crate::geometry::sphere::Sphere;
+use crate::math::aabb::IZE_FAR;
 use crate::math::{Aabb, Hit, Ray};
 use crate::scene::Scene;
 use crate::trace::Intersector;
-use crate::trace::packet8::{LANES, Packet8};
+use crate::trace::packet8::{LANES, Packet8, lane_mask};
 use crate::trace::stream::{BATCH, COHERENT_BELOW, Wavefront, direction_spread, sort_batch};
 use bumpalo::Bump;
 use glam::Vec3;
@@ -37,6 +38,9 @@ pub trait Shape: Copy + Send + Sync {
     fn bounds(&self) -> Aabb;
     /// The closest hit with `ray.tmin <= t <= tmax`.
     fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32>;
+    /// Eight rays (SoA): the lanes hit with `tmin <= t <= tmax` and their
+    /// `t`, bit for bit as [`Shape::hit`] per lane.
+    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8);
     /// The unit outward normal at the hit of `ray` at `t`.
     fn normal(&self, ray: &Ray, t: f32) -> Vec3;
 }
@@ -48,6 +52,10 @@ impl Shape for Sphere {
     #[inline(always)]
     fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
         self.intersect(ray, tmax).map(|h| h.t)
+    }
+    #[inline(always)]
+    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8) {
+        self.intersect8(org, dir, tmin, tmax)
     }
     fn normal(&self, ray: &Ray, t: f32) -> Vec3 {
         // The same root again, with the test's accurate normal.
@@ -64,6 +72,10 @@ impl Shape for AaBox {
     #[inline(always)]
     fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
         self.intersect(ray, tmax).map(|h| h.t)
+    }
+    #[inline(always)]
+    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8) {
+        self.intersect8(org, dir, tmin, tmax)
     }
     fn normal(&self, ray: &Ray, t: f32) -> Vec3 {
         self.intersect(ray, t).map_or(Vec3::Z, |h| h.normal)
@@ -105,7 +117,9 @@ impl<T: Shape> ShapeBvh<T> {
         }
     }
 
-    /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index)`.
+    /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index)`;
+    /// of hits at the same `t` the lower index, so that the answer does not
+    /// depend on the order of the visit (and equals [`ShapeBvh::trace8`]'s).
     #[inline]
     pub fn trace<const ANY_HIT: bool>(
         &self,
@@ -126,7 +140,9 @@ impl<T: Shape> ShapeBvh<T> {
             if n.is_leaf() {
                 // -- leaf: the primitives' own tests
                 for i in n.first..n.first + n.count {
-                    if let Some(t) = self.prims[i as usize].hit(ray, tmax) {
+                    if let Some(t) = self.prims[i as usize].hit(ray, tmax)
+                        && best.is_none_or(|(bt, bi)| t < bt || i < bi)
+                    {
                         best = Some((t, i));
                         if ANY_HIT {
                             return best;
@@ -171,6 +187,118 @@ impl<T: Shape> ShapeBvh<T> {
                 let (node, tn) = stack[sp];
                 if tn <= tmax {
                     cur = node as usize;
+                    break;
+                }
+            }
+        }
+    }
+}
+
+impl<T: Shape> ShapeBvh<T> {
+    /// The packet form of [`ShapeBvh::trace`]: the lanes of `active`, each
+    /// below its `tmax` lane; `t` and `id` receive each lane's closest hit
+    /// (or, with `ANY_HIT`, a hit), lanes without one are left as they are.
+    /// A node is visited when any active lane's slab interval (the near and
+    /// far planes chosen by that lane's octant, the far distance widened by
+    /// Ize's factor) is not empty; the leaves use the primitives' 8-wide
+    /// tests, bit for bit as the scalar ones, and ties go to the lower index,
+    /// so every lane gets the answer of the single-ray traversal.
+    #[inline]
+    pub fn trace8<const ANY_HIT: bool>(
+        &self,
+        p: &Packet8,
+        active: u32,
+        tmax: &mut f32x8,
+        t: &mut [f32; LANES],
+        id: &mut [u32; LANES],
+    ) {
+        let nodes = &self.nodes;
+        let mut active = active;
+        let near_is_max = p.neg.map(lane_mask);
+        let far_scale = f32x8::splat(IZE_FAR);
+        // The lanes of `active` whose interval through node `k` is not empty.
+        let test = |k: usize, active: u32, tmax: f32x8| -> u32 {
+            let n = &nodes[k];
+            let mut tn = p.tmin;
+            let mut tf = tmax;
+            for a in 0..3 {
+                let (lo, hi) = (f32x8::splat(n.min[a]), f32x8::splat(n.max[a]));
+                let near = near_is_max[a].select(hi, lo);
+                let far = near_is_max[a].select(lo, hi);
+                let x = (near - p.org[a]) * p.inv[a];
+                let y = (far - p.org[a]) * p.inv[a] * far_scale;
+                tn = x.fast_max(tn);
+                tf = y.fast_min(tf);
+            }
+            tn.simd_le(tf).to_bitmask() & active
+        };
+        if test(0, active, *tmax) == 0 {
+            return;
+        }
+        let mut stack = [0u32; MAX_DEPTH];
+        let mut sp = 0;
+        let mut cur = 0usize;
+        loop {
+            let n = &nodes[cur];
+            let mut next = None;
+            if n.is_leaf() {
+                // -- leaf: the primitives' 8-wide tests
+                for i in n.first..n.first + n.count {
+                    let (hit, ti) = self.prims[i as usize].hit8(p.org, p.dir, p.tmin, *tmax);
+                    let mut m = hit & active;
+                    if m == 0 {
+                        continue;
+                    }
+                    let ta = ti.to_array();
+                    let mut won = 0;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if ta[l] < t[l] || i < id[l] {
+                            t[l] = ta[l];
+                            id[l] = i;
+                            won |= 1 << l;
+                        }
+                    }
+                    if ANY_HIT {
+                        active &= !won;
+                        *tmax = lane_mask(won).select(f32x8::NEG_INFINITY, *tmax);
+                        if active == 0 {
+                            return;
+                        }
+                    } else {
+                        *tmax = lane_mask(won).select(ti, *tmax);
+                    }
+                }
+            } else {
+                // -- interior: the children some lane enters, the first first
+                let a = n.first as usize;
+                let ha = test(a, active, *tmax) != 0;
+                let hb = test(a + 1, active, *tmax) != 0;
+                match (ha, hb) {
+                    (true, true) => {
+                        stack[sp] = a as u32 + 1;
+                        sp += 1;
+                        next = Some(a);
+                    }
+                    (true, false) => next = Some(a),
+                    (false, true) => next = Some(a + 1),
+                    (false, false) => {}
+                }
+            }
+            if let Some(k) = next {
+                cur = k;
+                continue;
+            }
+            // -- pop the next node some lane still reaches
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                let k = stack[sp] as usize;
+                if test(k, active, *tmax) != 0 {
+                    cur = k;
                     break;
                 }
             }
@@ -314,15 +442,23 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
             <Bvh4<Watertight> as Intersector>::trace8::<ANY_HIT>(&a.mesh, p, hits);
         }
         if S || B {
-            let mut m = p.valid;
-            while m != 0 {
-                let l = m.trailing_zeros() as usize;
-                m &= m - 1;
+            // Spheres and boxes, 8 lanes at a time, below each lane's closest hit.
+            let mut active = p.valid;
+            let mut tmax = [f32::NEG_INFINITY; LANES];
+            let ray_tmax = p.tmax.to_array();
+            for l in 0..LANES {
                 if ANY_HIT && hits[l].is_hit() {
-                    continue;
+                    active &= !(1 << l);
+                } else {
+                    tmax[l] = ray_tmax[l].min(hits[l].t);
                 }
-                let ray = p.ray(l);
-                self.bounded1::<ANY_HIT>(&ray, Vec3::ONE / ray.dir, &mut hits[l]);
+            }
+            let mut tmax = f32x8::new(tmax);
+            if S {
+                layer8::<_, ANY_HIT>(&a.spheres, a.sphere_base, p, &mut active, &mut tmax, hits);
+            }
+            if B && active != 0 {
+                layer8::<_, ANY_HIT>(&a.boxes, a.box_base, p, &mut active, &mut tmax, hits);
             }
         }
         if P {
@@ -353,10 +489,38 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
                     };
                 }
                 if ANY_HIT {
-                    tmax = crate::trace::packet8::lane_mask(mask).select(f32x8::NEG_INFINITY, tmax);
+                    tmax = lane_mask(mask).select(f32x8::NEG_INFINITY, tmax);
                 } else {
                     tmax = tmax.min(t);
                 }
+            }
+        }
+    }
+}
+
+/// One bounded layer for a packet: hits below `tmax` replace `hits`.
+#[inline(always)]
+fn layer8<T: Shape, const ANY_HIT: bool>(
+    tree: &ShapeBvh<T>,
+    base: u32,
+    p: &Packet8,
+    active: &mut u32,
+    tmax: &mut f32x8,
+    hits: &mut [Hit; LANES],
+) {
+    let mut t = [f32::INFINITY; LANES];
+    let mut id = [u32::MAX; LANES];
+    tree.trace8::<ANY_HIT>(p, *active, tmax, &mut t, &mut id);
+    for l in 0..LANES {
+        if id[l] != u32::MAX {
+            hits[l] = Hit {
+                t: t[l],
+                prim: base + id[l],
+                u: 0.0,
+                v: 0.0,
+            };
+            if ANY_HIT {
+                *active &= !(1 << l);
             }
         }
     }
@@ -634,4 +798,77 @@ pub fn with_tracer<R>(
         (true, true, true, false),
         (true, true, true, true)
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::procedural::SplitMix64;
+
+    fn scene(name: &str) -> Scene {
+        let p =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenes/{name}.toml"));
+        crate::scene::load(&p).unwrap()
+    }
+
+    /// Packets of camera rays (coherent) and of random rays give, lane by
+    /// lane, the single-ray answers, for the closest hit bit for bit.
+    fn packets_agree<const M: bool, const S: bool, const B: bool, const P: bool>(sc: &Scene) {
+        let accel = SceneAccel::build(sc).unwrap();
+        let g = SceneGeom::<M, S, B, P> {
+            accel: &accel,
+            scene: sc,
+        };
+        let cam = crate::render::camera::Camera::new(&sc.camera, 64, 64);
+        let mut rng = SplitMix64::new(7);
+        let mut rays: Vec<Ray> = (0..64 * 64)
+            .map(|i| {
+                cam.ray(
+                    (i % 64) as f32 + 0.5,
+                    (i / 64) as f32 + 0.5,
+                    glam::Vec2::ZERO,
+                )
+            })
+            .collect();
+        let b = sc
+            .spheres
+            .iter()
+            .fold(Aabb::EMPTY, |b, s| b.union(s.bounds()));
+        for _ in 0..4096 {
+            let o = rng.point_in(b.min - 2.0, b.max + 2.0);
+            let d = rng.point_in(Vec3::splat(-1.0), Vec3::splat(1.0));
+            rays.push(Ray::new(o, d, 0.0, rng.range(1.0, 40.0)));
+        }
+        for r8 in rays.chunks(LANES) {
+            let p = Packet8::new(r8);
+            let mut h = [Hit::MISS; LANES];
+            g.trace8::<false>(&p, &mut h);
+            let mut o = [Hit::MISS; LANES];
+            g.trace8::<true>(&p, &mut o);
+            for (l, r) in r8.iter().enumerate() {
+                let want = g.trace1::<false>(r);
+                assert_eq!(h[l].prim, want.prim, "{r:?}");
+                assert_eq!(h[l].t.to_bits(), want.t.to_bits(), "{r:?}");
+                assert_eq!(o[l].is_hit(), g.trace1::<true>(r).is_hit(), "{r:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn packets_agree_with_single_rays() {
+        let card = scene("card");
+        packets_agree::<false, true, false, true>(&card);
+        packets_agree::<true, true, true, true>(&card);
+        let whitted = scene("whitted");
+        packets_agree::<false, true, false, true>(&whitted);
+        // Boxes: the card's spheres as boxes.
+        let mut boxes = card.clone();
+        boxes.boxes = card
+            .spheres
+            .iter()
+            .map(|s| AaBox::from(s.bounds()))
+            .collect();
+        boxes.box_materials = card.sphere_materials.clone();
+        packets_agree::<false, true, true, true>(&boxes);
+    }
 }

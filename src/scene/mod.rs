@@ -1251,19 +1251,19 @@ material = "red"
         let bad = MINI.replace("radius = 1", "radius = -1");
         let e = parse_str(&bad).unwrap_err().to_string();
         assert!(
-            e.starts_with("test.toml:15:") && e.contains("radius"),
+            e.starts_with("test.toml:12:") && e.contains("radius"),
             "{e}"
         );
         let bad = MINI.replace("material = \"red\"", "material = \"blue\"");
         let e = parse_str(&bad).unwrap_err().to_string();
         assert!(
-            e.starts_with("test.toml:16:") && e.contains("unknown material `blue`"),
+            e.starts_with("test.toml:13:") && e.contains("unknown material `blue`"),
             "{e}"
         );
         let bad = MINI.replace("radius = 1", "radius = 1\ncolour = 3");
         let e = parse_str(&bad).unwrap_err().to_string();
         assert!(
-            e.starts_with("test.toml:16:") && e.contains("colour"),
+            e.starts_with("test.toml:13:") && e.contains("colour"),
             "{e}"
         );
         let bad = MINI.replace("radius = 1", "normal = [0, 1, 0]");

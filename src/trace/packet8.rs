@@ -57,7 +57,9 @@ impl Packet8 {
         let row = |i: usize| -> f32x8 {
             match rays.get(i) {
                 // Ray is repr(C): [ox, oy, oz, dx, dy, dz, tmin, tmax].
-                Some(r) => f32x8::new([r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax]),
+                Some(r) => f32x8::new([
+                    r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
+                ]),
                 None => f32x8::new(PAD),
             }
         };
@@ -74,7 +76,9 @@ impl Packet8 {
             if n == LANES {
                 f32x8::from(&cols[k][start..start + LANES])
             } else {
-                f32x8::new(std::array::from_fn(|l| if l < n { cols[k][start + l] } else { PAD[k] }))
+                f32x8::new(std::array::from_fn(|l| {
+                    if l < n { cols[k][start + l] } else { PAD[k] }
+                }))
             }
         });
         Self::from_rows(rows)
@@ -112,13 +116,26 @@ impl Packet8 {
         let ky1 = (m0 & neg) | (m2 & pos);
         let k_is0 = [kx0, ky0, m0];
         let k_is1 = [kx1, ky1, m1];
-        let perm = |k: usize, x: f32x8, y: f32x8, z: f32x8| k_is0[k].select(x, k_is1[k].select(y, z));
-        let shear = [perm(0, dx, dy, dz) / d_kz, perm(1, dx, dy, dz) / d_kz, one / d_kz];
-        let org_k = [perm(0, ox, oy, oz), perm(1, ox, oy, oz), perm(2, ox, oy, oz)];
+        let perm =
+            |k: usize, x: f32x8, y: f32x8, z: f32x8| k_is0[k].select(x, k_is1[k].select(y, z));
+        let shear = [
+            perm(0, dx, dy, dz) / d_kz,
+            perm(1, dx, dy, dz) / d_kz,
+            one / d_kz,
+        ];
+        let org_k = [
+            perm(0, ox, oy, oz),
+            perm(1, ox, oy, oz),
+            perm(2, ox, oy, oz),
+        ];
         Packet8 {
             org: [ox, oy, oz],
             dir: [dx, dy, dz],
-            neg: [inv[0].to_bitmask(), inv[1].to_bitmask(), inv[2].to_bitmask()],
+            neg: [
+                inv[0].to_bitmask(),
+                inv[1].to_bitmask(),
+                inv[2].to_bitmask(),
+            ],
             inv,
             tmin,
             tmax,
@@ -162,7 +179,13 @@ impl Packet8 {
                 return None;
             }
             let o = self.octant(rest.trailing_zeros() as usize);
-            let pick = |a: usize| if o >> a & 1 != 0 { self.neg[a] } else { !self.neg[a] };
+            let pick = |a: usize| {
+                if o >> a & 1 != 0 {
+                    self.neg[a]
+                } else {
+                    !self.neg[a]
+                }
+            };
             let group = rest & pick(0) & pick(1) & pick(2);
             rest &= !group;
             Some((o, group))

@@ -76,7 +76,11 @@ pub struct Wavefront<'a> {
 
 impl<'a> Wavefront<'a> {
     /// Gather `rays` in the order of `order` (indices into `rays`).
-    pub fn gather(arena: &'a Bump, rays: &[Ray], order: impl ExactSizeIterator<Item = u32>) -> Self {
+    pub fn gather(
+        arena: &'a Bump,
+        rays: &[Ray],
+        order: impl ExactSizeIterator<Item = u32>,
+    ) -> Self {
         let n = order.len();
         let f = || arena.alloc_slice_fill_copy(n, 0f32);
         let wf = Wavefront {
@@ -154,12 +158,15 @@ fn part1by2(x: u32) -> u64 {
 #[inline]
 fn key(r: &Ray, lo: Vec3, scale: Vec3, index: u32) -> u64 {
     let d = r.dir;
-    let oct = (d.x.is_sign_negative() as u64) | (d.y.is_sign_negative() as u64) << 1 | (d.z.is_sign_negative() as u64) << 2;
+    let oct = (d.x.is_sign_negative() as u64)
+        | (d.y.is_sign_negative() as u64) << 1
+        | (d.z.is_sign_negative() as u64) << 2;
     let q = ((r.org - lo) * scale).clamp(Vec3::ZERO, Vec3::splat(127.0));
     let morton_o = part1by2(q.x as u32) | part1by2(q.y as u32) << 1 | part1by2(q.z as u32) << 2;
     let m = d.abs().max_element();
     let dq = ((d / m) * 255.5 + 255.5).clamp(Vec3::ZERO, Vec3::splat(511.0));
-    let morton_d = part1by3x9(dq.x as u32) | part1by3x9(dq.y as u32) << 1 | part1by3x9(dq.z as u32) << 2;
+    let morton_d =
+        part1by3x9(dq.x as u32) | part1by3x9(dq.y as u32) << 1 | part1by3x9(dq.z as u32) << 2;
     (oct << 60) | (morton_o << 39) | (morton_d << 12) | (index as u64 & 0xfff)
 }
 
@@ -224,7 +231,11 @@ pub fn sort_batch<'a>(arena: &'a Bump, rays: &[Ray]) -> &'a [u64] {
         let e = b.extent().max(Vec3::splat(f32::MIN_POSITIVE));
         (b.min, Vec3::splat(127.99) / e)
     };
-    let keys = arena.alloc_slice_fill_iter(rays.iter().enumerate().map(|(i, r)| key(r, lo, scale, i as u32)));
+    let keys = arena.alloc_slice_fill_iter(
+        rays.iter()
+            .enumerate()
+            .map(|(i, r)| key(r, lo, scale, i as u32)),
+    );
     let scratch = arena.alloc_slice_fill_copy(keys.len(), 0u64);
     radix_sort(keys, scratch);
     keys
@@ -271,7 +282,14 @@ fn trace_batch<A: Intersector, const ANY_HIT: bool>(
     let octant = |i: usize| keys[i] >> 60;
     let mut start = 0;
     let cols = [
-        &*wf.org[0], &*wf.org[1], &*wf.org[2], &*wf.dir[0], &*wf.dir[1], &*wf.dir[2], &*wf.tmin, &*wf.tmax,
+        &*wf.org[0],
+        &*wf.org[1],
+        &*wf.org[2],
+        &*wf.dir[0],
+        &*wf.dir[1],
+        &*wf.dir[2],
+        &*wf.tmin,
+        &*wf.tmax,
     ];
     while start < n {
         let o = octant(start);
@@ -299,11 +317,13 @@ pub fn trace<A: Intersector, const ANY_HIT: bool, O: Send>(
     conv: impl Fn(&Hit) -> O + Sync,
 ) {
     assert_eq!(rays.len(), out.len());
-    out.par_chunks_mut(BATCH).zip(rays.par_chunks(BATCH)).for_each(|(o, r)| {
-        ARENA.with_borrow_mut(|arena| {
-            trace_batch::<A, ANY_HIT>(accel, arena, r, policy, &mut |i, h| o[i] = conv(h));
-        })
-    });
+    out.par_chunks_mut(BATCH)
+        .zip(rays.par_chunks(BATCH))
+        .for_each(|(o, r)| {
+            ARENA.with_borrow_mut(|arena| {
+                trace_batch::<A, ANY_HIT>(accel, arena, r, policy, &mut |i, h| o[i] = conv(h));
+            })
+        });
 }
 
 /// Answers of a ray set by packets of 8 consecutive rays, unsorted, in

@@ -48,7 +48,8 @@ fn hmin(v: f32x8) -> f32 {
     #[cfg(not(target_feature = "avx"))]
     {
         let a = v.to_array();
-        a.iter().fold(f32::INFINITY, |m, &x| if x < m { x } else { m })
+        a.iter()
+            .fold(f32::INFINITY, |m, &x| if x < m { x } else { m })
     }
 }
 
@@ -69,14 +70,20 @@ fn hmax(v: f32x8) -> f32 {
     #[cfg(not(target_feature = "avx"))]
     {
         let a = v.to_array();
-        a.iter().fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
+        a.iter()
+            .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
     }
 }
 
 impl<T: TriangleTest> Bvh4<T> {
     /// Trace a packet: `hits[l]` receives lane `l`'s answer for every valid
     /// lane; other lanes of `hits` are left as they are.
-    pub fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES], single_below: u32) {
+    pub fn trace8<const ANY_HIT: bool>(
+        &self,
+        p: &Packet8,
+        hits: &mut [Hit; LANES],
+        single_below: u32,
+    ) {
         if self.root.is_empty() {
             return;
         }
@@ -116,7 +123,8 @@ impl<T: TriangleTest> Bvh4<T> {
         let o_hi = [0, 1, 2].map(|a| hi(p.org[a]));
         let i_lo = [0, 1, 2].map(|a| lo(p.inv[a]));
         let i_hi = [0, 1, 2].map(|a| hi(p.inv[a]));
-        let interval = self.packet_interval && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
+        let interval =
+            self.packet_interval && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
         let tmin_lo = lo(p.tmin);
         let mut reach = hi(tmax);
         let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
@@ -160,9 +168,13 @@ impl<T: TriangleTest> Bvh4<T> {
                         let n = f32x4::new(node.b[near[a]]);
                         let f = f32x4::new(node.b[far[a]]);
                         let (d0, d1) = (n - oh, n - ol);
-                        let nlo = (d0 * il).fast_min(d0 * ih).fast_min((d1 * il).fast_min(d1 * ih));
+                        let nlo = (d0 * il)
+                            .fast_min(d0 * ih)
+                            .fast_min((d1 * il).fast_min(d1 * ih));
                         let (e0, e1) = (f - oh, f - ol);
-                        let fhi = (e0 * il).fast_max(e0 * ih).fast_max((e1 * il).fast_max(e1 * ih));
+                        let fhi = (e0 * il)
+                            .fast_max(e0 * ih)
+                            .fast_max((e1 * il).fast_max(e1 * ih));
                         tn4 = tn4.fast_max(nlo);
                         tf4 = tf4.fast_min(fhi.fast_max(fhi * f32x4::splat(IZE_FAR)));
                     }
@@ -184,7 +196,11 @@ impl<T: TriangleTest> Bvh4<T> {
                     }
                     let hm = tn.simd_le(tf) & active_v;
                     if hm.any() {
-                        let d = if ANY_HIT { 0.0 } else { hmin(hm.select(tn, inf)) };
+                        let d = if ANY_HIT {
+                            0.0
+                        } else {
+                            hmin(hm.select(tn, inf))
+                        };
                         // insertion by distance, nearest first
                         let mut j = k;
                         while !ANY_HIT && j > 0 && kids[j - 1].1 > d {

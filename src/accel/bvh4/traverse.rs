@@ -86,7 +86,12 @@ impl<T: TriangleTest> Bvh4<T> {
     /// `best` (which may hold a hit already: its `t` bounds the search).
     /// Packet kernels call it for their last few active lanes.
     #[inline(always)]
-    pub(crate) fn traverse1<const ANY_HIT: bool>(&self, start: NodeRef, r: &TravRay, best: &mut Hit) {
+    pub(crate) fn traverse1<const ANY_HIT: bool>(
+        &self,
+        start: NodeRef,
+        r: &TravRay,
+        best: &mut Hit,
+    ) {
         let nr = NodeRay::new(r);
         let mut tmax = if best.is_hit() { best.t } else { r.tmax };
         // Not initialised: a 1.5 KB fill per ray is measurable.

@@ -156,7 +156,11 @@ pub(crate) struct Level {
 impl Level {
     /// A level over `bounds` with resolution `res` and no lists yet.
     pub fn new(bounds: Aabb, res: [u32; 3]) -> Self {
-        let e = if bounds.is_empty() { Vec3::ZERO } else { bounds.extent() };
+        let e = if bounds.is_empty() {
+            Vec3::ZERO
+        } else {
+            bounds.extent()
+        };
         let r = Vec3::new(res[0] as f32, res[1] as f32, res[2] as f32);
         let cell = e / r;
         let inv_cell = Vec3::select(cell.cmpgt(Vec3::ZERO), r / e, Vec3::ZERO);
@@ -198,17 +202,30 @@ impl Level {
 
     #[inline(always)]
     pub fn index(&self, c: [u32; 3]) -> usize {
-        (c[2] as usize * self.res[1] as usize + c[1] as usize) * self.res[0] as usize + c[0] as usize
+        (c[2] as usize * self.res[1] as usize + c[1] as usize) * self.res[0] as usize
+            + c[0] as usize
     }
 
     pub fn coords(&self, i: usize) -> [u32; 3] {
         let (rx, ry) = (self.res[0] as usize, self.res[1] as usize);
-        [(i % rx) as u32, (i / rx % ry) as u32, (i / (rx * ry)) as u32]
+        [
+            (i % rx) as u32,
+            (i / rx % ry) as u32,
+            (i / (rx * ry)) as u32,
+        ]
     }
 
     pub fn cell_box(&self, c: [u32; 3]) -> Aabb {
-        let lo = Vec3::new(self.plane(0, c[0]), self.plane(1, c[1]), self.plane(2, c[2]));
-        let hi = Vec3::new(self.plane(0, c[0] + 1), self.plane(1, c[1] + 1), self.plane(2, c[2] + 1));
+        let lo = Vec3::new(
+            self.plane(0, c[0]),
+            self.plane(1, c[1]),
+            self.plane(2, c[2]),
+        );
+        let hi = Vec3::new(
+            self.plane(0, c[0] + 1),
+            self.plane(1, c[1] + 1),
+            self.plane(2, c[2] + 1),
+        );
         Aabb::new(lo, hi)
     }
 
@@ -318,7 +335,12 @@ impl Level {
     /// it returns `true` (then the walk returns `true`) or the ray leaves
     /// the box (`false`).
     #[inline(always)]
-    pub fn walk(&self, r: &TravRay, t0: f32, mut visit: impl FnMut(usize, f32, f32) -> bool) -> bool {
+    pub fn walk(
+        &self,
+        r: &TravRay,
+        t0: f32,
+        mut visit: impl FnMut(usize, f32, f32) -> bool,
+    ) -> bool {
         let p = r.org + r.dir * t0;
         let mut c = [0u32; 3];
         // per axis: +1, -1 or 0 (parallel), the plane ahead is c + ahead
@@ -348,7 +370,11 @@ impl Level {
             }
             c[a] = ci;
         }
-        let stride = [1, self.res[0] as isize, self.res[0] as isize * self.res[1] as isize];
+        let stride = [
+            1,
+            self.res[0] as isize,
+            self.res[0] as isize * self.res[1] as isize,
+        ];
         let stride = [0, 1, 2].map(|a| stride[a] * step[a] as isize);
         let mut idx = self.index(c) as isize;
         let mut t_enter = t0;
@@ -481,7 +507,10 @@ impl<T: TriangleTest> Grid<T> {
         check_copy(&self.tris, mesh)?;
         let (ids, bounds) = finite_ids(&self.tris);
         if bounds != self.level.bounds {
-            return Err(format!("grid box {:?}, the triangles' {bounds:?}", self.level.bounds));
+            return Err(format!(
+                "grid box {:?}, the triangles' {bounds:?}",
+                self.level.bounds
+            ));
         }
         check_level(&self.level, &self.tris, "grid")?;
         for &id in &ids {
@@ -497,7 +526,14 @@ impl<T: TriangleTest> Grid<T> {
         let mut tmax = r.tmax;
         let mut mb = Mailbox::<MB>::new();
         self.level.walk(r, t0, |cell, _, t_exit| {
-            if test_list::<T, ANY_HIT, MB>(&self.tris, self.level.list(cell), r, &mut best, &mut tmax, &mut mb) {
+            if test_list::<T, ANY_HIT, MB>(
+                &self.tris,
+                self.level.list(cell),
+                r,
+                &mut best,
+                &mut tmax,
+                &mut mb,
+            ) {
                 return true;
             }
             tmax < lower(t_exit)
@@ -515,7 +551,11 @@ impl<T: TriangleTest> Intersector for Grid<T> {
             return Hit::MISS;
         }
         let r = TravRay::new(ray);
-        let Some((t0, _)) = self.level.bounds.intersect(r.org, r.inv_dir, r.tmin, r.tmax) else {
+        let Some((t0, _)) = self
+            .level
+            .bounds
+            .intersect(r.org, r.inv_dir, r.tmin, r.tmax)
+        else {
             return Hit::MISS;
         };
         if self.mailbox {
@@ -536,7 +576,10 @@ pub(crate) fn check_copy(tris: &[[Vec3; 3]], mesh: &TriangleMesh) -> Result<(), 
     }
     for (i, t) in tris.iter().enumerate() {
         let m = mesh.triangle(i);
-        if t.iter().zip(&m).any(|(a, b)| a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits)) {
+        if t.iter()
+            .zip(&m)
+            .any(|(a, b)| a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits))
+        {
             return Err(format!("triangle {i} is not the mesh's"));
         }
     }
@@ -563,12 +606,18 @@ pub(crate) fn check_level(l: &Level, tris: &[[Vec3; 3]], what: &str) -> Result<(
             if j > 0 && ids[j - 1] >= id {
                 return Err(format!("{what}: cell {c}: list not strictly ascending"));
             }
-            let t = tris.get(id as usize).ok_or(format!("{what}: cell {c} lists triangle {id}"))?;
+            let t = tris
+                .get(id as usize)
+                .ok_or(format!("{what}: cell {c} lists triangle {id}"))?;
             if !finite(t) {
-                return Err(format!("{what}: cell {c} lists the non-finite triangle {id}"));
+                return Err(format!(
+                    "{what}: cell {c} lists the non-finite triangle {id}"
+                ));
             }
             if !tri_box_overlap64(t, lo, hi) {
-                return Err(format!("{what}: cell {c} lists triangle {id}, which misses it"));
+                return Err(format!(
+                    "{what}: cell {c} lists triangle {id}, which misses it"
+                ));
             }
         }
     }
@@ -602,7 +651,10 @@ pub(crate) fn listed(l: &Level, c: usize, id: u32, what: &str) -> Result<(), Str
     if l.list(c).binary_search(&id).is_ok() {
         Ok(())
     } else {
-        Err(format!("{what}: triangle {id} overlaps cell {c} {:?} but is not listed there", l.cell_box(l.coords(c))))
+        Err(format!(
+            "{what}: triangle {id} overlaps cell {c} {:?} but is not listed there",
+            l.cell_box(l.coords(c))
+        ))
     }
 }
 
@@ -621,7 +673,10 @@ mod tests {
         assert_eq!(resolution(100, &flat, 1.0, 1 << 20), [10, 10, 1]);
         // the cap
         let r = resolution(1_000_000, &b, 4.0, 1000);
-        assert!(r.iter().map(|&x| x as usize).product::<usize>() <= 1000, "{r:?}");
+        assert!(
+            r.iter().map(|&x| x as usize).product::<usize>() <= 1000,
+            "{r:?}"
+        );
         assert_eq!(resolution(0, &b, 1.0, 100), [1, 1, 1]);
     }
 
@@ -630,7 +685,11 @@ mod tests {
         let mut l = Level::new(Aabb::new(Vec3::ZERO, Vec3::splat(4.0)), [4, 4, 4]);
         l.start = vec![0; 65];
         assert_eq!(l.range(0, 0.5, 0.7), (0, 0));
-        assert_eq!(l.range(0, 1.0, 1.0), (0, 1), "a point on a plane touches both cells");
+        assert_eq!(
+            l.range(0, 1.0, 1.0),
+            (0, 1),
+            "a point on a plane touches both cells"
+        );
         assert_eq!(l.range(0, -3.0, 9.0), (0, 3));
         assert_eq!(l.range(0, 2.5, 3.0), (2, 3));
     }

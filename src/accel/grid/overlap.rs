@@ -98,27 +98,55 @@ mod tests {
     fn separating_axes() {
         let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
         // inside
-        let t = [Vec3::splat(0.2), Vec3::new(0.8, 0.2, 0.2), Vec3::new(0.2, 0.8, 0.5)];
+        let t = [
+            Vec3::splat(0.2),
+            Vec3::new(0.8, 0.2, 0.2),
+            Vec3::new(0.2, 0.8, 0.5),
+        ];
         assert!(tri_box_overlap(&t, &b));
         // bounding boxes overlap, but the diagonal triangle passes the corner
-        let t = [Vec3::new(1.2, -0.5, 0.5), Vec3::new(-0.5, 1.2, 0.5), Vec3::new(1.5, 1.5, 0.5)];
+        let t = [
+            Vec3::new(1.2, -0.5, 0.5),
+            Vec3::new(-0.5, 1.2, 0.5),
+            Vec3::new(1.5, 1.5, 0.5),
+        ];
         assert!(tri_box_overlap(&t, &b), "crosses the box");
-        let t = [Vec3::new(2.2, 0.5, 0.5), Vec3::new(0.5, 2.2, 0.5), Vec3::new(2.5, 2.5, 0.5)];
+        let t = [
+            Vec3::new(2.2, 0.5, 0.5),
+            Vec3::new(0.5, 2.2, 0.5),
+            Vec3::new(2.5, 2.5, 0.5),
+        ];
         assert!(!tri_box_overlap(&t, &b), "an edge axis separates");
         // a big triangle whose plane misses the box
-        let t = [Vec3::new(3.5, 0.0, 0.0), Vec3::new(0.0, 3.5, 0.0), Vec3::new(0.0, 0.0, 3.5)];
+        let t = [
+            Vec3::new(3.5, 0.0, 0.0),
+            Vec3::new(0.0, 3.5, 0.0),
+            Vec3::new(0.0, 0.0, 3.5),
+        ];
         assert!(!tri_box_overlap(&t, &b), "the plane separates");
-        let t = [Vec3::new(2.5, 0.0, 0.0), Vec3::new(0.0, 2.5, 0.0), Vec3::new(0.0, 0.0, 2.5)];
+        let t = [
+            Vec3::new(2.5, 0.0, 0.0),
+            Vec3::new(0.0, 2.5, 0.0),
+            Vec3::new(0.0, 0.0, 2.5),
+        ];
         assert!(tri_box_overlap(&t, &b), "the plane cuts the corner");
         // touching a face
-        let t = [Vec3::new(1.0, 0.2, 0.2), Vec3::new(2.0, 0.2, 0.2), Vec3::new(1.0, 0.8, 0.2)];
+        let t = [
+            Vec3::new(1.0, 0.2, 0.2),
+            Vec3::new(2.0, 0.2, 0.2),
+            Vec3::new(1.0, 0.8, 0.2),
+        ];
         assert!(tri_box_overlap(&t, &b));
         // zero-area triangles: a point and a segment
         let p = Vec3::splat(0.5);
         assert!(tri_box_overlap(&[p, p, p], &b));
         let q = Vec3::splat(3.0);
         assert!(!tri_box_overlap(&[q, q, q], &b));
-        let s = [Vec3::new(-1.0, 0.5, 0.5), Vec3::new(2.0, 0.5, 0.5), Vec3::new(2.0, 0.5, 0.5)];
+        let s = [
+            Vec3::new(-1.0, 0.5, 0.5),
+            Vec3::new(2.0, 0.5, 0.5),
+            Vec3::new(2.0, 0.5, 0.5),
+        ];
         assert!(tri_box_overlap(&s, &b));
     }
 }

@@ -59,10 +59,32 @@ impl<T: TriangleTest> Grid2<T> {
     /// Build over `mesh`. Triangles with a non-finite corner are left out.
     /// `opts.max_cells` bounds the cells of both levels together.
     pub fn build(mesh: &TriangleMesh, opts: &GridOptions) -> crate::Result<Self> {
+        Self::build_levels(mesh, opts, TOP_FACTOR, SUB_MIN)
+    }
+
+    /// [`build`](Self::build) with the coarse level at `top_factor` times
+    /// the density and fine grids in the cells with more than `sub_min`
+    /// triangles.
+    pub fn build_levels(
+        mesh: &TriangleMesh,
+        opts: &GridOptions,
+        top_factor: f32,
+        sub_min: usize,
+    ) -> crate::Result<Self> {
         opts.check()?;
+        if !(top_factor.is_finite() && top_factor > 0.0) {
+            return Err(crate::Error::invalid(format!(
+                "coarse density factor {top_factor} must be finite and positive"
+            )));
+        }
         let tris = copy_triangles(mesh)?;
         let (ids, bounds) = finite_ids(&tris);
-        let res = resolution(ids.len(), &bounds, opts.density * TOP_FACTOR, opts.max_cells);
+        let res = resolution(
+            ids.len(),
+            &bounds,
+            opts.density * top_factor,
+            opts.max_cells,
+        );
         let mut top = Level::new(bounds, res);
         top.fill(&tris, &ids)?;
         let cells = top.cells();
@@ -71,7 +93,7 @@ impl<T: TriangleTest> Grid2<T> {
         let mut subs = Vec::new();
         for (c, sub) in sub_of.iter_mut().enumerate() {
             let list = top.list(c);
-            if list.len() <= SUB_MIN || budget < 2 {
+            if list.len() <= sub_min || budget < 2 {
                 continue;
             }
             // -- the exact bounds of the cell's triangles inside the cell
@@ -155,7 +177,10 @@ impl<T: TriangleTest> Grid2<T> {
         check_copy(&self.tris, mesh)?;
         let (ids, bounds) = finite_ids(&self.tris);
         if bounds != self.top.bounds {
-            return Err(format!("grid2 box {:?}, the triangles' {bounds:?}", self.top.bounds));
+            return Err(format!(
+                "grid2 box {:?}, the triangles' {bounds:?}",
+                self.top.bounds
+            ));
         }
         check_level(&self.top, &self.tris, "grid2 coarse")?;
         if self.sub_of.len() != self.top.cells() {
@@ -166,7 +191,10 @@ impl<T: TriangleTest> Grid2<T> {
             if s == NO_SUB {
                 continue;
             }
-            let sub = self.subs.get(s as usize).ok_or(format!("grid2: cell {c} has fine grid {s}"))?;
+            let sub = self
+                .subs
+                .get(s as usize)
+                .ok_or(format!("grid2: cell {c} has fine grid {s}"))?;
             if std::mem::replace(&mut used[s as usize], true) {
                 return Err(format!("grid2: fine grid {s} used twice"));
             }
@@ -175,7 +203,10 @@ impl<T: TriangleTest> Grid2<T> {
             }
             let cell = grow_f32(&self.top.cell_box(self.top.coords(c)), 2.0 * self.top.slack);
             if !cell.contains(&sub.bounds) {
-                return Err(format!("grid2: fine grid {s} {:?} leaves its cell {cell:?}", sub.bounds));
+                return Err(format!(
+                    "grid2: fine grid {s} {:?} leaves its cell {cell:?}",
+                    sub.bounds
+                ));
             }
             check_level(sub, &self.tris, "grid2 fine")?;
         }
@@ -213,16 +244,35 @@ impl<T: TriangleTest> Grid2<T> {
         self.top.walk(r, t0, |cell, t_enter, t_exit| {
             let s = self.sub_of[cell];
             if s == NO_SUB {
-                if test_list::<T, ANY_HIT, MB>(&self.tris, self.top.list(cell), r, &mut best, &mut tmax, &mut mb) {
+                if test_list::<T, ANY_HIT, MB>(
+                    &self.tris,
+                    self.top.list(cell),
+                    r,
+                    &mut best,
+                    &mut tmax,
+                    &mut mb,
+                ) {
                     return true;
                 }
             } else {
                 // -- the fine grid, over the ray's interval in it and in the cell
                 let sub = &self.subs[s as usize];
-                let clip = sub.bounds.intersect(r.org, r.inv_dir, widen(t_enter).0, fmin(tmax, widen(t_exit).1));
+                let clip = sub.bounds.intersect(
+                    r.org,
+                    r.inv_dir,
+                    widen(t_enter).0,
+                    fmin(tmax, widen(t_exit).1),
+                );
                 if let Some((a, _)) = clip {
                     let stop = sub.walk(r, a, |c, _, t_out| {
-                        if test_list::<T, ANY_HIT, MB>(&self.tris, sub.list(c), r, &mut best, &mut tmax, &mut mb) {
+                        if test_list::<T, ANY_HIT, MB>(
+                            &self.tris,
+                            sub.list(c),
+                            r,
+                            &mut best,
+                            &mut tmax,
+                            &mut mb,
+                        ) {
                             return true;
                         }
                         tmax < lower(fmin(t_out, t_exit))

@@ -175,7 +175,9 @@ impl Out {
 }
 
 fn too_many(what: &str) -> crate::Error {
-    crate::Error::invalid(format!("the kd-tree would have more than {MAX_KD_INDEX} {what}"))
+    crate::Error::invalid(format!(
+        "the kd-tree would have more than {MAX_KD_INDEX} {what}"
+    ))
 }
 
 /// Build over `tris` (the mesh's triangles, by number).
@@ -326,11 +328,13 @@ impl Params<'_> {
             let (a, b) = rayon::join(
                 || {
                     let mut o = Out::default();
-                    self.subtree(&mut o, &mut side_l, lb, left, nl, depth + 1, cap_l).map(|_| o)
+                    self.subtree(&mut o, &mut side_l, lb, left, nl, depth + 1, cap_l)
+                        .map(|_| o)
                 },
                 || {
                     let mut o = Out::default();
-                    self.subtree(&mut o, side, rb, right, nr, depth + 1, cap_r).map(|_| o)
+                    self.subtree(&mut o, side, rb, right, nr, depth + 1, cap_r)
+                        .map(|_| o)
                 },
             );
             out.append(a?)?;
@@ -437,11 +441,24 @@ mod tests {
     #[test]
     fn split_merge_keeps_order() {
         let e = |pos: f32, kind: u8, tri: u32| Event { pos, kind, tri };
-        let ev = vec![e(0.0, START, 1), e(0.2, START, 3), e(0.7, END, 3), e(1.0, END, 1)];
+        let ev = vec![
+            e(0.0, START, 1),
+            e(0.2, START, 3),
+            e(0.7, END, 3),
+            e(1.0, END, 1),
+        ];
         let sides = [SIDE_BOTH, SIDE_LEFT, SIDE_BOTH, SIDE_RIGHT];
         let new = vec![e(0.5, PLANAR, 2), e(1.0, START, 0)];
         let m = split_merge(&ev, &sides, SIDE_LEFT, &new, 0);
         let keys: Vec<(f32, u8, u32)> = m.iter().map(|e| (e.pos, e.kind, e.tri)).collect();
-        assert_eq!(keys, vec![(0.0, START, 1), (0.5, PLANAR, 2), (1.0, END, 1), (1.0, START, 0)]);
+        assert_eq!(
+            keys,
+            vec![
+                (0.0, START, 1),
+                (0.5, PLANAR, 2),
+                (1.0, END, 1),
+                (1.0, START, 0)
+            ]
+        );
     }
 }

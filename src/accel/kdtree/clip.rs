@@ -48,7 +48,13 @@ pub(crate) fn clip_bounds(tri: &[Vec3; 3], b: &Aabb) -> Option<Aabb> {
                 continue;
             }
             let plane = if upper { b.max[axis] } else { b.min[axis] } as f64;
-            let inside = |p: &[f64; 3]| if upper { p[axis] <= plane } else { p[axis] >= plane };
+            let inside = |p: &[f64; 3]| {
+                if upper {
+                    p[axis] <= plane
+                } else {
+                    p[axis] >= plane
+                }
+            };
             let mut m = 0;
             for i in 0..n {
                 let cur = poly[i];
@@ -97,7 +103,11 @@ mod tests {
 
     #[test]
     fn clip_is_exact_on_a_diagonal_triangle() {
-        let tri = [Vec3::ZERO, Vec3::new(2.0, 0.0, 0.0), Vec3::new(0.0, 2.0, 0.0)];
+        let tri = [
+            Vec3::ZERO,
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 2.0, 0.0),
+        ];
         let b = Aabb::new(Vec3::new(1.0, 0.5, -1.0), Vec3::new(3.0, 3.0, 1.0));
         let c = clip_bounds(&tri, &b).unwrap();
         assert_eq!(c.min, Vec3::new(1.0, 0.5, 0.0));

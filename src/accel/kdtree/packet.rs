@@ -64,7 +64,12 @@ type Entry = (u32, u32, f32x8, f32x8);
 impl<T: TriangleTest> KdTree<T> {
     /// Trace a packet: `hits[l]` receives lane `l`'s answer for every valid
     /// lane; other lanes of `hits` are left as they are.
-    pub fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES], single_below: u32) {
+    pub fn trace8<const ANY_HIT: bool>(
+        &self,
+        p: &Packet8,
+        hits: &mut [Hit; LANES],
+        single_below: u32,
+    ) {
         for (l, h) in hits.iter_mut().enumerate() {
             if p.valid >> l & 1 != 0 {
                 *h = Hit::MISS;
@@ -77,7 +82,14 @@ impl<T: TriangleTest> KdTree<T> {
         let trav: [TravRay; LANES] = std::array::from_fn(|l| p.trav(l));
         for (octant, lanes) in p.octant_groups(p.valid) {
             if self.mailbox {
-                self.trace8_octant::<ANY_HIT, KD_MAILBOX>(p, &trav, octant, lanes, hits, single_below);
+                self.trace8_octant::<ANY_HIT, KD_MAILBOX>(
+                    p,
+                    &trav,
+                    octant,
+                    lanes,
+                    hits,
+                    single_below,
+                );
             } else {
                 self.trace8_octant::<ANY_HIT, 0>(p, &trav, octant, lanes, hits, single_below);
             }

@@ -16,12 +16,19 @@ use crate::math::Aabb;
 
 pub(super) fn validate<T: TriangleTest>(kd: &KdTree<T>, mesh: &TriangleMesh) -> Result<(), String> {
     if kd.tris.len() != mesh.len() {
-        return Err(format!("{} triangles copied of {}", kd.tris.len(), mesh.len()));
+        return Err(format!(
+            "{} triangles copied of {}",
+            kd.tris.len(),
+            mesh.len()
+        ));
     }
     let mut bounds = Aabb::EMPTY;
     for (i, t) in kd.tris.iter().enumerate() {
         let m = mesh.triangle(i);
-        if t.iter().zip(&m).any(|(a, b)| a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits)) {
+        if t.iter()
+            .zip(&m)
+            .any(|(a, b)| a.to_array().map(f32::to_bits) != b.to_array().map(f32::to_bits))
+        {
             return Err(format!("triangle {i} is not the mesh's"));
         }
         if finite(t) {
@@ -29,16 +36,26 @@ pub(super) fn validate<T: TriangleTest>(kd: &KdTree<T>, mesh: &TriangleMesh) -> 
         }
     }
     if bounds != kd.bounds {
-        return Err(format!("root box {:?}, the triangles' {bounds:?}", kd.bounds));
+        return Err(format!(
+            "root box {:?}, the triangles' {bounds:?}",
+            kd.bounds
+        ));
     }
     if kd.max_depth > MAX_KD_DEPTH {
-        return Err(format!("depth limit {} exceeds {MAX_KD_DEPTH}", kd.max_depth));
+        return Err(format!(
+            "depth limit {} exceeds {MAX_KD_DEPTH}",
+            kd.max_depth
+        ));
     }
     if kd.nodes.is_empty() {
         return Err("no root node".into());
     }
     let scale = bounds.min.abs().max(bounds.max.abs()).max_element();
-    let tol = if scale.is_finite() { scale as f64 * (2f64).powi(-20) } else { 0.0 } + 1e-30;
+    let tol = if scale.is_finite() {
+        scale as f64 * (2f64).powi(-20)
+    } else {
+        0.0
+    } + 1e-30;
 
     // -- the tree's shape, planes, lists; no spurious references
     let mut seen = vec![false; kd.nodes.len()];
@@ -50,23 +67,34 @@ pub(super) fn validate<T: TriangleTest>(kd: &KdTree<T>, mesh: &TriangleMesh) -> 
         }
         seen[i] = true;
         if depth > kd.max_depth {
-            return Err(format!("node {i} at depth {depth} exceeds {}", kd.max_depth));
+            return Err(format!(
+                "node {i} at depth {depth} exceeds {}",
+                kd.max_depth
+            ));
         }
         let n = kd.nodes[i];
         if n.is_leaf() {
             let range = n.first()..n.first() + n.count();
-            let ids = kd.refs.get(range).ok_or(format!("leaf {i}: list out of range"))?;
+            let ids = kd
+                .refs
+                .get(range)
+                .ok_or(format!("leaf {i}: list out of range"))?;
             for (j, &id) in ids.iter().enumerate() {
                 if j > 0 && ids[j - 1] >= id {
                     return Err(format!("leaf {i}: list not strictly ascending"));
                 }
-                let t = kd.tris.get(id as usize).ok_or(format!("leaf {i} lists triangle {id}"))?;
+                let t = kd
+                    .tris
+                    .get(id as usize)
+                    .ok_or(format!("leaf {i} lists triangle {id}"))?;
                 if !finite(t) {
                     return Err(format!("leaf {i} lists the non-finite triangle {id}"));
                 }
                 let (lo, hi) = grown(&b, tol);
                 if !tri_box_overlap64(t, lo, hi) {
-                    return Err(format!("leaf {i} lists triangle {id}, which misses its box {b:?}"));
+                    return Err(format!(
+                        "leaf {i} lists triangle {id}, which misses its box {b:?}"
+                    ));
                 }
                 listed[id as usize] += 1;
             }
@@ -110,7 +138,9 @@ pub(super) fn validate<T: TriangleTest>(kd: &KdTree<T>, mesh: &TriangleMesh) -> 
             if n.is_leaf() {
                 let ids = &kd.refs[n.first()..n.first() + n.count()];
                 if ids.binary_search(&(id as u32)).is_err() {
-                    return Err(format!("triangle {id} overlaps leaf {i} {b:?} but is not listed there"));
+                    return Err(format!(
+                        "triangle {id} overlaps leaf {i} {b:?} but is not listed there"
+                    ));
                 }
                 continue;
             }

@@ -1,0 +1,110 @@
+//! strahl against Embree on the protocol's four standard ray sets: at least
+//! 99.99% agreement by the protocol's rule, for procedural meshes and, where
+//! ../shared/meshes is present, the bunny and the dragon (871k triangles).
+//! Disagreements are printed with their explanation.
+//!
+//! What they are, measured: with Embree's default (non-watertight) kernels a
+//! primary ray now and then (1 of 262,144 on the bunny at 512², 1 of 65,536
+//! on the dragon at 256²) passes between two triangles through their shared
+//! edge and hits a triangle behind them, while strahl's watertight test hits
+//! the front one (a smaller t); with Embree's robust flag those rays agree.
+//! Ties (two triangles at the same t along a shared edge) count as
+//! agreement by the protocol's rule.
+#![cfg(feature = "embree")]
+
+use strahl::accel::BuildOptions;
+use strahl::bench::{load_mesh, make_sets};
+use strahl::embree::{EmbreeMode, EmbreeOptions, EmbreeScene};
+use strahl::engine::{AccelKind, Engine, Mode, TriKind};
+use strahl::geometry::TriangleMesh;
+use strahl::geometry::procedural;
+use strahl::io::rays::{Answer, RayKind, compare_hits, compare_occl};
+use strahl::io::raysets::View;
+use strahl::math::Hit;
+
+fn check(label: &str, mesh: &TriangleMesh, view: &View, res: usize) {
+    let engine = Engine::build(
+        mesh,
+        AccelKind::Bvh4,
+        TriKind::Watertight,
+        &BuildOptions::default(),
+    )
+    .unwrap();
+    let sets = make_sets(&engine, view, res);
+    for robust in [false, true] {
+        let scene = EmbreeScene::new(
+            mesh,
+            EmbreeOptions {
+                robust,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        for (name, set) in sets.iter() {
+            let coherent = matches!(name, "primary" | "shadow");
+            let ours = engine.trace(set, Mode::Stream);
+            match (&ours, set.kind) {
+                (Answer::Hits(h), RayKind::Closest) => {
+                    let mut theirs = vec![Hit::MISS; set.len()];
+                    scene.intersect(&set.rays, EmbreeMode::Packet8, coherent, &mut theirs);
+                    let c = compare_hits(h, &theirs).unwrap();
+                    println!(
+                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
+                        c.share() * 100.0
+                    );
+                    assert!(
+                        c.share() >= 0.9999,
+                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
+                        c.share() * 100.0
+                    );
+                }
+                (Answer::Occl(o), RayKind::Occlusion) => {
+                    let mut theirs = vec![false; set.len()];
+                    scene.occluded(&set.rays, EmbreeMode::Packet8, coherent, &mut theirs);
+                    let c = compare_occl(o, &theirs).unwrap();
+                    println!(
+                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
+                        c.share() * 100.0
+                    );
+                    assert!(
+                        c.share() >= 0.9999,
+                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
+                        c.share() * 100.0
+                    );
+                }
+                _ => unreachable!("answer kind follows the set kind"),
+            }
+        }
+    }
+}
+
+#[test]
+fn procedural_meshes_agree_with_embree() {
+    for name in ["icosphere", "terrain", "box", "soup"] {
+        let mesh = procedural::by_name(name).unwrap();
+        check(name, &mesh, &View::default(), 128);
+    }
+}
+
+fn shared(name: &str) -> Option<strahl::bench::MeshSpec> {
+    let path = format!("{}/../shared/meshes/{name}", env!("CARGO_MANIFEST_DIR"));
+    if !std::path::Path::new(&path).exists() {
+        eprintln!("skipping: {path} not found (../shared is absent)");
+        return None;
+    }
+    Some(load_mesh(&path).unwrap())
+}
+
+#[test]
+fn bunny_agrees_with_embree() {
+    if let Some(spec) = shared("stanford-bunny.obj") {
+        check("bunny", &spec.mesh, &spec.view, 512);
+    }
+}
+
+#[test]
+fn dragon_agrees_with_embree() {
+    if let Some(spec) = shared("stanford-dragon.obj") {
+        check("dragon", &spec.mesh, &spec.view, 256);
+    }
+}
