@@ -261,3 +261,49 @@ fn builds_are_deterministic() {
         assert_eq!(a.prim_ids, b.prim_ids);
     }
 }
+
+/// The bunny's four standard sets (at 256², every 31st ray, for time): every
+/// accelerator, query and triangle test against brute force.
+#[test]
+fn bunny_standard_sets_agree_with_brute_force() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/meshes/stanford-bunny.obj"
+    );
+    if !std::path::Path::new(path).exists() {
+        eprintln!("skipping: {path} not found (../shared is absent)");
+        return;
+    }
+    use strahl::engine::{AccelKind, Engine, TriKind};
+    let spec = strahl::bench::load_mesh(path).unwrap();
+    let mesh = &spec.mesh;
+    let e = Engine::build(
+        mesh,
+        AccelKind::Bvh4,
+        TriKind::Watertight,
+        &BuildOptions::default(),
+    )
+    .unwrap();
+    let sets = strahl::bench::make_sets(&e, &spec.view, 256);
+    let opts = BuildOptions {
+        block_size: 4,
+        ..Default::default()
+    };
+    let b2 = strahl::accel::build::build_mesh(mesh, &opts).unwrap();
+    validate_bvh2(&b2, mesh).unwrap();
+    let b4f = Bvh4::<Fast>::from_bvh2(&b2, mesh);
+    let b4w = Bvh4::<Watertight>::from_bvh2(&b2, mesh);
+    validate_bvh4(&b4w, mesh).unwrap();
+    for (name, set) in sets.iter() {
+        let rays: Vec<Ray> = set.rays.iter().step_by(31).copied().collect();
+        eprintln!("bunny {name}: {} rays", rays.len());
+        check_accel::<_, Fast>(&format!("bunny {name} bvh4"), &b4f, mesh, &rays);
+        check_accel::<_, Watertight>(&format!("bunny {name} bvh4"), &b4w, mesh, &rays);
+        check_accel::<_, Watertight>(
+            &format!("bunny {name} bvh2"),
+            &b2.tracer::<Watertight>(mesh),
+            mesh,
+            &rays,
+        );
+    }
+}

@@ -269,3 +269,49 @@ fn engine_modes_agree_on_bunny_sets() {
         }
     }
 }
+
+/// The binary BVH's packet kernel uses the block form of the triangle test,
+/// so it gives exactly the 4-wide BVH's answers.
+fn check_bvh2_packets<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
+    let b2 = strahl::accel::build::build_mesh(mesh, &BuildOptions::default()).unwrap();
+    let b4 = Bvh4::<T>::from_bvh2(&b2, mesh);
+    let tracer = b2.tracer::<T>(mesh);
+    for width in [1, 3, 8] {
+        for (k, chunk) in rays.chunks(width).enumerate() {
+            let p = Packet8::new(chunk);
+            let mut h = [Hit::MISS; 8];
+            tracer.trace8::<false>(&p, &mut h);
+            let mut o = [Hit::MISS; 8];
+            tracer.trace8::<true>(&p, &mut o);
+            for (l, r) in chunk.iter().enumerate() {
+                let want = b4.first_hit(r);
+                assert!(
+                    same(&h[l], &want),
+                    "{label} bvh2 packet ray {}: {:?} vs {:?}",
+                    k * width + l,
+                    h[l],
+                    want
+                );
+                assert_eq!(
+                    o[l].is_hit(),
+                    b4.any_hit(r),
+                    "{label} bvh2 packet any-hit ray {}",
+                    k * width + l
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn bvh2_packets_match_bvh4_single() {
+    for (label, mesh) in [
+        ("icosphere", procedural::icosphere(3, 1.0)),
+        ("soup", procedural::triangle_soup(2000, 3)),
+        ("degenerate", procedural::degenerate_mix(4)),
+    ] {
+        let rays = rays_for(&mesh, 400, 5);
+        check_bvh2_packets::<Fast>(label, &mesh, &rays);
+        check_bvh2_packets::<Watertight>(label, &mesh, &rays);
+    }
+}

@@ -222,6 +222,22 @@ fn images_are_bitwise_equal_for_1_and_2_threads() {
 }
 
 #[test]
+fn every_stream_policy_renders_the_same_image() {
+    use strahl::trace::stream::StreamPolicy;
+    let scene = scene::load(&root().join("scenes/whitted.toml")).unwrap();
+    let opts = sized(&scene, 64, 64);
+    let a = render_film(&scene, &opts);
+    for policy in [
+        StreamPolicy::Auto,
+        StreamPolicy::Sorted,
+        StreamPolicy::Single,
+    ] {
+        let b = render_film(&scene, &RenderOptions { policy, ..opts });
+        assert!(a == b, "{policy:?} gives another image than packets");
+    }
+}
+
+#[test]
 fn the_general_path_renders_the_same_image() {
     for name in ["card", "bunny"] {
         let scene = scene::load(&root().join(format!("scenes/{name}.toml"))).unwrap();
@@ -618,6 +634,7 @@ fn failed_renders_leave_existing_files_alone() {
         spp: None,
         threads: 1,
         max_depth: None,
+        policy: strahl::trace::stream::StreamPolicy::Packets,
         general: false,
     };
     let bad = root().join("tests/data/bad_scenes/negative_radius.toml");

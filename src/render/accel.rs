@@ -28,7 +28,9 @@ use crate::math::{Aabb, Hit, Ray};
 use crate::scene::Scene;
 use crate::trace::Intersector;
 use crate::trace::packet8::{LANES, Packet8, lane_mask};
-use crate::trace::stream::{BATCH, COHERENT_BELOW, Wavefront, direction_spread, sort_batch};
+use crate::trace::stream::{
+    BATCH, COHERENT_BELOW, StreamPolicy, Wavefront, direction_spread, sort_batch,
+};
 use bumpalo::Bump;
 use glam::Vec3;
 use wide::f32x8;
@@ -377,6 +379,13 @@ impl Surf {
     }
 }
 
+/// What a wavefront query needs besides the rays: the worker's arena (for
+/// sorting) and the policy.
+pub struct Query<'a> {
+    pub arena: &'a mut Bump,
+    pub policy: StreamPolicy,
+}
+
 /// Whole wavefronts against the scene: what the integrator calls.
 pub trait SceneTracer: Sync {
     /// Closest hits of `rays` and their surfaces. `coherent`: the rays are
@@ -384,7 +393,7 @@ pub trait SceneTracer: Sync {
     /// so they are traced as packets without sorting.
     fn closest(
         &self,
-        arena: &mut Bump,
+        q: &mut Query,
         rays: &[Ray],
         coherent: bool,
         hits: &mut [Hit],
@@ -393,7 +402,7 @@ pub trait SceneTracer: Sync {
     /// Whether anything lies on each ray's interval.
     fn occluded(
         &self,
-        arena: &mut Bump,
+        q: &mut Query,
         rays: &[Ray],
         coherent: bool,
         hits: &mut [Hit],
@@ -652,35 +661,46 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
     }
 }
 
-/// Trace up to [`BATCH`] rays into `hits`: runs of 8 as packets when the
-/// caller says they are coherent (primary rays in tile order); otherwise by
-/// the stream kernel's policy: coherence measured first
-/// ([`direction_spread`] below [`COHERENT_BELOW`]), and a coherent batch
-/// sorted into a wavefront (octant, then Morton order of origin and
-/// direction, [`sort_batch`]) and cut into packets of one octant, an
-/// incoherent one traced one ray at a time in its own order.
+/// Trace up to [`BATCH`] rays into `hits` by the stream kernel's policies
+/// ([`StreamPolicy`]): `Auto` traces a batch as packets of 8 in the given
+/// order when it is coherent (the caller says so, as for primary rays in
+/// tile order, or [`direction_spread`] measures below [`COHERENT_BELOW`]),
+/// one ray at a time when not; `Sorted` sorts it into a wavefront (octant,
+/// then Morton order of origin and direction, [`sort_batch`]) and cuts it
+/// into packets of one octant; `Packets` and `Single` force one kernel.
 pub fn trace_chunk<I: Intersector, const ANY_HIT: bool>(
     accel: &I,
     arena: &mut Bump,
     rays: &[Ray],
     hits: &mut [Hit],
     coherent: bool,
+    policy: StreamPolicy,
 ) {
     assert!(rays.len() <= BATCH && rays.len() == hits.len());
-    if coherent {
-        for (r8, h8) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
-            let p = Packet8::new(r8);
-            let mut h = [Hit::MISS; LANES];
-            accel.trace8::<ANY_HIT>(&p, &mut h);
-            h8.copy_from_slice(&h[..r8.len()]);
+    let policy = match policy {
+        StreamPolicy::Auto if coherent || direction_spread(rays) < COHERENT_BELOW => {
+            StreamPolicy::Packets
         }
-        return;
-    }
-    if direction_spread(rays) >= COHERENT_BELOW {
-        for (r, h) in rays.iter().zip(hits.iter_mut()) {
-            *h = accel.trace1::<ANY_HIT>(r);
+        StreamPolicy::Auto => StreamPolicy::Single,
+        p => p,
+    };
+    match policy {
+        StreamPolicy::Single => {
+            for (r, h) in rays.iter().zip(hits.iter_mut()) {
+                *h = accel.trace1::<ANY_HIT>(r);
+            }
+            return;
         }
-        return;
+        StreamPolicy::Packets => {
+            for (r8, h8) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
+                let p = Packet8::new(r8);
+                let mut h = [Hit::MISS; LANES];
+                accel.trace8::<ANY_HIT>(&p, &mut h);
+                h8.copy_from_slice(&h[..r8.len()]);
+            }
+            return;
+        }
+        _ => {}
     }
     arena.reset();
     let keys = sort_batch(arena, rays);
@@ -719,7 +739,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
 {
     fn closest(
         &self,
-        arena: &mut Bump,
+        q: &mut Query,
         rays: &[Ray],
         coherent: bool,
         hits: &mut [Hit],
@@ -731,7 +751,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
             .zip(hits.chunks_mut(BATCH))
             .zip(out.chunks_mut(BATCH))
         {
-            trace_chunk::<Self, false>(self, arena, r, h, coherent);
+            trace_chunk::<Self, false>(self, q.arena, r, h, coherent, q.policy);
             for ((ray, hit), s) in r.iter().zip(h.iter()).zip(o.iter_mut()) {
                 *s = self.surface(ray, hit);
             }
@@ -740,7 +760,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
 
     fn occluded(
         &self,
-        arena: &mut Bump,
+        q: &mut Query,
         rays: &[Ray],
         coherent: bool,
         hits: &mut [Hit],
@@ -752,7 +772,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
             .zip(hits.chunks_mut(BATCH))
             .zip(out.chunks_mut(BATCH))
         {
-            trace_chunk::<Self, true>(self, arena, r, h, coherent);
+            trace_chunk::<Self, true>(self, q.arena, r, h, coherent, q.policy);
             for (hit, b) in h.iter().zip(o.iter_mut()) {
                 *b = hit.is_hit();
             }

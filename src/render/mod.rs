@@ -33,6 +33,7 @@ use crate::engine::{default_threads, with_threads};
 use crate::error::{Error, Result};
 use crate::report::time;
 use crate::scene::{self, Scene};
+use crate::trace::stream::StreamPolicy;
 use accel::{SceneAccel, with_tracer};
 use clap::Args;
 pub use film::Film;
@@ -55,6 +56,12 @@ pub struct RenderOptions {
     /// textures) whatever the scene uses. The image is the same either way.
     pub general_shading: bool,
     pub offset: OffsetMode,
+    /// How wavefronts are traced: packets of 8 in tile order (`Packets`,
+    /// the default: a tile's rays of one bounce and one light are neighbours,
+    /// and this was the fastest on every scene in scenes/), packets when
+    /// measured coherent and single rays otherwise (`Auto`), sorted into
+    /// octant and Morton order first (`Sorted`), or single rays.
+    pub policy: StreamPolicy,
 }
 
 impl RenderOptions {
@@ -69,6 +76,7 @@ impl RenderOptions {
             general_layers: false,
             general_shading: false,
             offset: OffsetMode::Robust,
+            policy: StreamPolicy::Packets,
         }
     }
 }
@@ -155,6 +163,7 @@ pub fn render(
                 spp: opts.spp,
                 max_depth: opts.max_depth,
                 offset: opts.offset,
+                policy: opts.policy,
             };
             tiles(w.tile_count());
             match (transparent, textures) {
@@ -212,6 +221,11 @@ pub struct RenderArgs {
     /// Reflection and refraction bounces (default: the scene's).
     #[arg(long)]
     pub max_depth: Option<u32>,
+    /// How wavefronts are traced: packets (of 8 neighbouring rays, in tile
+    /// order), auto (packets where a batch measures coherent, else ray by
+    /// ray), sorted (octant and Morton order, then packets), single.
+    #[arg(long, value_enum, default_value = "packets")]
+    pub policy: StreamPolicy,
     /// Run the general code path (all primitive kinds, transparent shadows,
     /// textures) instead of the one specialised to the scene: to measure
     /// what specialising saves.
@@ -233,6 +247,7 @@ pub fn options(scene: &Scene, a: &RenderArgs) -> Result<RenderOptions> {
     let depth = a.max_depth.map_or(o.max_depth as u64, |d| d as u64);
     scene::check_limits(w, h, spp, depth)?;
     (o.width, o.height, o.spp, o.max_depth) = (w as u32, h as u32, spp as u32, depth as u32);
+    o.policy = a.policy;
     o.general_layers = a.general;
     o.general_shading = a.general;
     Ok(o)

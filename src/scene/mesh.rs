@@ -137,8 +137,9 @@ pub struct MeshPart {
 
 /// Load a mesh source: `builtin:NAME` ([`crate::geometry::procedural::by_name`])
 /// or an OBJ path relative to `base`. With `with_mtl`, the OBJ is read by
-/// `tobj` so that its `usemtl` statements and MTL file are kept; otherwise by
-/// our own parser (faster, and its errors name the line).
+/// `tobj` so that its `usemtl` statements and MTL file are kept; otherwise
+/// (and for gzip-compressed `.obj.gz` files, which `tobj` cannot read) by our
+/// own parser (faster, and its errors name the line).
 pub fn load_source(source: &str, base: &Path, with_mtl: bool) -> Result<MeshPart> {
     if let Some(name) = source.strip_prefix("builtin:") {
         let mesh = crate::geometry::procedural::by_name(name).ok_or_else(|| {
@@ -159,7 +160,10 @@ pub fn load_source(source: &str, base: &Path, with_mtl: bool) -> Result<MeshPart
             std::io::Error::new(std::io::ErrorKind::NotFound, "no such mesh file"),
         ));
     }
-    if !with_mtl {
+    let gz = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"));
+    if !with_mtl || gz {
         return Ok(MeshPart {
             mesh: crate::io::obj::load_obj(&path)?,
             ..Default::default()

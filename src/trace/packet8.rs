@@ -21,6 +21,51 @@ pub fn lane_mask(bits: u32) -> f32x8 {
     f32x8::from_bits(m)
 }
 
+/// The smallest lane (no NaN in the input: callers select `inf` into the
+/// lanes that do not count).
+#[inline(always)]
+pub fn hmin(v: f32x8) -> f32 {
+    #[cfg(target_feature = "avx")]
+    {
+        use std::arch::x86_64::*;
+        let x: __m256 = v.into();
+        // SAFETY: the `avx` target feature is enabled for this build.
+        unsafe {
+            let m = _mm_min_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
+            let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+            _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps(m, m, 1)))
+        }
+    }
+    #[cfg(not(target_feature = "avx"))]
+    {
+        let a = v.to_array();
+        a.iter()
+            .fold(f32::INFINITY, |m, &x| if x < m { x } else { m })
+    }
+}
+
+/// The largest lane (no NaN in the input).
+#[inline(always)]
+pub fn hmax(v: f32x8) -> f32 {
+    #[cfg(target_feature = "avx")]
+    {
+        use std::arch::x86_64::*;
+        let x: __m256 = v.into();
+        // SAFETY: the `avx` target feature is enabled for this build.
+        unsafe {
+            let m = _mm_max_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
+            let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+            _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps(m, m, 1)))
+        }
+    }
+    #[cfg(not(target_feature = "avx"))]
+    {
+        let a = v.to_array();
+        a.iter()
+            .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
+    }
+}
+
 /// Eight rays and their traversal setup.
 #[derive(Clone, Debug)]
 pub struct Packet8 {

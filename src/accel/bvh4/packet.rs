@@ -22,58 +22,13 @@ use crate::geometry::TriangleTest;
 use crate::geometry::triangle::NO_PRIM;
 use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
-use crate::trace::packet8::{LANES, Packet8, lane_mask};
+use crate::trace::packet8::{LANES, Packet8, hmax, hmin, lane_mask};
 use std::mem::MaybeUninit;
 use wide::{f32x4, f32x8};
 
 /// The default switch to single rays: fewer active lanes than this. Measured
 /// on the standard sets (see the README's packet table).
 pub const SINGLE_BELOW: u32 = 3;
-
-/// The smallest lane (no NaN in the input: callers select `inf` into the
-/// lanes that do not count).
-#[inline(always)]
-fn hmin(v: f32x8) -> f32 {
-    #[cfg(target_feature = "avx")]
-    {
-        use std::arch::x86_64::*;
-        let x: __m256 = v.into();
-        // SAFETY: the `avx` target feature is enabled for this build.
-        unsafe {
-            let m = _mm_min_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
-            let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
-            _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps(m, m, 1)))
-        }
-    }
-    #[cfg(not(target_feature = "avx"))]
-    {
-        let a = v.to_array();
-        a.iter()
-            .fold(f32::INFINITY, |m, &x| if x < m { x } else { m })
-    }
-}
-
-/// The largest lane (no NaN in the input).
-#[inline(always)]
-fn hmax(v: f32x8) -> f32 {
-    #[cfg(target_feature = "avx")]
-    {
-        use std::arch::x86_64::*;
-        let x: __m256 = v.into();
-        // SAFETY: the `avx` target feature is enabled for this build.
-        unsafe {
-            let m = _mm_max_ps(_mm256_castps256_ps128(x), _mm256_extractf128_ps(x, 1));
-            let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
-            _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps(m, m, 1)))
-        }
-    }
-    #[cfg(not(target_feature = "avx"))]
-    {
-        let a = v.to_array();
-        a.iter()
-            .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
-    }
-}
 
 impl<T: TriangleTest> Bvh4<T> {
     /// Trace a packet: `hits[l]` receives lane `l`'s answer for every valid

@@ -24,11 +24,14 @@ use crate::trace::Intersector;
 use glam::Vec3;
 use std::marker::PhantomData;
 
-/// Coarse cells with more triangles than this hold a finer grid.
-pub const SUB_MIN: usize = 12;
+/// Coarse cells with more triangles than this hold a finer grid (measured
+/// on the bunny: 4 and 12 alike, 24 slower).
+pub const SUB_MIN: usize = 4;
 
-/// The coarse level's density relative to the options' density.
-pub const TOP_FACTOR: f32 = 0.125;
+/// The coarse level's density relative to the options' density: a quarter
+/// of the uniform grid's cells per axis (measured on the bunny: 1/64 and
+/// 1/125 alike, 1/8 about 10 % slower, 1/2 about 25 %).
+pub const TOP_FACTOR: f32 = 1.0 / 64.0;
 
 const NO_SUB: u32 = u32::MAX;
 

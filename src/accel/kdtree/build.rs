@@ -258,7 +258,9 @@ impl Params<'_> {
         let Some(s) = self.best_split(&bounds, &ev, n) else {
             return self.leaf(out, &bounds, &ev, n);
         };
-        if !(s.cost < self.ki * n as f32) || s.n_left + s.n_right > cap {
+        // a leaf unless the plane is cheaper (a NaN cost is not)
+        let cheaper = s.cost.partial_cmp(&(self.ki * n as f32)) == Some(Ordering::Less);
+        if !cheaper || s.n_left + s.n_right > cap {
             return self.leaf(out, &bounds, &ev, n);
         }
         let (k, p) = (s.axis, s.pos);
@@ -370,7 +372,7 @@ impl Params<'_> {
         };
         for (k, list) in ev.iter().enumerate() {
             let (lo, hi) = (bounds.min[k], bounds.max[k]);
-            if !(hi > lo) {
+            if hi.partial_cmp(&lo) != Some(Ordering::Greater) {
                 continue;
             }
             // A child's half area is linear in its extent x along k:

@@ -60,9 +60,10 @@ pub const SINGLE_BELOW: u32 = 2;
 /// Options of the kd-tree build.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KdOptions {
-    /// Cost of one traversal step (`C_t`, Wald and Havran use 15).
+    /// Cost of one traversal step (`C_t`; Wald and Havran use 15, the
+    /// default 40 is measured, see the module notes).
     pub traversal_cost: f32,
-    /// Cost of one triangle test (`C_i`, Wald and Havran use 20).
+    /// Cost of one triangle test (`C_i`, 20 as in Wald and Havran).
     pub intersection_cost: f32,
     /// The empty-space bonus: a split with an empty side costs `1 - bonus`
     /// times as much (Wald and Havran: 0.2). In `[0, 1)`.
@@ -78,7 +79,7 @@ pub struct KdOptions {
 impl Default for KdOptions {
     fn default() -> Self {
         KdOptions {
-            traversal_cost: 15.0,
+            traversal_cost: 40.0,
             intersection_cost: 20.0,
             empty_bonus: 0.2,
             max_depth: None,

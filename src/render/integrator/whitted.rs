@@ -8,15 +8,17 @@
 //! 1. the primary rays of all its pixel samples form a wavefront, each ray
 //!    with its weight (throughput), its pixel and the medium it travels in
 //!    (refractive index and absorption);
-//! 2. the wavefront is traced for closest hits (packets of 8 for primary
-//!    rays; sorted, then packets or single rays for the others);
+//! 2. the wavefront is traced for closest hits, as packets of 8
+//!    neighbouring rays in tile order by default (the policy is a
+//!    [`StreamPolicy`]: packets where measured coherent, sorted, single);
 //! 3. each hit is shaded: ambient `r_a L_a`, and for every light in front
 //!    of the surface a shadow ray carrying the unblocked contribution
 //!    `w L_i (r_d <n,l> + r_s <v_r,l>^s)`; a reflection ray with weight
 //!    `w r_r` and a refraction ray with weight `w r_t` (Snell's law with
 //!    the index of the medium the ray is in; total internal reflection
 //!    moves `r_t` to the reflection ray) go to the next wavefront;
-//! 4. the shadow wavefront is traced: one any-hit pass, or, where the
+//! 4. the shadow wavefront, grouped by light so that packets go to one
+//!    light, is traced: one any-hit pass, or, where the
 //!    scene has transmissive materials, the lecture's transparent shadows:
 //!    closest hits repeated through transmissive surfaces, each crossing
 //!    multiplying the contribution by `r_t` and each exit from a volume by
@@ -35,13 +37,14 @@
 //! refraction code; one without textures has no texture lookup.
 
 use crate::math::{Hit, Ray};
-use crate::render::accel::{SceneTracer, Surf};
+use crate::render::accel::{Query, SceneTracer, Surf};
 use crate::render::camera::Camera;
 use crate::render::film::Film;
 use crate::render::offset::offset_ray_origin;
 use crate::render::sampling::pixel_sample;
 use crate::render::shading::{phong, reflect, refract};
 use crate::scene::{Background, Scene};
+use crate::trace::stream::StreamPolicy;
 use bumpalo::Bump;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -121,6 +124,8 @@ struct ShadowState {
     dist: f32,
     /// Distance from the shading point to the last transmissive crossing.
     last: f32,
+    /// The light the ray goes to.
+    light: u32,
 }
 
 /// One thread's buffers, reused from tile to tile.
@@ -161,6 +166,8 @@ pub struct Whitted<'a> {
     pub spp: u32,
     pub max_depth: u32,
     pub offset: OffsetMode,
+    /// How wavefronts are cut into packets or single rays.
+    pub policy: StreamPolicy,
 }
 
 impl Whitted<'_> {
@@ -287,7 +294,10 @@ impl Whitted<'_> {
             wk.surfs.clear();
             wk.surfs.resize(n, Surf::MISS);
             self.tracer.closest(
-                &mut wk.arena,
+                &mut Query {
+                    arena: &mut wk.arena,
+                    policy: self.policy,
+                },
                 &wk.rays,
                 coherent,
                 &mut wk.hits,
@@ -331,7 +341,7 @@ impl Whitted<'_> {
                 }
                 // -- local illumination: one shadow ray per light in front
                 if kd != Vec3::ZERO || mat.specular != Vec3::ZERO {
-                    for light in &sc.lights {
+                    for (li, light) in sc.lights.iter().enumerate() {
                         let Some(ls) = light.sample(p, Vec2::ZERO) else {
                             continue;
                         };
@@ -350,6 +360,7 @@ impl Whitted<'_> {
                             pixel: st.pixel,
                             dist: 0.0,
                             last: 0.0,
+                            light: li as u32,
                         });
                     }
                 }
@@ -405,6 +416,7 @@ impl Whitted<'_> {
                     }
                 }
             }
+            group_by_light(wk, sc.lights.len());
             self.shadow_pass::<TRANSPARENT>(wk);
             std::mem::swap(&mut wk.rays, &mut wk.next_rays);
             std::mem::swap(&mut wk.paths, &mut wk.next_paths);
@@ -426,7 +438,10 @@ impl Whitted<'_> {
             wk.occluded.clear();
             wk.occluded.resize(n, false);
             self.tracer.occluded(
-                &mut wk.arena,
+                &mut Query {
+                    arena: &mut wk.arena,
+                    policy: self.policy,
+                },
                 &wk.shadow_rays,
                 false,
                 &mut wk.hits,
@@ -452,7 +467,10 @@ impl Whitted<'_> {
             wk.surfs.clear();
             wk.surfs.resize(n, Surf::MISS);
             self.tracer.closest(
-                &mut wk.arena,
+                &mut Query {
+                    arena: &mut wk.arena,
+                    policy: self.policy,
+                },
                 &wk.shadow_rays,
                 false,
                 &mut wk.hits,
@@ -489,6 +507,7 @@ impl Whitted<'_> {
                     pixel: st.pixel,
                     dist: at,
                     last: at,
+                    light: st.light,
                 });
             }
             std::mem::swap(&mut wk.shadow_rays, &mut wk.next_shadow_rays);
@@ -498,4 +517,46 @@ impl Whitted<'_> {
         wk.shadow_rays.clear();
         wk.shadows.clear();
     }
+}
+
+/// Order the shadow wavefront by light (stably, in pixel order within each
+/// light), so that runs of 8 go to one light and trace as coherent packets.
+fn group_by_light(wk: &mut Worker, lights: usize) {
+    if lights < 2 || wk.shadows.is_empty() {
+        return;
+    }
+    let mut start = [0usize; 64];
+    if lights > start.len() {
+        return;
+    }
+    for st in &wk.shadows {
+        start[st.light as usize] += 1;
+    }
+    let mut sum = 0;
+    for c in start.iter_mut().take(lights) {
+        let n = *c;
+        *c = sum;
+        sum += n;
+    }
+    let n = wk.shadows.len();
+    let filler = ShadowState {
+        contrib: Vec3::ZERO,
+        pixel: 0,
+        dist: 0.0,
+        last: 0.0,
+        light: 0,
+    };
+    wk.next_shadow_rays.clear();
+    wk.next_shadow_rays
+        .resize(n, Ray::new(Vec3::ZERO, Vec3::X, 0.0, 0.0));
+    wk.next_shadows.clear();
+    wk.next_shadows.resize(n, filler);
+    for (r, st) in wk.shadow_rays.iter().zip(&wk.shadows) {
+        let k = &mut start[st.light as usize];
+        wk.next_shadow_rays[*k] = *r;
+        wk.next_shadows[*k] = *st;
+        *k += 1;
+    }
+    std::mem::swap(&mut wk.shadow_rays, &mut wk.next_shadow_rays);
+    std::mem::swap(&mut wk.shadows, &mut wk.next_shadows);
 }
