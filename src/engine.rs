@@ -5,7 +5,7 @@
 //! built structure and binds it as a concrete [`Intersector`] type, so the
 //! per-ray code has no `dyn` and no branch on either choice.
 
-use crate::accel::{BuildOptions, Bvh2, Bvh4};
+use crate::accel::{BuildOptions, Bvh2, Bvh4, Bvh8};
 use crate::geometry::{Fast, TriangleMesh, Watertight};
 use crate::io::rays::{Answer, RayKind, RaySet};
 use crate::math::Hit;
@@ -18,6 +18,8 @@ use std::time::Instant;
 pub enum AccelKind {
     /// The compact 4-wide BVH (collapsed from the SAH binary BVH).
     Bvh4,
+    /// The 8-wide BVH (collapsed the same way; 8 child boxes per node test).
+    Bvh8,
     /// The SAH binary BVH (the baseline).
     Bvh2,
     /// No structure: every ray against every triangle (the oracle).
@@ -28,6 +30,7 @@ impl AccelKind {
     pub fn name(self) -> &'static str {
         match self {
             AccelKind::Bvh4 => "bvh4",
+            AccelKind::Bvh8 => "bvh8",
             AccelKind::Bvh2 => "bvh2",
             AccelKind::Brute => "brute",
         }
@@ -82,6 +85,8 @@ impl Mode {
 pub enum Built {
     Bvh4Fast(Bvh4<Fast>),
     Bvh4Watertight(Bvh4<Watertight>),
+    Bvh8Fast(Bvh8<Fast>),
+    Bvh8Watertight(Bvh8<Watertight>),
     Bvh2(Bvh2),
     Brute,
 }
@@ -136,6 +141,14 @@ macro_rules! dispatch {
                 let $a = b;
                 $body
             }
+            (Built::Bvh8Fast(b), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Bvh8Watertight(b), _) => {
+                let $a = b;
+                $body
+            }
             (Built::Bvh2(b), TriKind::Fast) => {
                 let $a = &b.tracer::<$crate::geometry::Fast>(e.mesh);
                 $body
@@ -167,9 +180,9 @@ impl<'m> Engine<'m> {
         let mut info = BuildInfo::default();
         let built = match accel {
             AccelKind::Brute => Built::Brute,
-            AccelKind::Bvh2 | AccelKind::Bvh4 => {
+            AccelKind::Bvh2 | AccelKind::Bvh4 | AccelKind::Bvh8 => {
                 let mut opts = *opts;
-                if accel == AccelKind::Bvh4 {
+                if accel != AccelKind::Bvh2 {
                     // Leaves are 4-triangle blocks: cost them as such.
                     opts.block_size = 4;
                 }
@@ -185,9 +198,17 @@ impl<'m> Engine<'m> {
                     Built::Bvh2(b2)
                 } else {
                     let t = Instant::now();
-                    let built = match tri {
-                        TriKind::Fast => Built::Bvh4Fast(Bvh4::from_bvh2(&b2, mesh)),
-                        TriKind::Watertight => Built::Bvh4Watertight(Bvh4::from_bvh2(&b2, mesh)),
+                    let built = match (accel, tri) {
+                        (AccelKind::Bvh8, TriKind::Fast) => {
+                            Built::Bvh8Fast(Bvh8::from_bvh2(&b2, mesh))
+                        }
+                        (AccelKind::Bvh8, TriKind::Watertight) => {
+                            Built::Bvh8Watertight(Bvh8::from_bvh2(&b2, mesh))
+                        }
+                        (_, TriKind::Fast) => Built::Bvh4Fast(Bvh4::from_bvh2(&b2, mesh)),
+                        (_, TriKind::Watertight) => {
+                            Built::Bvh4Watertight(Bvh4::from_bvh2(&b2, mesh))
+                        }
                     };
                     info.convert_secs = t.elapsed().as_secs_f64();
                     let (nodes, nb, lb, sah) = match &built {
@@ -198,6 +219,18 @@ impl<'m> Engine<'m> {
                             b.sah_cost(1.0, 1.0),
                         ),
                         Built::Bvh4Watertight(b) => (
+                            b.nodes.len(),
+                            b.node_bytes(),
+                            b.leaf_bytes(),
+                            b.sah_cost(1.0, 1.0),
+                        ),
+                        Built::Bvh8Fast(b) => (
+                            b.nodes.len(),
+                            b.node_bytes(),
+                            b.leaf_bytes(),
+                            b.sah_cost(1.0, 1.0),
+                        ),
+                        Built::Bvh8Watertight(b) => (
                             b.nodes.len(),
                             b.node_bytes(),
                             b.leaf_bytes(),
@@ -264,6 +297,8 @@ impl<'m> Engine<'m> {
     pub fn set_single_below(&mut self, n: u32) {
         match &mut self.built {
             Built::Bvh4Fast(b) => b.single_below = n,
+            Built::Bvh8Fast(b) => b.single_below = n,
+            Built::Bvh8Watertight(b) => b.single_below = n,
             Built::Bvh4Watertight(b) => b.single_below = n,
             _ => {}
         }
@@ -273,6 +308,8 @@ impl<'m> Engine<'m> {
     pub fn set_packet_interval(&mut self, on: bool) {
         match &mut self.built {
             Built::Bvh4Fast(b) => b.packet_interval = on,
+            Built::Bvh8Fast(b) => b.packet_interval = on,
+            Built::Bvh8Watertight(b) => b.packet_interval = on,
             Built::Bvh4Watertight(b) => b.packet_interval = on,
             _ => {}
         }

@@ -4,7 +4,7 @@
 
 use glam::Vec3;
 use strahl::accel::validate::{validate_bvh2, validate_bvh4};
-use strahl::accel::{Algorithm, BuildOptions, Bvh2, Bvh4};
+use strahl::accel::{Algorithm, BuildOptions, Bvh2, Bvh4, Bvh8};
 use strahl::geometry::procedural::{self, SplitMix64};
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
 use strahl::math::{Hit, Ray};
@@ -134,6 +134,9 @@ fn check_mesh_with<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ra
             let name = format!("{label} {} leaf{max_leaf}", alg.name());
             check_accel::<_, T>(&format!("{name} bvh2"), &b2.tracer::<T>(mesh), mesh, rays);
             check_accel::<_, T>(&format!("{name} bvh4"), &b4, mesh, rays);
+            let b8 = Bvh8::<T>::from_bvh2(&b2, mesh);
+            validate_bvh4(&b8, mesh).unwrap_or_else(|e| panic!("{label} {alg:?} bvh8: {e}"));
+            check_accel::<_, T>(&format!("{name} bvh8"), &b8, mesh, rays);
         }
     }
 }

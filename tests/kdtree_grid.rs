@@ -92,6 +92,28 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
     rays
 }
 
+/// Build and validate (every structure built in these tests is validated).
+fn kd<T: TriangleTest>(mesh: &TriangleMesh, opts: &KdOptions) -> KdTree<T> {
+    let k = KdTree::<T>::build(mesh, opts).unwrap();
+    k.validate(mesh)
+        .unwrap_or_else(|e| panic!("kd-tree {opts:?}: {e}"));
+    k
+}
+
+fn grid<T: TriangleTest>(mesh: &TriangleMesh, opts: &GridOptions) -> Grid<T> {
+    let g = Grid::<T>::build(mesh, opts).unwrap();
+    g.validate(mesh)
+        .unwrap_or_else(|e| panic!("grid {opts:?}: {e}"));
+    g
+}
+
+fn grid2<T: TriangleTest>(mesh: &TriangleMesh, opts: &GridOptions) -> Grid2<T> {
+    let g = Grid2::<T>::build(mesh, opts).unwrap();
+    g.validate(mesh)
+        .unwrap_or_else(|e| panic!("grid2 {opts:?}: {e}"));
+    g
+}
+
 /// The oracle's answers, computed once per mesh, test and ray set.
 struct Want {
     hits: Vec<Hit>,
@@ -339,12 +361,8 @@ fn check_mesh(label: &str, mesh: &TriangleMesh, n: usize) {
             mailbox,
             ..Default::default()
         };
-        check_packets(label, &KdTree::<Fast>::build(mesh, &opts).unwrap(), &prays);
-        check_packets(
-            label,
-            &KdTree::<Watertight>::build(mesh, &opts).unwrap(),
-            &prays,
-        );
+        check_packets(label, &kd::<Fast>(mesh, &opts), &prays);
+        check_packets(label, &kd::<Watertight>(mesh, &opts), &prays);
     }
 }
 
@@ -417,7 +435,7 @@ fn axis_aligned_quads_with_signed_zero_rays() {
     check_mesh_with::<Watertight>("quads-grid-lines", &mesh, &rays);
     check_packets(
         "quads-grid-lines",
-        &KdTree::<Watertight>::build(&mesh, &KdOptions::default()).unwrap(),
+        &kd::<Watertight>(&mesh, &KdOptions::default()),
         &rays,
     );
 }
@@ -467,7 +485,7 @@ fn teapot_in_a_stadium() {
     assert!(g2.sub_count() >= 1);
     let fine = g2.cell_count() - g2.resolution().iter().product::<u32>() as usize;
     assert!(fine >= 1000, "the fine grids hold {fine} cells");
-    let b = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
+    let b = grid2::<Fast>(&mesh, &GridOptions::default());
     check_against(
         "stadium grid2 fast",
         &b,
@@ -526,6 +544,36 @@ fn empty_tiny_and_bad_meshes() {
     check_against("nan grid2", &g2, &rays, &want);
 }
 
+/// Corners near the largest `f32`: areas and extents overflow to infinity;
+/// the builds fall back to one leaf or cell, without a panic, and still
+/// answer as the oracle does.
+#[test]
+fn huge_coordinates() {
+    let mut mesh = procedural::triangle_soup(300, 9);
+    mesh.transform(3e38, Vec3::splat(-1.5e38));
+    mesh.transform(2.0, Vec3::ZERO);
+    let rays: Vec<Ray> = test_rays(&mesh, 300, 4);
+    let want = oracle::<Watertight>(&mesh, &rays);
+    check_against(
+        "huge kd",
+        &kd::<Watertight>(&mesh, &KdOptions::default()),
+        &rays,
+        &want,
+    );
+    check_against(
+        "huge grid",
+        &grid::<Watertight>(&mesh, &GridOptions::default()),
+        &rays,
+        &want,
+    );
+    check_against(
+        "huge grid2",
+        &grid2::<Watertight>(&mesh, &GridOptions::default()),
+        &rays,
+        &want,
+    );
+}
+
 #[test]
 fn bad_options_are_errors() {
     let mesh = procedural::icosphere(1, 1.0);
@@ -575,9 +623,9 @@ fn bad_options_are_errors() {
 #[test]
 fn invalid_rays_miss() {
     let mesh = procedural::icosphere(2, 1.0);
-    let kd = KdTree::<Fast>::build(&mesh, &KdOptions::default()).unwrap();
-    let g = Grid::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
-    let g2 = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
+    let kd = kd::<Fast>(&mesh, &KdOptions::default());
+    let g = grid::<Fast>(&mesh, &GridOptions::default());
+    let g2 = grid2::<Fast>(&mesh, &GridOptions::default());
     let (nan, inf) = (f32::NAN, f32::INFINITY);
     for r in [
         Ray::new(Vec3::new(nan, 0.0, 0.0), Vec3::X, 0.0, inf),
@@ -618,13 +666,13 @@ fn invalid_rays_miss() {
 #[test]
 fn builds_are_deterministic() {
     let mesh = procedural::triangle_soup(20_000, 5);
-    let a = KdTree::<Fast>::build(&mesh, &KdOptions::default()).unwrap();
-    let b = KdTree::<Fast>::build(&mesh, &KdOptions::default()).unwrap();
+    let a = kd::<Fast>(&mesh, &KdOptions::default());
+    let b = kd::<Fast>(&mesh, &KdOptions::default());
     assert_eq!(a.nodes, b.nodes);
     assert_eq!(a.refs, b.refs);
     a.validate(&mesh).unwrap();
-    let g = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
-    let h = Grid2::<Fast>::build(&mesh, &GridOptions::default()).unwrap();
+    let g = grid2::<Fast>(&mesh, &GridOptions::default());
+    let h = grid2::<Fast>(&mesh, &GridOptions::default());
     assert_eq!(
         (g.cell_count(), g.ref_count(), g.bytes()),
         (h.cell_count(), h.ref_count(), h.bytes())
@@ -863,6 +911,9 @@ fn bunny_figures() {
         g2.ref_count() as f64 / n,
         g2.bytes() as f64 / n
     );
+    kd.validate(mesh).unwrap();
+    g.validate(mesh).unwrap();
+    g2.validate(mesh).unwrap();
     if std::env::var("STRAHL_BUILD_ONLY").is_ok() {
         return;
     }
@@ -878,8 +929,8 @@ fn bunny_figures() {
             density,
             ..Default::default()
         };
-        grids.push((density, Grid::<Watertight>::build(mesh, &o).unwrap()));
-        grid2s.push((density, Grid2::<Watertight>::build(mesh, &o).unwrap()));
+        grids.push((density, grid::<Watertight>(mesh, &o)));
+        grid2s.push((density, grid2::<Watertight>(mesh, &o)));
     }
     let mut grid2_levels = Vec::new();
     for (top, sub_min) in [
@@ -895,6 +946,7 @@ fn bunny_figures() {
     {
         let g =
             Grid2::<Watertight>::build_levels(mesh, &GridOptions::default(), top, sub_min).unwrap();
+        g.validate(mesh).unwrap();
         let label = format!(
             "grid2 top {top:.3} sub>{sub_min} {:.0}B",
             g.bytes() as f64 / n
@@ -929,6 +981,7 @@ fn bunny_figures() {
             k.refs.len() as f64 / n,
             k.bytes() as f64 / n
         );
+        k.validate(mesh).unwrap();
         kds.push((label, k));
     }
     let bvh = Bvh4::<Watertight>::build(mesh, &BuildOptions::default()).unwrap();

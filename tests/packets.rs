@@ -3,11 +3,13 @@
 //! mixed in, with masked-off lanes left untouched.
 
 use glam::Vec3;
-use strahl::accel::{BuildOptions, Bvh4};
+use strahl::accel::bvh4::Bvh;
+use strahl::accel::{BuildOptions, Bvh4, Bvh8};
 use strahl::bench::{load_mesh, make_sets};
 use strahl::engine::{AccelKind, Engine, Mode, TriKind};
 use strahl::geometry::procedural::{self, SplitMix64};
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::math::simd::{W, Width};
 use strahl::math::{Hit, Ray};
 use strahl::trace::Intersector;
 use strahl::trace::packet8::Packet8;
@@ -80,7 +82,18 @@ fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
         block_size: 4,
         ..Default::default()
     };
-    let mut bvh = Bvh4::<T>::build(mesh, &opts).unwrap();
+    check_wide(label, Bvh4::<T>::build(mesh, &opts).unwrap(), rays);
+    check_wide(
+        &format!("{label} bvh8"),
+        Bvh8::<T>::build(mesh, &opts).unwrap(),
+        rays,
+    );
+}
+
+fn check_wide<T: TriangleTest, const N: usize>(label: &str, mut bvh: Bvh<T, N>, rays: &[Ray])
+where
+    W<N>: Width,
+{
     let single: Vec<Hit> = rays.iter().map(|r| bvh.first_hit(r)).collect();
     let occl: Vec<bool> = rays.iter().map(|r| bvh.any_hit(r)).collect();
     for single_below in [0, 3, 8] {

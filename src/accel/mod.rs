@@ -12,7 +12,7 @@ pub mod validate;
 
 pub use build::{Algorithm, BuildOptions};
 pub use bvh2::Bvh2;
-pub use bvh4::Bvh4;
+pub use bvh4::{Bvh4, Bvh8};
 
 /// The deepest tree the builders make and the traversal stacks are sized for.
 /// The builder switches to index-median splits past [`build::MEDIAN_DEPTH`],

@@ -2,7 +2,7 @@
 
 use super::MAX_DEPTH;
 use super::bvh2::Bvh2;
-use super::bvh4::{Bvh4, NodeRef};
+use super::bvh4::{Bvh, NodeRef};
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::Aabb;
 
@@ -66,10 +66,13 @@ fn check_once(seen: &[u32]) -> Result<(), String> {
     }
 }
 
-/// Check a 4-wide BVH: boxes contain their subtrees' triangles, every
+/// Check a wide BVH (4- or 8-wide): boxes contain their subtrees' triangles, every
 /// triangle is in exactly one block lane, leaf ranges are in bounds, the
 /// depth is within [`MAX_DEPTH`], and blocks hold the mesh's exact triangles.
-pub fn validate_bvh4<T: TriangleTest>(b: &Bvh4<T>, mesh: &TriangleMesh) -> Result<(), String> {
+pub fn validate_bvh4<T: TriangleTest, const N: usize>(
+    b: &Bvh<T, N>,
+    mesh: &TriangleMesh,
+) -> Result<(), String> {
     let mut seen = vec![0u32; mesh.len()];
     if b.root.is_empty() {
         return if mesh.is_empty() {
@@ -85,7 +88,7 @@ pub fn validate_bvh4<T: TriangleTest>(b: &Bvh4<T>, mesh: &TriangleMesh) -> Resul
         }
         if r.is_inner() {
             let n = b.nodes.get(r.index()).ok_or("inner index out of range")?;
-            for c in 0..4 {
+            for c in 0..N {
                 if n.child[c] == NodeRef::EMPTY {
                     if !n.child_bounds(c).is_empty() {
                         return Err(format!("empty slot {c} of node {} has a box", r.index()));

@@ -2,6 +2,7 @@
 
 pub mod aabb;
 pub mod ray;
+pub mod simd;
 
 pub use aabb::Aabb;
 pub use ray::{Hit, Ray, TravRay};

@@ -223,10 +223,10 @@ impl<T: Shape> ShapeBvh<T> {
             let n = &nodes[k];
             let mut tn = p.tmin;
             let mut tf = tmax;
-            for a in 0..3 {
+            for (a, swap) in near_is_max.iter().enumerate() {
                 let (lo, hi) = (f32x8::splat(n.min[a]), f32x8::splat(n.max[a]));
-                let near = near_is_max[a].select(hi, lo);
-                let far = near_is_max[a].select(lo, hi);
+                let near = swap.select(hi, lo);
+                let far = swap.select(lo, hi);
                 let x = (near - p.org[a]) * p.inv[a];
                 let y = (far - p.org[a]) * p.inv[a] * far_scale;
                 tn = x.fast_max(tn);

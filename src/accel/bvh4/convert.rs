@@ -1,18 +1,21 @@
-//! Collapse a binary BVH into a 4-wide one.
+//! Collapse a binary BVH into an `N`-wide one.
 //!
-//! Each 4-wide node takes the children of a binary node and repeatedly opens
-//! the inner child of the largest surface area until it has 4 children: the
+//! Each wide node takes the children of a binary node and repeatedly opens
+//! the inner child of the largest surface area until it has `N` children: the
 //! greedy choice that minimises the SAH of the collapsed node, since the cost
 //! of an opened child moves from `C_t A(child)` to nothing at this level
 //! (Wald, Benthin, Boulos 2008; the same rule as Embree's BVH4 collapse).
 //! Binary leaves become runs of 4-triangle blocks.
 
-use super::{Bvh4, Bvh4Node, NodeRef};
+use super::{Bvh, BvhNode, NodeRef};
 use crate::accel::bvh2::Bvh2;
 use crate::geometry::{TriangleMesh, TriangleTest};
 
-pub(super) fn collapse<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh) -> Bvh4<T> {
-    let mut out = Bvh4 {
+pub(super) fn collapse<T: TriangleTest, const N: usize>(
+    b2: &Bvh2,
+    mesh: &TriangleMesh,
+) -> Bvh<T, N> {
+    let mut out = Bvh {
         root: NodeRef::EMPTY,
         bounds: b2.bounds(),
         nodes: Vec::with_capacity(b2.nodes.len() / 3 + 1),
@@ -23,7 +26,7 @@ pub(super) fn collapse<T: TriangleTest>(b2: &Bvh2, mesh: &TriangleMesh) -> Bvh4<
     if b2.prim_ids.is_empty() {
         return out;
     }
-    out.root = convert::<T>(b2, mesh, 0, &mut out.nodes, &mut out.blocks);
+    out.root = convert::<T, N>(b2, mesh, 0, &mut out.nodes, &mut out.blocks);
     out
 }
 
@@ -46,20 +49,20 @@ fn leaf<T: TriangleTest>(
     NodeRef::leaf(first, blocks.len() - first)
 }
 
-fn convert<T: TriangleTest>(
+fn convert<T: TriangleTest, const N: usize>(
     b2: &Bvh2,
     mesh: &TriangleMesh,
     i: usize,
-    nodes: &mut Vec<Bvh4Node>,
+    nodes: &mut Vec<BvhNode<N>>,
     blocks: &mut Vec<T::Block>,
 ) -> NodeRef {
     let n = &b2.nodes[i];
     if n.is_leaf() {
         return leaf::<T>(b2, mesh, i, blocks);
     }
-    // Gather up to 4 children by opening the largest inner child.
+    // Gather up to N children by opening the largest inner child.
     let mut kids = vec![n.first as usize, n.first as usize + 1];
-    while kids.len() < 4 {
+    while kids.len() < N {
         let open = kids
             .iter()
             .enumerate()
@@ -79,9 +82,9 @@ fn convert<T: TriangleTest>(
     // function of the binary tree.
     kids.sort_unstable();
     let me = nodes.len();
-    nodes.push(Bvh4Node::default());
+    nodes.push(BvhNode::default());
     for (c, &k) in kids.iter().enumerate() {
-        let r = convert::<T>(b2, mesh, k, nodes, blocks);
+        let r = convert::<T, N>(b2, mesh, k, nodes, blocks);
         let bounds = b2.nodes[k].bounds();
         nodes[me].set_child(c, r, bounds);
     }

@@ -1,6 +1,9 @@
-//! The compact 4-wide BVH: collapsed from the binary BVH, child boxes in SoA
-//! (one node is 128 bytes, 64-byte aligned), leaves of up to 4 triangles in
-//! SoA blocks laid out for the triangle test `T`.
+//! The compact wide BVH: collapsed from the binary BVH, child boxes in SoA,
+//! leaves of up to 4 triangles in SoA blocks laid out for the triangle test
+//! `T`. The width `N` is a const parameter, instantiated in one place:
+//! [`Bvh4`] (the 4-wide BVH: 128-byte nodes, child boxes tested with
+//! `f32x4`) and [`Bvh8`] (256-byte nodes, `f32x8`), with one kernel body
+//! for both.
 
 mod convert;
 pub mod node;
@@ -9,18 +12,27 @@ mod traverse;
 
 pub use packet::SINGLE_BELOW;
 
-pub use node::{Bvh4Node, NodeRef};
+pub use node::{Bvh4Node, BvhNode, NodeRef};
 
 use crate::geometry::{TriangleMesh, TriangleTest};
+
+/// Traversal stack entries: a level pushes at most `N - 1` children, so
+/// `7 * MAX_DEPTH` covers the widest node (8) at the deepest tree.
+pub(crate) const STACK: usize = 7 * super::MAX_DEPTH;
 use crate::math::Aabb;
 
-/// A 4-wide BVH over a triangle mesh, with triangle test `T`.
+/// The 4-wide BVH.
+pub type Bvh4<T> = Bvh<T, 4>;
+/// The 8-wide BVH.
+pub type Bvh8<T> = Bvh<T, 8>;
+
+/// An `N`-wide BVH over a triangle mesh, with triangle test `T`.
 #[derive(Clone, Debug)]
-pub struct Bvh4<T: TriangleTest> {
+pub struct Bvh<T: TriangleTest, const N: usize> {
     /// The root reference (an inner node, a leaf, or empty).
     pub root: NodeRef,
     pub bounds: Aabb,
-    pub nodes: Vec<Bvh4Node>,
+    pub nodes: Vec<BvhNode<N>>,
     pub blocks: Vec<T::Block>,
     /// The packet kernel traces the rest of a subtree one ray at a time when
     /// fewer lanes than this are active (0: never).
@@ -30,8 +42,8 @@ pub struct Bvh4<T: TriangleTest> {
     pub packet_interval: bool,
 }
 
-impl<T: TriangleTest> Bvh4<T> {
-    /// Collapse a binary BVH built over `mesh` into a 4-wide one.
+impl<T: TriangleTest, const N: usize> Bvh<T, N> {
+    /// Collapse a binary BVH built over `mesh` into an `N`-wide one.
     pub fn from_bvh2(bvh2: &super::Bvh2, mesh: &TriangleMesh) -> Self {
         convert::collapse(bvh2, mesh)
     }
@@ -43,7 +55,7 @@ impl<T: TriangleTest> Bvh4<T> {
     }
 
     pub fn node_bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<Bvh4Node>()
+        self.nodes.len() * std::mem::size_of::<BvhNode<N>>()
     }
 
     pub fn leaf_bytes(&self) -> usize {
@@ -54,7 +66,7 @@ impl<T: TriangleTest> Bvh4<T> {
         self.node_bytes() + self.leaf_bytes()
     }
 
-    /// The SAH cost of the 4-wide tree (inner nodes cost `C_t` each, a leaf
+    /// The SAH cost of the wide tree (inner nodes cost `C_t` each, a leaf
     /// block `C_i` per triangle slot), relative to the root's area.
     pub fn sah_cost(&self, traversal_cost: f32, intersect_cost: f32) -> f32 {
         let root = self.bounds.half_area().max(f32::MIN_POSITIVE) as f64;
@@ -65,7 +77,7 @@ impl<T: TriangleTest> Bvh4<T> {
             if r.is_inner() {
                 cost += traversal_cost as f64 * a;
                 let n = &self.nodes[r.index()];
-                for c in 0..4 {
+                for c in 0..N {
                     if !n.child[c].is_empty() {
                         stack.push((n.child[c], n.child_bounds(c)));
                     }

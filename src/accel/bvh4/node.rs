@@ -65,37 +65,42 @@ impl NodeRef {
     }
 }
 
-/// Four child boxes in SoA and four child references: 112 bytes of data,
-/// padded to 128 and aligned to 64 so a node spans exactly two cache lines.
-/// `b[0..3]` are the minimum x, y, z of the 4 children, `b[3..6]` the maximum.
-/// An empty slot has the empty box (`+inf`, `-inf`), which no ray hits.
+/// `N` child boxes in SoA and `N` child references, 64-byte aligned: for
+/// `N = 4` 112 bytes of data padded to 128 (two cache lines), for `N = 8`
+/// 224 padded to 256. `b[0..3]` are the minimum x, y, z of the children,
+/// `b[3..6]` the maximum. An empty slot has the empty box (`+inf`, `-inf`),
+/// which no ray hits.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
-pub struct Bvh4Node {
-    pub b: [[f32; 4]; 6],
-    pub child: [NodeRef; 4],
+pub struct BvhNode<const N: usize> {
+    pub b: [[f32; N]; 6],
+    pub child: [NodeRef; N],
 }
 
-const _: () = assert!(std::mem::size_of::<Bvh4Node>() == 128);
-const _: () = assert!(std::mem::align_of::<Bvh4Node>() == 64);
+/// The 4-wide node.
+pub type Bvh4Node = BvhNode<4>;
 
-impl Default for Bvh4Node {
+const _: () = assert!(std::mem::size_of::<BvhNode<4>>() == 128);
+const _: () = assert!(std::mem::size_of::<BvhNode<8>>() == 256);
+const _: () = assert!(std::mem::align_of::<BvhNode<4>>() == 64);
+
+impl<const N: usize> Default for BvhNode<N> {
     fn default() -> Self {
-        Bvh4Node {
+        BvhNode {
             b: [
-                [f32::INFINITY; 4],
-                [f32::INFINITY; 4],
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
+                [f32::INFINITY; N],
+                [f32::INFINITY; N],
+                [f32::INFINITY; N],
+                [f32::NEG_INFINITY; N],
+                [f32::NEG_INFINITY; N],
+                [f32::NEG_INFINITY; N],
             ],
-            child: [NodeRef::EMPTY; 4],
+            child: [NodeRef::EMPTY; N],
         }
     }
 }
 
-impl Bvh4Node {
+impl<const N: usize> BvhNode<N> {
     pub fn set_child(&mut self, c: usize, r: NodeRef, bounds: Aabb) {
         self.child[c] = r;
         for a in 0..3 {

@@ -1,7 +1,7 @@
-//! The 8-wide packet kernel over the 4-wide BVH: one body for closest-hit
-//! and any-hit (`const ANY_HIT`).
+//! The 8-wide packet kernel over the wide BVH: one body for closest-hit
+//! and any-hit (`const ANY_HIT`) and every node width `N`.
 //!
-//! - Node test: each of the 4 child boxes against the 8 rays (`f32x8`), with
+//! - Node test: each of the N child boxes against the 8 rays (`f32x8`), with
 //!   the near planes of the packet's common octant; a child is visited when
 //!   any active ray hits it. Packets whose lanes differ in octant are traced
 //!   once per octant group, the other lanes masked off.
@@ -16,21 +16,24 @@
 //!   one ray at a time with the single-ray kernel (Embree's hybrid
 //!   traversal switches the same way).
 
-use super::{Bvh4, NodeRef};
-use crate::accel::MAX_DEPTH;
+use super::{Bvh, NodeRef, STACK};
 use crate::geometry::TriangleTest;
 use crate::geometry::triangle::NO_PRIM;
 use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
+use crate::math::simd::{Lanes, W, Width};
 use crate::trace::packet8::{LANES, Packet8, hmax, hmin, lane_mask};
 use std::mem::MaybeUninit;
-use wide::{f32x4, f32x8};
+use wide::f32x8;
 
 /// The default switch to single rays: fewer active lanes than this. Measured
 /// on the standard sets (see the README's packet table).
 pub const SINGLE_BELOW: u32 = 3;
 
-impl<T: TriangleTest> Bvh4<T> {
+impl<T: TriangleTest, const N: usize> Bvh<T, N>
+where
+    W<N>: Width,
+{
     /// Trace a packet: `hits[l]` receives lane `l`'s answer for every valid
     /// lane; other lanes of `hits` are left as they are.
     pub fn trace8<const ANY_HIT: bool>(
@@ -82,7 +85,7 @@ impl<T: TriangleTest> Bvh4<T> {
             self.packet_interval && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
         let tmin_lo = lo(p.tmin);
         let mut reach = hi(tmax);
-        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
+        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; STACK];
         let mut sp = 0usize;
         let mut cur = self.root;
         loop {
@@ -107,21 +110,22 @@ impl<T: TriangleTest> Bvh4<T> {
                     break;
                 }
                 let node = &self.nodes[cur.index()];
-                let mut kids = [(NodeRef::EMPTY, f32::INFINITY); 4];
+                let mut kids = [(NodeRef::EMPTY, f32::INFINITY); N];
                 let mut k = 0;
                 // -- whole-packet early-out: interval arithmetic over the
                 // packet's origins and inverse directions bounds every lane's
                 // entry distance from below and exit distance from above
                 // (rounding is monotone, so the bounds hold in f32 too).
-                let mut cand = 0b1111u32;
+                let mut cand = (1u32 << N) - 1;
                 if interval {
-                    let mut tn4 = f32x4::splat(tmin_lo);
-                    let mut tf4 = f32x4::splat(reach);
+                    type V<const N: usize> = <W<N> as Width>::V;
+                    let mut tn4 = V::<N>::splat(tmin_lo);
+                    let mut tf4 = V::<N>::splat(reach);
                     for a in 0..3 {
-                        let (il, ih) = (f32x4::splat(i_lo[a]), f32x4::splat(i_hi[a]));
-                        let (ol, oh) = (f32x4::splat(o_lo[a]), f32x4::splat(o_hi[a]));
-                        let n = f32x4::new(node.b[near[a]]);
-                        let f = f32x4::new(node.b[far[a]]);
+                        let (il, ih) = (V::<N>::splat(i_lo[a]), V::<N>::splat(i_hi[a]));
+                        let (ol, oh) = (V::<N>::splat(o_lo[a]), V::<N>::splat(o_hi[a]));
+                        let n = V::<N>::load(&node.b[near[a]]);
+                        let f = V::<N>::load(&node.b[far[a]]);
                         let (d0, d1) = (n - oh, n - ol);
                         let nlo = (d0 * il)
                             .fast_min(d0 * ih)
@@ -131,9 +135,9 @@ impl<T: TriangleTest> Bvh4<T> {
                             .fast_max(e0 * ih)
                             .fast_max((e1 * il).fast_max(e1 * ih));
                         tn4 = tn4.fast_max(nlo);
-                        tf4 = tf4.fast_min(fhi.fast_max(fhi * f32x4::splat(IZE_FAR)));
+                        tf4 = tf4.fast_min(fhi.fast_max(fhi * V::<N>::splat(IZE_FAR)));
                     }
-                    cand = tn4.simd_le(tf4).to_bitmask();
+                    cand = tn4.le_bits(tf4);
                     if cand == 0 {
                         break;
                     }

@@ -1,67 +1,69 @@
-//! Single-ray traversal of the 4-wide BVH: one body for closest-hit and
-//! any-hit (`const ANY_HIT`).
+//! Single-ray traversal of the wide BVH: one body for closest-hit and
+//! any-hit (`const ANY_HIT`), and for every width `N` (the node test uses
+//! the vector type [`Width`] picks for `N`).
 //!
-//! Kept apart, as in Embree's `bvh_traverser1`: the node test (4 slab tests
-//! at once in `f32x4`, near planes chosen by the ray's octant, the far
+//! Kept apart, as in Embree's `bvh_traverser1`: the node test (N slab tests
+//! at once, near planes chosen by the ray's octant, the far
 //! distance widened by Ize's factor), the child order and stack (closest-hit:
 //! nearest child next, the others pushed far to near with their entry
 //! distance, popped entries behind the closest hit skipped; any-hit: no
 //! ordering), and the leaf test (the triangle test's block form).
 
-use super::{Bvh4, NodeRef};
-use crate::accel::MAX_DEPTH;
+use super::{Bvh, NodeRef, STACK};
 use crate::geometry::TriangleTest;
 use crate::math::aabb::IZE_FAR;
+use crate::math::simd::{Lanes, W, Width};
 use crate::math::{Hit, Ray, TravRay};
 use crate::trace::Intersector;
 use std::mem::MaybeUninit;
-use wide::f32x4;
 
 /// The node test's per-ray constants.
-pub(crate) struct NodeRay {
-    org: [f32x4; 3],
-    inv: [f32x4; 3],
+pub(crate) struct NodeRay<V: Lanes> {
+    org: [V; 3],
+    inv: [V; 3],
     /// Row of `Bvh4Node::b` holding the near / far plane of each axis.
     near: [usize; 3],
     far: [usize; 3],
-    tmin: f32x4,
+    tmin: V,
 }
 
-impl NodeRay {
+impl<V: Lanes> NodeRay<V> {
     #[inline]
     fn new(r: &TravRay) -> Self {
         let near = [0, 1, 2].map(|a| a + 3 * r.octant[a]);
         NodeRay {
-            org: [r.org.x, r.org.y, r.org.z].map(f32x4::splat),
-            inv: [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z].map(f32x4::splat),
+            org: [r.org.x, r.org.y, r.org.z].map(V::splat),
+            inv: [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z].map(V::splat),
             near,
             far: [0, 1, 2].map(|a| a + 3 * (1 - r.octant[a])),
-            tmin: f32x4::splat(r.tmin),
+            tmin: V::splat(r.tmin),
         }
     }
 
-    /// Entry distances of the 4 children and the bitmask of those hit in
+    /// Entry distances of the children and the bitmask of those hit in
     /// `[tmin, tmax]`. `(plane - org) * inv` (not an FMA with `org * inv`,
     /// which gives `inf - inf` for parallel rays); a NaN from `0 * inf` (the
     /// origin on a plane of a parallel ray) is dropped by `max`/`min`'s
     /// operand order, so the ray counts as inside that slab.
     #[inline(always)]
-    fn test(&self, b: &[[f32; 4]; 6], tmax: f32) -> (u32, f32x4) {
+    fn test<const N: usize>(&self, b: &[[f32; N]; 6], tmax: f32) -> (u32, V) {
         let mut tn = self.tmin;
-        let mut tf = f32x4::splat(tmax);
+        let mut tf = V::splat(tmax);
         for a in 0..3 {
-            let n = (f32x4::new(b[self.near[a]]) - self.org[a]) * self.inv[a];
-            let f =
-                (f32x4::new(b[self.far[a]]) - self.org[a]) * self.inv[a] * f32x4::splat(IZE_FAR);
+            let n = (V::load(&b[self.near[a]]) - self.org[a]) * self.inv[a];
+            let f = (V::load(&b[self.far[a]]) - self.org[a]) * self.inv[a] * V::splat(IZE_FAR);
             // maxps/minps return the second operand when either is NaN.
             tn = n.fast_max(tn);
             tf = f.fast_min(tf);
         }
-        (tn.simd_le(tf).to_bitmask(), tn)
+        (tn.le_bits(tf), tn)
     }
 }
 
-impl<T: TriangleTest> Intersector for Bvh4<T> {
+impl<T: TriangleTest, const N: usize> Intersector for Bvh<T, N>
+where
+    W<N>: Width,
+{
     type Test = T;
 
     #[inline]
@@ -81,7 +83,10 @@ impl<T: TriangleTest> Intersector for Bvh4<T> {
     }
 }
 
-impl<T: TriangleTest> Bvh4<T> {
+impl<T: TriangleTest, const N: usize> Bvh<T, N>
+where
+    W<N>: Width,
+{
     /// The single-ray kernel from node `start`, keeping the closest hit in
     /// `best` (which may hold a hit already: its `t` bounds the search).
     /// Packet kernels call it for their last few active lanes.
@@ -92,10 +97,10 @@ impl<T: TriangleTest> Bvh4<T> {
         r: &TravRay,
         best: &mut Hit,
     ) {
-        let nr = NodeRay::new(r);
+        let nr = NodeRay::<<W<N> as Width>::V>::new(r);
         let mut tmax = if best.is_hit() { best.t } else { r.tmax };
         // Not initialised: a 1.5 KB fill per ray is measurable.
-        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; 3 * MAX_DEPTH];
+        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; STACK];
         let mut sp = 0usize;
         let mut cur = start;
         loop {
@@ -106,7 +111,9 @@ impl<T: TriangleTest> Bvh4<T> {
                 if mask == 0 {
                     break;
                 }
-                let tn = tn.to_array();
+                let mut tn_a = [0f32; 8];
+                tn.store(&mut tn_a);
+                let tn = tn_a;
                 let c0 = mask.trailing_zeros() as usize;
                 mask &= mask - 1;
                 if mask == 0 {
@@ -124,8 +131,8 @@ impl<T: TriangleTest> Bvh4<T> {
                     }
                     continue;
                 }
-                // closest-hit: order the 2..4 hit children by entry distance
-                let mut hit = [(NodeRef::EMPTY, f32::INFINITY); 4];
+                // closest-hit: order the 2..N hit children by entry distance
+                let mut hit = [(NodeRef::EMPTY, f32::INFINITY); N];
                 let mut k = 0;
                 hit[k] = (node.child[c0], tn[c0]);
                 k += 1;
