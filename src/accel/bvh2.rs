@@ -197,9 +197,9 @@ impl<T: TriangleTest> Bvh2Tracer<'_, T> {
     /// each triangle against the active rays with the block form of the
     /// triangle test, so answers are bit-identical to the 4-wide kernels'.
     fn packet<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
-        for l in 0..LANES {
+        for (l, h) in hits.iter_mut().enumerate() {
             if p.valid >> l & 1 != 0 {
-                hits[l] = Hit::MISS;
+                *h = Hit::MISS;
             }
         }
         let nodes = &self.bvh.nodes;
@@ -216,8 +216,8 @@ impl<T: TriangleTest> Bvh2Tracer<'_, T> {
                 let n = &nodes[i];
                 let mut tn = p.tmin;
                 let mut tf = tmax;
-                for a in 0..3 {
-                    let (lo, hi) = if neg[a] {
+                for (a, &neg) in neg.iter().enumerate() {
+                    let (lo, hi) = if neg {
                         (n.max[a], n.min[a])
                     } else {
                         (n.min[a], n.max[a])

@@ -116,6 +116,14 @@ pub fn render(
     tiles: &dyn Fn(u64),
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<RenderOutput> {
+    check(scene, opts)?;
+    let (accel, build_secs) = time(|| SceneAccel::build(scene));
+    let mut out = render_with(scene, &accel?, opts, tiles, progress)?;
+    out.stats.build_secs = build_secs;
+    Ok(out)
+}
+
+fn check(scene: &Scene, opts: &RenderOptions) -> Result<()> {
     scene::check_limits(
         opts.width as u64,
         opts.height as u64,
@@ -128,8 +136,20 @@ pub fn render(
             "area lights, depth of field and motion come with distribution ray tracing",
         ));
     }
-    let (accel, build_secs) = time(|| SceneAccel::build(scene));
-    let accel = accel?;
+    Ok(())
+}
+
+/// [`render`] with accelerators built before (by [`SceneAccel::build`] of
+/// this scene), for rendering a scene several times; `build_secs` is 0.
+pub fn render_with(
+    scene: &Scene,
+    accel: &SceneAccel,
+    opts: &RenderOptions,
+    tiles: &dyn Fn(u64),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<RenderOutput> {
+    check(scene, opts)?;
+    let f = &scene.features;
     let layers = if opts.general_layers {
         [true; 4]
     } else {
@@ -153,7 +173,7 @@ pub fn render(
     }
     let threads = rayon::current_num_threads();
     let ((film, rays), render_secs) = time(|| {
-        with_tracer(layers, &accel, scene, |tracer| {
+        with_tracer(layers, accel, scene, |tracer| {
             let w = Whitted {
                 scene,
                 tracer,
@@ -178,7 +198,7 @@ pub fn render(
         film,
         stats: RenderStats {
             rays,
-            build_secs,
+            build_secs: 0.0,
             render_secs,
             threads,
             path: format!(

@@ -194,7 +194,7 @@ pub fn radix_sort(keys: &mut [u64], scratch: &mut [u64]) {
         for &k in src.iter() {
             count[((k >> shift) & 0xff) as usize] += 1;
         }
-        if count.iter().any(|&c| c == src.len()) {
+        if count.contains(&src.len()) {
             continue;
         }
         let mut sum = 0;

@@ -45,9 +45,9 @@ where
         if self.root.is_empty() {
             return;
         }
-        for l in 0..LANES {
+        for (l, h) in hits.iter_mut().enumerate() {
             if p.valid >> l & 1 != 0 {
-                hits[l] = Hit::MISS;
+                *h = Hit::MISS;
             }
         }
         for (octant, lanes) in p.octant_groups(p.valid) {

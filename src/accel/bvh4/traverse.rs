@@ -159,7 +159,7 @@ where
                 let first = cur.first_block();
                 for blk in &self.blocks[first..first + cur.leaf_blocks()] {
                     if ANY_HIT {
-                        let (mask, t, u, v) = T::intersect_block(&r, blk, tmax);
+                        let (mask, t, u, v) = T::intersect_block(r, blk, tmax);
                         if mask != 0 {
                             let i = mask.trailing_zeros() as usize;
                             *best = Hit {
@@ -170,7 +170,7 @@ where
                             };
                             return;
                         }
-                    } else if let Some((t, prim, u, v)) = T::closest_in_block(&r, blk, tmax)
+                    } else if let Some((t, prim, u, v)) = T::closest_in_block(r, blk, tmax)
                         && best.closer(t, prim)
                     {
                         *best = Hit { t, prim, u, v };

@@ -162,14 +162,18 @@ impl Level {
             bounds.extent()
         };
         let r = Vec3::new(res[0] as f32, res[1] as f32, res[2] as f32);
-        let cell = e / r;
+        // An extent that overflows (corners near ±f32::MAX) has one cell;
+        // a finite stand-in keeps `min + 0 · cell` from being NaN.
+        let cell = (e / r).min(Vec3::splat(f32::MAX));
         let inv_cell = Vec3::select(cell.cmpgt(Vec3::ZERO), r / e, Vec3::ZERO);
         let scale = if bounds.is_empty() {
             0.0
         } else {
             bounds.min.abs().max(bounds.max.abs()).max_element() as f64
         };
-        let slack = e.max_element() as f64 * (2f64).powi(-16) + scale * (2f64).powi(-22) + 1e-30;
+        let slack = e.max_element().min(f32::MAX) as f64 * (2f64).powi(-16)
+            + scale * (2f64).powi(-22)
+            + 1e-30;
         Level {
             bounds,
             res,
@@ -195,6 +199,8 @@ impl Level {
     pub fn plane(&self, a: usize, i: u32) -> f32 {
         if i >= self.res[a] {
             self.bounds.max[a]
+        } else if i == 0 {
+            self.bounds.min[a]
         } else {
             self.bounds.min[a] + i as f32 * self.cell[a]
         }
