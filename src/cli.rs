@@ -103,6 +103,10 @@ pub struct BenchArgs {
     /// Also bench these accelerators (repeatable), e.g. --also bvh2.
     #[arg(long, value_enum)]
     pub also: Vec<AccelKind>,
+    /// Every accelerator side by side (bvh4, bvh8, bvh2, kdtree, grid, grid2): build time,
+    /// memory per triangle and Mrays/s per set, with the best one named.
+    #[arg(long)]
+    pub compare_accels: bool,
     /// Timed passes per set (after one warm-up); the median is reported.
     #[arg(long, default_value_t = 5)]
     pub passes: usize,
@@ -412,6 +416,22 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
     let spec = bench::load_mesh(&a.mesh)?;
     let threads = a.accel.threads();
     let mut kinds = vec![a.accel.accel];
+    if a.compare_accels {
+        kinds.extend([
+            AccelKind::Bvh4,
+            AccelKind::Bvh8,
+            AccelKind::Bvh2,
+            AccelKind::KdTree,
+            AccelKind::Grid,
+            AccelKind::Grid2,
+        ]);
+        let mut seen = Vec::new();
+        kinds.retain(|k| {
+            let new = !seen.contains(k);
+            seen.push(*k);
+            new
+        });
+    }
     for k in &a.also {
         if !kinds.contains(k) {
             kinds.push(*k);
@@ -586,6 +606,16 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
                     set.kind.name(),
                     table.markdown()
                 );
+                if let Some(best) = lines
+                    .iter()
+                    .filter(|l| l.engine == "strahl")
+                    .max_by(|x, y| x.mrays_per_s.total_cmp(&y.mrays_per_s))
+                {
+                    println!(
+                        "best strahl on {name}: {} {} ({:.2} Mrays/s)\n",
+                        best.accel, best.mode, best.mrays_per_s
+                    );
+                }
             }
             let best = |engine: &str| {
                 lines

@@ -5,6 +5,8 @@
 //! built structure and binds it as a concrete [`Intersector`] type, so the
 //! per-ray code has no `dyn` and no branch on either choice.
 
+use crate::accel::grid::{Grid, Grid2, GridOptions};
+use crate::accel::kdtree::{KdOptions, KdTree};
 use crate::accel::{BuildOptions, Bvh2, Bvh4, Bvh8};
 use crate::geometry::{Fast, TriangleMesh, Watertight};
 use crate::io::rays::{Answer, RayKind, RaySet};
@@ -20,6 +22,13 @@ pub enum AccelKind {
     Bvh4,
     /// The 8-wide BVH (collapsed the same way; 8 child boxes per node test).
     Bvh8,
+    /// The SAH kd-tree (Wald and Havran 2006).
+    #[value(name = "kdtree")]
+    KdTree,
+    /// The uniform grid (3D-DDA, mailboxes).
+    Grid,
+    /// The two-level grid.
+    Grid2,
     /// The SAH binary BVH (the baseline).
     Bvh2,
     /// No structure: every ray against every triangle (the oracle).
@@ -31,6 +40,9 @@ impl AccelKind {
         match self {
             AccelKind::Bvh4 => "bvh4",
             AccelKind::Bvh8 => "bvh8",
+            AccelKind::KdTree => "kdtree",
+            AccelKind::Grid => "grid",
+            AccelKind::Grid2 => "grid2",
             AccelKind::Bvh2 => "bvh2",
             AccelKind::Brute => "brute",
         }
@@ -81,12 +93,19 @@ impl Mode {
     }
 }
 
+/// A structure built for one of the two triangle tests.
+pub enum ByTri<F, W> {
+    Fast(F),
+    Watertight(W),
+}
+
 /// A built structure.
 pub enum Built {
-    Bvh4Fast(Bvh4<Fast>),
-    Bvh4Watertight(Bvh4<Watertight>),
-    Bvh8Fast(Bvh8<Fast>),
-    Bvh8Watertight(Bvh8<Watertight>),
+    Bvh4(ByTri<Bvh4<Fast>, Bvh4<Watertight>>),
+    Bvh8(ByTri<Bvh8<Fast>, Bvh8<Watertight>>),
+    KdTree(ByTri<KdTree<Fast>, KdTree<Watertight>>),
+    Grid(ByTri<Grid<Fast>, Grid<Watertight>>),
+    Grid2(ByTri<Grid2<Fast>, Grid2<Watertight>>),
     Bvh2(Bvh2),
     Brute,
 }
@@ -126,51 +145,94 @@ pub struct Engine<'m> {
     pub stream_policy: StreamPolicy,
 }
 
-/// Run `$body` with `$a` bound to the engine's concrete intersector.
+/// Run `$body` with `$a` bound to the engine's concrete intersector (one
+/// monomorphised copy of `$body` per structure and triangle test).
 #[macro_export]
 macro_rules! dispatch {
     ($engine:expr, |$a:ident| $body:expr) => {{
-        use $crate::engine::{Built, TriKind};
+        use $crate::engine::{Built, ByTri, TriKind};
+        use $crate::geometry::{Fast, Watertight};
         let e = &$engine;
         match (&e.built, e.tri) {
-            (Built::Bvh4Fast(b), _) => {
+            (Built::Bvh4(ByTri::Fast(b)), _) => {
                 let $a = b;
                 $body
             }
-            (Built::Bvh4Watertight(b), _) => {
+            (Built::Bvh4(ByTri::Watertight(b)), _) => {
                 let $a = b;
                 $body
             }
-            (Built::Bvh8Fast(b), _) => {
+            (Built::Bvh8(ByTri::Fast(b)), _) => {
                 let $a = b;
                 $body
             }
-            (Built::Bvh8Watertight(b), _) => {
+            (Built::Bvh8(ByTri::Watertight(b)), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::KdTree(ByTri::Fast(b)), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::KdTree(ByTri::Watertight(b)), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Grid(ByTri::Fast(b)), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Grid(ByTri::Watertight(b)), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Grid2(ByTri::Fast(b)), _) => {
+                let $a = b;
+                $body
+            }
+            (Built::Grid2(ByTri::Watertight(b)), _) => {
                 let $a = b;
                 $body
             }
             (Built::Bvh2(b), TriKind::Fast) => {
-                let $a = &b.tracer::<$crate::geometry::Fast>(e.mesh);
+                let $a = &b.tracer::<Fast>(e.mesh);
                 $body
             }
             (Built::Bvh2(b), TriKind::Watertight) => {
-                let $a = &b.tracer::<$crate::geometry::Watertight>(e.mesh);
+                let $a = &b.tracer::<Watertight>(e.mesh);
                 $body
             }
             (Built::Brute, TriKind::Fast) => {
-                let $a = &$crate::trace::brute::Brute::<$crate::geometry::Fast>::new(e.mesh);
+                let $a = &$crate::trace::brute::Brute::<Fast>::new(e.mesh);
                 $body
             }
             (Built::Brute, TriKind::Watertight) => {
-                let $a = &$crate::trace::brute::Brute::<$crate::geometry::Watertight>::new(e.mesh);
+                let $a = &$crate::trace::brute::Brute::<Watertight>::new(e.mesh);
                 $body
             }
         }
     }};
 }
 
+/// Build the BVH-family structure `$ty` for the engine's triangle test.
+macro_rules! by_tri {
+    ($tri:expr, |$t:ident| $make:expr) => {
+        match $tri {
+            TriKind::Fast => {
+                type $t = Fast;
+                ByTri::Fast($make)
+            }
+            TriKind::Watertight => {
+                type $t = Watertight;
+                ByTri::Watertight($make)
+            }
+        }
+    };
+}
+
 impl<'m> Engine<'m> {
-    /// Build `accel` over `mesh` for triangle test `tri`.
+    /// Build `accel` over `mesh` for triangle test `tri`. The BVHs use
+    /// `opts`; the kd-tree and the grids their own default options.
     pub fn build(
         mesh: &'m TriangleMesh,
         accel: AccelKind,
@@ -178,74 +240,89 @@ impl<'m> Engine<'m> {
         opts: &BuildOptions,
     ) -> crate::Result<Self> {
         let mut info = BuildInfo::default();
+        let t = Instant::now();
         let built = match accel {
             AccelKind::Brute => Built::Brute,
+            AccelKind::KdTree => Built::KdTree(by_tri!(tri, |T| KdTree::<T>::build(
+                mesh,
+                &KdOptions::default()
+            )?)),
+            AccelKind::Grid => Built::Grid(by_tri!(tri, |T| Grid::<T>::build(
+                mesh,
+                &GridOptions::default()
+            )?)),
+            AccelKind::Grid2 => Built::Grid2(by_tri!(tri, |T| Grid2::<T>::build(
+                mesh,
+                &GridOptions::default()
+            )?)),
             AccelKind::Bvh2 | AccelKind::Bvh4 | AccelKind::Bvh8 => {
                 let mut opts = *opts;
                 if accel != AccelKind::Bvh2 {
                     // Leaves are 4-triangle blocks: cost them as such.
                     opts.block_size = 4;
                 }
-                let t = Instant::now();
                 let b2 = crate::accel::build::build_mesh(mesh, &opts)?;
                 info.bvh2_secs = t.elapsed().as_secs_f64();
-                if accel == AccelKind::Bvh2 {
-                    info.nodes = b2.nodes.len();
-                    info.node_bytes =
-                        b2.nodes.len() * std::mem::size_of::<crate::accel::bvh2::Bvh2Node>();
-                    info.leaf_bytes = b2.prim_ids.len() * 4;
-                    info.sah_cost = b2.sah_cost(1.0, 1.0);
-                    Built::Bvh2(b2)
-                } else {
-                    let t = Instant::now();
-                    let built = match (accel, tri) {
-                        (AccelKind::Bvh8, TriKind::Fast) => {
-                            Built::Bvh8Fast(Bvh8::from_bvh2(&b2, mesh))
-                        }
-                        (AccelKind::Bvh8, TriKind::Watertight) => {
-                            Built::Bvh8Watertight(Bvh8::from_bvh2(&b2, mesh))
-                        }
-                        (_, TriKind::Fast) => Built::Bvh4Fast(Bvh4::from_bvh2(&b2, mesh)),
-                        (_, TriKind::Watertight) => {
-                            Built::Bvh4Watertight(Bvh4::from_bvh2(&b2, mesh))
-                        }
-                    };
-                    info.convert_secs = t.elapsed().as_secs_f64();
-                    let (nodes, nb, lb, sah) = match &built {
-                        Built::Bvh4Fast(b) => (
-                            b.nodes.len(),
-                            b.node_bytes(),
-                            b.leaf_bytes(),
-                            b.sah_cost(1.0, 1.0),
-                        ),
-                        Built::Bvh4Watertight(b) => (
-                            b.nodes.len(),
-                            b.node_bytes(),
-                            b.leaf_bytes(),
-                            b.sah_cost(1.0, 1.0),
-                        ),
-                        Built::Bvh8Fast(b) => (
-                            b.nodes.len(),
-                            b.node_bytes(),
-                            b.leaf_bytes(),
-                            b.sah_cost(1.0, 1.0),
-                        ),
-                        Built::Bvh8Watertight(b) => (
-                            b.nodes.len(),
-                            b.node_bytes(),
-                            b.leaf_bytes(),
-                            b.sah_cost(1.0, 1.0),
-                        ),
-                        _ => unreachable!(),
-                    };
-                    info.nodes = nodes;
-                    info.node_bytes = nb;
-                    info.leaf_bytes = lb;
-                    info.sah_cost = sah;
-                    built
-                }
+                let t = Instant::now();
+                let built = match accel {
+                    AccelKind::Bvh4 => {
+                        Built::Bvh4(by_tri!(tri, |T| Bvh4::<T>::from_bvh2(&b2, mesh)))
+                    }
+                    AccelKind::Bvh8 => {
+                        Built::Bvh8(by_tri!(tri, |T| Bvh8::<T>::from_bvh2(&b2, mesh)))
+                    }
+                    _ => Built::Bvh2(b2),
+                };
+                info.convert_secs = t.elapsed().as_secs_f64();
+                built
             }
         };
+        if !matches!(accel, AccelKind::Bvh2 | AccelKind::Bvh4 | AccelKind::Bvh8) {
+            info.bvh2_secs = t.elapsed().as_secs_f64();
+        }
+        let (nodes, node_bytes, leaf_bytes, sah) = match &built {
+            Built::Bvh4(ByTri::Fast(b)) => (
+                b.nodes.len(),
+                b.node_bytes(),
+                b.leaf_bytes(),
+                b.sah_cost(1.0, 1.0),
+            ),
+            Built::Bvh4(ByTri::Watertight(b)) => (
+                b.nodes.len(),
+                b.node_bytes(),
+                b.leaf_bytes(),
+                b.sah_cost(1.0, 1.0),
+            ),
+            Built::Bvh8(ByTri::Fast(b)) => (
+                b.nodes.len(),
+                b.node_bytes(),
+                b.leaf_bytes(),
+                b.sah_cost(1.0, 1.0),
+            ),
+            Built::Bvh8(ByTri::Watertight(b)) => (
+                b.nodes.len(),
+                b.node_bytes(),
+                b.leaf_bytes(),
+                b.sah_cost(1.0, 1.0),
+            ),
+            Built::KdTree(ByTri::Fast(b)) => (b.node_count(), b.bytes(), 0, b.sah_cost()),
+            Built::KdTree(ByTri::Watertight(b)) => (b.node_count(), b.bytes(), 0, b.sah_cost()),
+            Built::Grid(ByTri::Fast(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
+            Built::Grid(ByTri::Watertight(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
+            Built::Grid2(ByTri::Fast(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
+            Built::Grid2(ByTri::Watertight(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
+            Built::Bvh2(b) => (
+                b.nodes.len(),
+                b.nodes.len() * std::mem::size_of::<crate::accel::bvh2::Bvh2Node>(),
+                b.prim_ids.len() * 4,
+                b.sah_cost(1.0, 1.0),
+            ),
+            Built::Brute => (0, 0, 0, f32::NAN),
+        };
+        info.nodes = nodes;
+        info.node_bytes = node_bytes;
+        info.leaf_bytes = leaf_bytes;
+        info.sah_cost = sah;
         Ok(Engine {
             mesh,
             accel,
@@ -293,24 +370,24 @@ impl<'m> Engine<'m> {
         })
     }
 
-    /// Set the packet kernel's switch to single rays (bvh4 only).
+    /// Set the packet kernel's switch to single rays (wide BVHs only).
     pub fn set_single_below(&mut self, n: u32) {
         match &mut self.built {
-            Built::Bvh4Fast(b) => b.single_below = n,
-            Built::Bvh8Fast(b) => b.single_below = n,
-            Built::Bvh8Watertight(b) => b.single_below = n,
-            Built::Bvh4Watertight(b) => b.single_below = n,
+            Built::Bvh4(ByTri::Fast(b)) => b.single_below = n,
+            Built::Bvh4(ByTri::Watertight(b)) => b.single_below = n,
+            Built::Bvh8(ByTri::Fast(b)) => b.single_below = n,
+            Built::Bvh8(ByTri::Watertight(b)) => b.single_below = n,
             _ => {}
         }
     }
 
-    /// Turn the packet kernel's whole-packet interval early-out on or off (bvh4 only).
+    /// Turn the packet kernel's whole-packet interval early-out on or off (wide BVHs only).
     pub fn set_packet_interval(&mut self, on: bool) {
         match &mut self.built {
-            Built::Bvh4Fast(b) => b.packet_interval = on,
-            Built::Bvh8Fast(b) => b.packet_interval = on,
-            Built::Bvh8Watertight(b) => b.packet_interval = on,
-            Built::Bvh4Watertight(b) => b.packet_interval = on,
+            Built::Bvh4(ByTri::Fast(b)) => b.packet_interval = on,
+            Built::Bvh4(ByTri::Watertight(b)) => b.packet_interval = on,
+            Built::Bvh8(ByTri::Fast(b)) => b.packet_interval = on,
+            Built::Bvh8(ByTri::Watertight(b)) => b.packet_interval = on,
             _ => {}
         }
     }
