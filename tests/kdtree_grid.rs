@@ -6,8 +6,11 @@
 //! bit for bit; every structure built here is validated.
 //!
 //! `cargo test --release --test kdtree_grid -- --ignored --nocapture`
-//! prints build and single-ray figures on the bunny (`STRAHL_RES`, default
-//! 512, sets the resolution of the standard sets).
+//! prints build and single-thread figures on the bunny: `STRAHL_RES` (512)
+//! is the resolution of the standard sets, `STRAHL_PASSES` (5) the passes
+//! (interleaved, the best kept), `STRAHL_SWEEP=1` adds other densities and
+//! kd-tree costs, `STRAHL_ONLY_KD=1` leaves the grids out of the table,
+//! `STRAHL_BUILD_ONLY=1` stops after the builds.
 
 use glam::Vec3;
 use std::time::Instant;
@@ -544,34 +547,54 @@ fn empty_tiny_and_bad_meshes() {
     check_against("nan grid2", &g2, &rays, &want);
 }
 
-/// Corners near the largest `f32`: areas and extents overflow to infinity;
-/// the builds fall back to one leaf or cell, without a panic, and still
-/// answer as the oracle does.
+/// Corners near the largest `f32` (extents and areas overflow to infinity:
+/// the builds fall back to one leaf or cell, no triangle test can hit
+/// without overflowing, and nothing panics), and at 10^18 (hits with
+/// large magnitudes): every structure answers as the oracle does.
 #[test]
 fn huge_coordinates() {
-    let mut mesh = procedural::triangle_soup(300, 9);
-    mesh.transform(3e38, Vec3::splat(-1.5e38));
-    mesh.transform(2.0, Vec3::ZERO);
-    let rays: Vec<Ray> = test_rays(&mesh, 300, 4);
-    let want = oracle::<Watertight>(&mesh, &rays);
-    check_against(
-        "huge kd",
-        &kd::<Watertight>(&mesh, &KdOptions::default()),
-        &rays,
-        &want,
-    );
-    check_against(
-        "huge grid",
-        &grid::<Watertight>(&mesh, &GridOptions::default()),
-        &rays,
-        &want,
-    );
-    check_against(
-        "huge grid2",
-        &grid2::<Watertight>(&mesh, &GridOptions::default()),
-        &rays,
-        &want,
-    );
+    for (half, hits_expected) in [(3e38f32, false), (1e18, true)] {
+        let mut mesh = procedural::triangle_soup(300, 9);
+        mesh.transform(half, Vec3::splat(-0.5 * half));
+        mesh.transform(2.0, Vec3::ZERO);
+        // points inside the box as min (1 - s) + max s, which does not overflow
+        let b = mesh.bounds();
+        let mut rng = SplitMix64::new(4);
+        let mut inside = || {
+            let s = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+            b.min * (Vec3::ONE - s) + b.max * s
+        };
+        let rays: Vec<Ray> = (0..400)
+            .map(|_| {
+                let (o, target) = (inside(), inside());
+                Ray::new(
+                    o,
+                    (target * 0.5 - o * 0.5).normalize_or(Vec3::X),
+                    0.0,
+                    f32::INFINITY,
+                )
+            })
+            .collect();
+        let want = oracle::<Watertight>(&mesh, &rays);
+        let hits = want.hits.iter().filter(|h| h.is_hit()).count();
+        assert!(!hits_expected || hits > 10, "{hits} rays hit");
+        let label = |s: &str| format!("{s} at {half:e}");
+        let opts = KdOptions::default();
+        check_against(&label("kd"), &kd::<Watertight>(&mesh, &opts), &rays, &want);
+        let opts = GridOptions::default();
+        check_against(
+            &label("grid"),
+            &grid::<Watertight>(&mesh, &opts),
+            &rays,
+            &want,
+        );
+        check_against(
+            &label("grid2"),
+            &grid2::<Watertight>(&mesh, &opts),
+            &rays,
+            &want,
+        );
+    }
 }
 
 #[test]
@@ -955,13 +978,12 @@ fn bunny_figures() {
     }
     let mut kds = Vec::new();
     for (kt, ki, bonus, leaf) in [
+        (15.0, 20.0, 0.2, 1),
         (1.0, 80.0, 0.5, 1),
         (15.0, 20.0, 0.5, 1),
-        (20.0, 20.0, 0.2, 1),
         (30.0, 20.0, 0.2, 1),
-        (30.0, 20.0, 0.1, 1),
-        (40.0, 20.0, 0.2, 1),
         (60.0, 20.0, 0.2, 1),
+        (40.0, 20.0, 0.2, 2),
     ]
     .into_iter()
     .filter(|_| sweep)
@@ -982,6 +1004,11 @@ fn bunny_figures() {
             k.bytes() as f64 / n
         );
         k.validate(mesh).unwrap();
+        if kt == 15.0 && bonus == 0.2 {
+            let mut off = k.clone();
+            off.mailbox = false;
+            kds.push((format!("{label} no mailbox"), off));
+        }
         kds.push((label, k));
     }
     let bvh = Bvh4::<Watertight>::build(mesh, &BuildOptions::default()).unwrap();

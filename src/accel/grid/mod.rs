@@ -6,7 +6,7 @@
 //!   applied to the others), capped at `max_cells` before anything is
 //!   allocated.
 //! - Insertion: a triangle goes into every cell that it really overlaps
-//!   (Akenine-Möller's separating-axis test, [`overlap`], against the cell
+//!   (Akenine-Möller's separating-axis test, `overlap`, against the cell
 //!   grown by a hair), not every cell of its bounding box. Cells are a
 //!   compressed list (offsets and one array of triangle numbers), filled in
 //!   two passes (count, then fill) so that the reference count is checked
@@ -25,19 +25,27 @@
 //!   direct-mapped table of the triangles it tested, on its own stack
 //!   (32 entries): correct with any number of threads, no allocation.
 //! - Two levels ([`Grid2`]): the lecture's remedy for "a football in a
-//!   stadium". A coarse grid (a quarter of the density), and each coarse
-//!   cell with more than [`SUB_MIN`] triangles holds a finer grid over the
-//!   exact bounds of its triangles clipped to the cell, at the full density
-//!   for its count; the walk descends into it over the ray's interval in
-//!   the cell.
+//!   stadium". A coarse grid at 1/64 of the density (a quarter of the cells
+//!   per axis), and each coarse cell with more than [`SUB_MIN`] triangles
+//!   holds a finer grid over the exact bounds of its triangles clipped to
+//!   the cell, at the full density for its count; the walk descends into it
+//!   over the ray's interval in the cell.
 //!
-//! Measured dead ends are in the README's grid notes (mailbox off, other
-//! densities).
+//! Measured on the bunny (one thread, best of 7 interleaved passes on a
+//! 2-core machine shared with other builds; Mrays/s on the standard sets,
+//! primary / shadow / diffuse / random):
+//! - At 512²: the grid 1.8 / 0.9 / 0.9 / 1.2, the two-level grid
+//!   3.8 / 1.7 / 1.7 / 2.1; the mailbox gains 2–4 % on one level (2.3 list
+//!   entries per triangle: few repeated tests) and 2–6 % on two.
+//! - At 192², primary: the density 2 is the best of 0.5, 1, 2, 4, 8 (1.26,
+//!   1.45, 1.54, 1.49, 1.37); for the two-level grid the coarse level at
+//!   1/64 of the density (2.9) against the dead ends 1/8 (2.6) and 1/2
+//!   (2.1), and fine grids above 4 or 12 triangles alike, above 24 slower.
 
 pub(crate) mod overlap;
 mod two;
 
-pub use two::{Grid2, SUB_MIN};
+pub use two::{Grid2, SUB_MIN, TOP_FACTOR};
 
 use crate::accel::kdtree::traverse::{Mailbox, T_UP, widen};
 use crate::accel::kdtree::{copy_triangles, finite};
@@ -501,9 +509,19 @@ impl<T: TriangleTest> Grid<T> {
         self.level.refs.len()
     }
 
+    /// Bytes of the cell offsets (and the level's header).
+    pub fn node_bytes(&self) -> usize {
+        self.level.bytes() - self.level.refs.len() * 4
+    }
+
+    /// Bytes of the cells' lists and the copied triangles.
+    pub fn leaf_bytes(&self) -> usize {
+        self.level.refs.len() * 4 + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+    }
+
     /// Bytes of the cell offsets, the lists and the copied triangles.
     pub fn bytes(&self) -> usize {
-        self.level.bytes() + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+        self.node_bytes() + self.leaf_bytes()
     }
 
     /// Check the grid against `mesh`: lists well formed and ascending, no

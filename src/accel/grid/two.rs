@@ -164,12 +164,20 @@ impl<T: TriangleTest> Grid2<T> {
         self.top.refs.len() + self.subs.iter().map(|s| s.refs.len()).sum::<usize>()
     }
 
+    /// Bytes of both levels' cell offsets, headers and fine-grid slots.
+    pub fn node_bytes(&self) -> usize {
+        self.top.bytes() + self.sub_of.len() * 4 + self.subs.iter().map(Level::bytes).sum::<usize>()
+            - self.ref_count() * 4
+    }
+
+    /// Bytes of the cells' lists and the copied triangles.
+    pub fn leaf_bytes(&self) -> usize {
+        self.ref_count() * 4 + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+    }
+
     /// Bytes of both levels and the copied triangles.
     pub fn bytes(&self) -> usize {
-        self.top.bytes()
-            + self.sub_of.len() * 4
-            + self.subs.iter().map(Level::bytes).sum::<usize>()
-            + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+        self.node_bytes() + self.leaf_bytes()
     }
 
     /// Check both levels against `mesh`: as [`Grid::validate`](super::Grid::validate)

@@ -1,14 +1,14 @@
 //! The SAH kd-tree: built in O(N log N) by sweeping sorted split events,
 //! traversed front to back.
 //!
-//! - Build ([`build`]): Wald and Havran, "On building fast kd-Trees for Ray
+//! - Build (`build`): Wald and Havran, "On building fast kd-Trees for Ray
 //!   Tracing, and on doing that in O(N log N)", IEEE RT 2006. Per axis one
 //!   list of events (start, end, planar) sorted once; each node sweeps its
 //!   three lists for the plane of least SAH cost, with the empty-space bonus
 //!   (cost × (1 − bonus) when a side is empty) and planar triangles put on
 //!   the cheaper side; the lists are split in linear time, and only the
 //!   triangles that straddle the plane are clipped to the two child boxes
-//!   ("perfect splits", [`clip`]) and their new events sorted and merged
+//!   ("perfect splits", `clip`) and their new events sorted and merged
 //!   back. A straddling triangle is referenced in both children. A node
 //!   becomes a leaf when no plane beats the cost of a leaf (`C_i · n`), at
 //!   `min_leaf` triangles, or at the depth limit (default `8 + 1.3 log2 N`,
@@ -18,28 +18,43 @@
 //!   index of its far ("above") child; the near child follows it. A leaf
 //!   holds the offset and length of its list of triangle numbers. The tree
 //!   owns a copy of the triangles (the exact corners), indexed by number.
-//! - Traversal ([`traverse`], the single-ray kernel, and [`packet`], 8 rays):
+//! - Traversal (`traverse`, the single-ray kernel, and `packet`, 8 rays):
 //!   the ray's interval in the root box, split at each node by the plane's
 //!   `t`; the child on the ray's side first, the other pushed with its
 //!   interval; a popped node is skipped when the closest hit lies before it
 //!   (so a hit beyond the current leaf is kept but not accepted early). The
-//!   plane's `t` is widened by a few ulps on each side, so rounding never
-//!   drops a cell that the ray touches; a ray lying in a split plane (`t`
-//!   NaN) visits both children.
-//! - Leaves: the scalar triangle test on each triangle, the closest hit by
-//!   [`Hit::closer`]; with mailboxing, a small direct-mapped table of the
-//!   triangles already tested by this ray (on the stack, so threads share
-//!   nothing) skips the repeated tests of triangles referenced by several
-//!   leaves.
+//!   plane's `t` is widened by a few ulps on each side, so that rounding
+//!   does not drop a cell the ray touches; a ray lying in a split plane
+//!   (`t` NaN) visits both children.
+//! - Leaves: the scalar triangle test on each triangle (the oracle's: a
+//!   hit on the oracle's triangle is its hit bit for bit), the closest by
+//!   [`Hit::closer`](crate::math::Hit::closer); with mailboxing, a small
+//!   direct-mapped table of the triangles already tested by this ray (on
+//!   the stack, so threads share nothing) skips the repeated tests of
+//!   triangles referenced by several leaves.
 //!
-//! Measured (see the README's kd-tree notes): mailboxing pays little here,
-//! since perfect splits keep duplicates few and a repeated test is one
-//! triangle test; it is on by default because it never loses measurably.
-//! Dead end: an exact "the hit lies in this leaf's interval" early exit
-//! instead of the pop test; with widened intervals it is the same test,
-//! and without the widening it dropped hits on cell boundaries.
+//! Measured on the bunny (69 451 triangles, its standard sets at 512²,
+//! one thread, best of 7 interleaved passes on a 2-core machine shared with
+//! other builds; Mrays/s primary / shadow / diffuse / random):
+//! - Costs: Wald and Havran's `C_t = 15, C_i = 20` gives 5.2 list entries
+//!   and 127 bytes per triangle and the slowest builds (3× the default's),
+//!   for 4.9 / 1.7 / 1.3 / 1.4; the default `C_t = 40` gives 3.0 entries
+//!   and 69 bytes per triangle for 4.7 / 1.7 / 1.3 / 1.6 (30: 3.6 entries,
+//!   4.9 / 1.7 / 1.4 / 1.6; 60: 2.4 entries, 4.4 / 1.7 / 1.3 / 1.5). Dead
+//!   ends: pbrt's `C_t = 1, C_i = 80` with bonus 0.5, and bonus 0.5 in
+//!   general (3.8 / 1.4 / 1.1 / 1.3: the empty cuts use up the depth limit
+//!   before the real splits); `min_leaf` 2 (no gain).
+//! - Mailbox: with the default costs 4.7 / 1.7 / 1.3 / 1.6 against
+//!   4.7 / 1.6 / 1.3 / 1.5 without (0–5 %), with W&H's (more duplicates)
+//!   +3–6 %; on by default, never measurably slower.
+//! - Packets: 6.7 / 2.5 / 1.4 / 1.5 (+40 % on the coherent sets, nothing
+//!   on the incoherent ones), single rays below 2 active lanes (0 alike, 3
+//!   and 5 slower).
+//! - Build: the event sweep and list splitting dominate, then the clipping;
+//!   subtrees of 4096 triangles or more, near the root, are built in
+//!   parallel (deterministic: each node's reference budget is its own).
 
-pub mod build;
+mod build;
 pub(crate) mod clip;
 mod packet;
 pub(crate) mod traverse;
@@ -60,7 +75,7 @@ pub const SINGLE_BELOW: u32 = 2;
 /// Options of the kd-tree build.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KdOptions {
-    /// Cost of one traversal step (`C_t`; Wald and Havran use 15, the
+    /// Cost of one traversal step (`C_t`; Wald and Havran use 15; the
     /// default 40 is measured, see the module notes).
     pub traversal_cost: f32,
     /// Cost of one triangle test (`C_i`, 20 as in Wald and Havran).
@@ -238,11 +253,19 @@ impl<T: TriangleTest> KdTree<T> {
         self.nodes.len()
     }
 
+    /// Bytes of the nodes.
+    pub fn node_bytes(&self) -> usize {
+        self.nodes.len() * std::mem::size_of::<KdNode>()
+    }
+
+    /// Bytes of the leaf lists and the copied triangles.
+    pub fn leaf_bytes(&self) -> usize {
+        self.refs.len() * 4 + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+    }
+
     /// Bytes of nodes, leaf lists and the copied triangles.
     pub fn bytes(&self) -> usize {
-        self.nodes.len() * std::mem::size_of::<KdNode>()
-            + self.refs.len() * 4
-            + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+        self.node_bytes() + self.leaf_bytes()
     }
 
     /// The SAH cost of the tree (`C_t` per inner node and `C_i` per list
@@ -251,7 +274,11 @@ impl<T: TriangleTest> KdTree<T> {
         self.sah
     }
 
-    /// Check the tree against `mesh` (see [`validate`](self::validate)).
+    /// Check the tree against `mesh`: every node reached once, children
+    /// after their parent, the depth within the limit, split planes strictly
+    /// inside their node's box, list ranges in bounds and ascending, the
+    /// copied triangles equal to the mesh's, no leaf listing a triangle that
+    /// misses its box, and every triangle listed by every leaf it overlaps.
     pub fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
         validate::validate(self, mesh)
     }
