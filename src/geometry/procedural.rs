@@ -440,7 +440,16 @@ pub fn box_mesh(min: Vec3, max: Vec3, subdiv: u32) -> TriangleMesh {
 }
 
 /// The names [`by_name`] knows.
-pub const NAMES: &[&str] = &["icosphere", "soup", "terrain", "degenerate", "quads", "box"];
+pub const NAMES: &[&str] = &["icosphere", "soup", "terrain", "degenerate", "quads", "box", "stadium"];
+
+/// The "teapot in a stadium": a detailed icosphere (5 subdivisions, radius
+/// 0.01, 20 480 triangles) at the centre of a box 100 units wide of few
+/// triangles (a box mesh with 2 subdivisions, 48 triangles).
+pub fn stadium() -> TriangleMesh {
+    let mut m = box_mesh(Vec3::splat(-50.0), Vec3::splat(50.0), 2);
+    m.append(&icosphere(5, 0.01));
+    m
+}
 
 /// A built-in mesh of 20k–82k triangles by name (see [`NAMES`]), with fixed
 /// seeds: `icosphere` (6 subdivisions, 81 920), `soup` (50 000), `terrain`
@@ -454,6 +463,7 @@ pub fn by_name(name: &str) -> Option<TriangleMesh> {
         "degenerate" => degenerate_mix_sized(16_000, 1),
         "quads" => quad_grid(90),
         "box" => box_mesh(Vec3::splat(-1.0), Vec3::splat(1.0), 64),
+        "stadium" => stadium(),
         _ => return None,
     })
 }
