@@ -318,9 +318,21 @@ translate = [0.17, -0.33, 0]
     scene::parse(&text, Path::new("triangles.toml")).unwrap()
 }
 
-/// What specialising saves on a triangle-only scene: each variant rendered
-/// five times (the fastest counts), with 1 and 2 threads. Run with
-/// `cargo test --release --test render -- --ignored --nocapture`.
+/// The CPU seconds this process has used (user and system, from
+/// /proc/self/stat, in ticks of 1/100 s), or `None` off Linux.
+fn cpu_secs() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// What specialising saves on a triangle-only scene (1024 x 1024): the
+/// variants rendered in turn, five rounds of four renders each; reported are
+/// the fastest wall time of a render and the CPU time per render (which the
+/// other processes on a shared machine disturb less). Run with
+/// `cargo test --release --test render -- --ignored --nocapture measure`.
 #[test]
 #[ignore]
 fn measure_specialisation() {
@@ -334,7 +346,8 @@ fn measure_specialisation() {
     for n in &scene.notes {
         println!("note: {n}");
     }
-    let base = RenderOptions::of(&scene);
+    let base = sized(&scene, 1024, 1024);
+    let accel = render::accel::SceneAccel::build(&scene).unwrap();
     let variants = [
         ("specialised", false, false),
         ("general layers", true, false),
@@ -342,30 +355,40 @@ fn measure_specialisation() {
         ("general", true, true),
     ];
     for threads in [1, 2] {
-        let mut first = 0.0;
-        for (name, layers, shading) in variants {
-            let opts = RenderOptions {
-                general_layers: layers,
-                general_shading: shading,
-                ..base
-            };
-            let mut best = f64::INFINITY;
-            let mut rays = 0;
-            for _ in 0..5 {
-                let out = with_threads(threads, || render::render(&scene, &opts, &|_| {}, &|_| {}))
+        let mut wall = [f64::INFINITY; 4];
+        let mut cpu = [0f64; 4];
+        let mut rays = [0u64; 4];
+        let (rounds, per_round) = (5, 4);
+        for _ in 0..rounds {
+            for (k, (_, layers, shading)) in variants.iter().enumerate() {
+                let opts = RenderOptions {
+                    general_layers: *layers,
+                    general_shading: *shading,
+                    ..base
+                };
+                let c0 = cpu_secs().unwrap_or(0.0);
+                for _ in 0..per_round {
+                    let out = with_threads(threads, || {
+                        render::render_with(&scene, &accel, &opts, &|_| {}, &|_| {})
+                    })
                     .unwrap()
                     .unwrap();
-                best = best.min(out.stats.render_secs);
-                rays = out.stats.rays.total();
+                    wall[k] = wall[k].min(out.stats.render_secs);
+                    rays[k] = out.stats.rays.total();
+                }
+                cpu[k] += cpu_secs().unwrap_or(0.0) - c0;
             }
-            if first == 0.0 {
-                first = best;
-            }
+        }
+        for (k, (name, _, _)) in variants.iter().enumerate() {
+            let c = cpu[k] / (rounds * per_round) as f64;
             println!(
-                "{threads} threads, {name:16}: {:.4} s, {:.2} Mrays/s, {:+.1}% time",
-                best,
-                rays as f64 / best / 1e6,
-                (best / first - 1.0) * 100.0
+                "{threads} threads, {name:16}: wall {:.3} s ({:+.1}%), cpu {:.3} s ({:+.1}%), {} rays, {:.2} Mrays/s",
+                wall[k],
+                (wall[k] / wall[0] - 1.0) * 100.0,
+                c,
+                (c / (cpu[0] / (rounds * per_round) as f64) - 1.0) * 100.0,
+                rays[k],
+                rays[k] as f64 / wall[k] / 1e6,
             );
         }
     }

@@ -440,7 +440,15 @@ pub fn box_mesh(min: Vec3, max: Vec3, subdiv: u32) -> TriangleMesh {
 }
 
 /// The names [`by_name`] knows.
-pub const NAMES: &[&str] = &["icosphere", "soup", "terrain", "degenerate", "quads", "box", "stadium"];
+pub const NAMES: &[&str] = &[
+    "icosphere",
+    "soup",
+    "terrain",
+    "degenerate",
+    "quads",
+    "box",
+    "stadium",
+];
 
 /// The "teapot in a stadium": a detailed icosphere (5 subdivisions, radius
 /// 0.01, 20 480 triangles) at the centre of a box 100 units wide of few

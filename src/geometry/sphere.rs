@@ -19,9 +19,17 @@
 //! - The normal uses the same decomposition: the hit points are
 //!   `c + (f - (b/a) d) ± (sqrt(a Δ) / a) d` with `Δ = r² - |f - (b/a) d|²`,
 //!   which avoids the cancellation in `o + t d - c` (a huge `t d` minus a
-//!   huge `c - o`): the normal is then as accurate as `f - (b/a) d`, whose
-//!   rounding error is about `eps |f|` (far spheres still get rough normals
-//!   in f32, about `eps |f| / r`).
+//!   huge `c - o`): the normal is then as accurate as `f - (b/a) d`.
+//! - The arithmetic is f64: the f32 inputs are widened exactly and only the
+//!   two roots (and the normal) are rounded to f32. In f32, `f = o - c` and
+//!   `c' = |f|² - r²` are rounded to `eps |f|` and `eps |f|²`, which ruins
+//!   the near root of a huge sphere seen from close by (a ground of radius
+//!   1e6 from 1 above: `c'` is 2e6, the rounding of `|f|²` 6.5e4, and `t`
+//!   came out 5 % off, tests/edges.rs), and the normals of far spheres (an
+//!   error of `eps |f| / r`, a whole radian for a unit sphere 1e7 away).
+//!   In f64 these errors are 2^-29 times smaller: `t` is within a few
+//!   `eps` of the exact root of the f32 inputs in every case of
+//!   tests/edges.rs (far, tiny and huge spheres).
 //!
 //! The smallest root in `[tmin, tmax]` (both inclusive) is returned, so a ray
 //! starting inside the sphere hits the far root; `t` is in units of `d`
@@ -31,8 +39,9 @@
 //! same IEEE operations in the same order, so they agree bit for bit.
 
 use crate::math::{Aabb, Ray};
-use glam::Vec3;
-use wide::f32x8;
+use crate::trace::packet8::lane_mask;
+use glam::{DVec3, Vec3};
+use wide::{f32x8, f64x8};
 
 /// A ray–surface hit: the ray parameter and the unit geometric normal at the
 /// hit point (outward for closed surfaces, as stored for planes).
@@ -49,13 +58,14 @@ pub struct Sphere {
     pub radius: f32,
 }
 
-/// The quantities shared by the scalar root selection and the normal.
+/// The quantities shared by the scalar root selection and the normal (in
+/// f64), and the two roots rounded to f32.
 struct Roots {
     /// Offset of the centre's closest point on the ray line: `f - (b/a) d`.
-    perp: Vec3,
-    a: f32,
+    perp: DVec3,
+    a: f64,
     /// `sqrt(a Δ)`, so that the half chord in units of `d` is `s / a`.
-    s: f32,
+    s: f64,
     t1: f32,
     t2: f32,
 }
@@ -73,11 +83,12 @@ impl Sphere {
 
     #[inline]
     fn roots(&self, org: Vec3, dir: Vec3) -> Option<Roots> {
-        let (dx, dy, dz) = (dir.x, dir.y, dir.z);
-        let fx = org.x - self.center.x;
-        let fy = org.y - self.center.y;
-        let fz = org.z - self.center.z;
-        let r2 = self.radius * self.radius;
+        let (dx, dy, dz) = (dir.x as f64, dir.y as f64, dir.z as f64);
+        let fx = org.x as f64 - self.center.x as f64;
+        let fy = org.y as f64 - self.center.y as f64;
+        let fz = org.z as f64 - self.center.z as f64;
+        let r = self.radius as f64;
+        let r2 = r * r;
         let a = dx * dx + dy * dy + dz * dz;
         let b = fx * dx + fy * dy + fz * dz;
         let c = (fx * fx + fy * fy + fz * fz) - r2;
@@ -87,7 +98,7 @@ impl Sphere {
         let pz = fz - k * dz;
         let disc = r2 - (px * px + py * py + pz * pz);
         // Written so that NaN anywhere means "miss".
-        let valid = disc >= 0.0 && a > 0.0 && a < f32::INFINITY && r2 > 0.0;
+        let valid = disc >= 0.0 && a > 0.0 && a < f64::INFINITY && r2 > 0.0;
         if !valid {
             return None;
         }
@@ -98,11 +109,11 @@ impl Sphere {
         // q = 0 only when b = 0 and Δ = 0: a double root at t = q / a = 0.
         let t2 = if q == 0.0 { t1 } else { c / q };
         Some(Roots {
-            perp: Vec3::new(px, py, pz),
+            perp: DVec3::new(px, py, pz),
             a,
             s,
-            t1,
-            t2,
+            t1: t1 as f32,
+            t2: t2 as f32,
         })
     }
 
@@ -125,10 +136,11 @@ impl Sphere {
         }
         // The hit point relative to the centre: closest point plus or minus
         // the half chord (the smaller root is the minus side).
-        let n = perp + ray.dir * half;
-        let normal = n
-            .try_normalize()
-            .unwrap_or_else(|| -ray.dir.normalize_or(Vec3::Z));
+        let n = perp + ray.dir.as_dvec3() * half;
+        let normal = match n.try_normalize() {
+            Some(n) => n.as_vec3(),
+            None => -ray.dir.normalize_or(Vec3::Z),
+        };
         Some(SurfaceHit { t: t + 0.0, normal })
     }
 
@@ -143,13 +155,16 @@ impl Sphere {
         tmin: f32x8,
         tmax: f32x8,
     ) -> (u32, f32x8) {
-        let zero = f32x8::ZERO;
-        let inf = f32x8::INFINITY;
-        let [dx, dy, dz] = dir;
-        let fx = org[0] - f32x8::splat(self.center.x);
-        let fy = org[1] - f32x8::splat(self.center.y);
-        let fz = org[2] - f32x8::splat(self.center.z);
-        let r2 = f32x8::splat(self.radius * self.radius);
+        let wide = |v: f32x8| f64x8::new(v.to_array().map(|x| x as f64));
+        let narrow = |v: f64x8| f32x8::new(v.to_array().map(|x| x as f32));
+        let zero = f64x8::ZERO;
+        let [dx, dy, dz] = dir.map(wide);
+        let [ox, oy, oz] = org.map(wide);
+        let fx = ox - f64x8::splat(self.center.x as f64);
+        let fy = oy - f64x8::splat(self.center.y as f64);
+        let fz = oz - f64x8::splat(self.center.z as f64);
+        let r = self.radius as f64;
+        let r2 = f64x8::splat(r * r);
         let a = dx * dx + dy * dy + dz * dz;
         let b = fx * dx + fy * dy + fz * dz;
         let c = (fx * fx + fy * fy + fz * fz) - r2;
@@ -158,20 +173,25 @@ impl Sphere {
         let py = fy - k * dy;
         let pz = fz - k * dz;
         let disc = r2 - (px * px + py * py + pz * pz);
-        let valid = disc.simd_ge(zero) & a.simd_gt(zero) & a.simd_lt(inf) & r2.simd_gt(zero);
+        let valid = disc.simd_ge(zero)
+            & a.simd_gt(zero)
+            & a.simd_lt(f64x8::splat(f64::INFINITY))
+            & r2.simd_gt(zero);
         let s = (a * disc).sqrt();
         let sb = b.simd_lt(zero).select(-s, s);
         let q = -(b + sb);
         let t1 = q / a;
         let t2 = q.simd_eq(zero).select(t1, c / q);
+        let (t1, t2) = (narrow(t1), narrow(t2));
         let ord = t1.simd_le(t2);
         let lo = ord.select(t1, t2);
         let hi = ord.select(t2, t1);
         let lo_ok = lo.simd_ge(tmin) & lo.simd_le(tmax);
         let hi_ok = hi.simd_ge(tmin) & hi.simd_le(tmax);
         let t = lo_ok.select(lo, hi);
-        let ok = valid & (lo_ok | hi_ok) & t.is_finite();
-        (ok.to_bitmask(), ok.select(t + zero, inf))
+        let bits = valid.to_bitmask() & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
+        let ok = lane_mask(bits);
+        (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY))
     }
 }
 

@@ -4,9 +4,12 @@
 //!   leaf blocks), with its 8-ray packet kernel.
 //! - Spheres and axis-aligned boxes: a binary BVH each, from the same SAH
 //!   builder over their bounding boxes ([`crate::accel::build::build`]),
-//!   primitives reordered into leaf order; single-ray traversal (near child
-//!   first), the primitives' own tests in the leaves.
-//! - Planes (unbounded): tested one by one.
+//!   primitives reordered into leaf order; a single-ray traversal (near
+//!   child first) and an 8-ray packet traversal (a node is visited when any
+//!   lane enters it), with the primitives' own scalar and 8-wide tests in
+//!   the leaves, which agree bit for bit; ties between equal `t` go to the
+//!   lower primitive, so both traversals give the same answer.
+//! - Planes (unbounded): tested one by one (8 lanes at a time in packets).
 //!
 //! [`SceneGeom`] combines the layers into one [`Intersector`], with one
 //! `const bool` per layer: the layers a scene does not have are not in the
@@ -408,8 +411,6 @@ pub trait SceneTracer: Sync {
         hits: &mut [Hit],
         out: &mut [bool],
     );
-    /// Which layers this tracer tests (for the summary).
-    fn layers(&self) -> [bool; 4];
 }
 
 /// The scene's layers as one intersector, with the layers that are present
@@ -777,10 +778,6 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
                 *b = hit.is_hit();
             }
         }
-    }
-
-    fn layers(&self) -> [bool; 4] {
-        [M, S, B, P]
     }
 }
 

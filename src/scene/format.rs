@@ -8,7 +8,8 @@
 //! ```toml
 //! [render]      # width, height, spp, max_depth, ambient (light), ior (of the scene)
 //! [film]        # encoding = "srgb" | "linear", exposure, offset
-//! [camera]      # eye, look_at | direction, up, fov (vertical, degrees), aperture, focus_distance
+//! [camera]      # eye, look_at | direction, up, fov (vertical, degrees),
+//!               # aperture, focus_distance, shutter
 //! [background]  # color = [r, g, b] | sky = { zenith, horizon, up, exponent }
 //! [[lights]]    # type = "point" (position) | "directional" (direction), color, intensity, falloff
 //! [textures.NAME]   # type = "checker", size, colors, axes, offset
@@ -124,6 +125,9 @@ pub struct CameraDef {
     pub aperture: Option<Spanned<f32>>,
     /// The distance of the plane in focus (default: the distance to `look_at`).
     pub focus_distance: Option<Spanned<f32>>,
+    /// The time interval `[open, close]` the exposure spans (motion blur, with
+    /// moving shapes, comes with distribution ray tracing; default `[0, 0]`).
+    pub shutter: Option<Spanned<[f32; 2]>>,
 }
 
 /// `[background]`: a colour or a sky gradient.

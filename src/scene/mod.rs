@@ -108,6 +108,8 @@ pub struct CameraDesc {
     /// Lens radius: 0 here (the thin lens comes with distribution ray tracing).
     pub aperture: f32,
     pub focus_distance: f32,
+    /// The exposure interval `[open, close]` (nothing moves yet).
+    pub shutter: [f32; 2],
 }
 
 /// What a ray that leaves the scene sees.
@@ -463,6 +465,7 @@ impl<'a> Resolver<'a> {
                 fov: 45.0,
                 aperture: 0.0,
                 focus_distance: 1.0,
+                shutter: [0.0, 0.0],
             },
             background: Background::Color(Vec3::ZERO),
             lights: Vec::new(),
@@ -652,6 +655,7 @@ impl<'a> Resolver<'a> {
             fov: 45.0,
             aperture: 0.0,
             focus_distance: dist,
+            shutter: [0.0, 0.0],
         };
         if let Some(f) = &cd.fov {
             let v = *f.get_ref();
@@ -681,6 +685,18 @@ impl<'a> Resolver<'a> {
         }
         if let Some(d) = &cd.focus_distance {
             cam.focus_distance = self.positive(d, "[camera] `focus_distance`")?;
+        }
+        if let Some(sh) = &cd.shutter {
+            let [a, b] = *sh.get_ref();
+            if !(a.is_finite() && b.is_finite() && a <= b) {
+                return Err(self.cx.err(
+                    &sh.span(),
+                    format!(
+                        "[camera] `shutter` is [open, close] with open <= close, got [{a}, {b}]"
+                    ),
+                ));
+            }
+            cam.shutter = [a, b];
         }
         self.scene.camera = cam;
         Ok(())
