@@ -218,10 +218,11 @@ pub fn render_with(
 /// `strahl render`.
 #[derive(Args, Debug, Clone)]
 pub struct RenderArgs {
-    /// Scene file (TOML; see scenes/*.toml).
+    /// Scene file (TOML; see scenes/*.toml), or builtin:card / builtin:whitted (compiled in).
+    #[arg(default_value = "builtin:card")]
     pub scene: PathBuf,
     /// Output image: .png (8-bit, as the scene's [film] says) or .pfm (linear radiance, HDR).
-    #[arg(short, long)]
+    #[arg(short, long, default_value = "strahl.png")]
     pub out: PathBuf,
     /// Also write the linear radiance to this HDR file (.pfm).
     #[arg(long)]

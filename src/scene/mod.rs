@@ -366,12 +366,30 @@ impl Scene {
 
 /// Load and check a scene file.
 pub fn load(path: &Path) -> Result<Scene> {
+    if let Some(name) = path.to_str().and_then(|s| s.strip_prefix("builtin:")) {
+        let text = BUILTIN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| {
+                let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+                Error::invalid(format!("unknown built-in scene '{name}' (known: {})", names.join(", ")))
+            })?;
+        // Relative paths in a built-in scene resolve from the crate's scenes/.
+        return parse(text, &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(format!("{name}.toml")));
+    }
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(&text, path)
 }
 
 /// Parse and check the text of a scene file; `path` names it in errors, and
 /// mesh files are found relative to its directory.
+/// The scenes compiled into the binary, loaded as `builtin:NAME`.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("card", include_str!("../../scenes/card.toml")),
+    ("whitted", include_str!("../../scenes/whitted.toml")),
+];
+
 pub fn parse(text: &str, path: &Path) -> Result<Scene> {
     let cx = Ctx { path, src: text };
     let file: SceneFile = toml::from_str(text).map_err(|e| cx.toml_error(&e))?;
