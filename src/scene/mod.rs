@@ -373,10 +373,18 @@ pub fn load(path: &Path) -> Result<Scene> {
             .map(|(_, t)| *t)
             .ok_or_else(|| {
                 let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-                Error::invalid(format!("unknown built-in scene '{name}' (known: {})", names.join(", ")))
+                Error::invalid(format!(
+                    "unknown built-in scene '{name}' (known: {})",
+                    names.join(", ")
+                ))
             })?;
         // Relative paths in a built-in scene resolve from the crate's scenes/.
-        return parse(text, &Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(format!("{name}.toml")));
+        return parse(
+            text,
+            &Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("scenes")
+                .join(format!("{name}.toml")),
+        );
     }
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(&text, path)
