@@ -32,7 +32,11 @@
 //!
 //! # The verdict rule
 //!
-//! A case's *spread* is `(max - min) / median` of its per-round ratios. When a
+//! A case's *spread* is twice the interquartile range over the median of its
+//! per-round ratios (with fewer than 4 rounds, `(max - min) / median`): one
+//! slow round on a shared machine does not widen the band, as the range did
+//! (measured: a kernel made 2x slower went unreported under a ±73% range
+//! band, and is reported under the quartile band). When a
 //! run is compared with a baseline, the **noise band** of a case is
 //!
 //! ```text
@@ -613,25 +617,45 @@ pub struct Figure {
     pub median: f64,
     pub min: f64,
     pub max: f64,
+    /// The interquartile range `(q3 - q1) / median` of the series, where it
+    /// had at least 4 values: the noise band's robust measure (one slow pass
+    /// on a shared machine does not widen it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub iqr: Option<f64>,
 }
 
 impl Figure {
     /// The figure of a non-empty series.
     pub fn of(xs: &[f64]) -> Figure {
         let s = Stats::of(xs);
+        let iqr = (xs.len() >= 4 && s.median > 0.0).then(|| {
+            let mut v = xs.to_vec();
+            v.sort_by(f64::total_cmp);
+            let q = |p: f64| {
+                let x = p * (v.len() - 1) as f64;
+                let (i, f) = (x.floor() as usize, x.fract());
+                v[i] + (v[(i + 1).min(v.len() - 1)] - v[i]) * f
+            };
+            (q(0.75) - q(0.25)) / s.median
+        });
         Figure {
             median: s.median,
             min: s.min,
             max: s.max,
+            iqr,
         }
     }
 
-    /// `(max - min) / median`: the relative spread (infinite for a median of 0).
+    /// The relative spread: twice the interquartile range over the median
+    /// where there were at least 4 passes, else `(max - min) / median`
+    /// (infinite for a median of 0).
     pub fn spread(&self) -> f64 {
-        if self.median > 0.0 {
-            (self.max - self.min) / self.median
-        } else {
-            f64::INFINITY
+        if self.median.is_nan() || self.median <= 0.0 {
+            return f64::INFINITY;
+        }
+        match self.iqr {
+            Some(iqr) => 2.0 * iqr,
+            None => (self.max - self.min) / self.median,
         }
     }
 }
@@ -1987,7 +2011,7 @@ pub fn write_report(out: &Output, r: &Results, against: Option<&Against>) -> Res
     ));
     if !r.cases.is_empty() {
         s.push_str("\n## Cases\n\nratio = the case's Mrays/s over the reference's, per interleaved pass (median); ");
-        s.push_str("spread = (max - min) / median of the per-pass ratios.\n\n");
+        s.push_str("spread = 2 (q3 - q1) / median of the per-pass ratios ((max - min) / median below 4 passes).\n\n");
         s.push_str(&cases_table(r).markdown());
     }
     if let Some(a) = against {
@@ -2291,7 +2315,12 @@ mod tests {
     use super::*;
 
     fn fig(median: f64, min: f64, max: f64) -> Figure {
-        Figure { median, min, max }
+        Figure {
+            median,
+            min,
+            max,
+            iqr: None,
+        }
     }
 
     #[test]

@@ -21,7 +21,12 @@ fn quick_suite() -> PathBuf {
 }
 
 fn fig(median: f64, min: f64, max: f64) -> Figure {
-    Figure { median, min, max }
+    Figure {
+        median,
+        min,
+        max,
+        iqr: None,
+    }
 }
 
 fn check_figure(v: &serde_json::Value, what: &str) {
