@@ -23,10 +23,15 @@
 //! interval (a ray starting inside the box, or with `tmin` past the entry).
 //! On ties the lower axis wins. This test is exact, for primitives; the BVH's
 //! conservative traversal test ([`crate::math::Aabb::intersect`]) widens the
-//! far distance (Ize 2013) instead. The scalar and 8-wide forms perform the
-//! same IEEE operations in the same order and agree bit for bit.
+//! far distance (Ize 2013) instead. An invalid ray ([`Ray::is_valid`]: a
+//! NaN or infinite component, a zero direction, an empty or NaN interval)
+//! misses: a NaN origin component would be dropped like the NaN of a ray in
+//! a face plane (and count as inside that slab), and an infinite direction
+//! component gives `inv = 0`, a hit at `t = 0` from inside. The scalar and
+//! 8-wide forms perform the same IEEE operations in the same order and
+//! agree bit for bit.
 
-use super::sphere::SurfaceHit;
+use super::sphere::{SurfaceHit, valid8};
 use crate::math::{Aabb, Ray};
 use glam::Vec3;
 use wide::f32x8;
@@ -88,6 +93,11 @@ impl AaBox {
     /// normal: the entry face, or the exit face for a ray starting inside.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
+        // A NaN origin component would be dropped as a NaN slab distance
+        // (inside that slab), an infinite direction gives `inv = 0`.
+        if !ray.is_valid() {
+            return None;
+        }
         let (t0, a0, t1, a1, inv) = self.slabs(ray.org, ray.dir);
         // Never NaN: t0, t1 start at -inf, +inf and only take non-NaN values.
         let overlap = t0 <= t1;
@@ -137,7 +147,7 @@ impl AaBox {
         let overlap = t0.simd_le(t1);
         let entry = t0.simd_ge(tmin) & t0.simd_le(tmax) & t0.is_finite();
         let exit = t1.simd_ge(tmin) & t1.simd_le(tmax) & t1.is_finite();
-        let ok = overlap & (entry | exit);
+        let ok = valid8(org, dir, tmin, tmax) & overlap & (entry | exit);
         let t = entry.select(t0, t1);
         (ok.to_bitmask(), ok.select(t + f32x8::ZERO, f32x8::INFINITY))
     }

@@ -8,10 +8,13 @@
 //! A ray parallel to the plane (`n·v = ±0`) misses, whether it lies in the
 //! plane (`0/0`) or beside it (`x/0 = ±inf`): the denominator is tested, so no
 //! NaN or infinity escapes. A denominator so small that `t` overflows misses
-//! too (`t` must be finite). The scalar and 8-wide forms perform the same IEEE
+//! too (`t` must be finite). An invalid ray ([`Ray::is_valid`]: a NaN or
+//! infinite component, a zero direction, an empty or NaN interval) misses:
+//! an infinite direction would otherwise give `t = num / ±inf = 0`, a hit
+//! at the origin. The scalar and 8-wide forms perform the same IEEE
 //! operations in the same order and agree bit for bit.
 
-use super::sphere::SurfaceHit;
+use super::sphere::{SurfaceHit, valid8};
 use crate::math::Ray;
 use glam::Vec3;
 use wide::f32x8;
@@ -57,7 +60,7 @@ impl Plane {
         let denom = n.x * v.x + n.y * v.y + n.z * v.z;
         let num = self.d - (n.x * o.x + n.y * o.y + n.z * o.z);
         let t = num / denom;
-        let ok = denom != 0.0 && t >= ray.tmin && t <= tmax && t.is_finite();
+        let ok = ray.is_valid() && denom != 0.0 && t >= ray.tmin && t <= tmax && t.is_finite();
         ok.then_some(SurfaceHit {
             t: t + 0.0,
             normal: n,
@@ -79,7 +82,11 @@ impl Plane {
         let denom = nx * dir[0] + ny * dir[1] + nz * dir[2];
         let num = f32x8::splat(self.d) - (nx * org[0] + ny * org[1] + nz * org[2]);
         let t = num / denom;
-        let ok = !denom.simd_eq(f32x8::ZERO) & t.simd_ge(tmin) & t.simd_le(tmax) & t.is_finite();
+        let ok = valid8(org, dir, tmin, tmax)
+            & !denom.simd_eq(f32x8::ZERO)
+            & t.simd_ge(tmin)
+            & t.simd_le(tmax)
+            & t.is_finite();
         (ok.to_bitmask(), ok.select(t + f32x8::ZERO, f32x8::INFINITY))
     }
 }

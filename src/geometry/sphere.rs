@@ -195,6 +195,24 @@ impl Sphere {
     }
 }
 
+/// The lanes of 8 SoA rays that [`Ray::is_valid`] accepts: finite origin and
+/// direction, a non-zero direction, an interval `tmin <= tmax` (so neither
+/// is NaN). The primitives' 8-wide tests miss every other lane, as their
+/// scalar forms miss every other ray.
+#[inline]
+pub fn valid8(org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> f32x8 {
+    let zero = f32x8::ZERO;
+    let dir_zero = dir[0].simd_eq(zero) & dir[1].simd_eq(zero) & dir[2].simd_eq(zero);
+    org[0].is_finite()
+        & org[1].is_finite()
+        & org[2].is_finite()
+        & dir[0].is_finite()
+        & dir[1].is_finite()
+        & dir[2].is_finite()
+        & !dir_zero
+        & tmin.simd_le(tmax)
+}
+
 /// Pack up to 8 rays into SoA lanes: origins, directions, `tmin`, `tmax`.
 /// Missing lanes get an empty interval (`tmin = +inf`, `tmax = -inf`), so no
 /// primitive test reports them.

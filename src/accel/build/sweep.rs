@@ -63,9 +63,15 @@ impl Ctx<'_> {
             .iter()
             .fold(Aabb::EMPTY, |b, &i| b.union(self.prims[i as usize].bounds));
         let leaf_ok = n <= self.opts.max_leaf;
+        // The lists are sorted by centroid: the first and last of each give
+        // the centroid bounds. When all centroids coincide every split costs
+        // the same and the sweep would peel one primitive a level (as deep as
+        // MEDIAN_DEPTH); split by index instead, as the binned builder does.
+        let c = |axis: usize, j: usize| self.prims[idx[axis][j] as usize].centroid[axis];
+        let coincide = n > 1 && (0..3).all(|a| c(a, 0) == c(a, n - 1));
         let choice = if n <= 1 {
             None
-        } else if depth >= MEDIAN_DEPTH {
+        } else if depth >= MEDIAN_DEPTH || coincide {
             (!leaf_ok).then_some((0, n / 2))
         } else {
             let area = bounds.half_area().max(f32::MIN_POSITIVE);
