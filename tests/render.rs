@@ -657,8 +657,7 @@ fn failed_renders_leave_existing_files_alone() {
         spp: None,
         threads: 1,
         max_depth: None,
-        policy: strahl::trace::stream::StreamPolicy::Packets,
-        general: false,
+        ..RenderArgs::default()
     };
     let bad = root().join("tests/data/bad_scenes/negative_radius.toml");
     assert!(render::run(args(bad, out.clone(), None)).is_err());

@@ -23,6 +23,7 @@
 pub mod accel;
 pub mod camera;
 pub mod film;
+pub mod filter;
 pub mod integrator;
 pub mod lights;
 pub mod offset;
@@ -38,7 +39,9 @@ use accel::{SceneAccel, with_tracer};
 use clap::Args;
 pub use film::Film;
 use film::ImageFormat;
+use filter::{Filter, FilterKind};
 use integrator::whitted::Whitted;
+use sampling::{AdaptiveOptions, Interpolation, SamplerKind};
 pub use integrator::whitted::{OffsetMode, RayCounts};
 use std::path::PathBuf;
 
@@ -62,6 +65,15 @@ pub struct RenderOptions {
     /// measured coherent and single rays otherwise (`Auto`), sorted into
     /// octant and Morton order first (`Sorted`), or single rays.
     pub policy: StreamPolicy,
+    /// The per-pixel sample pattern (or adaptive sampling) and its seed.
+    pub sampler: SamplerKind,
+    pub seed: u64,
+    pub filter: Filter,
+    pub adaptive: AdaptiveOptions,
+    /// Run the distribution path (a lens sample, a time and an area sample
+    /// per light for every sample) whatever the scene uses: for testing
+    /// that a scene without those effects renders the same either way.
+    pub general_distribution: bool,
 }
 
 impl RenderOptions {
@@ -77,6 +89,11 @@ impl RenderOptions {
             general_shading: false,
             offset: OffsetMode::Robust,
             policy: StreamPolicy::Packets,
+            sampler: s.sampler,
+            seed: s.seed,
+            filter: s.filter,
+            adaptive: s.adaptive,
+            general_distribution: false,
         }
     }
 }
@@ -248,10 +265,61 @@ pub struct RenderArgs {
     #[arg(long, value_enum, default_value = "packets")]
     pub policy: StreamPolicy,
     /// Run the general code path (all primitive kinds, transparent shadows,
-    /// textures) instead of the one specialised to the scene: to measure
-    /// what specialising saves.
+    /// textures, distribution sampling) instead of the one specialised to
+    /// the scene: to measure what specialising saves.
     #[arg(long)]
     pub general: bool,
+    /// Per-pixel sample pattern (default: the scene's, else hammersley):
+    /// grid, random, poisson (disk), jitter, or adaptive refinement.
+    #[arg(long, value_enum)]
+    pub sampler: Option<SamplerKind>,
+    /// Seed of the random samplers and distribution effects (default: the scene's, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Reconstruction filter (default: the scene's, else box).
+    #[arg(long, value_enum)]
+    pub filter: Option<FilterKind>,
+    /// Filter radius in pixels (default: 0.5 box, 1 tent, 1.5 gaussian).
+    #[arg(long)]
+    pub filter_radius: Option<f32>,
+    /// Adaptive sampling: the largest colour difference left unrefined.
+    #[arg(long)]
+    pub adaptive_threshold: Option<f32>,
+    /// Adaptive sampling: the starting grid's cell side in pixels (power of two, <= 16).
+    #[arg(long)]
+    pub adaptive_start: Option<u32>,
+    /// Adaptive sampling: refinement levels below the pixel (0..=4).
+    #[arg(long)]
+    pub adaptive_finer: Option<u32>,
+    /// Adaptive sampling: bilinear (centre ray against the interpolation) or constant (corners).
+    #[arg(long, value_enum)]
+    pub adaptive_interpolation: Option<Interpolation>,
+}
+
+impl Default for RenderArgs {
+    /// What `strahl render` with no arguments does.
+    fn default() -> Self {
+        RenderArgs {
+            scene: PathBuf::from("builtin:card"),
+            out: PathBuf::from("strahl.png"),
+            hdr: None,
+            width: None,
+            height: None,
+            spp: None,
+            threads: 0,
+            max_depth: None,
+            policy: StreamPolicy::Packets,
+            general: false,
+            sampler: None,
+            seed: None,
+            filter: None,
+            filter_radius: None,
+            adaptive_threshold: None,
+            adaptive_start: None,
+            adaptive_finer: None,
+            adaptive_interpolation: None,
+        }
+    }
 }
 
 /// Options from the scene and the command line's overrides.
@@ -271,6 +339,28 @@ pub fn options(scene: &Scene, a: &RenderArgs) -> Result<RenderOptions> {
     o.policy = a.policy;
     o.general_layers = a.general;
     o.general_shading = a.general;
+    o.general_distribution = a.general;
+    if let Some(k) = a.sampler {
+        o.sampler = k;
+    }
+    if let Some(seed) = a.seed {
+        o.seed = seed;
+    }
+    if a.filter.is_some() || a.filter_radius.is_some() {
+        let kind = a.filter.unwrap_or(o.filter.kind);
+        let radius = if a.filter.is_some() && a.filter_radius.is_none() {
+            None
+        } else {
+            a.filter_radius.or(Some(o.filter.radius))
+        };
+        o.filter = Filter::new(kind, radius)?;
+    }
+    let ad = &mut o.adaptive;
+    ad.threshold = a.adaptive_threshold.unwrap_or(ad.threshold);
+    ad.start = a.adaptive_start.unwrap_or(ad.start);
+    ad.finer = a.adaptive_finer.unwrap_or(ad.finer);
+    ad.interpolation = a.adaptive_interpolation.unwrap_or(ad.interpolation);
+    ad.check(integrator::whitted::TILE)?;
     Ok(o)
 }
 

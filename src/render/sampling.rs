@@ -1,11 +1,297 @@
-//! Sample positions. With one sample a pixel is sampled at its centre; with
-//! `n` samples at the points of the Hammersley set of `n` points
-//! (`((i + 1/2) / n, radical inverse of i in base 2)`), deterministic, so
-//! the image does not depend on the thread count or the tile order. The
-//! next issue's random samplers (jittered, for area lights, lens, time)
-//! plug in here.
+//! Sample positions: the lecture's per-pixel supersampling patterns
+//! (Gumhold, "Primärstrahlen Supersampling") and the random numbers of
+//! distribution ray tracing.
+//!
+//! - `grid`: regular, the pixel cut into `nx x ny = n` cells (`nx` the
+//!   largest divisor of `n` not above `sqrt n`), a sample at each centre;
+//! - `random`: uniform, independent (it clumps);
+//! - `poisson`: Poisson disk, random with a minimum distance (no clumping):
+//!   a bank of patterns made by dart throwing on the torus, one picked per
+//!   pixel and shifted toroidally (a shift keeps toroidal distances);
+//! - `jitter`: one uniform sample in each cell of the grid;
+//! - `hammersley`: the Hammersley set (the default, deterministic and
+//!   low-discrepancy; what 1-sample and Whitted renders used before);
+//! - `adaptive`: not a per-pixel pattern but the lecture's adaptive
+//!   refinement of a coarse grid ([`crate::render::integrator::adaptive`]).
+//!
+//! Every number is a function of `(seed, pixel, sample, dimension)`: no
+//! state, so images do not depend on thread count or tile order.
+//! Dimension 0 is the position in the pixel; the others (lens, time, light,
+//! glossy lobe, per bounce) use the same pattern with the sample index
+//! permuted per pixel and dimension (Kensler 2013), so that the strata of
+//! different dimensions are not correlated ("padding", as in Cook's
+//! distribution ray tracing).
 
+use crate::error::{Error, Result};
 use glam::Vec2;
+
+/// How the samples of a pixel are placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplerKind {
+    Hammersley,
+    Grid,
+    Random,
+    Poisson,
+    Jitter,
+    Adaptive,
+}
+
+impl SamplerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            SamplerKind::Hammersley => "hammersley",
+            SamplerKind::Grid => "grid",
+            SamplerKind::Random => "random",
+            SamplerKind::Poisson => "poisson",
+            SamplerKind::Jitter => "jitter",
+            SamplerKind::Adaptive => "adaptive",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        [
+            SamplerKind::Hammersley,
+            SamplerKind::Grid,
+            SamplerKind::Random,
+            SamplerKind::Poisson,
+            SamplerKind::Jitter,
+            SamplerKind::Adaptive,
+        ]
+        .into_iter()
+        .find(|k| k.name() == s)
+    }
+}
+
+/// How adaptive sampling interpolates a cell and decides to refine it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    /// The cell's value is the mean of its corners; refine where the corners
+    /// differ by more than the threshold.
+    Constant,
+    /// Bilinear between the corners; refine where a ray through the cell's
+    /// centre differs from the interpolated value by more than the threshold.
+    Bilinear,
+}
+
+/// The lecture's adaptive sampling ("Primärstrahlen Adaptives Sampling").
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AdaptiveOptions {
+    /// The side of the starting grid's cells, in pixels (a power of two, at
+    /// most the tile side).
+    pub start: u32,
+    /// Levels of refinement below the pixel (0: down to pixel-sized cells;
+    /// `k`: to cells of `1/2^k` pixel).
+    pub finer: u32,
+    /// The largest difference (per channel, linear radiance) a cell may show
+    /// without being refined.
+    pub threshold: f32,
+    pub interpolation: Interpolation,
+}
+
+impl Default for AdaptiveOptions {
+    fn default() -> Self {
+        AdaptiveOptions {
+            start: 8,
+            finer: 2,
+            threshold: 0.05,
+            interpolation: Interpolation::Bilinear,
+        }
+    }
+}
+
+/// The most levels of adaptive refinement below the pixel.
+pub const MAX_FINER: u32 = 4;
+
+impl AdaptiveOptions {
+    pub fn check(&self, tile: u32) -> Result<()> {
+        if !self.start.is_power_of_two() || self.start > tile {
+            return Err(Error::invalid(format!(
+                "adaptive start {} must be a power of two of at most {tile} pixels",
+                self.start
+            )));
+        }
+        if self.finer > MAX_FINER {
+            return Err(Error::invalid(format!(
+                "adaptive refinement below the pixel is 0..={MAX_FINER} levels, got {}",
+                self.finer
+            )));
+        }
+        if !(self.threshold.is_finite() && self.threshold >= 0.0) {
+            return Err(Error::invalid(format!(
+                "adaptive threshold must be >= 0, got {}",
+                self.threshold
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Dimensions of the sample vector (each a 2D pattern).
+pub mod dim {
+    /// The position in the pixel.
+    pub const PIXEL: u32 = 0;
+    /// The position on the lens.
+    pub const LENS: u32 = 1;
+    /// The time in the shutter interval (`x`).
+    pub const TIME: u32 = 2;
+    /// The first of the per-bounce dimensions: bounce `d` uses
+    /// `BOUNCE + d * PER_BOUNCE + k`.
+    pub const BOUNCE: u32 = 3;
+    /// Per bounce: the glossy lobe, then one per light.
+    pub const PER_BOUNCE: u32 = 64;
+    pub const GLOSS: u32 = 0;
+    pub const LIGHT: u32 = 1;
+
+    /// The dimension of purpose `k` at bounce `depth`.
+    #[inline]
+    pub fn bounce(depth: u32, k: u32) -> u32 {
+        BOUNCE + depth * PER_BOUNCE + k
+    }
+}
+
+/// Poisson-disk patterns kept per sampler.
+const POISSON_BANK: usize = 32;
+
+/// The per-pixel sample pattern of one render.
+#[derive(Clone, Debug)]
+pub struct Sampler {
+    pub kind: SamplerKind,
+    pub spp: u32,
+    pub seed: u64,
+    /// Grid and jitter cells: `nx * ny = spp`.
+    pub nx: u32,
+    pub ny: u32,
+    /// Poisson disk: the patterns and their (toroidal) minimum distance.
+    poisson: Vec<Vec<Vec2>>,
+    pub poisson_radius: f32,
+}
+
+impl Sampler {
+    pub fn new(kind: SamplerKind, spp: u32, seed: u64) -> Result<Self> {
+        if spp == 0 {
+            return Err(Error::invalid("a sampler needs at least one sample per pixel"));
+        }
+        let nx = (1..=spp)
+            .take_while(|d| d * d <= spp)
+            .filter(|d| spp % d == 0)
+            .last()
+            .unwrap_or(1);
+        let mut s = Sampler {
+            kind,
+            spp,
+            seed,
+            nx,
+            ny: spp / nx,
+            poisson: Vec::new(),
+            poisson_radius: 0.0,
+        };
+        if kind == SamplerKind::Poisson {
+            let bank = POISSON_BANK.min((1 << 16) / spp as usize).max(1);
+            let mut r = f32::INFINITY;
+            for b in 0..bank {
+                let (pts, rb) = poisson_pattern(spp as usize, hash3(seed, 0x9e37, b as u64));
+                r = r.min(rb);
+                s.poisson.push(pts);
+            }
+            s.poisson_radius = r;
+        }
+        Ok(s)
+    }
+
+    /// The 2D sample `s` (of `spp`) of dimension `d` for pixel `(px, py)`,
+    /// in `[0, 1)²`.
+    #[inline]
+    pub fn get(&self, px: u32, py: u32, s: u32, d: u32) -> Vec2 {
+        let n = self.spp;
+        let key = pixel_key(self.seed, px, py, d);
+        // Dimension 0 keeps the pattern's order; the others are permuted
+        // per pixel and dimension.
+        let i = if d == dim::PIXEL {
+            s
+        } else {
+            permute(s % n, n, key as u32)
+        };
+        match self.kind {
+            SamplerKind::Hammersley => {
+                let p = hammersley(i, n);
+                if d == dim::PIXEL {
+                    p
+                } else {
+                    // Cranley–Patterson rotation per pixel and dimension.
+                    toroidal(p + unit2(key, 0x51ed))
+                }
+            }
+            SamplerKind::Grid => {
+                let (cx, cy) = (i % self.nx, i / self.nx);
+                Vec2::new(
+                    (cx as f32 + 0.5) / self.nx as f32,
+                    (cy as f32 + 0.5) / self.ny as f32,
+                )
+            }
+            SamplerKind::Jitter => {
+                let (cx, cy) = (i % self.nx, i / self.nx);
+                let u = unit2(key, s as u64 + 1);
+                Vec2::new(
+                    below_one((cx as f32 + u.x) / self.nx as f32),
+                    below_one((cy as f32 + u.y) / self.ny as f32),
+                )
+            }
+            SamplerKind::Poisson => {
+                let bank = &self.poisson;
+                let pat = &bank[(key >> 7) as usize % bank.len()];
+                toroidal(pat[i as usize] + unit2(key, 0x7a11))
+            }
+            SamplerKind::Random | SamplerKind::Adaptive => unit2(key, s as u64 + 1),
+        }
+    }
+
+    /// A 1D sample in `[0, 1)` (stratified along one axis where the
+    /// pattern is: grid, jitter, Poisson and Hammersley strata in `n`).
+    #[inline]
+    pub fn get1(&self, px: u32, py: u32, s: u32, d: u32) -> f32 {
+        let n = self.spp;
+        let key = pixel_key(self.seed, px, py, d);
+        let i = permute(s % n, n, key as u32);
+        let u = unit2(key, s as u64 + 1).x;
+        match self.kind {
+            SamplerKind::Grid => (i as f32 + 0.5) / n as f32,
+            SamplerKind::Random | SamplerKind::Adaptive => u,
+            _ => below_one((i as f32 + u) / n as f32),
+        }
+    }
+}
+
+/// Shirley and Chiu's concentric map of the unit square onto the unit disk
+/// (area-preserving, strata stay compact).
+#[inline]
+pub fn concentric_disk(u: Vec2) -> Vec2 {
+    let a = 2.0 * u - Vec2::ONE;
+    if a.x == 0.0 && a.y == 0.0 {
+        return Vec2::ZERO;
+    }
+    let (r, phi) = if a.x.abs() > a.y.abs() {
+        (a.x, std::f32::consts::FRAC_PI_4 * (a.y / a.x))
+    } else {
+        (
+            a.y,
+            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a.x / a.y),
+        )
+    };
+    Vec2::new(r * phi.cos(), r * phi.sin())
+}
+
+/// The largest `f32` below one for values that rounded up to it.
+#[inline]
+fn below_one(x: f32) -> f32 {
+    x.min(1.0 - f32::EPSILON / 2.0)
+}
+
+#[inline]
+fn toroidal(p: Vec2) -> Vec2 {
+    Vec2::new(below_one(p.x - p.x.floor()), below_one(p.y - p.y.floor()))
+}
 
 /// The base-2 radical inverse of `i` (its bits mirrored after the point).
 #[inline]
@@ -13,15 +299,156 @@ pub fn radical_inverse2(i: u32) -> f32 {
     (i.reverse_bits() as f64 / 4294967296.0) as f32
 }
 
-/// The offset within the pixel of sample `i` of `n`, in `[0, 1)²`.
+/// Point `i` of the `n`-point Hammersley set, shifted by half a stratum;
+/// the pixel centre for `n = 1`.
 #[inline]
-pub fn pixel_sample(i: u32, n: u32) -> Vec2 {
+pub fn hammersley(i: u32, n: u32) -> Vec2 {
     if n <= 1 {
         return Vec2::splat(0.5);
     }
     let x = (i as f32 + 0.5) / n as f32;
     let y = radical_inverse2(i) + 0.5 / n as f32;
     Vec2::new(x, y - y.floor())
+}
+
+/// The offset within the pixel of sample `i` of `n` of the default
+/// (Hammersley) pattern, in `[0, 1)²`.
+#[inline]
+pub fn pixel_sample(i: u32, n: u32) -> Vec2 {
+    hammersley(i, n)
+}
+
+/// A 64-bit mix (the finaliser of SplitMix64).
+#[inline]
+pub fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+#[inline]
+pub fn hash3(a: u64, b: u64, c: u64) -> u64 {
+    mix64(a ^ mix64(b.wrapping_add(0x9e37_79b9_7f4a_7c15) ^ mix64(c)))
+}
+
+/// The key of a pixel and dimension under a seed.
+#[inline]
+pub fn pixel_key(seed: u64, px: u32, py: u32, d: u32) -> u64 {
+    hash3(seed, ((px as u64) << 32) | py as u64, d as u64)
+}
+
+/// Two uniform numbers in `[0, 1)` from a key and a counter.
+#[inline]
+pub fn unit2(key: u64, ctr: u64) -> Vec2 {
+    let h = mix64(key ^ ctr.wrapping_mul(0xd6e8_feb8_6659_fd93));
+    Vec2::new(
+        (h >> 40) as f32 * (1.0 / 16_777_216.0),
+        ((h >> 16) & 0xff_ffff) as f32 * (1.0 / 16_777_216.0),
+    )
+}
+
+/// A random permutation of `0..l` evaluated at `i` (Kensler, "Correlated
+/// Multi-Jittered Sampling", 2013): cycle-walking a hash on the next power
+/// of two.
+#[inline]
+pub fn permute(mut i: u32, l: u32, p: u32) -> u32 {
+    if l <= 1 {
+        return 0;
+    }
+    let mut w = l - 1;
+    w |= w >> 1;
+    w |= w >> 2;
+    w |= w >> 4;
+    w |= w >> 8;
+    w |= w >> 16;
+    loop {
+        i ^= p;
+        i = i.wrapping_mul(0xe170_893d);
+        i ^= p >> 16;
+        i ^= (i & w) >> 4;
+        i ^= p >> 8;
+        i = i.wrapping_mul(0x0929_eb3f);
+        i ^= p >> 23;
+        i ^= (i & w) >> 1;
+        i = i.wrapping_mul(1 | p >> 27);
+        i = i.wrapping_mul(0x6935_fa69);
+        i ^= (i & w) >> 11;
+        i = i.wrapping_mul(0x74dc_b303);
+        i ^= (i & w) >> 2;
+        i = i.wrapping_mul(0x9e50_1cc3);
+        i ^= (i & w) >> 2;
+        i = i.wrapping_mul(0xc860_a3df);
+        i &= w;
+        i ^= i >> 5;
+        if i < l {
+            break;
+        }
+    }
+    (i.wrapping_add(p)) % l
+}
+
+/// The distance of `a` and `b` on the unit torus.
+#[inline]
+pub fn toroidal_distance(a: Vec2, b: Vec2) -> f32 {
+    let d = (a - b).abs();
+    Vec2::new(d.x.min(1.0 - d.x), d.y.min(1.0 - d.y)).length()
+}
+
+/// `n` points on the unit torus, no two closer than the returned radius:
+/// dart throwing (candidates rejected when closer than `r` to a placed
+/// point, found through a grid of cells of side `>= r`), starting at 0.75
+/// of the hexagonal packing radius and shrinking by 5% whenever 64 darts in
+/// a row fail.
+pub fn poisson_pattern(n: usize, seed: u64) -> (Vec<Vec2>, f32) {
+    if n == 1 {
+        return (vec![unit2(seed, 1)], 1.0);
+    }
+    let hex = (2.0 / (3f32.sqrt() * n as f32)).sqrt();
+    let mut r = 0.75 * hex;
+    let mut ctr = 0u64;
+    'attempt: loop {
+        let g = ((1.0 / r).floor() as usize).clamp(1, 1024);
+        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); g * g];
+        let mut pts: Vec<Vec2> = Vec::with_capacity(n);
+        let cell = |p: Vec2| {
+            (
+                ((p.x * g as f32) as usize).min(g - 1),
+                ((p.y * g as f32) as usize).min(g - 1),
+            )
+        };
+        while pts.len() < n {
+            let mut placed = false;
+            for _ in 0..64 {
+                ctr += 1;
+                let c = unit2(seed, ctr);
+                let (cx, cy) = cell(c);
+                let mut ok = true;
+                'near: for dy in -1i64..=1 {
+                    for dx in -1i64..=1 {
+                        let x = (cx as i64 + dx).rem_euclid(g as i64) as usize;
+                        let y = (cy as i64 + dy).rem_euclid(g as i64) as usize;
+                        for &k in &cells[y * g + x] {
+                            if toroidal_distance(pts[k as usize], c) < r {
+                                ok = false;
+                                break 'near;
+                            }
+                        }
+                    }
+                }
+                if ok {
+                    cells[cy * g + cx].push(pts.len() as u32);
+                    pts.push(c);
+                    placed = true;
+                    break;
+                }
+            }
+            if !placed {
+                r *= 0.95;
+                continue 'attempt;
+            }
+        }
+        return (pts, r);
+    }
 }
 
 #[cfg(test)]
@@ -37,6 +464,20 @@ mod tests {
             for i in 0..n {
                 let s = pixel_sample(i, n);
                 assert!(s.x > 0.0 && s.x < 1.0 && s.y >= 0.0 && s.y < 1.0, "{s}");
+            }
+        }
+    }
+
+    #[test]
+    fn permute_is_a_permutation() {
+        for l in [1u32, 2, 3, 7, 64, 100, 1000] {
+            for p in [0u32, 1, 0xdead_beef] {
+                let mut seen = vec![false; l as usize];
+                for i in 0..l {
+                    let j = permute(i, l, p) as usize;
+                    assert!(!seen[j], "l {l} p {p}: {j} twice");
+                    seen[j] = true;
+                }
             }
         }
     }

@@ -6,16 +6,22 @@
 //! The layout (see `scenes/*.toml` for complete files):
 //!
 //! ```toml
-//! [render]      # width, height, spp, max_depth, ambient (light), ior (of the scene)
-//! [film]        # encoding = "srgb" | "linear", exposure, offset
+//! [render]      # width, height, spp, max_depth, ambient (light), ior (of the scene),
+//!               # sampler, seed, filter, filter_radius, adaptive = { start, finer, threshold,
+//!               # interpolation }
+//! [film]        # encoding = "srgb" | "linear", exposure, offset, overflow = "clamp" | "wrap"
 //! [camera]      # eye, look_at | direction, up, fov (vertical, degrees),
-//!               # aperture, focus_distance, shutter
+//!               # aperture, lens = "disk" | "square", focus_distance, shutter
 //! [background]  # color = [r, g, b] | sky = { zenith, horizon, up, exponent }
-//! [[lights]]    # type = "point" (position) | "directional" (direction), color, intensity, falloff
+//! [[lights]]    # type = "point" (position) | "directional" (direction) | "rect" (position, edges)
+//!               # | "disk" (position, normal, radius) | "sphere" (position, radius),
+//!               # color, intensity, falloff
 //! [textures.NAME]   # type = "checker", size, colors, axes, offset
 //! [materials.NAME]  # ambient, diffuse, specular, shininess, mirror, transmission, ior,
-//!                   # absorption, texture (or the lecture's r_a, r_d, r_s, s, r_r, r_t, n, sigma)
-//! [[shapes]]    # type = "sphere" | "plane" | "box" | "mesh", material, translate, scale, rotate
+//!                   # absorption, texture, gloss (or the lecture's r_a, r_d, r_s, s, r_r, r_t,
+//!                   # n, sigma)
+//! [[shapes]]    # type = "sphere" | "plane" | "box" | "mesh", material, translate, scale, rotate,
+//!               # velocity (spheres, meshes)
 //! ```
 
 use serde::Deserialize;
@@ -98,6 +104,31 @@ pub struct RenderDef {
     pub ambient: Option<Spanned<Triple>>,
     /// The refractive index of the space between the objects (`n_scene`).
     pub ior: Option<Spanned<f32>>,
+    /// The per-pixel pattern: "hammersley" (default), "grid", "random",
+    /// "poisson", "jitter", "adaptive".
+    pub sampler: Option<Spanned<String>>,
+    /// The seed of the random samplers and of distribution effects.
+    pub seed: Option<u64>,
+    /// The reconstruction filter: "box" (default), "tent", "gaussian".
+    pub filter: Option<Spanned<String>>,
+    /// Its radius in pixels (default: 0.5 box, 1 tent, 1.5 gaussian).
+    pub filter_radius: Option<Spanned<f32>>,
+    /// Adaptive sampling's options.
+    pub adaptive: Option<Spanned<AdaptiveDef>>,
+}
+
+/// `[render.adaptive]`.
+#[derive(Deserialize, Debug, Default)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveDef {
+    /// The starting grid's cell side in pixels (a power of two, default 8).
+    pub start: Option<u32>,
+    /// Refinement levels below the pixel (default 2: quarter-pixel cells).
+    pub finer: Option<u32>,
+    /// The largest colour difference left unrefined (default 0.05).
+    pub threshold: Option<f32>,
+    /// "bilinear" (default) or "constant".
+    pub interpolation: Option<String>,
 }
 
 /// `[film]`: how linear radiance becomes 8-bit PNG values.
@@ -109,6 +140,9 @@ pub struct FilmDef {
     pub exposure: Option<Spanned<f32>>,
     /// Added to the byte value in the linear encoding (the card starts each pixel at 13).
     pub offset: Option<Spanned<f32>>,
+    /// Linear encoding past 255: "clamp" (default) or "wrap" (the byte
+    /// modulo 256, as the card program's `printf("%c", (int) v)`).
+    pub overflow: Option<Spanned<String>>,
 }
 
 /// `[camera]`.
@@ -128,6 +162,9 @@ pub struct CameraDef {
     /// The time interval `[open, close]` the exposure spans (motion blur, with
     /// moving shapes, comes with distribution ray tracing; default `[0, 0]`).
     pub shutter: Option<Spanned<[f32; 2]>>,
+    /// The shape of the aperture: "disk" (default; `aperture` is its radius)
+    /// or "square" (`aperture` is half its side).
+    pub lens: Option<Spanned<String>>,
 }
 
 /// `[background]`: a colour or a sky gradient.
@@ -161,8 +198,14 @@ pub struct LightDef {
     pub direction: Option<V3>,
     pub color: Option<Triple>,
     pub intensity: Option<Spanned<f32>>,
-    /// Point lights: `"inverse_square"` (the default) or `"none"`.
+    /// Point and area lights: `"inverse_square"` (the default) or `"none"`.
     pub falloff: Option<Spanned<String>>,
+    /// A rectangle light's two edges from its corner `position`.
+    pub edges: Option<[V3; 2]>,
+    /// A disk light's normal (it shines to both sides).
+    pub normal: Option<V3>,
+    /// A disk or sphere light's radius (`position` is its centre).
+    pub radius: Option<Spanned<f32>>,
 }
 
 /// `[textures.NAME]`.
@@ -202,6 +245,9 @@ pub struct MaterialDef {
     #[serde(alias = "sigma")]
     pub absorption: Option<Spanned<f32>>,
     pub texture: Option<Spanned<String>>,
+    /// Glossy reflection: the Phong exponent of the lobe that mirror rays
+    /// are drawn from about the mirror direction (0 or absent: an ideal mirror).
+    pub gloss: Option<Spanned<f32>>,
 }
 
 /// `[[shapes]]`: one table for every kind; which keys a kind takes is checked
@@ -231,6 +277,9 @@ pub struct ShapeDef {
     pub translate: Option<V3>,
     pub scale: Option<Spanned<Triple>>,
     pub rotate: Option<V3>,
+    /// Spheres and meshes: linear motion, units per unit of time (the
+    /// position given is the one at time 0); see `[camera] shutter`.
+    pub velocity: Option<V3>,
 }
 
 /// The mesh used when a mesh's `file` is missing, with its own placement

@@ -262,6 +262,7 @@ pub fn from_mtl(m: &tobj::Material) -> Material {
         ior: m.optical_density.filter(|&n| n > 0.0).unwrap_or(1.0),
         absorption: 0.0,
         texture: None,
+        gloss: 0.0,
     }
 }
 

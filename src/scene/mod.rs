@@ -22,6 +22,8 @@ use crate::geometry::TriangleMesh;
 use crate::geometry::aabox::AaBox;
 use crate::geometry::plane::Plane;
 use crate::geometry::sphere::Sphere;
+use crate::render::filter::{Filter, FilterKind};
+use crate::render::sampling::{AdaptiveOptions, Interpolation, SamplerKind};
 use format::{SceneFile, ShapeDef, Triple};
 use glam::Vec3;
 use mesh::Transform;
@@ -77,6 +79,10 @@ pub struct Settings {
     pub ambient: Vec3,
     /// The refractive index of the space between objects.
     pub ior: f32,
+    pub sampler: SamplerKind,
+    pub seed: u64,
+    pub filter: Filter,
+    pub adaptive: AdaptiveOptions,
 }
 
 /// How linear radiance is mapped to 8-bit PNG values.
@@ -95,6 +101,18 @@ pub struct FilmSettings {
     pub encoding: Encoding,
     pub exposure: f32,
     pub offset: f32,
+    /// Linear encoding: bytes past 255 wrap modulo 256 (the card program's
+    /// `printf("%c", (int) v)`) instead of clamping.
+    pub wrap: bool,
+}
+
+/// The shape of a thin lens's aperture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LensShape {
+    /// A disk of radius `aperture`.
+    Disk,
+    /// A square of half-side `aperture` (the card program's lens).
+    Square,
 }
 
 /// `[camera]`, resolved: unit `forward`, `up` orthogonal to it.
@@ -105,10 +123,12 @@ pub struct CameraDesc {
     pub up: Vec3,
     /// Vertical field of view, degrees.
     pub fov: f32,
-    /// Lens radius: 0 here (the thin lens comes with distribution ray tracing).
+    /// The thin lens: the aperture's radius (0: a pinhole) and shape.
     pub aperture: f32,
+    pub lens: LensShape,
+    /// The distance of the plane in focus, along `forward`.
     pub focus_distance: f32,
-    /// The exposure interval `[open, close]` (nothing moves yet).
+    /// The exposure interval `[open, close]`; each ray takes a time in it.
     pub shutter: [f32; 2],
 }
 
@@ -144,6 +164,40 @@ pub enum Light {
     },
     /// Light from infinitely far away, travelling along the unit `direction`.
     Directional { direction: Vec3, color: Vec3 },
+    /// A parallelogram: `corner + a u + b v` for `a, b` in `[0, 1]`.
+    Rect {
+        corner: Vec3,
+        u: Vec3,
+        v: Vec3,
+        color: Vec3,
+        falloff: Falloff,
+    },
+    /// A disk of `radius` about `center` with the unit `normal`.
+    Disk {
+        center: Vec3,
+        normal: Vec3,
+        radius: f32,
+        color: Vec3,
+        falloff: Falloff,
+    },
+    /// A sphere of `radius` about `center` (sampled on the half facing the
+    /// shading point).
+    Sphere {
+        center: Vec3,
+        radius: f32,
+        color: Vec3,
+        falloff: Falloff,
+    },
+}
+
+impl Light {
+    /// Whether the light has an extent (sampled per sample: soft shadows).
+    pub fn is_area(&self) -> bool {
+        matches!(
+            self,
+            Light::Rect { .. } | Light::Disk { .. } | Light::Sphere { .. }
+        )
+    }
 }
 
 /// The lecture's material parameters.
@@ -166,6 +220,8 @@ pub struct Material {
     /// `sigma`, the absorption per unit length inside.
     pub absorption: f32,
     pub texture: Option<u32>,
+    /// The Phong exponent of the glossy reflection lobe; 0: ideal mirror.
+    pub gloss: f32,
 }
 
 impl Default for Material {
@@ -181,6 +237,7 @@ impl Default for Material {
             ior: 1.0,
             absorption: 0.0,
             texture: None,
+            gloss: 0.0,
         }
     }
 }
@@ -196,6 +253,7 @@ pub const DEFAULT_MATERIAL: Material = Material {
     ior: 1.0,
     absorption: 0.0,
     texture: None,
+    gloss: 0.0,
 };
 
 /// A texture: a colour per point of space that multiplies `r_a` and `r_d`.
@@ -253,11 +311,20 @@ pub struct SceneFeatures {
     pub directional_lights: bool,
     /// More than one sample per pixel.
     pub supersampling: bool,
-    /// The distribution effects of the next issue; false for every scene
-    /// that loads today.
+    /// The distribution effects: some light has an extent, the camera a
+    /// lens, something moves while the shutter is open, some mirror is glossy.
     pub area_lights: bool,
     pub depth_of_field: bool,
     pub motion: bool,
+    pub glossy: bool,
+}
+
+impl SceneFeatures {
+    /// Whether any sample draws its own parameters (lens, time, light
+    /// position, glossy direction).
+    pub fn distribution(&self) -> bool {
+        self.area_lights || self.depth_of_field || self.motion || self.glossy
+    }
 }
 
 impl fmt::Display for SceneFeatures {
@@ -277,6 +344,7 @@ impl fmt::Display for SceneFeatures {
             (self.area_lights, "area lights"),
             (self.depth_of_field, "depth of field"),
             (self.motion, "motion"),
+            (self.glossy, "glossy reflection"),
         ];
         let on: Vec<&str> = names.iter().filter(|x| x.0).map(|x| x.1).collect();
         if on.is_empty() {
@@ -285,6 +353,24 @@ impl fmt::Display for SceneFeatures {
             f.write_str(&on.join(", "))
         }
     }
+}
+
+/// A sphere in linear motion: at time `t` its centre is
+/// `sphere.center + velocity * t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MovingSphere {
+    pub sphere: Sphere,
+    pub velocity: Vec3,
+    pub material: u32,
+}
+
+/// A mesh instance in linear motion: at time `t` its vertices are
+/// `mesh + velocity * t` (flat shaded).
+#[derive(Clone, Debug)]
+pub struct MovingMesh {
+    pub mesh: TriangleMesh,
+    pub velocity: Vec3,
+    pub materials: Vec<u32>,
 }
 
 /// A loaded, checked scene.
@@ -311,6 +397,9 @@ pub struct Scene {
     /// Per vertex of `mesh`: the smooth shading normal, or zero where the
     /// mesh is flat-shaded. Empty when no mesh is smooth.
     pub vertex_normals: Vec<Vec3>,
+    /// Shapes that move while the shutter is open (empty when it is not).
+    pub moving_spheres: Vec<MovingSphere>,
+    pub moving_meshes: Vec<MovingMesh>,
     pub features: SceneFeatures,
     /// What the loader chose that the user should know (a fallback mesh).
     pub notes: Vec<String>,
@@ -328,6 +417,14 @@ impl Scene {
         ] {
             for &m in ids.iter() {
                 used[m as usize] = true;
+            }
+        }
+        for m in &self.moving_spheres {
+            used[m.material as usize] = true;
+        }
+        for m in &self.moving_meshes {
+            for &i in &m.materials {
+                used[i as usize] = true;
             }
         }
         let all: Vec<Material> = self
@@ -352,15 +449,25 @@ impl Scene {
                 .iter()
                 .any(|l| matches!(l, Light::Directional { .. })),
             supersampling: self.settings.spp > 1,
-            area_lights: false,
+            area_lights: self.lights.iter().any(Light::is_area),
             depth_of_field: self.camera.aperture > 0.0,
-            motion: false,
+            motion: !(self.moving_spheres.is_empty() && self.moving_meshes.is_empty()),
+            glossy: all.iter().any(|m| m.mirror > 0.0 && m.gloss > 0.0)
+                || self.moving_spheres.iter().any(|m| {
+                    let x = &self.materials[m.material as usize];
+                    x.mirror > 0.0 && x.gloss > 0.0
+                }),
         };
     }
 
     /// Primitives of every kind.
     pub fn primitive_count(&self) -> usize {
-        self.mesh.len() + self.spheres.len() + self.boxes.len() + self.planes.len()
+        self.mesh.len()
+            + self.spheres.len()
+            + self.boxes.len()
+            + self.planes.len()
+            + self.moving_spheres.len()
+            + self.moving_meshes.iter().map(|m| m.mesh.len()).sum::<usize>()
     }
 }
 
@@ -478,11 +585,16 @@ impl<'a> Resolver<'a> {
                 max_depth: 5,
                 ambient: Vec3::ONE,
                 ior: 1.0,
+                sampler: SamplerKind::Hammersley,
+                seed: 0,
+                filter: Filter::default(),
+                adaptive: AdaptiveOptions::default(),
             },
             film: FilmSettings {
                 encoding: Encoding::Srgb,
                 exposure: 1.0,
                 offset: 0.0,
+                wrap: false,
             },
             camera: CameraDesc {
                 eye: Vec3::ZERO,
@@ -490,6 +602,7 @@ impl<'a> Resolver<'a> {
                 up: Vec3::Y,
                 fov: 45.0,
                 aperture: 0.0,
+                lens: LensShape::Disk,
                 focus_distance: 1.0,
                 shutter: [0.0, 0.0],
             },
@@ -507,6 +620,8 @@ impl<'a> Resolver<'a> {
             mesh: TriangleMesh::default(),
             triangle_materials: Vec::new(),
             vertex_normals: Vec::new(),
+            moving_spheres: Vec::new(),
+            moving_meshes: Vec::new(),
             features: SceneFeatures::default(),
             notes: Vec::new(),
         };
@@ -590,6 +705,65 @@ impl<'a> Resolver<'a> {
             }
             self.scene.settings.ior = v;
         }
+        let st = &mut self.scene.settings;
+        if let Some(k) = &r.sampler {
+            st.sampler = SamplerKind::parse(k.get_ref()).ok_or_else(|| {
+                self.cx.err(
+                    &k.span(),
+                    format!(
+                        "[render] `sampler` is \"hammersley\", \"grid\", \"random\", \"poisson\", \
+                         \"jitter\" or \"adaptive\", not \"{}\"",
+                        k.get_ref()
+                    ),
+                )
+            })?;
+        }
+        if let Some(seed) = r.seed {
+            st.seed = seed;
+        }
+        let kind = match &r.filter {
+            Some(f) => FilterKind::parse(f.get_ref()).ok_or_else(|| {
+                self.cx.err(
+                    &f.span(),
+                    format!(
+                        "[render] `filter` is \"box\", \"tent\" or \"gaussian\", not \"{}\"",
+                        f.get_ref()
+                    ),
+                )
+            })?,
+            None => FilterKind::Box,
+        };
+        let radius = r.filter_radius.as_ref().map(|x| *x.get_ref());
+        st.filter = Filter::new(kind, radius).map_err(|e| {
+            let span = r.filter_radius.as_ref().map_or(0..0, |x| x.span());
+            self.cx.err(&span, format!("[render]: {e}"))
+        })?;
+        if let Some(a) = &r.adaptive {
+            let ad = a.get_ref();
+            let d = AdaptiveOptions::default();
+            let interpolation = match ad.interpolation.as_deref() {
+                None | Some("bilinear") => Interpolation::Bilinear,
+                Some("constant") => Interpolation::Constant,
+                Some(other) => {
+                    return Err(self.cx.err(
+                        &a.span(),
+                        format!(
+                            "[render] adaptive `interpolation` is \"bilinear\" or \"constant\", \
+                             not \"{other}\""
+                        ),
+                    ));
+                }
+            };
+            let opts = AdaptiveOptions {
+                start: ad.start.unwrap_or(d.start),
+                finer: ad.finer.unwrap_or(d.finer),
+                threshold: ad.threshold.unwrap_or(d.threshold),
+                interpolation,
+            };
+            opts.check(crate::render::integrator::whitted::TILE)
+                .map_err(|e| self.cx.err(&a.span(), format!("[render] adaptive: {e}")))?;
+            st.adaptive = opts;
+        }
         Ok(())
     }
 
@@ -644,6 +818,24 @@ impl<'a> Resolver<'a> {
             }
             self.scene.film.offset = v;
         }
+        if let Some(o) = &fd.overflow {
+            self.scene.film.wrap = match o.get_ref().as_str() {
+                "clamp" => false,
+                "wrap" => true,
+                other => {
+                    return Err(self.cx.err(
+                        &o.span(),
+                        format!("[film] `overflow` is \"clamp\" or \"wrap\", not \"{other}\""),
+                    ));
+                }
+            };
+            if self.scene.film.wrap && self.scene.film.encoding != Encoding::Linear {
+                return Err(self.cx.err(
+                    &o.span(),
+                    "[film] `overflow = \"wrap\"` applies to encoding = \"linear\" only",
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -680,6 +872,7 @@ impl<'a> Resolver<'a> {
             up,
             fov: 45.0,
             aperture: 0.0,
+            lens: LensShape::Disk,
             focus_distance: dist,
             shutter: [0.0, 0.0],
         };
@@ -701,13 +894,19 @@ impl<'a> Resolver<'a> {
                     format!("[camera] `aperture` must be >= 0, got {v}"),
                 ));
             }
-            if v > 0.0 {
-                return Err(self.cx.err(
-                    &a.span(),
-                    "[camera] `aperture` > 0 (depth of field) is not rendered yet: the thin \
-                     lens comes with distribution ray tracing; use 0 (a pinhole)",
-                ));
-            }
+            cam.aperture = v;
+        }
+        if let Some(l) = &cd.lens {
+            cam.lens = match l.get_ref().as_str() {
+                "disk" => LensShape::Disk,
+                "square" => LensShape::Square,
+                other => {
+                    return Err(self.cx.err(
+                        &l.span(),
+                        format!("[camera] `lens` is \"disk\" or \"square\", not \"{other}\""),
+                    ));
+                }
+            };
         }
         if let Some(d) = &cd.focus_distance {
             cam.focus_distance = self.positive(d, "[camera] `focus_distance`")?;
@@ -787,7 +986,119 @@ impl<'a> Resolver<'a> {
             None => 1.0,
         };
         let color = color * intensity;
-        let light = match ld.kind.get_ref().as_str() {
+        let kind = ld.kind.get_ref().as_str();
+        let allowed: &[&str] = match kind {
+            "point" => &["position", "falloff"],
+            "directional" => &["direction"],
+            "rect" => &["position", "edges", "falloff"],
+            "disk" => &["position", "normal", "radius", "falloff"],
+            "sphere" => &["position", "radius", "falloff"],
+            _ => &[],
+        };
+        if !allowed.is_empty() {
+            let given = [
+                ("position", ld.position.is_some()),
+                ("direction", ld.direction.is_some()),
+                ("falloff", ld.falloff.is_some()),
+                ("edges", ld.edges.is_some()),
+                ("normal", ld.normal.is_some()),
+                ("radius", ld.radius.is_some()),
+            ];
+            for (key, present) in given {
+                if present && !allowed.contains(&key) {
+                    return Err(self.cx.err(
+                        &span,
+                        format!(
+                            "{what}: a {kind} light has no `{key}` (its keys: type, color, \
+                             intensity, {})",
+                            allowed.join(", ")
+                        ),
+                    ));
+                }
+            }
+        }
+        let falloff = match &ld.falloff {
+            None => Falloff::InverseSquare,
+            Some(f) => match f.get_ref().as_str() {
+                "inverse_square" => Falloff::InverseSquare,
+                "none" => Falloff::None,
+                other => {
+                    return Err(self.cx.err(
+                        &f.span(),
+                        format!(
+                            "{what} `falloff` is \"inverse_square\" or \"none\", not \"{other}\""
+                        ),
+                    ));
+                }
+            },
+        };
+        let position = || -> Result<Vec3> {
+            ld.position
+                .map(v3)
+                .filter(|p| p.is_finite())
+                .ok_or_else(|| {
+                    self.cx
+                        .err(&span, format!("{what}: a {kind} light needs a finite `position`"))
+                })
+        };
+        let radius = || -> Result<f32> {
+            match &ld.radius {
+                Some(r) => self.positive(r, &format!("{what} `radius`")),
+                None => Err(self
+                    .cx
+                    .err(&span, format!("{what}: a {kind} light needs a `radius`"))),
+            }
+        };
+        let light = match kind {
+            "rect" => {
+                let corner = position()?;
+                let Some([u, v]) = ld.edges.map(|[a, b]| [v3(a), v3(b)]) else {
+                    return Err(self.cx.err(
+                        &span,
+                        format!("{what}: a rect light needs `edges` (two vectors from its corner)"),
+                    ));
+                };
+                if !(u.is_finite() && v.is_finite()) || u.cross(v).length_squared() == 0.0 {
+                    return Err(self.cx.err(
+                        &span,
+                        format!("{what}: the `edges` of a rect light must be finite and not parallel"),
+                    ));
+                }
+                Light::Rect {
+                    corner,
+                    u,
+                    v,
+                    color,
+                    falloff,
+                }
+            }
+            "disk" => {
+                let center = position()?;
+                let Some(normal) = ld
+                    .normal
+                    .map(v3)
+                    .filter(|n| n.is_finite())
+                    .and_then(Vec3::try_normalize)
+                else {
+                    return Err(self.cx.err(
+                        &span,
+                        format!("{what}: a disk light needs a non-zero `normal`"),
+                    ));
+                };
+                Light::Disk {
+                    center,
+                    normal,
+                    radius: radius()?,
+                    color,
+                    falloff,
+                }
+            }
+            "sphere" => Light::Sphere {
+                center: position()?,
+                radius: radius()?,
+                color,
+                falloff,
+            },
             "point" => {
                 if ld.direction.is_some() {
                     return Err(self
@@ -848,8 +1159,8 @@ impl<'a> Resolver<'a> {
                 return Err(self.cx.err(
                     &ld.kind.span(),
                     format!(
-                        "{what}: unknown light type \"{other}\" (point, directional; area lights \
-                         come with distribution ray tracing)"
+                        "{what}: unknown light type \"{other}\" (point, directional, rect, disk, \
+                         sphere)"
                     ),
                 ));
             }
@@ -951,6 +1262,7 @@ impl<'a> Resolver<'a> {
         out.transmission = range(&md.transmission, "transmission", 0.0, 1.0, 0.0)?;
         out.ior = range(&md.ior, "ior", 1e-3, 1e3, 1.0)?;
         out.absorption = range(&md.absorption, "absorption", 0.0, f32::MAX, 0.0)?;
+        out.gloss = range(&md.gloss, "gloss", 0.0, 1e6, 0.0)?;
         if let Some(t) = &md.texture {
             let Some(&i) = textures.get(t.get_ref()) else {
                 let known: Vec<&str> = textures.keys().map(String::as_str).collect();
@@ -1016,10 +1328,10 @@ impl<'a> Resolver<'a> {
         let kind = sd.kind.get_ref().as_str();
         let what = format!("shapes[{i}] ({kind})");
         let allowed: &[&str] = match kind {
-            "sphere" => &["center", "centers", "radius"],
+            "sphere" => &["center", "centers", "radius", "velocity"],
             "plane" => &["normal", "point"],
             "box" => &["min", "max"],
-            "mesh" => &["file", "fallback", "smooth"],
+            "mesh" => &["file", "fallback", "smooth", "velocity"],
             other => {
                 return Err(self.cx.err(
                     &sd.kind.span(),
@@ -1040,6 +1352,7 @@ impl<'a> Resolver<'a> {
             ("file", sd.file.is_some()),
             ("fallback", sd.fallback.is_some()),
             ("smooth", sd.smooth.is_some()),
+            ("velocity", sd.velocity.is_some()),
         ];
         for (key, present) in given {
             if present && !allowed.contains(&key) {
@@ -1067,8 +1380,29 @@ impl<'a> Resolver<'a> {
         }
     }
 
+    /// The shape's velocity if it moves while the shutter is open, and the
+    /// displacement to place it at the shutter's opening otherwise.
+    fn motion(&self, what: &str, s: &Spanned<ShapeDef>) -> Result<(Option<Vec3>, Vec3)> {
+        let Some(v) = s.get_ref().velocity.map(v3) else {
+            return Ok((None, Vec3::ZERO));
+        };
+        if !v.is_finite() {
+            return Err(self
+                .cx
+                .err(&s.span(), format!("{what}: `velocity` must be finite")));
+        }
+        let [open, close] = self.scene.camera.shutter;
+        if v == Vec3::ZERO || open == close {
+            // Nothing moves during the exposure: a static shape where it is
+            // when the shutter opens.
+            return Ok((None, v * open));
+        }
+        Ok((Some(v), Vec3::ZERO))
+    }
+
     fn sphere(&mut self, what: &str, s: &Spanned<ShapeDef>, t: &Transform) -> Result<()> {
         let sd = s.get_ref();
+        let (velocity, shift) = self.motion(what, s)?;
         let mat = self.required_material(what, sd)?;
         let Some(r) = &sd.radius else {
             return Err(self
@@ -1110,8 +1444,17 @@ impl<'a> Resolver<'a> {
                     .cx
                     .err(&s.span(), format!("{what}: the centre must be finite")));
             }
-            self.scene.spheres.push(Sphere::new(c, radius * scale));
-            self.scene.sphere_materials.push(mat);
+            match velocity {
+                Some(velocity) => self.scene.moving_spheres.push(MovingSphere {
+                    sphere: Sphere::new(c, radius * scale),
+                    velocity,
+                    material: mat,
+                }),
+                None => {
+                    self.scene.spheres.push(Sphere::new(c + shift, radius * scale));
+                    self.scene.sphere_materials.push(mat);
+                }
+            }
         }
         Ok(())
     }
@@ -1213,6 +1556,12 @@ impl<'a> Resolver<'a> {
             }
         };
         t.then_after(&place).apply(&mut part.mesh);
+        let (velocity, shift) = self.motion(what, s)?;
+        if shift != Vec3::ZERO {
+            for p in &mut part.mesh.positions {
+                *p += shift;
+            }
+        }
         // Materials: the scene's, else the MTL's, else the default.
         let mut ids = Vec::with_capacity(part.materials.len());
         for (name, m) in &part.materials {
@@ -1228,6 +1577,26 @@ impl<'a> Resolver<'a> {
         };
         let face = std::mem::take(&mut part.face_material);
         let smooth = sd.smooth.unwrap_or(false);
+        if let Some(velocity) = velocity {
+            if smooth {
+                return Err(self.cx.err(
+                    &s.span(),
+                    format!("{what}: a moving mesh is flat shaded (`smooth` is not supported)"),
+                ));
+            }
+            let materials = (0..part.mesh.len())
+                .map(|i| match (given_mat, face.get(i)) {
+                    (None, Some(&f)) if f != u32::MAX => ids[f as usize],
+                    _ => fallback_mat,
+                })
+                .collect();
+            self.scene.moving_meshes.push(MovingMesh {
+                mesh: part.mesh,
+                velocity,
+                materials,
+            });
+            return Ok(());
+        }
         self.add_mesh(
             &part.mesh,
             |i| match (given_mat, face.get(i)) {

@@ -70,6 +70,14 @@ const REF_LIMIT_FACTOR: usize = 64;
 /// 2^27 entries: 512 MiB of lists.
 const REF_LIMIT_MIN: usize = 1 << 27;
 
+/// The cells of the triangles' bounding boxes that a level's build may
+/// visit: `VISITS_PER_TRI` per triangle and one per cell
+/// ([`Level::fitted`]). Ordinary meshes at the default density visit 2–8
+/// per triangle; slivers across the box (a fan around a shared corner) or
+/// triangles repeated over the whole box visit thousands, and their
+/// resolution is lowered until they fit.
+const VISITS_PER_TRI: u64 = 16;
+
 /// Options of the grid builds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GridOptions {
@@ -295,6 +303,60 @@ impl Level {
         }
     }
 
+    /// The cells of the bounding boxes (grown by the slack) of `ids`: the
+    /// cells that [`for_each_cell`](Self::for_each_cell) visits, summed.
+    /// Counting stops once the sum passes `cap`; returns the sum and the
+    /// number of triangles counted.
+    fn bbox_cells(&self, tris: &[[Vec3; 3]], ids: &[u32], cap: u64) -> (u64, usize) {
+        let s = self.slack as f32;
+        let mut sum = 0u64;
+        for (k, &id) in ids.iter().enumerate() {
+            let b = Aabb::from_points(&tris[id as usize]);
+            sum += [0, 1, 2]
+                .map(|a| {
+                    let (i, j) = self.range(a, b.min[a] - s, b.max[a] + s);
+                    (j - i) as u64 + 1
+                })
+                .iter()
+                .product::<u64>();
+            if sum > cap {
+                return (sum, k + 1);
+            }
+        }
+        (sum, ids.len())
+    }
+
+    /// A level over `bounds` for the triangles `ids` at resolution `res`,
+    /// or coarser: while the triangles' bounding boxes cover more than
+    /// `budget` cells and one per cell (what the build visits, and tests
+    /// each cell of against the triangle), every axis is scaled down by the
+    /// same factor, estimated from the overshoot (at most 0.9, so that
+    /// each round shrinks). At one cell the boxes cover one cell each, so
+    /// a budget of at least one per triangle always fits. Counting is
+    /// O(n) per round, and stops early past the budget.
+    pub fn fitted(
+        bounds: Aabb,
+        mut res: [u32; 3],
+        tris: &[[Vec3; 3]],
+        ids: &[u32],
+        budget: u64,
+    ) -> Self {
+        loop {
+            let level = Level::new(bounds, res);
+            let cap = budget.saturating_add(level.cells() as u64);
+            let (sum, seen) = level.bbox_cells(tris, ids, cap);
+            if sum <= cap || res == [1; 3] {
+                return level;
+            }
+            let estimate = sum as f64 * ids.len() as f64 / seen.max(1) as f64;
+            let axes = res.iter().filter(|&&r| r > 1).count().max(1);
+            let f = (cap as f64 / estimate)
+                .powf(1.0 / axes as f64)
+                .min(0.9);
+            res = res.map(|r| ((r as f64 * f) as u32).max(1));
+        }
+    }
+
     /// Fill the lists with `ids` (ascending), in two passes so that the
     /// number of references is checked before the list is allocated.
     pub fn fill(&mut self, tris: &[[Vec3; 3]], ids: &[u32]) -> crate::Result<()> {
@@ -485,7 +547,8 @@ impl<T: TriangleTest> Grid<T> {
         let tris = copy_triangles(mesh)?;
         let (ids, bounds) = finite_ids(&tris);
         let res = resolution(ids.len(), &bounds, opts.density, opts.max_cells);
-        let mut level = Level::new(bounds, res);
+        let budget = VISITS_PER_TRI * ids.len() as u64;
+        let mut level = Level::fitted(bounds, res, &tris, &ids, budget);
         level.fill(&tris, &ids)?;
         Ok(Grid {
             level,

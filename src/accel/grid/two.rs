@@ -12,7 +12,7 @@
 //! closest hit are shared by the two levels.
 
 use super::{
-    GRID_MAILBOX, GridOptions, Level, check_copy, check_level, covered, finite_ids, listed, lower,
+    GRID_MAILBOX, GridOptions, Level, VISITS_PER_TRI, check_copy, check_level, covered, finite_ids, listed, lower,
     overlap, resolution, test_list,
 };
 use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
@@ -88,9 +88,14 @@ impl<T: TriangleTest> Grid2<T> {
             opts.density * top_factor,
             opts.max_cells,
         );
-        let mut top = Level::new(bounds, res);
+        let mut top = Level::fitted(bounds, res, &tris, &ids, VISITS_PER_TRI * ids.len() as u64);
         top.fill(&tris, &ids)?;
         let cells = top.cells();
+        // The fine grids share the coarse level's budget of visits, each in
+        // proportion to its list: together they visit at most
+        // `VISITS_PER_TRI` per triangle and one per fine cell, however many
+        // coarse cells each triangle lies in.
+        let per_ref = VISITS_PER_TRI as f64 * ids.len() as f64 / top.refs.len().max(1) as f64;
         let mut budget = opts.max_cells.saturating_sub(cells);
         let mut sub_of = vec![NO_SUB; cells];
         let mut subs = Vec::new();
@@ -109,12 +114,16 @@ impl<T: TriangleTest> Grid2<T> {
                 continue;
             }
             let res = resolution(list.len(), &tight, opts.density, budget);
-            let n: usize = res.iter().map(|&r| r as usize).product();
-            if n < 2 {
+            if res.iter().map(|&r| r as usize).product::<usize>() < 2 {
                 continue;
             }
             let list = list.to_vec();
-            let mut fine = Level::new(tight, res);
+            let share = (per_ref * list.len() as f64) as u64;
+            let mut fine = Level::fitted(tight, res, &tris, &list, share);
+            let n = fine.cells();
+            if n < 2 {
+                continue;
+            }
             fine.fill(&tris, &list)?;
             budget -= n;
             *sub = subs.len() as u32;

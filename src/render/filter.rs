@@ -1,0 +1,135 @@
+//! Reconstruction filters: how the samples near a pixel make its value.
+//!
+//! A pixel's value is `sum_i w(x_i - c) L_i / sum_i w(x_i - c)` over the
+//! samples `x_i` within the filter's radius of the pixel centre `c`. The
+//! filters are separable, `w(dx, dy) = f(dx) f(dy)`:
+//!
+//! - `box`: `f = 1` for `|d| <= r`; with the default `r = 1/2` every sample
+//!   counts for its own pixel only, the plain average of the pixel's
+//!   samples (no splatting at all);
+//! - `tent`: `f = max(0, 1 - |d| / r)`, default `r = 1`;
+//! - `gaussian`: `f = max(0, exp(-d²/(2 s²)) - exp(-r²/(2 s²)))` with
+//!   `s = r / 3` (cut to zero at the radius), default `r = 1.5`.
+
+use crate::error::{Error, Result};
+
+/// The filter's shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FilterKind {
+    Box,
+    Tent,
+    Gaussian,
+}
+
+impl FilterKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            FilterKind::Box => "box",
+            FilterKind::Tent => "tent",
+            FilterKind::Gaussian => "gaussian",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        [FilterKind::Box, FilterKind::Tent, FilterKind::Gaussian]
+            .into_iter()
+            .find(|k| k.name() == s)
+    }
+
+    /// The default radius, in pixels.
+    pub fn default_radius(self) -> f32 {
+        match self {
+            FilterKind::Box => 0.5,
+            FilterKind::Tent => 1.0,
+            FilterKind::Gaussian => 1.5,
+        }
+    }
+}
+
+/// The largest filter radius, in pixels.
+pub const MAX_RADIUS: f32 = 4.0;
+
+/// A reconstruction filter.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Filter {
+    pub kind: FilterKind,
+    /// In pixels.
+    pub radius: f32,
+}
+
+impl Default for Filter {
+    fn default() -> Self {
+        Filter {
+            kind: FilterKind::Box,
+            radius: 0.5,
+        }
+    }
+}
+
+impl Filter {
+    pub fn new(kind: FilterKind, radius: Option<f32>) -> Result<Self> {
+        let radius = radius.unwrap_or(kind.default_radius());
+        if !(radius.is_finite() && radius >= 0.5 && radius <= MAX_RADIUS) {
+            return Err(Error::invalid(format!(
+                "filter radius {radius} is out of range 0.5..={MAX_RADIUS} pixels"
+            )));
+        }
+        Ok(Filter { kind, radius })
+    }
+
+    /// Whether every sample counts for its own pixel only, equally: the
+    /// box of radius 1/2, rendered without splatting.
+    #[inline]
+    pub fn is_pixel_box(&self) -> bool {
+        self.kind == FilterKind::Box && self.radius == 0.5
+    }
+
+    /// Pixels a sample reaches on each side of its own.
+    #[inline]
+    pub fn reach(&self) -> u32 {
+        (self.radius + 0.5).ceil() as u32
+    }
+
+    /// The 1D weight at distance `d` (pixels) from a pixel centre.
+    #[inline]
+    pub fn eval1(&self, d: f32) -> f32 {
+        let d = d.abs();
+        let r = self.radius;
+        if d > r {
+            return 0.0;
+        }
+        match self.kind {
+            FilterKind::Box => 1.0,
+            FilterKind::Tent => (1.0 - d / r).max(0.0),
+            FilterKind::Gaussian => {
+                let s2 = 2.0 * (r / 3.0) * (r / 3.0);
+                ((-d * d / s2).exp() - (-r * r / s2).exp()).max(0.0)
+            }
+        }
+    }
+
+    #[inline]
+    pub fn eval(&self, dx: f32, dy: f32) -> f32 {
+        self.eval1(dx) * self.eval1(dy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights() {
+        let t = Filter::new(FilterKind::Tent, None).unwrap();
+        assert_eq!(t.eval(0.0, 0.0), 1.0);
+        assert_eq!(t.eval(0.5, 0.0), 0.5);
+        assert_eq!(t.eval(1.0, 0.0), 0.0);
+        let g = Filter::new(FilterKind::Gaussian, None).unwrap();
+        assert!(g.eval(0.0, 0.0) > g.eval(0.5, 0.0));
+        assert_eq!(g.eval(1.5, 0.0), 0.0);
+        assert!(Filter::default().is_pixel_box());
+        assert!(Filter::new(FilterKind::Box, Some(0.1)).is_err());
+        assert_eq!(Filter::new(FilterKind::Gaussian, None).unwrap().reach(), 2);
+    }
+}
