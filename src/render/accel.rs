@@ -321,6 +321,8 @@ pub struct SceneAccel {
     pub sphere_base: u32,
     pub box_base: u32,
     pub plane_base: u32,
+    /// The moving objects (motion blur); `None` when nothing moves.
+    pub motion: Option<crate::render::motion::MotionLayer>,
 }
 
 impl SceneAccel {
@@ -345,6 +347,7 @@ impl SceneAccel {
             sphere_base,
             box_base,
             plane_base,
+            motion: crate::render::motion::MotionLayer::build(scene)?,
         })
     }
 }

@@ -6,11 +6,22 @@
 //! through the image plane at unit distance at
 //! `forward + (2x/w - 1) tan(fov/2) (w/h) right + (1 - 2y/h) tan(fov/2) up`,
 //! with `right = forward × up`, and has unit direction, so its `t` is a
-//! distance. The lens sample `lens` (for the thin lens of the next issue)
-//! is ignored by the pinhole.
+//! distance.
+//!
+//! With an aperture (the lecture's "Tiefenunschärfe"), the camera is a thin
+//! lens: the ray through the film position leaves the pinhole for the point
+//! where it meets the plane in focus (at `focus_distance` along `forward`),
+//! and starts instead at the lens sample — a point of the disk of radius
+//! `aperture` (Shirley and Chiu's concentric map of the 2D sample) or of the
+//! square of half-side `aperture` (the card program's lens), in the plane
+//! of `right` and `up` through the eye. Points on the plane in focus stay
+//! sharp; a point at distance `z` spreads over a circle of confusion of
+//! diameter `2 aperture |z - f| / z` at unit distance (times `focus / z`
+//! on the plane in focus).
 
 use crate::math::Ray;
-use crate::scene::CameraDesc;
+use crate::render::sampling::concentric_disk;
+use crate::scene::{CameraDesc, LensShape};
 use glam::{Vec2, Vec3};
 
 /// A pinhole camera for an image of `width` x `height` pixels.
@@ -24,6 +35,12 @@ pub struct Camera {
     dy: Vec3,
     /// The direction through the film's top-left corner.
     corner: Vec3,
+    /// Unit right and up (the lens plane).
+    right: Vec3,
+    up: Vec3,
+    aperture: f32,
+    lens: LensShape,
+    focus: f32,
 }
 
 impl Camera {
@@ -40,14 +57,35 @@ impl Camera {
             dx: half_w * (2.0 / width as f32),
             dy: -half_h * (2.0 / height as f32),
             corner: desc.forward - half_w + half_h,
+            right,
+            up,
+            aperture: desc.aperture,
+            lens: desc.lens,
+            focus: desc.focus_distance,
         }
     }
 
-    /// The primary ray through film position `(x, y)` (pixels).
+    /// The primary ray through film position `(x, y)` (pixels); `lens` in
+    /// `[0, 1)²` picks the point on the lens (unused by a pinhole).
     #[inline]
-    pub fn ray(&self, x: f32, y: f32, _lens: Vec2) -> Ray {
-        let d = (self.corner + self.dx * x + self.dy * y).normalize();
-        Ray::new(self.eye, d, 0.0, f32::INFINITY)
+    pub fn ray(&self, x: f32, y: f32, lens: Vec2) -> Ray {
+        let d = self.corner + self.dx * x + self.dy * y;
+        if self.aperture <= 0.0 {
+            return Ray::new(self.eye, d.normalize(), 0.0, f32::INFINITY);
+        }
+        // `d` has unit length along `forward`: the plane in focus is at `focus d`.
+        let target = self.eye + d * self.focus;
+        let o = match self.lens {
+            LensShape::Disk => concentric_disk(lens) * self.aperture,
+            LensShape::Square => (lens * 2.0 - Vec2::ONE) * self.aperture,
+        };
+        let org = self.eye + self.right * o.x + self.up * o.y;
+        Ray::new(org, (target - org).normalize(), 0.0, f32::INFINITY)
+    }
+
+    /// Whether the camera has a lens (depth of field).
+    pub fn has_lens(&self) -> bool {
+        self.aperture > 0.0
     }
 
     pub fn eye(&self) -> Vec3 {

@@ -5,7 +5,7 @@
 //!  scene ──> SceneFeatures ──> accelerators (only those the scene needs)
 //!                 │
 //!                 └──> one monomorphised path: SceneGeom<M, S, B, P> (layers)
-//!                      × Whitted::render::<TRANSPARENT, TEXTURES>
+//!                      × Whitted::render::<TRANSPARENT, TEXTURES, DIST>
 //!  tiles ──> primary wavefront ──> closest hits ──> shading ──> shadow wavefront
 //!                  ^                                   │
 //!                  └──── reflection / refraction ──────┘   (until max depth or empty)
@@ -26,6 +26,7 @@ pub mod film;
 pub mod filter;
 pub mod integrator;
 pub mod lights;
+pub mod motion;
 pub mod offset;
 pub mod sampling;
 pub mod shading;
@@ -140,19 +141,20 @@ pub fn render(
     Ok(out)
 }
 
-fn check(scene: &Scene, opts: &RenderOptions) -> Result<()> {
+fn check(_scene: &Scene, opts: &RenderOptions) -> Result<()> {
     scene::check_limits(
         opts.width as u64,
         opts.height as u64,
         opts.spp as u64,
         opts.max_depth as u64,
     )?;
-    let f = &scene.features;
-    if f.area_lights || f.depth_of_field || f.motion {
+    if opts.sampler == SamplerKind::Adaptive && !opts.filter.is_pixel_box() {
         return Err(Error::invalid(
-            "area lights, depth of field and motion come with distribution ray tracing",
+            "adaptive sampling reconstructs each pixel from its own interpolation: \
+             a filter other than the 0.5-pixel box does not apply to it",
         ));
     }
+    opts.adaptive.check(integrator::whitted::TILE)?;
     Ok(())
 }
 
@@ -188,6 +190,15 @@ pub fn render_with(
     if textures {
         path.push("textures");
     }
+    let dist = opts.general_distribution || f.distribution();
+    if dist {
+        path.push("distribution");
+    }
+    if accel.motion.is_some() {
+        path.push("motion");
+    }
+    let sampler = sampling::Sampler::new(opts.sampler, opts.spp, opts.seed)?;
+    let adaptive = (opts.sampler == SamplerKind::Adaptive).then_some(opts.adaptive);
     let threads = rayon::current_num_threads();
     let ((film, rays), render_secs) = time(|| {
         with_tracer(layers, accel, scene, |tracer| {
@@ -201,13 +212,22 @@ pub fn render_with(
                 max_depth: opts.max_depth,
                 offset: opts.offset,
                 policy: opts.policy,
+                sampler: &sampler,
+                filter: opts.filter,
+                adaptive,
+                motion: accel.motion.as_ref(),
+                shutter: scene.camera.shutter,
             };
             tiles(w.tile_count());
-            match (transparent, textures) {
-                (false, false) => w.render::<false, false>(progress),
-                (false, true) => w.render::<false, true>(progress),
-                (true, false) => w.render::<true, false>(progress),
-                (true, true) => w.render::<true, true>(progress),
+            match (transparent, textures, dist) {
+                (false, false, false) => w.render::<false, false, false>(progress),
+                (false, true, false) => w.render::<false, true, false>(progress),
+                (true, false, false) => w.render::<true, false, false>(progress),
+                (true, true, false) => w.render::<true, true, false>(progress),
+                (false, false, true) => w.render::<false, false, true>(progress),
+                (false, true, true) => w.render::<false, true, true>(progress),
+                (true, false, true) => w.render::<true, false, true>(progress),
+                (true, true, true) => w.render::<true, true, true>(progress),
             }
         })
     });

@@ -40,8 +40,11 @@ use crate::math::{Hit, Ray};
 use crate::render::accel::{Query, SceneTracer, Surf};
 use crate::render::camera::Camera;
 use crate::render::film::Film;
+use crate::render::filter::Filter;
+use crate::render::lights::basis;
+use crate::render::motion::MotionLayer;
 use crate::render::offset::offset_ray_origin;
-use crate::render::sampling::pixel_sample;
+use crate::render::sampling::{AdaptiveOptions, Interpolation, Sampler, dim};
 use crate::render::shading::{phong, reflect, refract};
 use crate::scene::{Background, Scene};
 use crate::trace::stream::StreamPolicy;
@@ -106,12 +109,19 @@ impl RayCounts {
 #[derive(Clone, Copy, Debug)]
 struct PathState {
     weight: Vec3,
-    /// Pixel index within the tile.
+    /// The slot its light is added to: the pixel within the tile (box
+    /// filter), the sample of the pass (other filters), the node (adaptive).
     pixel: u32,
     /// Refractive index of the medium the ray travels in.
     ior: f32,
     /// Absorption of that medium.
     sigma: f32,
+    /// The image pixel (adaptive: the lattice node) and the sample, which
+    /// key the sample's random numbers; and the sample's time.
+    gx: u32,
+    gy: u32,
+    sample: u32,
+    time: f32,
 }
 
 /// A ray of the shadow wavefront.
@@ -126,6 +136,8 @@ struct ShadowState {
     last: f32,
     /// The light the ray goes to.
     light: u32,
+    /// The time of the sample (moving occluders).
+    time: f32,
 }
 
 /// One thread's buffers, reused from tile to tile.
@@ -144,7 +156,65 @@ pub struct Worker {
     next_shadow_rays: Vec<Ray>,
     next_shadows: Vec<ShadowState>,
     accum: Vec<Vec3>,
+    /// Film positions of the pass's samples (filters other than the pixel box).
+    sample_pos: Vec<Vec2>,
+    /// Adaptive sampling: node values and states, cells, node slots.
+    nodes: Vec<Vec3>,
+    node_state: Vec<u8>,
+    cells: Vec<[u32; 3]>,
+    next_cells: Vec<[u32; 3]>,
+    finals: Vec<[u32; 3]>,
+    queue: Vec<u32>,
+    tile_px: Vec<Vec3>,
     counts: RayCounts,
+}
+
+/// A padded block of the image: weighted sums of splatted samples.
+pub struct Splat {
+    /// Image coordinates of element 0.
+    x0: i64,
+    y0: i64,
+    w: usize,
+    h: usize,
+    sum: Vec<Vec3>,
+    wsum: Vec<f32>,
+}
+
+impl Splat {
+    fn new(x0: i64, y0: i64, w: usize, h: usize) -> Self {
+        Splat {
+            x0,
+            y0,
+            w,
+            h,
+            sum: vec![Vec3::ZERO; w * h],
+            wsum: vec![0.0; w * h],
+        }
+    }
+
+    /// Add the sample `l` at film position `p` to every pixel within the
+    /// filter's radius.
+    #[inline]
+    fn add(&mut self, f: &Filter, p: Vec2, l: Vec3) {
+        let r = f.radius;
+        let (xa, xb) = ((p.x - 0.5 - r).ceil() as i64, (p.x - 0.5 + r).floor() as i64);
+        let (ya, yb) = ((p.y - 0.5 - r).ceil() as i64, (p.y - 0.5 + r).floor() as i64);
+        for y in ya.max(self.y0)..=yb.min(self.y0 + self.h as i64 - 1) {
+            let wy = f.eval1(y as f32 + 0.5 - p.y);
+            if wy <= 0.0 {
+                continue;
+            }
+            let row = (y - self.y0) as usize * self.w;
+            for x in xa.max(self.x0)..=xb.min(self.x0 + self.w as i64 - 1) {
+                let w = wy * f.eval1(x as f32 + 0.5 - p.x);
+                if w > 0.0 {
+                    let k = row + (x - self.x0) as usize;
+                    self.sum[k] += l * w;
+                    self.wsum[k] += w;
+                }
+            }
+        }
+    }
 }
 
 /// A rectangle of the image.
@@ -168,11 +238,23 @@ pub struct Whitted<'a> {
     pub offset: OffsetMode,
     /// How wavefronts are cut into packets or single rays.
     pub policy: StreamPolicy,
+    /// The pixel pattern and the random numbers of the distribution effects.
+    pub sampler: &'a Sampler,
+    pub filter: Filter,
+    /// Adaptive sampling instead of a fixed number of samples per pixel.
+    pub adaptive: Option<AdaptiveOptions>,
+    /// The moving objects, traced per ray at its time; `None` when nothing moves.
+    pub motion: Option<&'a MotionLayer>,
+    pub shutter: [f32; 2],
 }
 
 impl Whitted<'_> {
     /// Render the image; `progress` is called with 1 after every tile.
-    pub fn render<const TRANSPARENT: bool, const TEXTURES: bool>(
+    /// `DIST`: every sample draws its lens position, time, light positions
+    /// and glossy directions (distribution ray tracing); without it the
+    /// pinhole, the shutter's opening and the lights' centres are used and
+    /// no random number is drawn.
+    pub fn render<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
         &self,
         progress: &(dyn Fn(u64) + Sync),
     ) -> (Film, RayCounts) {
@@ -182,33 +264,101 @@ impl Whitted<'_> {
             .map(|_| Mutex::new(Worker::default()))
             .collect();
         let band_len = w as usize * TILE as usize;
-        film.pixels
-            .par_chunks_mut(band_len)
-            .enumerate()
-            .for_each(|(b, band)| {
-                let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
-                let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
-                let wk = &mut *guard;
-                let y0 = b as u32 * TILE;
-                let th = TILE.min(h - y0);
-                let inv_spp = 1.0 / self.spp as f32;
-                for x0 in (0..w).step_by(TILE as usize) {
-                    let tile = Tile {
-                        x0,
-                        y0,
-                        w: TILE.min(w - x0),
-                        h: th,
-                    };
-                    self.render_tile::<TRANSPARENT, TEXTURES>(tile, wk);
-                    for py in 0..tile.h as usize {
-                        for px in 0..tile.w as usize {
-                            band[py * w as usize + x0 as usize + px] =
-                                wk.accum[py * tile.w as usize + px] * inv_spp;
+        let splat = self.adaptive.is_none() && !self.filter.is_pixel_box();
+        if !splat {
+            let scale = if self.adaptive.is_some() {
+                1.0
+            } else {
+                1.0 / self.spp as f32
+            };
+            film.pixels
+                .par_chunks_mut(band_len)
+                .enumerate()
+                .for_each(|(b, band)| {
+                    let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
+                    let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
+                    let wk = &mut *guard;
+                    let y0 = b as u32 * TILE;
+                    let th = TILE.min(h - y0);
+                    for x0 in (0..w).step_by(TILE as usize) {
+                        let tile = Tile {
+                            x0,
+                            y0,
+                            w: TILE.min(w - x0),
+                            h: th,
+                        };
+                        match self.adaptive {
+                            Some(a) => {
+                                self.render_tile_adaptive::<TRANSPARENT, TEXTURES, DIST>(
+                                    tile, &a, wk,
+                                )
+                            }
+                            None => self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, None),
                         }
+                        for py in 0..tile.h as usize {
+                            for px in 0..tile.w as usize {
+                                band[py * w as usize + x0 as usize + px] =
+                                    wk.accum[py * tile.w as usize + px] * scale;
+                            }
+                        }
+                        progress(1);
                     }
-                    progress(1);
+                });
+        } else {
+            // Splatting filters: each band of tiles fills a block padded by
+            // the filter's reach; the blocks are summed in band order, so
+            // the image does not depend on the thread count.
+            let reach = self.filter.reach() as i64;
+            let bands = h.div_ceil(TILE) as usize;
+            let blocks: Vec<Splat> = (0..bands)
+                .into_par_iter()
+                .map(|b| {
+                    let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
+                    let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
+                    let wk = &mut *guard;
+                    let y0 = b as u32 * TILE;
+                    let th = TILE.min(h - y0);
+                    let mut block = Splat::new(
+                        -reach,
+                        y0 as i64 - reach,
+                        w as usize + 2 * reach as usize,
+                        th as usize + 2 * reach as usize,
+                    );
+                    for x0 in (0..w).step_by(TILE as usize) {
+                        let tile = Tile {
+                            x0,
+                            y0,
+                            w: TILE.min(w - x0),
+                            h: th,
+                        };
+                        self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, Some(&mut block));
+                        progress(1);
+                    }
+                    block
+                })
+                .collect();
+            let mut all = Splat::new(0, 0, w as usize, h as usize);
+            for bl in &blocks {
+                for y in 0..bl.h {
+                    let iy = bl.y0 + y as i64;
+                    if iy < 0 || iy >= h as i64 {
+                        continue;
+                    }
+                    for x in 0..bl.w {
+                        let ix = bl.x0 + x as i64;
+                        if ix < 0 || ix >= w as i64 {
+                            continue;
+                        }
+                        let k = iy as usize * w as usize + ix as usize;
+                        all.sum[k] += bl.sum[y * bl.w + x];
+                        all.wsum[k] += bl.wsum[y * bl.w + x];
+                    }
                 }
-            });
+            }
+            for (p, (s, ws)) in film.pixels.iter_mut().zip(all.sum.iter().zip(&all.wsum)) {
+                *p = if *ws > 0.0 { *s / *ws } else { Vec3::ZERO };
+            }
+        }
         let mut counts = RayCounts::default();
         for wk in workers {
             counts.add(&wk.into_inner().unwrap_or_else(|e| e.into_inner()).counts);
@@ -221,11 +371,32 @@ impl Whitted<'_> {
         self.width.div_ceil(TILE) as u64 * self.height.div_ceil(TILE) as u64
     }
 
-    /// Radiance summed over the samples of each pixel of `tile`, into `wk.accum`.
-    pub fn render_tile<const TRANSPARENT: bool, const TEXTURES: bool>(
+    /// The time of a sample for the 1D sample `u`.
+    #[inline]
+    fn time(&self, u: f32) -> f32 {
+        let [a, b] = self.shutter;
+        a + (b - a) * u
+    }
+
+    /// The primary ray of sample `s` at film position `(x, y)` of pixel
+    /// (or adaptive node) `(gx, gy)`, and its time.
+    #[inline]
+    fn primary<const DIST: bool>(&self, x: f32, y: f32, gx: u32, gy: u32, s: u32) -> (Ray, f32) {
+        if !DIST {
+            return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
+        }
+        let lens = self.sampler.get(gx, gy, s, dim::LENS);
+        let time = self.time(self.sampler.get1(gx, gy, s, dim::TIME));
+        (self.camera.ray(x, y, lens), time)
+    }
+
+    /// Radiance summed over the samples of each pixel of `tile`, into
+    /// `wk.accum`; with a splatting filter, each sample splatted into `block`.
+    pub fn render_tile<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
         &self,
         tile: Tile,
         wk: &mut Worker,
+        mut block: Option<&mut Splat>,
     ) {
         let npx = (tile.w * tile.h) as usize;
         wk.accum.clear();
@@ -237,27 +408,199 @@ impl Whitted<'_> {
             let s1 = self.spp.min(s0 + per_pass);
             wk.rays.clear();
             wk.paths.clear();
+            wk.sample_pos.clear();
             for py in 0..tile.h {
                 for px in 0..tile.w {
                     let pixel = py * tile.w + px;
+                    let (gx, gy) = (tile.x0 + px, tile.y0 + py);
                     for s in s0..s1 {
-                        let o = pixel_sample(s, self.spp);
-                        let x = (tile.x0 + px) as f32 + o.x;
-                        let y = (tile.y0 + py) as f32 + o.y;
-                        wk.rays.push(self.camera.ray(x, y, Vec2::ZERO));
+                        let o = self.sampler.get(gx, gy, s, dim::PIXEL);
+                        let x = gx as f32 + o.x;
+                        let y = gy as f32 + o.y;
+                        let (ray, time) = self.primary::<DIST>(x, y, gx, gy, s);
+                        let slot = if block.is_some() {
+                            wk.sample_pos.push(Vec2::new(x, y));
+                            wk.sample_pos.len() as u32 - 1
+                        } else {
+                            pixel
+                        };
+                        wk.rays.push(ray);
                         wk.paths.push(PathState {
                             weight: Vec3::ONE,
-                            pixel,
+                            pixel: slot,
                             ior,
                             sigma: 0.0,
+                            gx,
+                            gy,
+                            sample: s,
+                            time,
                         });
                     }
                 }
             }
+            if block.is_some() {
+                wk.accum.clear();
+                wk.accum.resize(wk.sample_pos.len(), Vec3::ZERO);
+            }
             wk.counts.primary += wk.rays.len() as u64;
-            self.waves::<TRANSPARENT, TEXTURES>(wk);
+            self.waves::<TRANSPARENT, TEXTURES, DIST>(wk);
+            if let Some(b) = block.as_deref_mut() {
+                for (p, l) in wk.sample_pos.iter().zip(&wk.accum) {
+                    b.add(&self.filter, *p, *l);
+                }
+            }
             s0 = s1;
         }
+    }
+
+    /// The lecture's adaptive sampling of one tile: rays through the nodes
+    /// of a grid of cells of `a.start` pixels; a cell is refined into four
+    /// where its corners differ by more than the threshold (constant
+    /// interpolation) or where the ray through its centre differs from the
+    /// bilinear interpolation of the corners by more (bilinear), down to
+    /// cells of `1 / 2^a.finer` pixel. Each pixel gets the mean of the
+    /// interpolant over it, into `wk.accum`. Nodes are traced a level at a
+    /// time, as one wavefront; a node on the tile's border is traced by
+    /// both tiles (with the same random numbers: they are keyed by the
+    /// node's position in the image).
+    pub fn render_tile_adaptive<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
+        &self,
+        tile: Tile,
+        a: &AdaptiveOptions,
+        wk: &mut Worker,
+    ) {
+        let f = a.finer;
+        let unit = 1.0 / (1u32 << f) as f32;
+        let s0 = a.start << f;
+        let (lw, lh) = (tile.w << f, tile.h << f);
+        let (nx, ny) = (lw.div_ceil(s0) * s0 + 1, lh.div_ceil(s0) * s0 + 1);
+        let nn = (nx * ny) as usize;
+        wk.nodes.clear();
+        wk.nodes.resize(nn, Vec3::ZERO);
+        wk.node_state.clear();
+        wk.node_state.resize(nn, 0);
+        wk.cells.clear();
+        wk.finals.clear();
+        for cy in (0..lh).step_by(s0 as usize) {
+            for cx in (0..lw).step_by(s0 as usize) {
+                wk.cells.push([cx, cy, s0]);
+            }
+        }
+        let ior = self.scene.settings.ior;
+        let bilinear = a.interpolation == Interpolation::Bilinear;
+        let (gx0, gy0) = (tile.x0 << f, tile.y0 << f);
+        while !wk.cells.is_empty() {
+            // -- the nodes this level needs: corners, and centres (bilinear)
+            wk.queue.clear();
+            for &[x, y, s] in &wk.cells {
+                let mut need = |x: u32, y: u32, q: &mut Vec<u32>| {
+                    let k = (y * nx + x) as usize;
+                    if wk.node_state[k] == 0 {
+                        wk.node_state[k] = 1;
+                        q.push(k as u32);
+                    }
+                };
+                for (dx, dy) in [(0, 0), (s, 0), (0, s), (s, s)] {
+                    need(x + dx, y + dy, &mut wk.queue);
+                }
+                if bilinear && s > 1 {
+                    need(x + s / 2, y + s / 2, &mut wk.queue);
+                }
+            }
+            if !wk.queue.is_empty() {
+                wk.rays.clear();
+                wk.paths.clear();
+                for (slot, &k) in wk.queue.iter().enumerate() {
+                    let (lx, ly) = (k % nx, k / nx);
+                    let (gx, gy) = (gx0 + lx, gy0 + ly);
+                    let x = gx as f32 * unit;
+                    let y = gy as f32 * unit;
+                    let (ray, time) = self.primary::<DIST>(x, y, gx, gy, 0);
+                    wk.rays.push(ray);
+                    wk.paths.push(PathState {
+                        weight: Vec3::ONE,
+                        pixel: slot as u32,
+                        ior,
+                        sigma: 0.0,
+                        gx,
+                        gy,
+                        sample: 0,
+                        time,
+                    });
+                }
+                wk.accum.clear();
+                wk.accum.resize(wk.queue.len(), Vec3::ZERO);
+                wk.counts.primary += wk.rays.len() as u64;
+                self.waves::<TRANSPARENT, TEXTURES, DIST>(wk);
+                for (slot, &k) in wk.queue.iter().enumerate() {
+                    wk.nodes[k as usize] = wk.accum[slot];
+                }
+            }
+            // -- refine or keep each cell
+            wk.next_cells.clear();
+            for &[x, y, s] in &wk.cells {
+                let at = |x: u32, y: u32| wk.nodes[(y * nx + x) as usize];
+                let c = [at(x, y), at(x + s, y), at(x, y + s), at(x + s, y + s)];
+                let split = s > 1
+                    && if bilinear {
+                        let mean = (c[0] + c[1] + c[2] + c[3]) * 0.25;
+                        (at(x + s / 2, y + s / 2) - mean).abs().max_element() > a.threshold
+                    } else {
+                        let lo = c[0].min(c[1]).min(c[2]).min(c[3]);
+                        let hi = c[0].max(c[1]).max(c[2]).max(c[3]);
+                        (hi - lo).max_element() > a.threshold
+                    };
+                if split {
+                    let h = s / 2;
+                    for (dx, dy) in [(0, 0), (h, 0), (0, h), (h, h)] {
+                        // Cells wholly outside the tile are not needed.
+                        if x + dx < lw && y + dy < lh {
+                            wk.next_cells.push([x + dx, y + dy, h]);
+                        }
+                    }
+                } else {
+                    wk.finals.push([x, y, s]);
+                }
+            }
+            std::mem::swap(&mut wk.cells, &mut wk.next_cells);
+        }
+        // -- the mean of the interpolant over each pixel
+        let npx = (tile.w * tile.h) as usize;
+        wk.tile_px.clear();
+        wk.tile_px.resize(npx, Vec3::ZERO);
+        let p = 1u32 << f;
+        let inv_area = 1.0 / (p * p) as f32;
+        for &[x, y, s] in &wk.finals {
+            let at = |x: u32, y: u32| wk.nodes[(y * nx + x) as usize];
+            let c = [at(x, y), at(x + s, y), at(x, y + s), at(x + s, y + s)];
+            if s <= p {
+                // Inside one pixel: its area share of the cell's mean (the
+                // mean of a bilinear patch is the mean of its corners).
+                let (px, py) = (x / p, y / p);
+                if px < tile.w && py < tile.h {
+                    let w = (s * s) as f32 * inv_area;
+                    wk.tile_px[(py * tile.w + px) as usize] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * w);
+                }
+                continue;
+            }
+            // Whole pixels: the interpolant at each pixel's centre (the mean
+            // of a bilinear patch over a rectangle is its value at the centre).
+            let mean = (c[0] + c[1] + c[2] + c[3]) * 0.25;
+            for py in y / p..((y + s) / p).min(tile.h) {
+                for px in x / p..((x + s) / p).min(tile.w) {
+                    let v = if bilinear {
+                        let u = ((px * p - x) as f32 + 0.5 * p as f32) / s as f32;
+                        let t = ((py * p - y) as f32 + 0.5 * p as f32) / s as f32;
+                        (c[0] * (1.0 - u) + c[1] * u) * (1.0 - t) + (c[2] * (1.0 - u) + c[3] * u) * t
+                    } else {
+                        mean
+                    };
+                    wk.tile_px[(py * tile.w + px) as usize] = v;
+                }
+            }
+        }
+        wk.accum.clear();
+        wk.accum.extend_from_slice(&wk.tile_px);
     }
 
     /// The new ray from `p` on the side of the geometric normal `n`.
@@ -283,7 +626,10 @@ impl Whitted<'_> {
     }
 
     /// Trace the wavefront in `wk.rays` and its descendants.
-    fn waves<const TRANSPARENT: bool, const TEXTURES: bool>(&self, wk: &mut Worker) {
+    fn waves<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
+        &self,
+        wk: &mut Worker,
+    ) {
         let sc = self.scene;
         let mut depth = 0;
         let mut coherent = true;
@@ -303,6 +649,13 @@ impl Whitted<'_> {
                 &mut wk.hits,
                 &mut wk.surfs,
             );
+            if let Some(m) = self.motion {
+                for i in 0..n {
+                    if let Some(s) = m.trace::<false>(&wk.rays[i], wk.paths[i].time, wk.surfs[i].t) {
+                        wk.surfs[i] = s;
+                    }
+                }
+            }
             wk.next_rays.clear();
             wk.next_paths.clear();
             wk.shadow_rays.clear();
@@ -342,7 +695,13 @@ impl Whitted<'_> {
                 // -- local illumination: one shadow ray per light in front
                 if kd != Vec3::ZERO || mat.specular != Vec3::ZERO {
                     for (li, light) in sc.lights.iter().enumerate() {
-                        let Some(ls) = light.sample(p, Vec2::ZERO) else {
+                        let u = if DIST && light.is_area() {
+                            let d = dim::bounce(depth, dim::LIGHT + li as u32 % (dim::PER_BOUNCE - 1));
+                            self.sampler.get(st.gx, st.gy, st.sample, d)
+                        } else {
+                            Vec2::ZERO
+                        };
+                        let Some(ls) = light.sample(p, u) else {
                             continue;
                         };
                         if ng.dot(ls.dir) <= 0.0 {
@@ -361,6 +720,7 @@ impl Whitted<'_> {
                             dist: 0.0,
                             last: 0.0,
                             light: li as u32,
+                            time: st.time,
                         });
                     }
                 }
@@ -389,9 +749,9 @@ impl Whitted<'_> {
                                     wk.next_rays.push(self.spawn(p, -ng, d, f32::INFINITY));
                                     wk.next_paths.push(PathState {
                                         weight: wt,
-                                        pixel: st.pixel,
                                         ior: n2,
                                         sigma: sigma2,
+                                        ..st
                                     });
                                     wk.counts.refraction += 1;
                                 } else {
@@ -407,7 +767,18 @@ impl Whitted<'_> {
                     let wr = w * kr;
                     if wr.max_element() >= MIN_WEIGHT {
                         if wk.next_rays.len() < MAX_WAVE {
-                            wk.next_rays.push(self.spawn(p, ng, v_r, f32::INFINITY));
+                            let dir = if DIST && mat.gloss > 0.0 {
+                                let u = self.sampler.get(
+                                    st.gx,
+                                    st.gy,
+                                    st.sample,
+                                    dim::bounce(depth, dim::GLOSS),
+                                );
+                                glossy(v_r, ng, mat.gloss, u)
+                            } else {
+                                v_r
+                            };
+                            wk.next_rays.push(self.spawn(p, ng, dir, f32::INFINITY));
                             wk.next_paths.push(PathState { weight: wr, ..st });
                             wk.counts.reflection += 1;
                         } else {
@@ -447,6 +818,14 @@ impl Whitted<'_> {
                 &mut wk.hits,
                 &mut wk.occluded,
             );
+            if let Some(m) = self.motion {
+                for i in 0..n {
+                    if !wk.occluded[i] {
+                        let r = &wk.shadow_rays[i];
+                        wk.occluded[i] = m.trace::<true>(r, wk.shadows[i].time, r.tmax).is_some();
+                    }
+                }
+            }
             for (st, &blocked) in wk.shadows.iter().zip(&wk.occluded) {
                 if !blocked {
                     wk.accum[st.pixel as usize] += st.contrib;
@@ -476,6 +855,14 @@ impl Whitted<'_> {
                 &mut wk.hits,
                 &mut wk.surfs,
             );
+            if let Some(m) = self.motion {
+                for i in 0..n {
+                    let r = &wk.shadow_rays[i];
+                    if let Some(s) = m.trace::<false>(r, wk.shadows[i].time, wk.surfs[i].t) {
+                        wk.surfs[i] = s;
+                    }
+                }
+            }
             wk.next_shadow_rays.clear();
             wk.next_shadows.clear();
             for i in 0..n {
@@ -504,10 +891,9 @@ impl Whitted<'_> {
                     .push(self.spawn(ray.at(s.t), side, ray.dir, ray.tmax - s.t));
                 wk.next_shadows.push(ShadowState {
                     contrib: c,
-                    pixel: st.pixel,
                     dist: at,
                     last: at,
-                    light: st.light,
+                    ..st
                 });
             }
             std::mem::swap(&mut wk.shadow_rays, &mut wk.next_shadow_rays);
@@ -545,6 +931,7 @@ fn group_by_light(wk: &mut Worker, lights: usize) {
         dist: 0.0,
         last: 0.0,
         light: 0,
+        time: 0.0,
     };
     wk.next_shadow_rays.clear();
     wk.next_shadow_rays
@@ -559,4 +946,20 @@ fn group_by_light(wk: &mut Worker, lights: usize) {
     }
     std::mem::swap(&mut wk.shadow_rays, &mut wk.next_shadow_rays);
     std::mem::swap(&mut wk.shadows, &mut wk.next_shadows);
+}
+
+/// A direction drawn about the mirror direction `v_r` from the Phong lobe
+/// `cos^e` (the lecture's "diffuse Spiegelung": the secondary ray's
+/// direction chosen at random about the ideal mirror direction), for the
+/// sample `u` in `[0, 1)²`: `cos θ = u.x^(1/(e+1))`, `φ = 2π u.y`. A
+/// direction below the surface (normal `ng`) falls back to `v_r`.
+#[inline]
+pub fn glossy(v_r: Vec3, ng: Vec3, e: f32, u: Vec2) -> Vec3 {
+    let w = v_r.normalize();
+    let (t1, t2) = basis(w);
+    let cos = u.x.powf(1.0 / (e + 1.0));
+    let sin = (1.0 - cos * cos).max(0.0).sqrt();
+    let phi = std::f32::consts::TAU * u.y;
+    let d = (t1 * (sin * phi.cos()) + t2 * (sin * phi.sin()) + w * cos).normalize();
+    if d.dot(ng) > 0.0 { d } else { w }
 }
