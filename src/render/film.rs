@@ -64,11 +64,14 @@ pub fn to_byte(v: f32, film: &FilmSettings) -> u8 {
             let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
             (srgb_encode(x) * 255.0 + 0.5) as u8
         }
-        // As the card: (int) of the value, here clamped instead of wrapped.
+        // As the card: (int) of the value, clamped, or wrapped modulo 256
+        // as the card's printf("%c", (int) v) does.
         Encoding::Linear => {
             let b = film.offset + 255.0 * x;
             if b.is_nan() {
                 0
+            } else if film.wrap && b.is_finite() {
+                (b.trunc() as i64).rem_euclid(256) as u8
             } else {
                 b.clamp(0.0, 255.0) as u8
             }
