@@ -67,7 +67,9 @@ impl Light {
         match *self {
             Light::Point { position, .. } => Some(position),
             Light::Directional { .. } => None,
-            Light::Rect { corner, u: a, v: b, .. } => Some(corner + a * u.x + b * u.y),
+            Light::Rect {
+                corner, u: a, v: b, ..
+            } => Some(corner + a * u.x + b * u.y),
             Light::Disk {
                 center,
                 normal,
@@ -113,9 +115,7 @@ impl Light {
             }),
             Light::Rect { color, falloff, .. }
             | Light::Disk { color, falloff, .. }
-            | Light::Sphere { color, falloff, .. } => {
-                towards(p, self.point(p, u)?, color, falloff)
-            }
+            | Light::Sphere { color, falloff, .. } => towards(p, self.point(p, u)?, color, falloff),
         }
     }
 }

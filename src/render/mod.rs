@@ -42,8 +42,8 @@ pub use film::Film;
 use film::ImageFormat;
 use filter::{Filter, FilterKind};
 use integrator::whitted::Whitted;
-use sampling::{AdaptiveOptions, Interpolation, SamplerKind};
 pub use integrator::whitted::{OffsetMode, RayCounts};
+use sampling::{AdaptiveOptions, Interpolation, SamplerKind};
 use std::path::PathBuf;
 
 /// What to render: the scene's `[render]` settings, possibly overridden.

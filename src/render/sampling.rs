@@ -171,7 +171,9 @@ pub struct Sampler {
 impl Sampler {
     pub fn new(kind: SamplerKind, spp: u32, seed: u64) -> Result<Self> {
         if spp == 0 {
-            return Err(Error::invalid("a sampler needs at least one sample per pixel"));
+            return Err(Error::invalid(
+                "a sampler needs at least one sample per pixel",
+            ));
         }
         let nx = (1..=spp)
             .take_while(|d| d * d <= spp)

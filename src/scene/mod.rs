@@ -467,7 +467,11 @@ impl Scene {
             + self.boxes.len()
             + self.planes.len()
             + self.moving_spheres.len()
-            + self.moving_meshes.iter().map(|m| m.mesh.len()).sum::<usize>()
+            + self
+                .moving_meshes
+                .iter()
+                .map(|m| m.mesh.len())
+                .sum::<usize>()
     }
 }
 
@@ -1037,8 +1041,10 @@ impl<'a> Resolver<'a> {
                 .map(v3)
                 .filter(|p| p.is_finite())
                 .ok_or_else(|| {
-                    self.cx
-                        .err(&span, format!("{what}: a {kind} light needs a finite `position`"))
+                    self.cx.err(
+                        &span,
+                        format!("{what}: a {kind} light needs a finite `position`"),
+                    )
                 })
         };
         let radius = || -> Result<f32> {
@@ -1061,7 +1067,9 @@ impl<'a> Resolver<'a> {
                 if !(u.is_finite() && v.is_finite()) || u.cross(v).length_squared() == 0.0 {
                     return Err(self.cx.err(
                         &span,
-                        format!("{what}: the `edges` of a rect light must be finite and not parallel"),
+                        format!(
+                            "{what}: the `edges` of a rect light must be finite and not parallel"
+                        ),
                     ));
                 }
                 Light::Rect {
@@ -1451,7 +1459,9 @@ impl<'a> Resolver<'a> {
                     material: mat,
                 }),
                 None => {
-                    self.scene.spheres.push(Sphere::new(c + shift, radius * scale));
+                    self.scene
+                        .spheres
+                        .push(Sphere::new(c + shift, radius * scale));
                     self.scene.sphere_materials.push(mat);
                 }
             }

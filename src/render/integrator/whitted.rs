@@ -197,8 +197,14 @@ impl Splat {
     #[inline]
     fn add(&mut self, f: &Filter, p: Vec2, l: Vec3) {
         let r = f.radius;
-        let (xa, xb) = ((p.x - 0.5 - r).ceil() as i64, (p.x - 0.5 + r).floor() as i64);
-        let (ya, yb) = ((p.y - 0.5 - r).ceil() as i64, (p.y - 0.5 + r).floor() as i64);
+        let (xa, xb) = (
+            (p.x - 0.5 - r).ceil() as i64,
+            (p.x - 0.5 + r).floor() as i64,
+        );
+        let (ya, yb) = (
+            (p.y - 0.5 - r).ceil() as i64,
+            (p.y - 0.5 + r).floor() as i64,
+        );
         for y in ya.max(self.y0)..=yb.min(self.y0 + self.h as i64 - 1) {
             let wy = f.eval1(y as f32 + 0.5 - p.y);
             if wy <= 0.0 {
@@ -288,11 +294,8 @@ impl Whitted<'_> {
                             h: th,
                         };
                         match self.adaptive {
-                            Some(a) => {
-                                self.render_tile_adaptive::<TRANSPARENT, TEXTURES, DIST>(
-                                    tile, &a, wk,
-                                )
-                            }
+                            Some(a) => self
+                                .render_tile_adaptive::<TRANSPARENT, TEXTURES, DIST>(tile, &a, wk),
                             None => self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, None),
                         }
                         for py in 0..tile.h as usize {
@@ -579,7 +582,8 @@ impl Whitted<'_> {
                 let (px, py) = (x / p, y / p);
                 if px < tile.w && py < tile.h {
                     let w = (s * s) as f32 * inv_area;
-                    wk.tile_px[(py * tile.w + px) as usize] += (c[0] + c[1] + c[2] + c[3]) * (0.25 * w);
+                    wk.tile_px[(py * tile.w + px) as usize] +=
+                        (c[0] + c[1] + c[2] + c[3]) * (0.25 * w);
                 }
                 continue;
             }
@@ -591,7 +595,8 @@ impl Whitted<'_> {
                     let v = if bilinear {
                         let u = ((px * p - x) as f32 + 0.5 * p as f32) / s as f32;
                         let t = ((py * p - y) as f32 + 0.5 * p as f32) / s as f32;
-                        (c[0] * (1.0 - u) + c[1] * u) * (1.0 - t) + (c[2] * (1.0 - u) + c[3] * u) * t
+                        (c[0] * (1.0 - u) + c[1] * u) * (1.0 - t)
+                            + (c[2] * (1.0 - u) + c[3] * u) * t
                     } else {
                         mean
                     };
@@ -651,7 +656,8 @@ impl Whitted<'_> {
             );
             if let Some(m) = self.motion {
                 for i in 0..n {
-                    if let Some(s) = m.trace::<false>(&wk.rays[i], wk.paths[i].time, wk.surfs[i].t) {
+                    if let Some(s) = m.trace::<false>(&wk.rays[i], wk.paths[i].time, wk.surfs[i].t)
+                    {
                         wk.surfs[i] = s;
                     }
                 }
@@ -696,7 +702,8 @@ impl Whitted<'_> {
                 if kd != Vec3::ZERO || mat.specular != Vec3::ZERO {
                     for (li, light) in sc.lights.iter().enumerate() {
                         let u = if DIST && light.is_area() {
-                            let d = dim::bounce(depth, dim::LIGHT + li as u32 % (dim::PER_BOUNCE - 1));
+                            let d =
+                                dim::bounce(depth, dim::LIGHT + li as u32 % (dim::PER_BOUNCE - 1));
                             self.sampler.get(st.gx, st.gy, st.sample, d)
                         } else {
                             Vec2::ZERO
