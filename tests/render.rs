@@ -443,6 +443,14 @@ fn golden_card() {
 }
 
 #[test]
+fn golden_distribution() {
+    golden(
+        "distribution",
+        &scene::load(&root().join("scenes/distribution.toml")).unwrap(),
+    );
+}
+
+#[test]
 fn golden_whitted() {
     golden(
         "whitted",
