@@ -42,6 +42,14 @@ pub enum Command {
     /// Render a scene file (TOML, see scenes/) to a PNG and/or PFM image with the wavefront
     /// Whitted ray tracer: shadows (transparent ones through glass), mirrors, refraction.
     Render(crate::render::RenderArgs),
+    /// Error against run time: a high-sample reference (rendered or read), then per sampler
+    /// a series of renders of growing cost, each timed and measured (RMSE, relative MSE)
+    /// against it; writes CSV, JSON, a log-log plot of RMSE against time with the fitted
+    /// slopes, and an equal-time image grid.
+    Converge(crate::converge::ConvergeArgs),
+    /// Compare two images of one size (PNG, PPM/PGM, PFM, EXR): RMSE, the largest
+    /// difference, the share of pixels that differ.
+    Imgdiff(crate::converge::ImgdiffArgs),
 }
 
 /// The acceleration structure options shared by the commands.
@@ -144,6 +152,11 @@ pub struct BenchArgs {
     /// Embree: the robust scene flag (watertight, tmin handling).
     #[arg(long)]
     pub embree_robust: bool,
+    /// Write the tracer's trade-offs into DIR instead: the fast against the watertight
+    /// triangle test (hole rate on closed meshes against Mrays/s) and the BVH builders (SAH
+    /// cost and Mrays/s against build time), as CSV, JSON and a PNG plot each.
+    #[arg(long, value_name = "DIR")]
+    pub tradeoffs: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -208,6 +221,8 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Compare(a) => cmd_compare(a),
         Command::Perf(a) => crate::perf::run(a),
         Command::Render(a) => crate::render::run(a),
+        Command::Converge(a) => crate::converge::run(a),
+        Command::Imgdiff(a) => crate::converge::run_imgdiff(a),
     }
 }
 
@@ -396,6 +411,9 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
     }
     if a.passes == 0 || a.passes > 1000 {
         return Err(Error::invalid("--passes must be in 1..=1000"));
+    }
+    if let Some(dir) = &a.tradeoffs {
+        return crate::tradeoff::run_bench(&a, dir);
     }
     let vs_embree = match a.vs.as_deref() {
         None => false,

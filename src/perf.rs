@@ -2072,7 +2072,7 @@ pub fn write_report(out: &Output, r: &Results, against: Option<&Against>) -> Res
 /// Register a TrueType font with plotters once: `STRAHL_FONT` (a path; set
 /// but empty: none), else DejaVu Sans or Liberation Sans where the system
 /// has them. Whether a font is there.
-fn font_ready() -> bool {
+pub(crate) fn font_ready() -> bool {
     static READY: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *READY.get_or_init(|| {
         let candidates: Vec<PathBuf> = match std::env::var_os("STRAHL_FONT") {
