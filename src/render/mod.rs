@@ -444,12 +444,32 @@ pub fn run(a: RenderArgs) -> Result<i32> {
     let s = &out.stats;
     let r = &s.rays;
     let names: Vec<String> = outputs.iter().map(|o| o.0.display().to_string()).collect();
+    let sampling = if opts.sampler == SamplerKind::Adaptive {
+        let a = &opts.adaptive;
+        format!(
+            "adaptive ({:?}, start {} px, down to 1/{} px, threshold {}: {:.2} primary rays per pixel)",
+            a.interpolation,
+            a.start,
+            1u32 << a.finer,
+            a.threshold,
+            r.primary as f64 / (opts.width as f64 * opts.height as f64)
+        )
+        .to_lowercase()
+    } else {
+        format!(
+            "{} spp ({}), {} filter {} px",
+            opts.spp,
+            opts.sampler.name(),
+            opts.filter.kind.name(),
+            opts.filter.radius
+        )
+    };
     println!(
-        "{}: {} x {}, {} spp, depth {}, {} primitives, {} threads",
+        "{}: {} x {}, {}, depth {}, {} primitives, {} threads",
         names.join(", "),
         opts.width,
         opts.height,
-        opts.spp,
+        sampling,
         opts.max_depth,
         scene.primitive_count(),
         s.threads
