@@ -70,7 +70,7 @@ impl Default for Filter {
 impl Filter {
     pub fn new(kind: FilterKind, radius: Option<f32>) -> Result<Self> {
         let radius = radius.unwrap_or(kind.default_radius());
-        if !(radius.is_finite() && radius >= 0.5 && radius <= MAX_RADIUS) {
+        if !(radius.is_finite() && (0.5..=MAX_RADIUS).contains(&radius)) {
             return Err(Error::invalid(format!(
                 "filter radius {radius} is out of range 0.5..={MAX_RADIUS} pixels"
             )));

@@ -152,7 +152,7 @@ mod tests {
             let q = rect.point(p, u).unwrap();
             assert!(q.x >= 9.0 && q.x <= 10.0 && q.y >= 9.0 && q.y <= 10.0 && q.z == 16.0);
             let q = disk.point(p, u).unwrap();
-            assert!((q.y - 5.0).abs() < 1e-6 && q.xz().length() <= 2.0 + 1e-5);
+            assert!((q.y - 5.0).abs() < 1e-6 && glam::Vec2::new(q.x, q.z).length() <= 2.0 + 1e-5);
             let q = sph.point(p, u).unwrap();
             assert!(((q - Vec3::new(0.0, 5.0, 0.0)).length() - 2.0).abs() < 1e-5);
             assert!(q.y <= 5.0 + 1e-5, "the facing half: {q}");

@@ -177,7 +177,7 @@ impl Sampler {
         }
         let nx = (1..=spp)
             .take_while(|d| d * d <= spp)
-            .filter(|d| spp % d == 0)
+            .filter(|d| spp.is_multiple_of(*d))
             .last()
             .unwrap_or(1);
         let mut s = Sampler {
