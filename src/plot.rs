@@ -307,7 +307,7 @@ pub fn chart_png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Resu
                     .draw_series(v.iter().enumerate().map(|(k, (x, y, l))| {
                         let l = if text { l.clone() } else { String::new() };
                         // Labels of neighbouring points above and below.
-                        let dy = if k % 2 == 0 { -18 } else { 5 };
+                        let dy = if k.is_multiple_of(2) { -18 } else { 5 };
                         EmptyElement::at((*x, *y))
                             + Circle::new((0, 0), 4, color.filled())
                             + Text::new(l, (7, dy), ("sans-serif", 13))

@@ -256,7 +256,7 @@ fn aimed_rays(
         for k in 0..edges {
             let (a, b) = interior[rng.below(interior.len() as u64) as usize];
             let (a, b) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-            let s = if k % 2 == 0 { 0.5 } else { rng.next_f32() };
+            let s = if k.is_multiple_of(2) { 0.5 } else { rng.next_f32() };
             let p = a + (b - a) * s;
             let o = origin(rng);
             push(o, p - o, rays);
@@ -289,7 +289,7 @@ pub fn icosphere_case(level: u32, offset: f32, seed: u64) -> HoleCase {
     let mut k = 0u32;
     let origin = move |rng: &mut SplitMix64| {
         k += 1;
-        if k % 2 == 0 { center } else { inside(rng) }
+        if k.is_multiple_of(2) { center } else { inside(rng) }
     };
     aimed_rays(&mesh, origin, 1000, 1500, &mut rng, &mut rays, &mut aimed);
     HoleCase {
