@@ -40,7 +40,9 @@ use std::path::{Path, PathBuf};
 /// The samplers `converge` runs by default.
 pub const DEFAULT_SAMPLERS: &str = "grid,random,poisson,jitter,adaptive";
 /// The sample counts of the uniform samplers, by default.
-pub const DEFAULT_SPP: &str = "1,2,4,8,16,32,64";
+pub const DEFAULT_SPP: &str = "1,2,4,8,16,32,64,128,256";
+/// Samples per pixel of the rendered reference, by default.
+pub const DEFAULT_REFERENCE_SPP: u32 = 4096;
 /// The adaptive sampler's thresholds, by default (largest first: cheapest).
 pub const DEFAULT_THRESHOLDS: &str = "0.2,0.1,0.05,0.02,0.01,0.005";
 /// The image width when neither `--width` nor `--reference` sets it.
@@ -64,8 +66,9 @@ pub struct ConvergeArgs {
     /// must agree).
     #[arg(long)]
     pub reference: Option<PathBuf>,
-    /// Samples per pixel of the rendered reference.
-    #[arg(long, default_value_t = 1024)]
+    /// Samples per pixel of the rendered reference (16 times the series' largest
+    /// count by default, so that its own noise adds 3% to their RMSE).
+    #[arg(long, default_value_t = DEFAULT_REFERENCE_SPP)]
     pub reference_spp: u32,
     /// Sampler of the rendered reference.
     #[arg(long, value_enum, default_value = "jitter")]
@@ -105,7 +108,7 @@ impl ConvergeArgs {
             out: out.into(),
             samplers: DEFAULT_SAMPLERS.into(),
             reference: None,
-            reference_spp: 1024,
+            reference_spp: DEFAULT_REFERENCE_SPP,
             reference_sampler: SamplerKind::Jitter,
             spp_series: DEFAULT_SPP.into(),
             thresholds: DEFAULT_THRESHOLDS.into(),
@@ -194,6 +197,8 @@ pub struct Report {
     pub fits: Vec<Fit>,
     pub adaptive_vs_jitter: Vec<Saving>,
     pub equal_time: Option<EqualTime>,
+    /// Warnings: the scene's notes, a reference with too few samples.
+    pub notes: Vec<String>,
     pub files: Vec<PathBuf>,
 }
 
@@ -658,6 +663,14 @@ pub fn converge(a: &ConvergeArgs) -> Result<Report> {
     } else {
         a.threads
     };
+    let mut notes = scene.notes.clone();
+    let most = *spps.last().expect("non-empty");
+    if a.reference.is_none() && (a.reference_spp as u64) < 4 * most as u64 {
+        notes.push(format!(
+            "the reference has {} spp, under 4 times the series' {most}: its noise inflates their RMSE and flattens the slopes",
+            a.reference_spp
+        ));
+    }
     let mut base = RenderOptions::of(&scene);
     base.width = width;
     base.height = height;
@@ -739,6 +752,7 @@ pub fn converge(a: &ConvergeArgs) -> Result<Report> {
         adaptive_vs_jitter: savings(&rows),
         equal_time: equal_time(&rows, &samplers, a.budget),
         rows,
+        notes,
         files: Vec::new(),
     };
     let mut files: Vec<(String, Vec<u8>)> = vec![
@@ -783,6 +797,9 @@ pub fn write_pfm_bytes(f: &Film, out: &mut Vec<u8>) {
 /// `strahl converge`: run, print the series, the slopes and the savings.
 pub fn run(a: ConvergeArgs) -> Result<i32> {
     let rep = converge(&a)?;
+    for n in &rep.notes {
+        eprintln!("note: {n}");
+    }
     println!(
         "{}: {} x {}, {} threads, seed {}",
         rep.scene, rep.width, rep.height, rep.threads, rep.seed
