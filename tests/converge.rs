@@ -291,6 +291,17 @@ fn imgdiff_of_images() {
     let want = (4.0 * 0.0625 / 60.0f64).sqrt();
     assert!((d.rmse - want).abs() < 1e-6, "{} {want}", d.rmse);
 
+    // EXR: the same pixels as the PFM.
+    let exr = base.join("a.exr");
+    let raw: Vec<f32> = fa.pixels.iter().flat_map(|p| p.to_array()).collect();
+    image::Rgb32FImage::from_raw(5, 4, raw)
+        .unwrap()
+        .save(&exr)
+        .unwrap();
+    let d = converge::imgdiff(&qa, &exr, 0).unwrap();
+    assert_eq!((d.kind.as_str(), d.rmse), ("float", 0.0));
+    assert_eq!(converge::read_float_image(&exr).unwrap(), fa);
+
     // Mismatches are errors.
     let e = converge::imgdiff(&pa, &qa, 0).unwrap_err().to_string();
     assert!(e.contains("size"), "{e}");
