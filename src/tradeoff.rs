@@ -256,7 +256,11 @@ fn aimed_rays(
         for k in 0..edges {
             let (a, b) = interior[rng.below(interior.len() as u64) as usize];
             let (a, b) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-            let s = if k.is_multiple_of(2) { 0.5 } else { rng.next_f32() };
+            let s = if k.is_multiple_of(2) {
+                0.5
+            } else {
+                rng.next_f32()
+            };
             let p = a + (b - a) * s;
             let o = origin(rng);
             push(o, p - o, rays);
@@ -289,7 +293,11 @@ pub fn icosphere_case(level: u32, offset: f32, seed: u64) -> HoleCase {
     let mut k = 0u32;
     let origin = move |rng: &mut SplitMix64| {
         k += 1;
-        if k.is_multiple_of(2) { center } else { inside(rng) }
+        if k.is_multiple_of(2) {
+            center
+        } else {
+            inside(rng)
+        }
     };
     aimed_rays(&mesh, origin, 1000, 1500, &mut rng, &mut rays, &mut aimed);
     HoleCase {
@@ -461,32 +469,6 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
                 cs.push(Contender::strahl(e, m.name())?);
             }
         }
-        let refs: Vec<&Contender> = cs.iter().collect();
-        let sp = speeds(&refs, &chosen, o.passes);
-        let mut tri_rows = Vec::new();
-        for (k, c) in cs.iter().enumerate() {
-            let hs: Vec<&HoleRow> = holes
-                .iter()
-                .filter(|h| h.triangle == c.triangle && h.mode == c.mode)
-                .collect();
-            let sum = |f: &dyn Fn(&HoleRow) -> usize| hs.iter().map(|h| f(h)).sum::<usize>();
-            let (rays, misses) = (sum(&|h| h.rays), sum(&|h| h.misses));
-            let (ar, am) = (sum(&|h| h.aimed_rays), sum(&|h| h.aimed_misses));
-            tri_rows.push(TriRow {
-                triangle: c.triangle.clone(),
-                mode: c.mode.clone(),
-                rays,
-                misses,
-                hole_rate: misses as f64 / rays.max(1) as f64,
-                aimed_rays: ar,
-                aimed_misses: am,
-                aimed_hole_rate: am as f64 / ar.max(1) as f64,
-                mrays_per_s: sp[k].0,
-                set_mrays_per_s: sp[k].1.clone(),
-            });
-        }
-        drop(cs);
-        drop(engines);
         // ---- builders
         let builds = o.passes.clamp(1, 3);
         let mut bengines = Vec::new();
@@ -521,8 +503,33 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
             .iter()
             .map(|e| Contender::strahl(e, bmode.name()))
             .collect::<Result<_>>()?;
-        let brefs: Vec<&Contender> = bcs.iter().collect();
-        for (row, (all, per)) in brows.iter_mut().zip(speeds(&brefs, &chosen, o.passes)) {
+        // ---- one interleaved timing of every contender, so that load on
+        // the machine falls on all of them alike
+        let refs: Vec<&Contender> = cs.iter().chain(&bcs).collect();
+        let sp = speeds(&refs, &chosen, o.passes);
+        let mut tri_rows = Vec::new();
+        for (k, c) in cs.iter().enumerate() {
+            let hs: Vec<&HoleRow> = holes
+                .iter()
+                .filter(|h| h.triangle == c.triangle && h.mode == c.mode)
+                .collect();
+            let sum = |f: &dyn Fn(&HoleRow) -> usize| hs.iter().map(|h| f(h)).sum::<usize>();
+            let (rays, misses) = (sum(&|h| h.rays), sum(&|h| h.misses));
+            let (ar, am) = (sum(&|h| h.aimed_rays), sum(&|h| h.aimed_misses));
+            tri_rows.push(TriRow {
+                triangle: c.triangle.clone(),
+                mode: c.mode.clone(),
+                rays,
+                misses,
+                hole_rate: misses as f64 / rays.max(1) as f64,
+                aimed_rays: ar,
+                aimed_misses: am,
+                aimed_hole_rate: am as f64 / ar.max(1) as f64,
+                mrays_per_s: sp[k].0,
+                set_mrays_per_s: sp[k].1.clone(),
+            });
+        }
+        for (row, (all, per)) in brows.iter_mut().zip(sp[cs.len()..].iter().cloned()) {
             row.mrays_per_s = all;
             row.set_mrays_per_s = per;
         }
