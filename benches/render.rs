@@ -1,0 +1,107 @@
+//! The renderer: whole renders of the scenes in scenes/ at 64 x 64 (in rays
+//! per second), the distribution path against the Whitted path on a scene
+//! that needs none of it, and the samplers themselves (in samples per
+//! second).
+//!
+//! - `render/scene/<name>`: `card` (64 random samples: area light and
+//!   lens), `distribution` (every effect), `whitted` (1 sample);
+//! - `render/path/<whitted|distribution>`: scenes/whitted.toml at 4
+//!   jittered samples through the specialised path and through the
+//!   distribution path forced on (`general_distribution`): what the
+//!   distribution machinery costs a scene that does not use it;
+//! - `render/sampler/<kind>`: 2D samples of 64 per pixel, pixel and lens
+//!   dimensions; `render/poisson-bank/<spp>`: making the Poisson patterns.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Duration;
+use strahl::render::sampling::{Sampler, SamplerKind, dim};
+use strahl::render::{self, RenderOptions};
+use strahl::scene;
+
+fn load(name: &str) -> scene::Scene {
+    scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenes/{name}.toml")))
+        .expect("scene")
+}
+
+fn bench_scenes(c: &mut Criterion) {
+    let mut g = c.benchmark_group("render/scene");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    for name in ["card", "distribution", "whitted"] {
+        let sc = load(name);
+        let mut o = RenderOptions::of(&sc);
+        let (w, h) = (64, 64 * sc.settings.height / sc.settings.width);
+        (o.width, o.height) = (w, h.max(1));
+        let accel = render::accel::SceneAccel::build(&sc).unwrap();
+        let rays = render::render_with(&sc, &accel, &o, &|_| {}, &|_| {})
+            .unwrap()
+            .stats
+            .rays
+            .total();
+        g.throughput(Throughput::Elements(rays));
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(render::render_with(&sc, &accel, &o, &|_| {}, &|_| {}).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+fn bench_paths(c: &mut Criterion) {
+    let mut g = c.benchmark_group("render/path");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    let sc = load("whitted");
+    let mut o = RenderOptions::of(&sc);
+    (o.width, o.height, o.spp, o.sampler) = (64, 64, 4, SamplerKind::Jitter);
+    let accel = render::accel::SceneAccel::build(&sc).unwrap();
+    for (name, general) in [("whitted", false), ("distribution", true)] {
+        let opts = RenderOptions {
+            general_distribution: general,
+            ..o
+        };
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(render::render_with(&sc, &accel, &opts, &|_| {}, &|_| {}).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+fn bench_samplers(c: &mut Criterion) {
+    let mut g = c.benchmark_group("render/sampler");
+    let spp = 64u32;
+    g.throughput(Throughput::Elements(2 * 16 * 16 * spp as u64));
+    for kind in [
+        SamplerKind::Grid,
+        SamplerKind::Random,
+        SamplerKind::Poisson,
+        SamplerKind::Jitter,
+        SamplerKind::Hammersley,
+    ] {
+        let s = Sampler::new(kind, spp, 1).unwrap();
+        g.bench_function(BenchmarkId::from_parameter(kind.name()), |b| {
+            b.iter(|| {
+                let mut acc = glam::Vec2::ZERO;
+                for py in 0..16 {
+                    for px in 0..16 {
+                        for i in 0..spp {
+                            acc += s.get(px, py, i, dim::PIXEL) + s.get(px, py, i, dim::LENS);
+                        }
+                    }
+                }
+                black_box(acc)
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("render/poisson-bank");
+    g.sample_size(10);
+    for spp in [16u32, 256] {
+        g.bench_function(BenchmarkId::from_parameter(spp), |b| {
+            b.iter(|| black_box(Sampler::new(SamplerKind::Poisson, spp, 7).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_scenes, bench_paths, bench_samplers);
+criterion_main!(benches);
