@@ -904,3 +904,114 @@ fn the_full_card_renders_with_soft_shadows_and_depth_of_field() {
             .all(|p| p.is_finite() && p.min_element() >= 0.0)
     );
 }
+
+// ------------------------------------------- the motion layer's oracle
+
+#[test]
+fn the_motion_layer_agrees_with_brute_force_at_every_time() {
+    use strahl::geometry::Watertight;
+    use strahl::geometry::procedural::{SplitMix64, icosphere};
+    use strahl::geometry::sphere::Sphere;
+    use strahl::math::Ray;
+    use strahl::render::motion::MotionLayer;
+    use strahl::scene::{MovingMesh, MovingSphere};
+    use strahl::trace::Intersector;
+    use strahl::trace::brute::Brute;
+
+    // Two moving spheres and two moving icosphere instances, against brute
+    // force on the geometry placed at each ray's time.
+    let mut sc = parse(EDGE);
+    sc.camera.shutter = [0.0, 2.0];
+    sc.moving_spheres = vec![
+        MovingSphere {
+            sphere: Sphere::new(Vec3::new(-2.0, 0.0, 0.0), 0.8),
+            velocity: Vec3::new(1.5, 0.2, 0.0),
+            material: 0,
+        },
+        MovingSphere {
+            sphere: Sphere::new(Vec3::new(2.0, 1.0, -1.0), 0.5),
+            velocity: Vec3::new(-1.0, 0.0, 0.5),
+            material: 0,
+        },
+    ];
+    let ico = icosphere(2, 0.7);
+    let offsets = [Vec3::new(0.0, -1.5, 0.0), Vec3::new(1.0, 1.5, 0.5)];
+    sc.moving_meshes = offsets
+        .iter()
+        .map(|&o| {
+            let mut m = ico.clone();
+            for p in &mut m.positions {
+                *p += o;
+            }
+            MovingMesh {
+                materials: vec![0; m.len()],
+                mesh: m,
+                velocity: Vec3::new(0.7, -0.3, 0.2),
+            }
+        })
+        .collect();
+    sc.update_features();
+    let layer = MotionLayer::build(&sc).unwrap().expect("a motion layer");
+    let mut rng = SplitMix64::new(5);
+    let mut u = || (rng.next_u64() >> 40) as f32 / 16_777_216.0;
+    let (mut hits, mut n) = (0, 0);
+    for _ in 0..4000 {
+        let time = 2.0 * u();
+        let org = Vec3::new(6.0 * u() - 3.0, 6.0 * u() - 3.0, 6.0);
+        let target = Vec3::new(5.0 * u() - 2.5, 4.0 * u() - 2.0, 0.0);
+        let ray = Ray::new(org, (target - org).normalize(), 0.0, f32::INFINITY);
+        // Brute force at `time`.
+        let mut best = f32::INFINITY;
+        for m in &sc.moving_spheres {
+            let s = Sphere::new(m.sphere.center + m.velocity * time, m.sphere.radius);
+            if let Some(h) = s.intersect(&ray, best) {
+                best = best.min(h.t);
+            }
+        }
+        for m in &sc.moving_meshes {
+            let mut placed = m.mesh.clone();
+            for p in &mut placed.positions {
+                *p += m.velocity * time;
+            }
+            let h = Brute::<Watertight>::new(&placed).first_hit(&ray);
+            if h.is_hit() {
+                best = best.min(h.t);
+            }
+        }
+        let got = layer.trace::<false>(&ray, time, f32::INFINITY);
+        let any = layer.trace::<true>(&ray, time, f32::INFINITY).is_some();
+        n += 1;
+        match got {
+            Some(s) => {
+                hits += 1;
+                // Moving the ray instead of the mesh rounds differently: a few ulps.
+                assert!(
+                    (s.t - best).abs() <= 1e-5 * best.max(1.0),
+                    "t {} vs brute force {best}",
+                    s.t
+                );
+                assert!(any);
+            }
+            None => {
+                assert!(best.is_infinite(), "missed a hit at {best}");
+                assert!(!any);
+            }
+        }
+        // Bounded by a static hit in front: nothing behind it.
+        assert!(layer.trace::<false>(&ray, time, best * 0.5).is_none() || best.is_infinite());
+    }
+    assert!(hits > n / 5, "{hits} of {n} rays hit");
+    // Invalid rays miss.
+    for r in [
+        Ray::new(Vec3::NAN, Vec3::Z, 0.0, f32::INFINITY),
+        Ray::new(Vec3::ZERO, Vec3::ZERO, 0.0, f32::INFINITY),
+        Ray::new(
+            Vec3::ZERO,
+            Vec3::new(f32::INFINITY, 0.0, 0.0),
+            0.0,
+            f32::INFINITY,
+        ),
+    ] {
+        assert!(layer.trace::<false>(&r, 0.5, f32::INFINITY).is_none());
+    }
+}
