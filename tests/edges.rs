@@ -1362,15 +1362,33 @@ struct Degen {
     worst_bytes: (f64, String),
     over_depth: Vec<String>,
     refused: Vec<String>,
+    /// `(structure, build seconds)`.
+    builds: Vec<(String, f64)>,
     wrong: usize,
     runs: usize,
 }
 
+/// Run a build on a rayon pool of its own (all cores) and time it. On the
+/// global pool a build's `join` can wait behind another test's long
+/// parallel loop (the test harness runs tests side by side): the kd-tree on
+/// 100k triangles in one plane took 26 s instead of 0.6 s that way, and the
+/// binary BVH 8 s instead of 0.05 s. The cores are still shared with the
+/// other tests.
+fn timed_build<R: Send>(build: impl FnOnce() -> R + Send) -> (R, f64) {
+    strahl::engine::with_threads(0, || {
+        let t = Instant::now();
+        let r = build();
+        (r, t.elapsed().as_secs_f64())
+    })
+    .expect("a rayon pool")
+}
+
 /// Build every accelerator over `mesh` (through the engine, so that a build
-/// error is an answer: bounded memory may mean a refusal) except those named
-/// in `skip`, validate it, record depth and bytes, and check `rays` against
+/// error is an answer: bounded memory may mean a refusal), validate it, record depth and bytes, and check `rays` against
 /// brute force.
-fn degen_case(mesh: &TriangleMesh, rays: &[Ray], skip: &[&str]) -> Degen {
+// `(&Check(a))`: the borrow picks the specialised impl (autoref).
+#[allow(clippy::needless_borrow)]
+fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
     let mut d = Degen::default();
     let t = Instant::now();
     let want = brute_hits::<Watertight>(mesh, rays);
@@ -1381,30 +1399,37 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray], skip: &[&str]) -> Degen {
     ));
     let n = mesh.len().max(1) as f64;
     for &kind in AccelKind::value_variants() {
-        if kind == AccelKind::Brute || skip.contains(&kind.name()) {
+        if kind == AccelKind::Brute {
             continue;
         }
-        let t = Instant::now();
-        let e = match Engine::build(
-            mesh,
-            kind,
-            strahl::engine::TriKind::Watertight,
-            &BuildOptions::default(),
-        ) {
+        let (e, secs) = timed_build(|| {
+            Engine::build(
+                mesh,
+                kind,
+                strahl::engine::TriKind::Watertight,
+                &BuildOptions::default(),
+            )
+        });
+        let e = match e {
             Ok(e) => e,
             Err(err) => {
                 d.refused.push(format!("{}: {err}", kind.name()));
                 continue;
             }
         };
-        let secs = t.elapsed().as_secs_f64();
         let name = kind.name();
+        d.builds.push((name.to_string(), secs));
         verbose(&format!("{} tris: {name} built in {secs:.2}s", mesh.len()));
         strahl::dispatch!(e, |a| {
+            let t = Instant::now();
             if let Err(m) = (&Check(a)).validate(mesh) {
                 d.wrong += 1;
                 d.over_depth.push(format!("{name}: invalid: {m}"));
             }
+            verbose(&format!(
+                "  {name} validated in {:.2}s",
+                t.elapsed().as_secs_f64()
+            ));
             if let Some((depth, limit, bytes)) = (&Check(a)).stats() {
                 let bpt = bytes as f64 / n;
                 d.lines
@@ -1454,9 +1479,8 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray], skip: &[&str]) -> Degen {
             algorithm: alg,
             ..Default::default()
         };
-        let t = Instant::now();
-        let b = strahl::accel::build::build_mesh(mesh, &opts).unwrap();
-        let secs = t.elapsed().as_secs_f64();
+        let (b, secs) = timed_build(|| strahl::accel::build::build_mesh(mesh, &opts));
+        let b = b.unwrap();
         if let Err(m) = validate_bvh2(&b, mesh) {
             d.wrong += 1;
             d.over_depth
@@ -1570,11 +1594,12 @@ fn degenerate_mesh(k: usize) -> (String, TriangleMesh, usize) {
     }
 }
 
-/// One degenerate mesh over every accelerator but `skip`, as a table row.
-fn degenerate_row(k: usize, skip: &[&str]) -> Row {
+/// One degenerate mesh over every accelerator, as a table row, with each
+/// structure's build seconds.
+fn degenerate_row(k: usize) -> (Row, Vec<(String, f64)>) {
     let (label, mesh, nrays) = degenerate_mesh(k);
     let rays = rays_at_mesh(&mesh, nrays, 100 + k as u64);
-    let d = degen_case(&mesh, &rays, skip);
+    let d = degen_case(&mesh, &rays);
     for l in &d.over_depth {
         eprintln!("{label}: {l}");
     }
@@ -1589,23 +1614,14 @@ fn degenerate_row(k: usize, skip: &[&str]) -> Row {
     if !d.refused.is_empty() {
         figure.push_str(&format!("; refused: {}", d.refused.join("; ")));
     }
-    if !skip.is_empty() {
-        figure.push_str(&format!(
-            "; not built: {} (see the ignored test)",
-            skip.join(", ")
-        ));
-    }
-    Row::new(
+    let row = Row::new(
         format!("6. {label} ({} triangles)", mesh.len()),
         figure,
         "depth within each limit, ≤ 1 KiB per triangle, valid, agrees with brute force",
         ok,
-    )
+    );
+    (row, d.builds)
 }
-
-/// The grids are left out on the fan and the copies: their builds visit
-/// every cell of each triangle's bounding box (see the ignored test below).
-const SLOW_GRIDS: [&str; 2] = ["grid", "grid2"];
 
 /// Zero-area triangles, duplicates, all triangles in one plane, and a
 /// million triangles sharing one point (a fan around a shared corner, one
@@ -1621,15 +1637,29 @@ fn degenerate() -> &'static [Row] {
 }
 
 fn degenerate_small() -> &'static [Row] {
-    once!((0..3).map(|k| degenerate_row(k, &[])).collect())
+    once!((0..3).map(|k| degenerate_row(k).0).collect())
+}
+
+/// The million-triangle rows, and `(case, structure, build seconds)`.
+type Million = (Vec<Row>, Vec<(String, String, f64)>);
+
+fn million() -> &'static Million {
+    static CELL: OnceLock<Million> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let mut m = Million::default();
+        for k in 3..6 {
+            let (row, builds) = degenerate_row(k);
+            for (name, secs) in builds {
+                m.1.push((row.case.clone(), name, secs));
+            }
+            m.0.push(row);
+        }
+        m
+    })
 }
 
 fn degenerate_million() -> &'static [Row] {
-    once!(vec![
-        degenerate_row(3, &SLOW_GRIDS),
-        degenerate_row(4, &SLOW_GRIDS),
-        degenerate_row(5, &[]),
-    ])
+    &million().0
 }
 
 #[test]
@@ -1642,41 +1672,29 @@ fn degenerate_million_triangles_sharing_a_point() {
     assert_rows(degenerate_million());
 }
 
-/// The uniform and the two-level grid on the fan and the copies: a grid
-/// build visits every cell of each triangle's bounding box (and tests the
-/// triangle against it) before the reference limit can refuse, so its time
-/// grows with the sum of the boxes' cells: on fans of 2^12, 2^14 and 2^16
-/// slivers the grid took 0.1, 0.9 and 10.6 s and the two-level grid 0.5, 18
-/// and 186 s; 2^20 copies of one triangle ran for over 10 minutes.
+/// The grid builds on the million-triangle meshes take seconds. They used
+/// to visit every cell of each triangle's bounding box (and test the
+/// triangle against it) before the reference limit could refuse, so their
+/// time grew with the sum of the boxes' cells: on fans of 2^12, 2^14 and
+/// 2^16 slivers the grid took 0.1, 0.9 and 10.6 s and the two-level grid
+/// 0.5, 18 and 186 s, and 2^20 copies of one triangle ran for over 10
+/// minutes. Now a large box is narrowed to the triangle's rows, and the
+/// resolution is lowered until the insertion work is within
+/// `WORK_PER_TRI` per triangle (src/accel/grid).
 #[test]
-#[ignore = "bug: Grid/Grid2::build time grows with the sum of the triangles' bounding-box cells \
-            (src/accel/grid: Level::fill counts by visiting every cell of each bounding box); \
-            2^20 slivers sharing a corner or 2^20 copies of one triangle take minutes"]
 fn degenerate_grids_on_a_million_triangles() {
-    for k in [3, 4] {
-        let (label, mesh, _) = degenerate_mesh(k);
-        for name in SLOW_GRIDS {
-            let kind = AccelKind::value_variants()
-                .iter()
-                .copied()
-                .find(|a| a.name() == name);
-            let t = Instant::now();
-            let res = match kind {
-                Some(kind) => Engine::build(
-                    &mesh,
-                    kind,
-                    strahl::engine::TriKind::Watertight,
-                    &BuildOptions::default(),
-                )
-                .map(|_| ()),
-                None if name == "grid" => {
-                    Grid::<Watertight>::build(&mesh, &Default::default()).map(|_| ())
-                }
-                None => Grid2::<Watertight>::build(&mesh, &Default::default()).map(|_| ()),
-            };
-            let secs = t.elapsed().as_secs_f64();
-            eprintln!("{label}: {name} {secs:.1} s: {res:?}");
-            assert!(secs < 10.0, "{label}: {name} took {secs:.1} s");
-        }
+    let grids: Vec<_> = million()
+        .1
+        .iter()
+        .filter(|(_, name, _)| name.starts_with("grid"))
+        .collect();
+    assert_eq!(
+        grids.len(),
+        6,
+        "grid and grid2 on each million-triangle mesh"
+    );
+    for (case, name, secs) in grids {
+        eprintln!("{case}: {name} built in {secs:.2} s");
+        assert!(*secs < 10.0, "{case}: {name} took {secs:.1} s");
     }
 }

@@ -213,6 +213,8 @@ pub fn each_accel<T: TriangleTest, V: Visit>(
             &Run::ALL
         };
         strahl::dispatch!(e, |a| {
+            // `&Check(a)`: the borrow picks the specialised impl (autoref)
+            #[allow(clippy::needless_borrow)]
             (&Check(a))
                 .validate(mesh)
                 .map_err(|m| format!("{}: invalid structure: {m}", kind.name()))?;
@@ -553,9 +555,9 @@ pub fn family_row(family: &str, meshes: &[(String, TriangleMesh)], p: Placement)
         runs += f.runs;
         misses += f.misses;
         disagree += f.disagree;
-        for k in 0..4 {
-            by_kind[k].0 += f.fast_by_kind[k].0;
-            by_kind[k].1 += f.fast_by_kind[k].1;
+        for (sum, k) in by_kind.iter_mut().zip(f.fast_by_kind) {
+            sum.0 += k.0;
+            sum.1 += k.1;
         }
         let share = |m: usize| m as f64 / f.rays.max(1) as f64;
         if worst.1.is_empty() || share(f.fast_worst.0) > share(worst.0) {
@@ -607,7 +609,8 @@ pub fn boxes() -> Vec<(String, TriangleMesh)> {
 pub fn family_rows(family: &'static str) -> &'static [Row] {
     static ICO: OnceLock<Vec<Row>> = OnceLock::new();
     static BOX: OnceLock<Vec<Row>> = OnceLock::new();
-    let (cell, meshes): (&OnceLock<Vec<Row>>, fn() -> Vec<(String, TriangleMesh)>) = match family {
+    type Meshes = fn() -> Vec<(String, TriangleMesh)>;
+    let (cell, meshes): (&OnceLock<Vec<Row>>, Meshes) = match family {
         "icospheres" => (&ICO, icospheres),
         _ => (&BOX, boxes),
     };

@@ -4,13 +4,19 @@
 //!   `density · n` cells in all, shared out by the box's aspect (per axis
 //!   `e_a · ∛(density · n / V)`; flat axes get one cell and the rule is
 //!   applied to the others), capped at `max_cells` before anything is
-//!   allocated.
+//!   allocated, then lowered where inserting the triangles would cost more
+//!   than [`WORK_PER_TRI`] per triangle (and one per cell), so that a build
+//!   takes time and memory in proportion to its triangles whatever their
+//!   shape (`Level::build`).
 //! - Insertion: a triangle goes into every cell that it really overlaps
 //!   (Akenine-Möller's separating-axis test, `overlap`, against the cell
-//!   grown by a hair), not every cell of its bounding box. Cells are a
-//!   compressed list (offsets and one array of triangle numbers), filled in
-//!   two passes (count, then fill) so that the reference count is checked
-//!   before it is allocated.
+//!   grown by a hair), not every cell of its bounding box; a bounding box
+//!   of more than a few cells is narrowed slab by slab and row by row to
+//!   the triangle's clipped parts first, so that a triangle costs about the
+//!   cells it overlaps and the rows it crosses (`Level::candidates`).
+//!   Cells are a compressed list (offsets and one array of triangle
+//!   numbers), filled in two passes (count, then fill) so that the
+//!   reference count is checked before it is allocated.
 //! - Traversal: the 3D-DDA of Amanatides and Woo ("A Fast Voxel Traversal
 //!   Algorithm for Ray Tracing", Eurographics 1987): per axis the cell
 //!   index, the step and the `t` of the next crossing, always the nearest
@@ -47,6 +53,7 @@ mod two;
 
 pub use two::{Grid2, SUB_MIN, TOP_FACTOR};
 
+use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
 use crate::accel::kdtree::traverse::{Mailbox, T_UP, widen};
 use crate::accel::kdtree::{copy_triangles, finite};
 use crate::geometry::{TriangleMesh, TriangleTest};
@@ -70,13 +77,29 @@ const REF_LIMIT_FACTOR: usize = 64;
 /// 2^27 entries: 512 MiB of lists.
 const REF_LIMIT_MIN: usize = 1 << 27;
 
-/// The cells of the triangles' bounding boxes that a level's build may
-/// visit: `VISITS_PER_TRI` per triangle and one per cell
-/// ([`Level::fitted`]). Ordinary meshes at the default density visit 2–8
-/// per triangle; slivers across the box (a fan around a shared corner) or
-/// triangles repeated over the whole box visit thousands, and their
-/// resolution is lowered until they fit.
-const VISITS_PER_TRI: u64 = 16;
+/// The insertion work (cells offered, slabs and rows clipped) that a
+/// level's build may spend (`Level::build`): `WORK_PER_TRI` per triangle
+/// and one per cell. At the default density ordinary meshes cost 2–10 per
+/// triangle (the bunny 2.6, Sponza 4.3, the degenerate mix 10) and the
+/// random soup of large triangles 22, and keep their resolution; 2^20
+/// slivers from a shared corner cost 264 at the rule's 128³ cells and get
+/// 17³, 2^20 copies of one triangle cost 25 000 at 161 × 161 × 81 and get
+/// 4 × 4 × 1 (a build of a few seconds either way, where visiting every
+/// cell of the bounding boxes took minutes).
+pub const WORK_PER_TRI: u64 = 32;
+
+/// Triangles sampled for the estimate of a level's insertion work.
+const SAMPLE: usize = 4096;
+
+/// Bounding boxes of more cells than this are narrowed row by row before
+/// the cells are tested (`Level::candidates`).
+const NARROW_MIN: u64 = 8;
+
+/// The slabs and rows that narrowed insertion clips a triangle to are the
+/// cells' grown by this many slacks: more than the one slack of the
+/// overlap test (no point of the triangle in a grown cell is lost to a
+/// rounding), less than the two that validation allows.
+const BAND_GROWTH: f64 = 1.5;
 
 /// Options of the grid builds.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -283,95 +306,201 @@ impl Level {
     /// The cells a triangle is inserted into: those of its bounds (grown by
     /// the slack) that it overlaps, grown by the slack.
     pub fn for_each_cell(&self, t: &[Vec3; 3], mut f: impl FnMut(usize)) {
+        self.candidates(t, u64::MAX, |y, z, (x0, x1), test| {
+            for x in x0..=x1 {
+                if self.overlaps(t, [x, y, z], test) {
+                    f(self.index([x, y, z]));
+                }
+            }
+        });
+    }
+
+    /// Whether `t` overlaps cell `c` grown by the slack (`true` without the
+    /// test unless `test`).
+    #[inline]
+    fn overlaps(&self, t: &[Vec3; 3], c: [u32; 3], test: bool) -> bool {
+        !test || {
+            let (lo, hi) = overlap::grown(&self.cell_box(c), self.slack);
+            tri_box_overlap64(t, lo, hi)
+        }
+    }
+
+    /// The cells of a triangle's bounds (grown by the slack) that it may
+    /// overlap, by rows: `row(y, z, (x0, x1), test)`, where `test` says
+    /// whether the cells still need the overlap test. Returns the work:
+    /// cells offered and bands clipped; stops once it passes `limit`.
+    ///
+    /// Bounds of one cell need no test. Bounds of up to [`NARROW_MIN`]
+    /// cells are offered whole, for the test. Larger bounds are not walked
+    /// cell by cell: the triangle is clipped to each z slab, that polygon to
+    /// each y row, and the row's cells are those of the clipped polygon's x
+    /// extent (grown by the slack), the slab and row grown by
+    /// [`BAND_GROWTH`] slacks. Every point of the triangle in a cell grown
+    /// by one slack is kept (so every cell the triangle overlaps is listed),
+    /// and every cell offered holds a point of the triangle within
+    /// `BAND_GROWTH` slacks of it, the polygon being convex (so within the
+    /// two slacks that validation allows), without a test. A sliver across
+    /// the box or a large tilted triangle costs the cells it overlaps and
+    /// the rows it crosses, not the cells of its bounds.
+    fn candidates(
+        &self,
+        t: &[Vec3; 3],
+        limit: u64,
+        mut row: impl FnMut(u32, u32, (u32, u32), bool),
+    ) -> u64 {
         let b = Aabb::from_points(t);
         let s = self.slack as f32;
         let r = [0, 1, 2].map(|a| self.range(a, b.min[a] - s, b.max[a] + s));
-        let single = r.iter().all(|&(i, j)| i == j);
+        let n = r.map(|(i, j)| (j - i) as u64 + 1);
+        if n == [1; 3] {
+            row(r[1].0, r[2].0, r[0], false);
+            return 1;
+        }
+        if n[0] * n[1] * n[2] <= NARROW_MIN {
+            for z in r[2].0..=r[2].1 {
+                for y in r[1].0..=r[1].1 {
+                    row(y, z, r[0], true);
+                }
+            }
+            return n[0] * n[1] * n[2];
+        }
+        let g = BAND_GROWTH * self.slack;
+        let clips = std::cell::Cell::new(0u64);
+        // `p` cut to the band of cell `i` of axis `a` (grown by `g`), where
+        // it reaches out of the band
+        let narrow = |p: &Poly, a: usize, i: u32| {
+            let (lo, hi) = (self.plane(a, i) as f64 - g, self.plane(a, i + 1) as f64 + g);
+            match p.extent(a) {
+                Some((l, h)) if l < lo || h > hi => {
+                    clips.set(clips.get() + 1);
+                    p.band(a, (lo, hi))
+                }
+                _ => *p,
+            }
+        };
+        // the cells of axis `a` whose extent meets `p`'s, grown by the slack
+        // (none where `p` is empty or, beyond the box, meets none)
+        let cells = |p: &Poly, a: usize| {
+            let (lo, hi) = p.extent(a)?;
+            let (lo, hi) = (f32_down(lo) - s, f32_up(hi) + s);
+            (lo <= self.bounds.max[a] && hi >= self.bounds.min[a]).then(|| self.range(a, lo, hi))
+        };
+        let whole = Poly::triangle(t);
+        let mut offered = 0u64;
         for z in r[2].0..=r[2].1 {
-            for y in r[1].0..=r[1].1 {
-                for x in r[0].0..=r[0].1 {
-                    let c = [x, y, z];
-                    if !single {
-                        let (lo, hi) = overlap::grown(&self.cell_box(c), self.slack);
-                        if !tri_box_overlap64(t, lo, hi) {
-                            continue;
-                        }
-                    }
-                    f(self.index(c));
+            let slab = narrow(&whole, 2, z);
+            let Some((y0, y1)) = cells(&slab, 1) else {
+                continue;
+            };
+            for y in y0..=y1 {
+                let part = narrow(&slab, 1, y);
+                let Some(x) = cells(&part, 0) else {
+                    continue;
+                };
+                row(y, z, x, part.loose);
+                offered += (x.1 - x.0) as u64 + 1;
+                if offered + clips.get() > limit {
+                    return offered + clips.get();
                 }
             }
         }
+        offered + clips.get()
     }
 
-    /// The cells of the bounding boxes (grown by the slack) of `ids`: the
-    /// cells that [`for_each_cell`](Self::for_each_cell) visits, summed.
-    /// Counting stops once the sum passes `cap`; returns the sum and the
-    /// number of triangles counted.
-    fn bbox_cells(&self, tris: &[[Vec3; 3]], ids: &[u32], cap: u64) -> (u64, usize) {
-        let s = self.slack as f32;
-        let mut sum = 0u64;
-        for (k, &id) in ids.iter().enumerate() {
-            let b = Aabb::from_points(&tris[id as usize]);
-            sum += [0, 1, 2]
-                .map(|a| {
-                    let (i, j) = self.range(a, b.min[a] - s, b.max[a] + s);
-                    (j - i) as u64 + 1
-                })
-                .iter()
-                .product::<u64>();
-            if sum > cap {
-                return (sum, k + 1);
+    /// The insertion work of `ids` ([`candidates`](Self::candidates)),
+    /// estimated from every triangle or, past [`SAMPLE`] triangles, from
+    /// `SAMPLE` of them at a fixed stride; counting stops once the sample
+    /// passes its share of twice `cap` (the estimate is then a lower bound
+    /// above `cap`).
+    fn estimate(&self, tris: &[[Vec3; 3]], ids: &[u32], cap: u64) -> u64 {
+        let stride = ids.len().div_ceil(SAMPLE).max(1);
+        let sample = ids.len().div_ceil(stride);
+        let allowed = (2.0 * cap as f64 * sample as f64 / ids.len().max(1) as f64) as u64;
+        let (mut work, mut seen) = (0u64, 0u64);
+        for &id in ids.iter().step_by(stride) {
+            work += self.candidates(
+                &tris[id as usize],
+                allowed - work.min(allowed),
+                |_, _, _, _| {},
+            );
+            seen += 1;
+            if work > allowed {
+                break;
             }
         }
-        (sum, ids.len())
+        (work as f64 * ids.len() as f64 / seen.max(1) as f64) as u64
     }
 
-    /// A level over `bounds` for the triangles `ids` at resolution `res`,
-    /// or coarser: while the triangles' bounding boxes cover more than
-    /// `budget` cells and one per cell (what the build visits, and tests
-    /// each cell of against the triangle), every axis is scaled down by the
-    /// same factor, estimated from the overshoot (at most 0.9, so that
-    /// each round shrinks). At one cell the boxes cover one cell each, so
-    /// a budget of at least one per triangle always fits. Counting is
-    /// O(n) per round, and stops early past the budget.
-    pub fn fitted(
+    /// A level over `bounds` for the triangles `ids`, at resolution `res`
+    /// or coarser, with its lists: while inserting the triangles would cost
+    /// more than `budget` and one per cell (estimated first, then counted
+    /// exactly while filling, where more than twice that stops the fill),
+    /// every axis is scaled down by one factor, from the overshoot (at most
+    /// 0.9, so that each round shrinks). One cell costs one per triangle,
+    /// so a budget of at least one per triangle always ends.
+    pub fn build(
         bounds: Aabb,
         mut res: [u32; 3],
         tris: &[[Vec3; 3]],
         ids: &[u32],
         budget: u64,
-    ) -> Self {
-        loop {
-            let level = Level::new(bounds, res);
-            let cap = budget.saturating_add(level.cells() as u64);
-            let (sum, seen) = level.bbox_cells(tris, ids, cap);
-            if sum <= cap || res == [1; 3] {
-                return level;
-            }
-            let estimate = sum as f64 * ids.len() as f64 / seen.max(1) as f64;
+    ) -> crate::Result<Self> {
+        let shrink = |res: [u32; 3], cap: u64, work: f64| {
             let axes = res.iter().filter(|&&r| r > 1).count().max(1);
-            let f = (cap as f64 / estimate)
-                .powf(1.0 / axes as f64)
-                .min(0.9);
-            res = res.map(|r| ((r as f64 * f) as u32).max(1));
+            let f = (cap as f64 / work).powf(1.0 / axes.min(2) as f64).min(0.9);
+            res.map(|r| ((r as f64 * f) as u32).max(1))
+        };
+        loop {
+            let mut level = Level::new(bounds, res);
+            let cap = budget.saturating_add(level.cells() as u64);
+            if res != [1; 3] {
+                let est = level.estimate(tris, ids, cap);
+                if est > cap {
+                    res = shrink(res, cap, est as f64);
+                    continue;
+                }
+            }
+            match level.fill(tris, ids, cap.saturating_mul(2))? {
+                None => return Ok(level),
+                Some((work, seen)) => {
+                    let est = work as f64 * ids.len() as f64 / seen.max(1) as f64;
+                    res = shrink(res, cap, est);
+                }
+            }
         }
     }
 
     /// Fill the lists with `ids` (ascending), in two passes so that the
-    /// number of references is checked before the list is allocated.
-    pub fn fill(&mut self, tris: &[[Vec3; 3]], ids: &[u32]) -> crate::Result<()> {
+    /// number of references is checked before the list is allocated. When
+    /// the first pass's work passes `work_cap`, it stops and returns the
+    /// work and the triangles counted so far (the level stays empty).
+    fn fill(
+        &mut self,
+        tris: &[[Vec3; 3]],
+        ids: &[u32],
+        work_cap: u64,
+    ) -> crate::Result<Option<(u64, usize)>> {
         let cells = self.cells();
         let mut count = vec![0u32; cells + 1];
         let mut total = 0usize;
+        let mut work = 0u64;
         let limit = REF_LIMIT_FACTOR
             .saturating_mul(cells + ids.len())
             .max(REF_LIMIT_MIN)
             .min(u32::MAX as usize);
-        for &id in ids {
-            self.for_each_cell(&tris[id as usize], |c| {
-                count[c] += 1;
-                total += 1;
+        for (k, &id) in ids.iter().enumerate() {
+            let t = &tris[id as usize];
+            work += self.candidates(t, u64::MAX, |y, z, (x0, x1), test| {
+                for x in x0..=x1 {
+                    if self.overlaps(t, [x, y, z], test) {
+                        count[self.index([x, y, z])] += 1;
+                        total += 1;
+                    }
+                }
             });
+            if work > work_cap && self.res != [1; 3] {
+                return Ok(Some((work, k + 1)));
+            }
             if total > limit {
                 return Err(crate::Error::invalid(format!(
                     "the grid would hold more than {limit} triangle references; lower the density"
@@ -395,7 +524,7 @@ impl Level {
         }
         self.start = count;
         self.refs = refs;
-        Ok(())
+        Ok(None)
     }
 
     /// The `t` at which the ray crosses plane `i` of axis `a` (the box's
@@ -481,6 +610,88 @@ impl Level {
     }
 }
 
+/// Corners a [`Poly`] may hold: a convex polygon clipped by four planes
+/// has at most 7; roundings may add a few.
+const POLY_MAX: usize = 12;
+
+/// A convex polygon in `f64`: a triangle clipped by up to four planes.
+#[derive(Clone, Copy)]
+struct Poly {
+    n: usize,
+    p: [[f64; 3]; POLY_MAX],
+    /// A clip was skipped (too many corners): the polygon holds the part
+    /// it stands for, and more, and its cells need the overlap test.
+    loose: bool,
+}
+
+impl Poly {
+    fn triangle(t: &[Vec3; 3]) -> Self {
+        let mut p = [[0.0; 3]; POLY_MAX];
+        for (q, v) in p.iter_mut().zip(t) {
+            *q = [v.x as f64, v.y as f64, v.z as f64];
+        }
+        Poly {
+            n: 3,
+            p,
+            loose: false,
+        }
+    }
+
+    /// The part with `lo <= p[a] <= hi` (Sutherland–Hodgman on the two
+    /// planes; a crossing point is within a few `f64` ulps of the exact one).
+    fn band(&self, a: usize, (lo, hi): (f64, f64)) -> Self {
+        self.half(a, lo, false).half(a, hi, true)
+    }
+
+    /// The part with `p[a] <= plane` (`upper`) or `p[a] >= plane`.
+    fn half(&self, a: usize, plane: f64, upper: bool) -> Self {
+        let inside = |q: &[f64; 3]| if upper { q[a] <= plane } else { q[a] >= plane };
+        let mut out = Poly {
+            n: 0,
+            p: [[0.0; 3]; POLY_MAX],
+            loose: self.loose,
+        };
+        for i in 0..self.n {
+            let (u, v) = (self.p[i], self.p[(i + 1) % self.n]);
+            let (iu, iv) = (inside(&u), inside(&v));
+            let cross = iu != iv && u[a] != plane && v[a] != plane;
+            if out.n + iu as usize + cross as usize > POLY_MAX {
+                return Poly {
+                    loose: true,
+                    ..*self
+                };
+            }
+            if iu {
+                out.p[out.n] = u;
+                out.n += 1;
+            }
+            if cross {
+                // strictly on both sides: the denominator is not zero
+                let f = (plane - u[a]) / (v[a] - u[a]);
+                let mut q = [0.0; 3];
+                for k in 0..3 {
+                    q[k] = u[k] + f * (v[k] - u[k]);
+                }
+                q[a] = plane;
+                out.p[out.n] = q;
+                out.n += 1;
+            }
+        }
+        out
+    }
+
+    /// The extent on axis `a`, or `None` for the empty polygon.
+    fn extent(&self, a: usize) -> Option<(f64, f64)> {
+        (self.n > 0).then(|| {
+            self.p[..self.n]
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
+                    (lo.min(q[a]), hi.max(q[a]))
+                })
+        })
+    }
+}
+
 /// `t` rounded down by a few ulps (NaN for infinite `t`, which no
 /// comparison passes).
 #[inline(always)]
@@ -547,9 +758,7 @@ impl<T: TriangleTest> Grid<T> {
         let tris = copy_triangles(mesh)?;
         let (ids, bounds) = finite_ids(&tris);
         let res = resolution(ids.len(), &bounds, opts.density, opts.max_cells);
-        let budget = VISITS_PER_TRI * ids.len() as u64;
-        let mut level = Level::fitted(bounds, res, &tris, &ids, budget);
-        level.fill(&tris, &ids)?;
+        let level = Level::build(bounds, res, &tris, &ids, WORK_PER_TRI * ids.len() as u64)?;
         Ok(Grid {
             level,
             tris,
@@ -712,7 +921,10 @@ pub(crate) fn check_level(l: &Level, tris: &[[Vec3; 3]], what: &str) -> Result<(
 }
 
 /// Call `f` for every cell of `l` that `t` overlaps with the cell shrunk by
-/// the slack.
+/// the slack. Bounds of more than [`NARROW_MIN`] cells are narrowed to the
+/// triangle's part in each slab and row first, by the kd-tree's clipping
+/// (`clip_bounds`, whose bounds contain the exact part), not by the
+/// insertion's own polygons: a check independent of what it checks.
 pub(crate) fn covered(
     l: &Level,
     t: &[Vec3; 3],
@@ -720,14 +932,43 @@ pub(crate) fn covered(
 ) -> Result<(), String> {
     let b = Aabb::from_points(t);
     let r = [0, 1, 2].map(|a| l.range(a, b.min[a], b.max[a]));
-    for z in r[2].0..=r[2].1 {
-        for y in r[1].0..=r[1].1 {
-            for x in r[0].0..=r[0].1 {
-                let c = [x, y, z];
-                let (lo, hi) = overlap::grown(&l.cell_box(c), -l.slack);
-                if tri_box_overlap64(t, lo, hi) {
-                    f(l.index(c))?;
+    let mut test = |c: [u32; 3]| {
+        let (lo, hi) = overlap::grown(&l.cell_box(c), -l.slack);
+        if tri_box_overlap64(t, lo, hi) {
+            f(l.index(c))
+        } else {
+            Ok(())
+        }
+    };
+    let n: u64 = r.iter().map(|&(i, j)| (j - i) as u64 + 1).product();
+    if n <= NARROW_MIN {
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    test([x, y, z])?;
                 }
+            }
+        }
+        return Ok(());
+    }
+    let with = |b: &Aabb, a: usize, i: u32| {
+        let mut out = *b;
+        out.min[a] = l.plane(a, i);
+        out.max[a] = l.plane(a, i + 1);
+        out
+    };
+    for z in r[2].0..=r[2].1 {
+        let Some(slab) = clip_bounds(t, &with(&b, 2, z)) else {
+            continue;
+        };
+        let (y0, y1) = l.range(1, slab.min.y, slab.max.y);
+        for y in y0..=y1 {
+            let Some(part) = clip_bounds(t, &with(&slab, 1, y)) else {
+                continue;
+            };
+            let (x0, x1) = l.range(0, part.min.x, part.max.x);
+            for x in x0..=x1 {
+                test([x, y, z])?;
             }
         }
     }

@@ -12,8 +12,8 @@
 //! closest hit are shared by the two levels.
 
 use super::{
-    GRID_MAILBOX, GridOptions, Level, VISITS_PER_TRI, check_copy, check_level, covered, finite_ids, listed, lower,
-    overlap, resolution, test_list,
+    GRID_MAILBOX, GridOptions, Level, WORK_PER_TRI, check_copy, check_level, covered, finite_ids,
+    listed, lower, overlap, resolution, test_list,
 };
 use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
 use crate::accel::kdtree::copy_triangles;
@@ -34,6 +34,10 @@ pub const SUB_MIN: usize = 4;
 pub const TOP_FACTOR: f32 = 1.0 / 64.0;
 
 const NO_SUB: u32 = u32::MAX;
+
+/// The least share of insertion work per coarse list entry for which the
+/// fine grids are built.
+const SUB_WORK_MIN: f64 = 4.0;
 
 /// A two-level grid over a triangle mesh, with triangle test `T`. Owns a
 /// copy of the triangles.
@@ -88,14 +92,22 @@ impl<T: TriangleTest> Grid2<T> {
             opts.density * top_factor,
             opts.max_cells,
         );
-        let mut top = Level::fitted(bounds, res, &tris, &ids, VISITS_PER_TRI * ids.len() as u64);
-        top.fill(&tris, &ids)?;
+        let mut top = Level::build(bounds, res, &tris, &ids, WORK_PER_TRI * ids.len() as u64)?;
         let cells = top.cells();
-        // The fine grids share the coarse level's budget of visits, each in
-        // proportion to its list: together they visit at most
-        // `VISITS_PER_TRI` per triangle and one per fine cell, however many
-        // coarse cells each triangle lies in.
-        let per_ref = VISITS_PER_TRI as f64 * ids.len() as f64 / top.refs.len().max(1) as f64;
+        // The fine grids together get the coarse level's budget of work,
+        // each in proportion to its list: at most `WORK_PER_TRI` per
+        // triangle and one per cell in all, however many coarse cells each
+        // triangle lies in. Ordinary meshes lie in about 1.3 coarse cells per
+        // triangle, and their fine grids cost less than their share; where
+        // the share is below `SUB_WORK_MIN` per entry (slivers across many
+        // coarse cells), fine grids would be a few cells each, and the
+        // coarse level is left as it is.
+        let per_ref = WORK_PER_TRI as f64 * ids.len() as f64 / top.refs.len().max(1) as f64;
+        let sub_min = if per_ref < SUB_WORK_MIN {
+            usize::MAX
+        } else {
+            sub_min
+        };
         let mut budget = opts.max_cells.saturating_sub(cells);
         let mut sub_of = vec![NO_SUB; cells];
         let mut subs = Vec::new();
@@ -119,12 +131,11 @@ impl<T: TriangleTest> Grid2<T> {
             }
             let list = list.to_vec();
             let share = (per_ref * list.len() as f64) as u64;
-            let mut fine = Level::fitted(tight, res, &tris, &list, share);
+            let fine = Level::build(tight, res, &tris, &list, share)?;
             let n = fine.cells();
             if n < 2 {
                 continue;
             }
-            fine.fill(&tris, &list)?;
             budget -= n;
             *sub = subs.len() as u32;
             subs.push(fine);
