@@ -68,11 +68,13 @@ fn all_rows() -> Vec<Row> {
 fn table() {
     let rows = all_rows();
     let mut t = Table::new(&["case", "figure", "promise", "kept"]);
+    // `|` in a cell (|Δt|) would end it in Markdown
+    let cell = |s: &str| s.replace('|', "\\|");
     for r in &rows {
         t.row(vec![
-            r.case.clone(),
-            r.figure.clone(),
-            r.promise.clone(),
+            cell(&r.case),
+            cell(&r.figure),
+            cell(&r.promise),
             if r.ok { "yes" } else { "NO" }.into(),
         ]);
     }
