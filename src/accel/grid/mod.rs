@@ -989,6 +989,102 @@ pub(crate) fn listed(l: &Level, c: usize, id: u32, what: &str) -> Result<(), Str
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::procedural::SplitMix64;
+
+    /// The narrowed insertion against the plain walk over the bounding
+    /// box: every cell the triangle overlaps grown by the slack is listed,
+    /// and every listed cell is overlapped grown by two slacks, for large,
+    /// sliver and zero-area triangles that meet the box and reach out of it.
+    #[test]
+    fn narrowed_insertion_lists_what_the_box_walk_does() {
+        let mut rng = SplitMix64::new(3);
+        let l = Level::new(Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0)), [13, 9, 11]);
+        let mut narrowed = 0;
+        for k in 0..3000 {
+            let size = [2.0, 0.6, 0.1][k % 3];
+            let c = rng.point_in(Vec3::splat(-1.5), Vec3::splat(1.5));
+            let mut t = [0; 3].map(|_| c + rng.point_in(Vec3::splat(-size), Vec3::splat(size)));
+            match k % 5 {
+                0 => t[2] = t[1],                             // a segment
+                1 => t[2] = t[0] + (t[1] - t[0]) * 0.5,       // collinear
+                2 => t[1] = t[0] + Vec3::new(1e-6, 0.0, 0.0), // a sliver
+                _ => {}
+            }
+            // (a level holds triangles that meet its box)
+            if !tri_box_overlap64(&t, [-1.0; 3], [1.0; 3]) {
+                continue;
+            }
+            let mut got = Vec::new();
+            l.for_each_cell(&t, |c| got.push(c));
+            let b = Aabb::from_points(&t);
+            let s = l.slack as f32;
+            let r = [0, 1, 2].map(|a| l.range(a, b.min[a] - s, b.max[a] + s));
+            let cells: u32 = r.iter().map(|&(i, j)| j - i + 1).product();
+            narrowed += (cells as u64 > NARROW_MIN) as usize;
+            for z in r[2].0..=r[2].1 {
+                for y in r[1].0..=r[1].1 {
+                    for x in r[0].0..=r[0].1 {
+                        let (lo, hi) = overlap::grown(&l.cell_box([x, y, z]), l.slack);
+                        if tri_box_overlap64(&t, lo, hi) {
+                            assert!(
+                                got.contains(&l.index([x, y, z])),
+                                "{t:?} overlaps cell {:?} but is not listed",
+                                [x, y, z]
+                            );
+                        }
+                    }
+                }
+            }
+            for &c in &got {
+                let (lo, hi) = overlap::grown(&l.cell_box(l.coords(c)), 2.0 * l.slack);
+                assert!(
+                    tri_box_overlap64(&t, lo, hi),
+                    "{t:?} listed in cell {c}, which it misses"
+                );
+            }
+        }
+        assert!(narrowed > 500, "{narrowed} triangles narrowed");
+    }
+
+    /// A level's build stays within its budget: 2^14 slivers across the
+    /// box and 2^14 copies of one big triangle get coarser grids whose
+    /// insertion costs at most twice the budget, and are valid.
+    #[test]
+    fn builds_are_held_to_their_work_budget() {
+        let mut rng = SplitMix64::new(5);
+        let n = 1 << 14;
+        let fan: Vec<[Vec3; 3]> = (0..n)
+            .map(|_| {
+                let a = rng.point_in(Vec3::splat(-1.0), Vec3::splat(1.0));
+                [Vec3::ZERO, a, a * 1.01 + Vec3::splat(0.001)]
+            })
+            .collect();
+        let copies = vec![
+            [
+                Vec3::ZERO,
+                Vec3::new(1.0, 0.0, 0.25),
+                Vec3::new(0.0, 1.0, 0.5)
+            ];
+            n
+        ];
+        for tris in [fan, copies] {
+            let (ids, bounds) = finite_ids(&tris);
+            let rule = resolution(ids.len(), &bounds, 2.0, 1 << 24);
+            let budget = WORK_PER_TRI * n as u64;
+            let l = Level::build(bounds, rule, &tris, &ids, budget).unwrap();
+            let work: u64 = ids
+                .iter()
+                .map(|&id| l.candidates(&tris[id as usize], u64::MAX, |_, _, _, _| {}))
+                .sum();
+            assert!(l.cells() < rule.iter().map(|&r| r as usize).product::<usize>());
+            assert!(
+                work <= 2 * (budget + l.cells() as u64),
+                "{:?}: work {work} for budget {budget}",
+                l.res
+            );
+            check_level(&l, &tris, "level").unwrap();
+        }
+    }
 
     #[test]
     fn resolution_follows_the_aspect() {
