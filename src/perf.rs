@@ -1424,24 +1424,7 @@ fn growth_mesh(
 
 /// Least-squares slope of `y` on `x`; none under two distinct `x`.
 pub fn slope(points: &[(f64, f64)]) -> Option<f64> {
-    let pts: Vec<(f64, f64)> = points
-        .iter()
-        .copied()
-        .filter(|(x, y)| x.is_finite() && y.is_finite())
-        .collect();
-    let n = pts.len() as f64;
-    if pts.len() < 2 {
-        return None;
-    }
-    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
-    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    if sxx <= 1e-12 * n {
-        None
-    } else {
-        Some(sxy / sxx)
-    }
+    crate::plot::fit_line(points).map(|(b, _)| b)
 }
 
 /// The growth fits: per family and structure, the build-time exponent and

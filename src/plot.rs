@@ -434,6 +434,7 @@ pub fn fit_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
         .iter()
         .filter(|(x, y)| x.is_finite() && y.is_finite())
         .collect();
+    // (`strahl perf`'s growth fits and `strahl converge`'s slopes.)
     let n = pts.len() as f64;
     if pts.len() < 2 {
         return None;
@@ -442,7 +443,7 @@ pub fn fit_line(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    if sxx <= 1e-300 {
+    if sxx <= 1e-12 * n {
         return None;
     }
     let b = sxy / sxx;

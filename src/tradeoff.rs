@@ -166,20 +166,6 @@ pub struct TradeoffReport {
     pub files: Vec<PathBuf>,
 }
 
-fn rand_unit(rng: &mut SplitMix64) -> Vec3 {
-    loop {
-        let v = Vec3::new(
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-        );
-        let l = v.length_squared();
-        if l > 1e-4 && l <= 1.0 {
-            return v / l.sqrt();
-        }
-    }
-}
-
 /// The distance from `x` to the next f32 up.
 fn ulp(x: f32) -> f32 {
     let a = x.abs();
@@ -282,11 +268,11 @@ pub fn icosphere_case(level: u32, offset: f32, seed: u64) -> HoleCase {
     mesh.transform(scale, center);
     let mut rng = SplitMix64::new(seed ^ ((level as u64) << 32) ^ offset.to_bits() as u64);
     let inside =
-        move |rng: &mut SplitMix64| center + rand_unit(rng) * (0.5 * scale * rng.next_f32());
+        move |rng: &mut SplitMix64| center + rng.unit_vector() * (0.5 * scale * rng.next_f32());
     let (mut rays, mut aimed) = (Vec::new(), Vec::new());
     for _ in 0..1000 {
         let o = inside(&mut rng);
-        rays.push(Ray::new(o, rand_unit(&mut rng), 0.0, f32::INFINITY));
+        rays.push(Ray::new(o, rng.unit_vector(), 0.0, f32::INFINITY));
         aimed.push(false);
     }
     // From the centre (exact directions to the vertices) and from random points.
@@ -325,7 +311,7 @@ pub fn open_mesh_case(label: &str, mesh: TriangleMesh, seed: u64) -> HoleCase {
     let r = mesh.bounds().extent().min_element() * 0.05;
     let mut rng = SplitMix64::new(seed);
     let (mut rays, mut aimed) = (Vec::new(), Vec::new());
-    let origin = |rng: &mut SplitMix64| c + rand_unit(rng) * (r * rng.next_f32());
+    let origin = |rng: &mut SplitMix64| c + rng.unit_vector() * (r * rng.next_f32());
     aimed_rays(&mesh, origin, 3000, 3000, &mut rng, &mut rays, &mut aimed);
     HoleCase {
         label: label.to_string(),

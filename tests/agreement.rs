@@ -19,20 +19,6 @@ fn agree(a: &Hit, b: &Hit) -> bool {
             && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)))
 }
 
-fn rand_unit(rng: &mut SplitMix64) -> Vec3 {
-    loop {
-        let v = Vec3::new(
-            rng.next_f32() * 2.0 - 1.0,
-            rng.next_f32() * 2.0 - 1.0,
-            rng.next_f32() * 2.0 - 1.0,
-        );
-        let l = v.length_squared();
-        if l > 1e-4 && l <= 1.0 {
-            return v / l.sqrt();
-        }
-    }
-}
-
 /// Rays of several kinds around a mesh: from outside toward the centre,
 /// random inside the box, short segments, and axis-parallel ones with +0 and
 /// -0 components.
@@ -46,13 +32,13 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
         let inside = b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
         let ray = match i % 4 {
             0 => {
-                let o = c + rand_unit(&mut rng) * d;
+                let o = c + rng.unit_vector() * d;
                 let target =
                     b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
                 Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY)
             }
-            1 => Ray::new(inside, rand_unit(&mut rng), 0.0, f32::INFINITY),
-            2 => Ray::new(inside, rand_unit(&mut rng) * d, 0.01, 0.3),
+            1 => Ray::new(inside, rng.unit_vector(), 0.0, f32::INFINITY),
+            2 => Ray::new(inside, rng.unit_vector() * d, 0.01, 0.3),
             _ => {
                 let axis = (i / 4) % 3;
                 let mut dir = Vec3::splat(if (i / 12) % 2 == 0 { 0.0 } else { -0.0 });

@@ -27,10 +27,6 @@ use strahl::render::sampling::SamplerKind;
 use strahl::render::{self, Film, RenderOptions};
 use strahl::scene;
 
-fn unit(rng: &mut SplitMix64) -> f32 {
-    (rng.next_u64() >> 40) as f32 / 16_777_216.0
-}
-
 /// Rays from around the mesh's box towards points inside it, and from
 /// inside it in random directions.
 fn rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
@@ -40,7 +36,7 @@ fn rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
     (0..n)
         .map(|i| {
             let mut p =
-                || Vec3::new(unit(&mut rng), unit(&mut rng), unit(&mut rng)) - Vec3::splat(0.5);
+                || Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - Vec3::splat(0.5);
             let inside = c + p() * e;
             if i % 2 == 0 {
                 let org = c + p().normalize_or(Vec3::X) * e.length() * 1.5;

@@ -953,7 +953,7 @@ fn the_motion_layer_agrees_with_brute_force_at_every_time() {
     sc.update_features();
     let layer = MotionLayer::build(&sc).unwrap().expect("a motion layer");
     let mut rng = SplitMix64::new(5);
-    let mut u = || (rng.next_u64() >> 40) as f32 / 16_777_216.0;
+    let mut u = || rng.next_f32();
     let (mut hits, mut n) = (0, 0);
     for _ in 0..4000 {
         let time = 2.0 * u();

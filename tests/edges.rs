@@ -40,8 +40,7 @@ use strahl::report::Table;
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
 use watertight::{
-    Check, NoValidate, Row, Run, Validate, Visit, agree, assert_rows, each_accel, pct, rand_unit,
-    trace_run,
+    Check, NoValidate, Row, Run, Validate, Visit, agree, assert_rows, each_accel, pct, trace_run,
 };
 
 const EPS: f64 = f32::EPSILON as f64;
@@ -503,7 +502,7 @@ fn on_surface() -> &'static [Row] {
                     .map(|j| mesh.geometric_normal(j).normalize())
                     .collect();
                 let d = loop {
-                    let d = rand_unit(&mut rng);
+                    let d = rng.unit_vector();
                     let ok = around.iter().all(|m| {
                         let c = d.dot(*m);
                         (into && c < -0.05) || (!into && c > 0.05)
@@ -854,7 +853,7 @@ fn self_intersection() -> &'static [Row] {
                 let out = k % 2 == 0 || !closed;
                 let side = if out { n } else { -n };
                 let d = loop {
-                    let d = rand_unit(&mut rng);
+                    let d = rng.unit_vector();
                     if d.dot(side) > 0.05 {
                         break d;
                     }
@@ -1050,7 +1049,7 @@ fn bad_rays(n: usize, seed: u64) -> Vec<Ray> {
                 rng.range(-2.0, 2.0),
                 rng.range(-2.0, 2.0),
             );
-            let d = rand_unit(&mut rng);
+            let d = rng.unit_vector();
             let mut r = Ray::new(o, d, 0.0, inf);
             let a = i / 12 % 3;
             match i % 12 {
@@ -1158,7 +1157,7 @@ fn invalid_rays() -> &'static [Row] {
                     rng.range(-2.0, 2.0),
                     rng.range(-2.0, 2.0),
                 );
-                Ray::new(o, rand_unit(&mut rng), 0.0, f32::INFINITY)
+                Ray::new(o, rng.unit_vector(), 0.0, f32::INFINITY)
             })
             .collect();
         let mixed: Vec<Ray> = good.iter().zip(&bad).flat_map(|(g, b)| [*g, *b]).collect();
@@ -1515,7 +1514,7 @@ fn rays_at_mesh(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
     let size = b.extent().max_element().max(1e-3);
     (0..n)
         .map(|k| {
-            let o = c + rand_unit(&mut rng) * (2.0 * size);
+            let o = c + rng.unit_vector() * (2.0 * size);
             let target = if k % 4 == 3 {
                 b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
             } else {
@@ -1568,8 +1567,8 @@ fn degenerate_mesh(k: usize) -> (String, TriangleMesh, usize) {
             let mut fan = TriangleMesh::default();
             fan.positions.push(Vec3::ZERO);
             for i in 0..million {
-                let a = rand_unit(&mut rng);
-                let b = (a + rand_unit(&mut rng) * 0.02).normalize();
+                let a = rng.unit_vector();
+                let b = (a + rng.unit_vector() * 0.02).normalize();
                 fan.positions.push(a);
                 fan.positions.push(b);
                 fan.indices.push([0, 2 * i as u32 + 1, 2 * i as u32 + 2]);

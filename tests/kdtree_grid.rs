@@ -43,20 +43,6 @@ fn same(a: &Hit, b: &Hit) -> bool {
         && a.v.to_bits() == b.v.to_bits()
 }
 
-fn rand_unit(rng: &mut SplitMix64) -> Vec3 {
-    loop {
-        let v = Vec3::new(
-            rng.next_f32() * 2.0 - 1.0,
-            rng.next_f32() * 2.0 - 1.0,
-            rng.next_f32() * 2.0 - 1.0,
-        );
-        let l = v.length_squared();
-        if l > 1e-4 && l <= 1.0 {
-            return v / l.sqrt();
-        }
-    }
-}
-
 /// Rays of several kinds around a mesh (tests/agreement.rs's generator):
 /// from outside toward the centre, random inside the box, short segments,
 /// and axis-parallel ones with +0 and -0 components.
@@ -70,13 +56,13 @@ fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
         let inside = b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
         let ray = match i % 4 {
             0 => {
-                let o = c + rand_unit(&mut rng) * d;
+                let o = c + rng.unit_vector() * d;
                 let target =
                     b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
                 Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY)
             }
-            1 => Ray::new(inside, rand_unit(&mut rng), 0.0, f32::INFINITY),
-            2 => Ray::new(inside, rand_unit(&mut rng) * d, 0.01, 0.3),
+            1 => Ray::new(inside, rng.unit_vector(), 0.0, f32::INFINITY),
+            2 => Ray::new(inside, rng.unit_vector() * d, 0.01, 0.3),
             _ => {
                 let axis = (i / 4) % 3;
                 let mut dir = Vec3::splat(if (i / 12) % 2 == 0 { 0.0 } else { -0.0 });
@@ -178,16 +164,11 @@ fn packet_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
             }
             2 => Ray::new(
                 rng.point_in(b.min, b.max),
-                rand_unit(&mut rng),
+                rng.unit_vector(),
                 0.0,
                 f32::INFINITY,
             ),
-            3 => Ray::new(
-                rng.point_in(b.min, b.max),
-                rand_unit(&mut rng) * d,
-                1e-3,
-                0.5,
-            ),
+            3 => Ray::new(rng.point_in(b.min, b.max), rng.unit_vector() * d, 1e-3, 0.5),
             _ => match (i / 5) % 9 {
                 0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
                 1 => Ray::new(eye, Vec3::ZERO, 0.0, f32::INFINITY),
@@ -458,10 +439,10 @@ fn teapot_in_a_stadium() {
     for i in 0..2000 {
         let o = match i % 3 {
             0 => rng.point_in(Vec3::splat(-45.0), Vec3::splat(45.0)),
-            1 => centre + rand_unit(&mut rng) * 0.05,
-            _ => centre + rand_unit(&mut rng) * rng.range(0.011, 2.0),
+            1 => centre + rng.unit_vector() * 0.05,
+            _ => centre + rng.unit_vector() * rng.range(0.011, 2.0),
         };
-        let target = centre + rand_unit(&mut rng) * rng.range(0.0, 0.012);
+        let target = centre + rng.unit_vector() * rng.range(0.0, 0.012);
         rays.push(Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY));
     }
     let want = oracle::<Watertight>(&mesh, &rays);

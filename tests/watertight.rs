@@ -257,20 +257,6 @@ pub fn agree(a: &Hit, b: &Hit) -> bool {
             && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(b.t.abs())))
 }
 
-pub fn rand_unit(rng: &mut SplitMix64) -> Vec3 {
-    loop {
-        let v = Vec3::new(
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-        );
-        let l = v.length_squared();
-        if l > 1e-4 && l <= 1.0 {
-            return v / l.sqrt();
-        }
-    }
-}
-
 /// The distance from `x` to the next f32 up.
 pub fn ulp(x: f32) -> f32 {
     let a = x.abs();
@@ -356,10 +342,10 @@ pub fn interior_rays(
             kinds.push(k);
         }
     };
-    let inside = |rng: &mut SplitMix64| center + rand_unit(rng) * (0.5 * r * rng.next_f32());
+    let inside = |rng: &mut SplitMix64| center + rng.unit_vector() * (0.5 * r * rng.next_f32());
     for _ in 0..1000 {
         let o = inside(&mut rng);
-        push(o, rand_unit(&mut rng), RayKind::Random, &mut rays);
+        push(o, rng.unit_vector(), RayKind::Random, &mut rays);
     }
     // Vertices: from the centre (exact directions) and from random points.
     let nv = mesh.positions.len();

@@ -22,6 +22,15 @@ use std::collections::HashMap;
 
 use super::TriangleMesh;
 
+/// SplitMix64's output function: a 64-bit mix (also the stateless hash of
+/// the renderer's samplers).
+#[inline]
+pub fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// SplitMix64 (Steele, Lea, Flood 2014): a tiny, fast generator with a 64-bit
 /// state, good enough for test geometry and reproducible everywhere.
 #[derive(Clone, Debug)]
@@ -37,10 +46,22 @@ impl SplitMix64 {
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        mix64(self.state)
+    }
+
+    /// A uniformly distributed unit vector (rejection from the unit ball).
+    pub fn unit_vector(&mut self) -> Vec3 {
+        loop {
+            let v = Vec3::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+            );
+            let l = v.length_squared();
+            if l > 1e-4 && l <= 1.0 {
+                return v / l.sqrt();
+            }
+        }
     }
 
     /// Uniform in `[0, 1)`, on the 2^-24 grid (exact in f32).

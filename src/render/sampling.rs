@@ -320,13 +320,7 @@ pub fn pixel_sample(i: u32, n: u32) -> Vec2 {
     hammersley(i, n)
 }
 
-/// A 64-bit mix (the finaliser of SplitMix64).
-#[inline]
-pub fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
+pub use crate::geometry::procedural::mix64;
 
 #[inline]
 pub fn hash3(a: u64, b: u64, c: u64) -> u64 {
