@@ -18,12 +18,12 @@ use std::path::PathBuf;
 use std::time::Duration;
 use strahl::accel::grid::{Grid, Grid2, GridOptions};
 use strahl::accel::kdtree::{KdOptions, KdTree};
+use strahl::accel::registry::{AccelKind, Engine, TriKind};
 use strahl::accel::{BuildOptions, Bvh4};
-use strahl::bench::{MeshSpec, load_mesh, make_sets};
-use strahl::engine::{AccelKind, Engine, TriKind};
 use strahl::geometry::{TriangleMesh, Watertight};
 use strahl::io::rays::{Answer, RaySet};
 use strahl::io::raysets::{SET_NAMES, StandardSets};
+use strahl::measure::bench::{MeshSpec, load_mesh, make_sets};
 use strahl::trace::Intersector;
 
 /// Pixels per side of the primary set (the other sets follow from it).
@@ -141,11 +141,11 @@ fn meshes() -> Vec<MeshSpec> {
             Err(e) => eprintln!("accels bench: skipping the bunny: {}: {e}", bunny.display()),
         }
     }
-    match load_mesh(strahl::bench::DEFAULT_MESH) {
+    match load_mesh(strahl::measure::bench::DEFAULT_MESH) {
         Ok(spec) => specs.push(spec),
         Err(e) => eprintln!(
             "accels bench: skipping {}: {e}",
-            strahl::bench::DEFAULT_MESH
+            strahl::measure::bench::DEFAULT_MESH
         ),
     }
     specs

@@ -49,7 +49,7 @@ fn meshes() -> Vec<(String, TriangleMesh)> {
             path.display()
         );
     } else {
-        match strahl::bench::load_mesh(&path.to_string_lossy()) {
+        match strahl::measure::bench::load_mesh(&path.to_string_lossy()) {
             Ok(spec) => out.push(("bunny".to_string(), spec.mesh)),
             Err(e) => eprintln!("build bench: skipping the bunny: {}: {e}", path.display()),
         }

@@ -33,7 +33,7 @@ fn bench_scenes(c: &mut Criterion) {
         let mut o = RenderOptions::of(&sc);
         let (w, h) = (64, 64 * sc.settings.height / sc.settings.width);
         (o.width, o.height) = (w, h.max(1));
-        let accel = render::accel::SceneAccel::build(&sc).unwrap();
+        let accel = render::tracer::SceneAccel::build(&sc).unwrap();
         let rays = render::render_with(&sc, &accel, &o, &|_| {}, &|_| {})
             .unwrap()
             .stats
@@ -53,7 +53,7 @@ fn bench_paths(c: &mut Criterion) {
     let sc = load("whitted");
     let mut o = RenderOptions::of(&sc);
     (o.width, o.height, o.spp, o.sampler) = (64, 64, 4, SamplerKind::Jitter);
-    let accel = render::accel::SceneAccel::build(&sc).unwrap();
+    let accel = render::tracer::SceneAccel::build(&sc).unwrap();
     for (name, general) in [("whitted", false), ("distribution", true)] {
         let opts = RenderOptions {
             general_distribution: general,

@@ -17,16 +17,16 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Duration;
+use strahl::accel::registry::Mode;
+use strahl::accel::registry::{AccelKind, Engine, TriKind};
 use strahl::accel::{BuildOptions, Bvh2, Bvh4};
-use strahl::bench::{MeshSpec, load_mesh, make_sets};
-use strahl::engine::Mode;
-use strahl::engine::{AccelKind, Engine, TriKind};
 use strahl::geometry::{Fast, TriangleMesh, Watertight};
 use strahl::io::rays::{Answer, RaySet};
 use strahl::io::raysets::{SET_NAMES, StandardSets};
 use strahl::math::Hit;
+use strahl::math::packet::Packet8;
+use strahl::measure::bench::{MeshSpec, load_mesh, make_sets};
 use strahl::trace::Intersector;
-use strahl::trace::packet8::Packet8;
 use strahl::trace::stream;
 
 /// Pixels per side of the primary set (the other sets follow from it).
@@ -132,9 +132,12 @@ fn meshes() -> Vec<MeshSpec> {
             Err(e) => eprintln!("trace bench: skipping the bunny: {}: {e}", bunny.display()),
         }
     }
-    match load_mesh(strahl::bench::DEFAULT_MESH) {
+    match load_mesh(strahl::measure::bench::DEFAULT_MESH) {
         Ok(spec) => specs.push(spec),
-        Err(e) => eprintln!("trace bench: skipping {}: {e}", strahl::bench::DEFAULT_MESH),
+        Err(e) => eprintln!(
+            "trace bench: skipping {}: {e}",
+            strahl::measure::bench::DEFAULT_MESH
+        ),
     }
     specs
 }

@@ -19,23 +19,17 @@
 //!   into the kernels as a type parameter.
 
 pub mod accel;
-pub mod bench;
 pub mod cli;
-pub mod converge;
-pub mod engine;
 pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod math;
-pub mod perf;
-pub mod plot;
+pub mod measure;
 pub mod render;
-pub mod report;
 pub mod scene;
 pub mod trace;
-pub mod tradeoff;
 
-#[cfg(feature = "embree")]
+#[cfg(embree)]
 pub mod embree;
 
 pub use error::{Error, Result};

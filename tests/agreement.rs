@@ -5,8 +5,9 @@
 use glam::Vec3;
 use strahl::accel::validate::{validate_bvh2, validate_bvh4};
 use strahl::accel::{Algorithm, BuildOptions, Bvh2, Bvh4, Bvh8};
-use strahl::geometry::procedural::{self, SplitMix64};
+use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
@@ -263,8 +264,8 @@ fn bunny_standard_sets_agree_with_brute_force() {
         eprintln!("skipping: {path} not found (../shared is absent)");
         return;
     }
-    use strahl::engine::{AccelKind, Engine, TriKind};
-    let spec = strahl::bench::load_mesh(path).unwrap();
+    use strahl::accel::registry::{AccelKind, Engine, TriKind};
+    let spec = strahl::measure::bench::load_mesh(path).unwrap();
     let mesh = &spec.mesh;
     let e = Engine::build(
         mesh,
@@ -273,7 +274,7 @@ fn bunny_standard_sets_agree_with_brute_force() {
         &BuildOptions::default(),
     )
     .unwrap();
-    let sets = strahl::bench::make_sets(&e, &spec.view, 256);
+    let sets = strahl::measure::bench::make_sets(&e, &spec.view, 256);
     let opts = BuildOptions {
         block_size: 4,
         ..Default::default()

@@ -5,7 +5,7 @@ use clap::Parser;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use strahl::cli::{Cli, run};
-use strahl::converge::{self, ConvergeArgs};
+use strahl::measure::converge::{self, ConvergeArgs};
 use strahl::render::film::Film;
 
 /// A fresh, empty directory path under the system's temp dir (not made).
@@ -329,13 +329,13 @@ fn imgdiff_of_images() {
 #[test]
 fn tradeoffs_on_a_small_mesh() {
     let out = tmp("tradeoffs");
-    let spec = strahl::bench::MeshSpec {
+    let spec = strahl::measure::bench::MeshSpec {
         name: "icosphere2".into(),
         mesh: strahl::geometry::procedural::icosphere(2, 1.0),
         view: Default::default(),
         load_secs: 0.0,
     };
-    let o = strahl::tradeoff::TradeoffOptions {
+    let o = strahl::measure::tradeoff::TradeoffOptions {
         res: 16,
         passes: 1,
         threads: 2,
@@ -345,7 +345,7 @@ fn tradeoffs_on_a_small_mesh() {
         builders: vec!["binned8".into(), "sweep".into(), "median-space".into()],
         ..Default::default()
     };
-    let rep = strahl::tradeoff::run(&spec, &out, &o).unwrap();
+    let rep = strahl::measure::tradeoff::run(&spec, &out, &o).unwrap();
     assert_eq!(
         files_in(&out),
         [
@@ -383,11 +383,11 @@ fn tradeoffs_on_a_small_mesh() {
     assert_eq!(json["builders"].as_array().unwrap().len(), 3);
     // A bad builder fails before anything is written.
     let out2 = tmp("tradeoffs-bad");
-    let bad = strahl::tradeoff::TradeoffOptions {
+    let bad = strahl::measure::tradeoff::TradeoffOptions {
         builders: vec!["binned1".into()],
         ..o
     };
-    assert!(strahl::tradeoff::run(&spec, &out2, &bad).is_err());
+    assert!(strahl::measure::tradeoff::run(&spec, &out2, &bad).is_err());
     assert!(!out2.exists());
     let _ = std::fs::remove_dir_all(&out);
 }

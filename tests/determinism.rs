@@ -16,16 +16,18 @@ use std::path::Path;
 use strahl::accel::build::build_mesh;
 use strahl::accel::grid::{Grid, Grid2, GridOptions};
 use strahl::accel::kdtree::{KdOptions, KdTree};
+use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::accel::{Algorithm, BuildOptions, Bvh4, Bvh8};
-use strahl::engine::{AccelKind, Engine, Mode, TriKind, with_threads};
-use strahl::geometry::procedural::{self, SplitMix64};
+use strahl::geometry::procedural;
 use strahl::geometry::{TriangleMesh, Watertight};
 use strahl::io::rays::{Answer, RayKind, RaySet};
 use strahl::math::Ray;
+use strahl::math::rng::SplitMix64;
 use strahl::render::filter::{Filter, FilterKind};
 use strahl::render::sampling::SamplerKind;
 use strahl::render::{self, Film, RenderOptions};
 use strahl::scene;
+use strahl::trace::driver::with_threads;
 
 /// Rays from around the mesh's box towards points inside it, and from
 /// inside it in random directions.

@@ -15,13 +15,13 @@
 
 use glam::{Vec2, Vec3};
 use std::path::Path;
-use strahl::engine::with_threads;
 use strahl::render::camera::Camera;
 use strahl::render::filter::{Filter, FilterKind};
 use strahl::render::integrator::whitted::glossy;
 use strahl::render::sampling::{Interpolation, Sampler, SamplerKind, dim, toroidal_distance};
 use strahl::render::{self, Film, RenderOptions};
 use strahl::scene::{self, Scene};
+use strahl::trace::driver::with_threads;
 
 fn parse(text: &str) -> Scene {
     scene::parse(text, Path::new("test.toml")).expect("scene")
@@ -910,9 +910,10 @@ fn the_full_card_renders_with_soft_shadows_and_depth_of_field() {
 #[test]
 fn the_motion_layer_agrees_with_brute_force_at_every_time() {
     use strahl::geometry::Watertight;
-    use strahl::geometry::procedural::{SplitMix64, icosphere};
+    use strahl::geometry::procedural::icosphere;
     use strahl::geometry::sphere::Sphere;
     use strahl::math::Ray;
+    use strahl::math::rng::SplitMix64;
     use strahl::render::motion::MotionLayer;
     use strahl::scene::{MovingMesh, MovingSphere};
     use strahl::trace::Intersector;

@@ -23,20 +23,21 @@ use clap::ValueEnum;
 use glam::{DVec3, Vec3};
 use std::sync::OnceLock;
 use std::time::Instant;
+use strahl::accel::bvh::Bvh;
 use strahl::accel::bvh2::Bvh2Tracer;
-use strahl::accel::bvh4::Bvh;
 use strahl::accel::grid::{Grid, Grid2};
 use strahl::accel::kdtree::KdTree;
+use strahl::accel::registry::{AccelKind, Engine};
 use strahl::accel::validate::validate_bvh2;
 use strahl::accel::{Algorithm, BuildOptions, MAX_DEPTH};
-use strahl::engine::{AccelKind, Engine};
 use strahl::geometry::aabox::AaBox;
 use strahl::geometry::plane::Plane;
-use strahl::geometry::procedural::{self, SplitMix64};
+use strahl::geometry::procedural;
 use strahl::geometry::sphere::{Sphere, pack8};
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::math::rng::SplitMix64;
 use strahl::math::{Aabb, Hit, Ray, TravRay};
-use strahl::report::Table;
+use strahl::measure::Table;
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
 use watertight::{
@@ -820,7 +821,7 @@ fn self_intersection() -> &'static [Row] {
             let engine = Engine::build(
                 mesh,
                 AccelKind::Bvh4,
-                strahl::engine::TriKind::Watertight,
+                strahl::accel::registry::TriKind::Watertight,
                 &BuildOptions::default(),
             )
             .unwrap();
@@ -1376,7 +1377,7 @@ struct Degen {
 /// binary BVH 8 s instead of 0.05 s. The cores are still shared with the
 /// other tests.
 fn timed_build<R: Send>(build: impl FnOnce() -> R + Send) -> (R, f64) {
-    strahl::engine::with_threads(0, || {
+    strahl::trace::driver::with_threads(0, || {
         let t = Instant::now();
         let r = build();
         (r, t.elapsed().as_secs_f64())
@@ -1407,7 +1408,7 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
             Engine::build(
                 mesh,
                 kind,
-                strahl::engine::TriKind::Watertight,
+                strahl::accel::registry::TriKind::Watertight,
                 &BuildOptions::default(),
             )
         });

@@ -2,7 +2,7 @@
 //! answers agree with the brute-force watertight oracle by the protocol's rule.
 //! Run with `cargo test --features embree --test embree -- --nocapture` to see
 //! the agreement rates.
-#![cfg(feature = "embree")]
+#![cfg(embree)]
 
 use glam::Vec3;
 use strahl::embree::{EmbreeMode, EmbreeOptions, EmbreeScene, Quality};

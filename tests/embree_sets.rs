@@ -10,17 +10,17 @@
 //! the front one (a smaller t); with Embree's robust flag those rays agree.
 //! Ties (two triangles at the same t along a shared edge) count as
 //! agreement by the protocol's rule.
-#![cfg(feature = "embree")]
+#![cfg(embree)]
 
 use strahl::accel::BuildOptions;
-use strahl::bench::{load_mesh, make_sets};
+use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::embree::{EmbreeMode, EmbreeOptions, EmbreeScene};
-use strahl::engine::{AccelKind, Engine, Mode, TriKind};
 use strahl::geometry::TriangleMesh;
 use strahl::geometry::procedural;
 use strahl::io::rays::{Answer, RayKind, compare_hits, compare_occl};
 use strahl::io::raysets::View;
 use strahl::math::Hit;
+use strahl::measure::bench::{load_mesh, make_sets};
 
 fn check(label: &str, mesh: &TriangleMesh, view: &View, res: usize) {
     let engine = Engine::build(
@@ -86,7 +86,7 @@ fn procedural_meshes_agree_with_embree() {
     }
 }
 
-fn shared(name: &str) -> Option<strahl::bench::MeshSpec> {
+fn shared(name: &str) -> Option<strahl::measure::bench::MeshSpec> {
     let path = format!("{}/../shared/meshes/{name}", env!("CARGO_MANIFEST_DIR"));
     if !std::path::Path::new(&path).exists() {
         eprintln!("skipping: {path} not found (../shared is absent)");

@@ -16,16 +16,17 @@ use glam::Vec3;
 use std::time::Instant;
 use strahl::accel::grid::{Grid, Grid2, GridOptions};
 use strahl::accel::kdtree::{KdOptions, KdTree};
+use strahl::accel::registry::{AccelKind, Engine, TriKind};
 use strahl::accel::{BuildOptions, Bvh4};
-use strahl::bench::{load_mesh, make_sets};
-use strahl::engine::{AccelKind, Engine, TriKind};
-use strahl::geometry::procedural::{self, SplitMix64};
+use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
 use strahl::io::rays::{RayKind, RaySet};
+use strahl::math::packet::Packet8;
+use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};
+use strahl::measure::bench::{load_mesh, make_sets};
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
-use strahl::trace::packet8::Packet8;
 
 /// The protocol's agreement rule.
 fn agree(a: &Hit, b: &Hit) -> bool {
@@ -684,7 +685,7 @@ fn builds_are_deterministic() {
     g.validate(&mesh).unwrap();
 }
 
-fn bunny() -> Option<strahl::bench::MeshSpec> {
+fn bunny() -> Option<strahl::measure::bench::MeshSpec> {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../shared/meshes/stanford-bunny.obj"
@@ -876,7 +877,7 @@ fn bunny_figures() {
         mesh.len(),
         sets.iter().map(|(k, s)| (k, s.len())).collect::<Vec<_>>()
     );
-    println!("isa: {}", strahl::report::isa());
+    println!("isa: {}", strahl::measure::isa());
 
     let ms = |f: &mut dyn FnMut()| best_secs(3, f) * 1e3;
     let mut kd = None;

@@ -3,16 +3,17 @@
 //! mixed in, with masked-off lanes left untouched.
 
 use glam::Vec3;
-use strahl::accel::bvh4::Bvh;
+use strahl::accel::bvh::Bvh;
+use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::accel::{BuildOptions, Bvh4, Bvh8};
-use strahl::bench::{load_mesh, make_sets};
-use strahl::engine::{AccelKind, Engine, Mode, TriKind};
-use strahl::geometry::procedural::{self, SplitMix64};
+use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::math::packet::Packet8;
+use strahl::math::rng::SplitMix64;
 use strahl::math::simd::{W, Width};
 use strahl::math::{Hit, Ray};
+use strahl::measure::bench::{load_mesh, make_sets};
 use strahl::trace::Intersector;
-use strahl::trace::packet8::Packet8;
 use strahl::trace::stream::{self, StreamPolicy};
 
 fn same(a: &Hit, b: &Hit) -> bool {

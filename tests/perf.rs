@@ -6,7 +6,7 @@
 
 use clap::Parser;
 use std::path::{Path, PathBuf};
-use strahl::perf::{self, Figure, Output, PerfArgs, Results, Status, Suite};
+use strahl::measure::perf::{self, Figure, Output, PerfArgs, Results, Status, Suite};
 
 /// A fresh scratch folder for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -58,7 +58,7 @@ fn check_jsonl(path: &Path) -> Vec<serde_json::Value> {
         );
     }
     assert!(m["cores"].as_u64().unwrap() >= 1);
-    assert_eq!(m["embree"].as_bool(), Some(cfg!(feature = "embree")));
+    assert_eq!(m["embree"].as_bool(), Some(cfg!(embree)));
     for l in &lines {
         let kind = l["kind"].as_str().expect("every line has a kind");
         match kind {
@@ -77,15 +77,7 @@ fn check_jsonl(path: &Path) -> Vec<serde_json::Value> {
                 check_figure(&l["ratio"], "ratio");
                 check_figure(&l["reference"]["mrays_per_s"], "reference.mrays_per_s");
                 let re = l["reference"]["engine"].as_str().unwrap();
-                assert_eq!(
-                    re,
-                    if cfg!(feature = "embree") {
-                        "embree"
-                    } else {
-                        "strahl"
-                    },
-                    "{l}"
-                );
+                assert_eq!(re, if cfg!(embree) { "embree" } else { "strahl" }, "{l}");
                 assert!(l["reference"]["mode"].as_str().is_some());
                 assert_eq!(
                     l["pass_ratios"].as_array().unwrap().len() as u64,
@@ -137,7 +129,7 @@ fn quick_suite_writes_results_report_and_plot() {
     let count = |k: &str| lines.iter().filter(|l| l["kind"] == k).count();
     assert_eq!(count("case"), s.cases.len(), "every quick case runs");
     let g = s.growth.as_ref().unwrap();
-    let engines = if cfg!(feature = "embree") { 3 } else { 2 };
+    let engines = if cfg!(embree) { 3 } else { 2 };
     assert_eq!(count("growth"), g.meshes.len() * g.sets.len() * engines);
     assert_eq!(count("fit"), 2 * engines, "two families");
     let report = std::fs::read_to_string(o.report()).unwrap();

@@ -6,12 +6,12 @@
 
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
-use strahl::engine::with_threads;
 use strahl::geometry::aabox::AaBox;
 use strahl::math::Ray;
 use strahl::render::shading::{critical_angle, reflect, refract};
 use strahl::render::{self, Film, OffsetMode, RenderArgs, RenderOptions};
 use strahl::scene::{self, Scene};
+use strahl::trace::driver::with_threads;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -347,7 +347,7 @@ fn measure_specialisation() {
         println!("note: {n}");
     }
     let base = sized(&scene, 1024, 1024);
-    let accel = render::accel::SceneAccel::build(&scene).unwrap();
+    let accel = render::tracer::SceneAccel::build(&scene).unwrap();
     let variants = [
         ("specialised", false, false),
         ("general layers", true, false),

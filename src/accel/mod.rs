@@ -1,18 +1,19 @@
 //! Acceleration structures: one SAH builder ([`build`]) whose output is a
-//! binary BVH ([`bvh2`]), converted to the compact 4-wide BVH ([`bvh4`]).
+//! binary BVH ([`bvh2`]), converted to the compact 4-wide BVH ([`bvh`]).
 //! [`validate`] checks the invariants of every tree; the tests call it on
 //! every tree they build.
 
 pub mod build;
+pub mod bvh;
 pub mod bvh2;
-pub mod bvh4;
 pub mod grid;
 pub mod kdtree;
+pub mod registry;
 pub mod validate;
 
 pub use build::{Algorithm, BuildOptions};
+pub use bvh::{Bvh4, Bvh8};
 pub use bvh2::Bvh2;
-pub use bvh4::{Bvh4, Bvh8};
 
 /// The deepest tree the builders make and the traversal stacks are sized for.
 /// The builder switches to index-median splits past [`build::MEDIAN_DEPTH`],

@@ -1,8 +1,8 @@
 //! Invariants of every tree, checked by the tests on every tree they build.
 
 use super::MAX_DEPTH;
+use super::bvh::{Bvh, NodeRef};
 use super::bvh2::Bvh2;
-use super::bvh4::{Bvh, NodeRef};
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::Aabb;
 

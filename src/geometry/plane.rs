@@ -94,8 +94,8 @@ impl Plane {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::procedural::SplitMix64;
     use crate::geometry::sphere::tests::{check_lanes, random_rays};
+    use crate::math::rng::SplitMix64;
 
     fn ray(o: [f32; 3], d: [f32; 3]) -> Ray {
         Ray::new(Vec3::from(o), Vec3::from(d), 0.0, f32::INFINITY)

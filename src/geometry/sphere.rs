@@ -38,8 +38,8 @@
 //! comparison and ends in a miss. The scalar and the 8-wide forms perform the
 //! same IEEE operations in the same order, so they agree bit for bit.
 
+use crate::math::packet::lane_mask;
 use crate::math::{Aabb, Ray};
-use crate::trace::packet8::lane_mask;
 use glam::{DVec3, Vec3};
 use wide::{f32x8, f64x8};
 
@@ -240,7 +240,7 @@ pub fn pack8(rays: &[Ray]) -> ([f32x8; 3], [f32x8; 3], f32x8, f32x8) {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::geometry::procedural::SplitMix64;
+    use crate::math::rng::SplitMix64;
 
     fn ray(o: [f32; 3], d: [f32; 3]) -> Ray {
         Ray::new(Vec3::from(o), Vec3::from(d), 0.0, f32::INFINITY)

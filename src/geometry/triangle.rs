@@ -15,7 +15,7 @@
 //! never produces NaN.
 
 use crate::math::TravRay;
-use crate::trace::packet8::Packet8;
+use crate::math::packet::Packet8;
 use glam::Vec3;
 use wide::{f32x4, f32x8};
 

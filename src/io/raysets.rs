@@ -47,45 +47,8 @@ pub struct View {
     pub light: Option<Vec3>,
 }
 
-/// A small deterministic generator: SplitMix64 (Steele, Lea, Flood 2014).
-#[derive(Clone, Debug)]
-pub struct Rng {
-    state: u64,
-}
-
-const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
-
-#[inline]
-fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng { state: seed }
-    }
-
-    /// An independent-looking stream for item `index` of a set seeded `seed`.
-    pub fn stream(seed: u64, index: u64) -> Self {
-        Rng::new(mix64(
-            seed ^ mix64(index.wrapping_mul(GOLDEN).wrapping_add(1)),
-        ))
-    }
-
-    #[inline]
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(GOLDEN);
-        mix64(self.state)
-    }
-
-    /// Uniform in [0, 1), 53 random bits.
-    #[inline]
-    pub fn next_f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-}
+/// The protocol's generator: SplitMix64, with per-ray streams.
+pub type Rng = crate::math::rng::SplitMix64;
 
 /// The scene quantities the sets are made from, in f64.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,7 +1,9 @@
 //! Small math types: rays, boxes, intervals.
 
 pub mod aabb;
+pub mod packet;
 pub mod ray;
+pub mod rng;
 pub mod simd;
 
 pub use aabb::Aabb;

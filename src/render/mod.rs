@@ -20,7 +20,6 @@
 //! - [`offset`]: where secondary rays start (Wächter and Binder 2019).
 //! - [`film`]: PNG (sRGB or the card's linear mapping) and PFM output.
 
-pub mod accel;
 pub mod camera;
 pub mod film;
 pub mod filter;
@@ -30,13 +29,13 @@ pub mod motion;
 pub mod offset;
 pub mod sampling;
 pub mod shading;
+pub mod tracer;
 
-use crate::engine::{default_threads, with_threads};
 use crate::error::{Error, Result};
-use crate::report::time;
 use crate::scene::{self, Scene};
+use crate::trace::driver::time;
+use crate::trace::driver::{default_threads, with_threads};
 use crate::trace::stream::StreamPolicy;
-use accel::{SceneAccel, with_tracer};
 use clap::Args;
 pub use film::Film;
 use film::ImageFormat;
@@ -45,6 +44,7 @@ use integrator::whitted::Whitted;
 pub use integrator::whitted::{OffsetMode, RayCounts};
 use sampling::{AdaptiveOptions, Interpolation, SamplerKind};
 use std::path::PathBuf;
+use tracer::{SceneAccel, with_tracer};
 
 /// What to render: the scene's `[render]` settings, possibly overridden.
 #[derive(Clone, Copy, Debug, PartialEq)]

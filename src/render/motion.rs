@@ -16,11 +16,11 @@
 //! as the bound, and a scene in which nothing moves has no layer at all.
 
 use crate::accel::BuildOptions;
-use crate::accel::bvh4::Bvh4;
+use crate::accel::bvh::Bvh4;
 use crate::geometry::sphere::Sphere;
 use crate::geometry::{TriangleMesh, Watertight};
 use crate::math::{Aabb, Ray};
-use crate::render::accel::Surf;
+use crate::render::tracer::Surf;
 use crate::scene::{MovingSphere, Scene};
 use crate::trace::Intersector;
 use glam::Vec3;

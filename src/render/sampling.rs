@@ -320,7 +320,7 @@ pub fn pixel_sample(i: u32, n: u32) -> Vec2 {
     hammersley(i, n)
 }
 
-pub use crate::geometry::procedural::mix64;
+pub use crate::math::rng::mix64;
 
 #[inline]
 pub fn hash3(a: u64, b: u64, c: u64) -> u64 {

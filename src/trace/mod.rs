@@ -3,12 +3,11 @@
 
 pub mod brute;
 pub mod driver;
-pub mod packet8;
 pub mod stream;
 
 use crate::geometry::TriangleTest;
+use crate::math::packet::{LANES, Packet8};
 use crate::math::{Hit, Ray};
-use packet8::{LANES, Packet8};
 
 /// The query interface of every accelerator. Monomorphised: the triangle test
 /// and the query kind are type and const parameters, so there is no `dyn` and

@@ -26,7 +26,7 @@
 //! (a shuffled primary set, secondary rays gathered from many tiles).
 
 use super::Intersector;
-use super::packet8::{LANES, Packet8};
+use crate::math::packet::{LANES, Packet8};
 use crate::math::{Aabb, Hit, Ray};
 use bumpalo::Bump;
 use glam::Vec3;

@@ -49,9 +49,9 @@
 //!   (2.1), and fine grids above 4 or 12 triangles alike, above 24 slower.
 
 pub(crate) mod overlap;
-mod two;
+mod two_level;
 
-pub use two::{Grid2, SUB_MIN, TOP_FACTOR};
+pub use two_level::{Grid2, SUB_MIN, TOP_FACTOR};
 
 use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
 use crate::accel::kdtree::traverse::{Mailbox, T_UP, widen};
@@ -989,7 +989,7 @@ pub(crate) fn listed(l: &Level, c: usize, id: u32, what: &str) -> Result<(), Str
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::procedural::SplitMix64;
+    use crate::math::rng::SplitMix64;
 
     /// The narrowed insertion against the plain walk over the bounding
     /// box: every cell the triangle overlaps grown by the slack is listed,

@@ -22,8 +22,8 @@ use super::KdTree;
 use super::MAX_KD_DEPTH;
 use super::traverse::{KD_MAILBOX, T_DOWN, T_UP};
 use crate::geometry::TriangleTest;
+use crate::math::packet::{LANES, Packet8};
 use crate::math::{Hit, TravRay};
-use crate::trace::packet8::{LANES, Packet8};
 use std::mem::MaybeUninit;
 use wide::f32x8;
 

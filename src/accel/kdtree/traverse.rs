@@ -11,9 +11,9 @@
 use super::{KdTree, MAX_KD_DEPTH};
 use crate::geometry::TriangleTest;
 use crate::math::aabb::IZE_FAR;
+use crate::math::packet::{LANES, Packet8};
 use crate::math::{Hit, Ray, TravRay};
 use crate::trace::Intersector;
-use crate::trace::packet8::{LANES, Packet8};
 use std::mem::MaybeUninit;
 
 /// A plane's `t` times this is above the exact crossing, ...

@@ -37,7 +37,6 @@
 //! refraction code; one without textures has no texture lookup.
 
 use crate::math::{Hit, Ray};
-use crate::render::accel::{Query, SceneTracer, Surf};
 use crate::render::camera::Camera;
 use crate::render::film::Film;
 use crate::render::filter::Filter;
@@ -46,6 +45,7 @@ use crate::render::motion::MotionLayer;
 use crate::render::offset::offset_ray_origin;
 use crate::render::sampling::{AdaptiveOptions, Interpolation, Sampler, dim};
 use crate::render::shading::{phong, reflect, refract};
+use crate::render::tracer::{Query, SceneTracer, Surf};
 use crate::scene::{Background, Scene};
 use crate::trace::stream::StreamPolicy;
 use bumpalo::Bump;

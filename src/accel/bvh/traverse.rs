@@ -78,7 +78,7 @@ where
     }
 
     #[inline]
-    fn trace8<const ANY_HIT: bool>(&self, p: &crate::trace::packet8::Packet8, hits: &mut [Hit; 8]) {
+    fn trace8<const ANY_HIT: bool>(&self, p: &crate::math::packet::Packet8, hits: &mut [Hit; 8]) {
         self.trace8::<ANY_HIT>(p, hits, self.single_below);
     }
 }

@@ -21,8 +21,8 @@ use crate::geometry::TriangleTest;
 use crate::geometry::triangle::NO_PRIM;
 use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
+use crate::math::packet::{LANES, Packet8, hmax, hmin, lane_mask};
 use crate::math::simd::{Lanes, W, Width};
-use crate::trace::packet8::{LANES, Packet8, hmax, hmin, lane_mask};
 use std::mem::MaybeUninit;
 use wide::f32x8;
 

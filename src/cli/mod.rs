@@ -1,11 +1,12 @@
 //! The command line (clap derive): `bench`, `rays`, `trace`, `compare`.
 
+use crate::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use crate::accel::{Algorithm, BuildOptions};
-use crate::bench::{self, DEFAULT_MESH};
-use crate::engine::{AccelKind, Engine, Mode, TriKind, default_threads, with_threads};
 use crate::io::rays::{self, RayKind};
 use crate::io::raysets::{DEFAULT_RESOLUTION, SET_NAMES, write_standard_sets};
-use crate::report::{Table, cpu_model, isa, time};
+use crate::measure::bench::{self, DEFAULT_MESH};
+use crate::measure::{Table, cpu_model, isa, time};
+use crate::trace::driver::{default_threads, with_threads};
 use crate::{Error, Result};
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -38,7 +39,7 @@ pub enum Command {
     /// fits build time and Mrays/s against triangle count. Results are JSON lines under
     /// perf/results/; --against a saved run exits with status 1 on a regression beyond the
     /// noise band. See perf/README.md.
-    Perf(crate::perf::PerfArgs),
+    Perf(crate::measure::perf::PerfArgs),
     /// Render a scene file (TOML, see scenes/) to a PNG and/or PFM image with the wavefront
     /// Whitted ray tracer: shadows (transparent ones through glass), mirrors, refraction.
     Render(crate::render::RenderArgs),
@@ -46,10 +47,10 @@ pub enum Command {
     /// a series of renders of growing cost, each timed and measured (RMSE, relative MSE)
     /// against it; writes CSV, JSON, a log-log plot of RMSE against time with the fitted
     /// slopes, and an equal-time image grid.
-    Converge(crate::converge::ConvergeArgs),
+    Converge(crate::measure::converge::ConvergeArgs),
     /// Compare two images of one size (PNG, PPM/PGM, PFM, EXR): RMSE, the largest
     /// difference, the share of pixels that differ.
-    Imgdiff(crate::converge::ImgdiffArgs),
+    Imgdiff(crate::measure::converge::ImgdiffArgs),
 }
 
 /// The acceleration structure options shared by the commands.
@@ -219,10 +220,10 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Rays(a) => cmd_rays(a),
         Command::Trace(a) => cmd_trace(a),
         Command::Compare(a) => cmd_compare(a),
-        Command::Perf(a) => crate::perf::run(a),
+        Command::Perf(a) => crate::measure::perf::run(a),
         Command::Render(a) => crate::render::run(a),
-        Command::Converge(a) => crate::converge::run(a),
-        Command::Imgdiff(a) => crate::converge::run_imgdiff(a),
+        Command::Converge(a) => crate::measure::converge::run(a),
+        Command::Imgdiff(a) => crate::measure::converge::run_imgdiff(a),
     }
 }
 
@@ -310,7 +311,7 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
     })?
 }
 
-#[cfg(not(feature = "embree"))]
+#[cfg(not(embree))]
 fn trace_embree(
     _: &TraceArgs,
     _: &crate::geometry::TriangleMesh,
@@ -322,7 +323,7 @@ fn trace_embree(
     ))
 }
 
-#[cfg(feature = "embree")]
+#[cfg(embree)]
 fn trace_embree(
     a: &TraceArgs,
     mesh: &crate::geometry::TriangleMesh,
@@ -413,7 +414,7 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
         return Err(Error::invalid("--passes must be in 1..=1000"));
     }
     if let Some(dir) = &a.tradeoffs {
-        return crate::tradeoff::run_bench(&a, dir);
+        return crate::measure::tradeoff::run_bench(&a, dir);
     }
     let vs_embree = match a.vs.as_deref() {
         None => false,
@@ -424,7 +425,7 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             )));
         }
     };
-    #[cfg(not(feature = "embree"))]
+    #[cfg(not(embree))]
     if vs_embree {
         return Err(Error::invalid(
             "--vs embree needs a build with the embree feature: cargo build --release --features embree",
@@ -507,7 +508,7 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
             ]);
             engines.push(e);
         }
-        #[cfg(feature = "embree")]
+        #[cfg(embree)]
         let embree_scene = if vs_embree {
             let eo = crate::embree::EmbreeOptions {
                 quality: if a.embree_high {
@@ -574,7 +575,7 @@ fn cmd_bench(a: BenchArgs) -> Result<i32> {
                 }
             }
         }
-        #[cfg(feature = "embree")]
+        #[cfg(embree)]
         if let Some(scene) = &embree_scene {
             contenders.extend(bench::vs_embree::contenders(scene));
         }

@@ -1,8 +1,6 @@
 //! Reports: the instruction set in use, timing statistics, text tables and
 //! JSON lines.
 
-use std::time::Instant;
-
 /// The SIMD instruction sets this build was compiled for (and so which
 /// `wide` uses: `f32x8` is one AVX register when `avx` is on, two SSE halves
 /// otherwise; `f32x4` is SSE).
@@ -69,12 +67,7 @@ impl Stats {
     }
 }
 
-/// Time `f` once, in seconds.
-pub fn time<R>(f: impl FnOnce() -> R) -> (R, f64) {
-    let t = Instant::now();
-    let r = f();
-    (r, t.elapsed().as_secs_f64())
-}
+pub use crate::trace::driver::time;
 
 /// A plain text table with right-aligned numeric columns.
 pub struct Table {

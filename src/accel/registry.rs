@@ -150,7 +150,7 @@ pub struct Engine<'m> {
 #[macro_export]
 macro_rules! dispatch {
     ($engine:expr, |$a:ident| $body:expr) => {{
-        use $crate::engine::{Built, ByTri, TriKind};
+        use $crate::accel::registry::{Built, ByTri, TriKind};
         use $crate::geometry::{Fast, Watertight};
         let e = &$engine;
         match (&e.built, e.tri) {
@@ -406,20 +406,4 @@ impl Answer {
             RayKind::Occlusion => Answer::Occl(vec![false; set.len()]),
         }
     }
-}
-
-/// Run `f` on a rayon pool of `threads` threads (0: all cores).
-pub fn with_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> crate::Result<R> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| crate::Error::invalid(format!("cannot start {threads} threads: {e}")))?;
-    Ok(pool.install(f))
-}
-
-/// Threads that a `--threads 0` pool gets.
-pub fn default_threads() -> usize {
-    std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1)
 }

@@ -18,20 +18,20 @@
 //! closest to a common budget for an equal-time image grid.
 //!
 //! Everything is rendered and encoded in memory first; the files are
-//! written at the end, each atomically (see [`crate::plot::write_files`]),
+//! written at the end, each atomically (see [`crate::measure::plot::write_files`]),
 //! so that a failed run writes nothing.
 //!
 //! `imgdiff` compares two images of one size: RMSE, the largest difference
 //! and the share of pixels that differ, in 8-bit units for 8-bit images
 //! (PNG, PPM/PGM) and in linear units for float ones (PFM, EXR).
 
-use crate::engine::{default_threads, with_threads};
 use crate::error::{Error, Result};
-use crate::plot::{self, Panel, Series, csv_field, short};
+use crate::measure::plot::{self, Panel, Series, csv_field, short};
 use crate::render::film::{Film, read_pfm};
 use crate::render::sampling::SamplerKind;
-use crate::render::{RayCounts, RenderOptions, accel::SceneAccel, render_with};
+use crate::render::{RayCounts, RenderOptions, render_with, tracer::SceneAccel};
 use crate::scene::{self, Scene};
+use crate::trace::driver::{default_threads, with_threads};
 use clap::Args;
 use glam::Vec3;
 use serde::Serialize;
@@ -813,7 +813,7 @@ pub fn run(a: ConvergeArgs) -> Result<i32> {
             rep.reference.render_secs.unwrap_or(0.0)
         ),
     }
-    let mut t = crate::report::Table::new(&[
+    let mut t = crate::measure::Table::new(&[
         "sampler",
         "spp",
         "threshold",

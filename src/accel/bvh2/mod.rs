@@ -3,9 +3,9 @@
 
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::aabb::IZE_FAR;
+use crate::math::packet::{LANES, Packet8, hmax, hmin, lane_mask};
 use crate::math::{Aabb, Hit, Ray, TravRay};
 use crate::trace::Intersector;
-use crate::trace::packet8::{LANES, Packet8, hmax, hmin, lane_mask};
 use glam::Vec3;
 use std::marker::PhantomData;
 use wide::f32x8;

@@ -71,11 +71,12 @@
 //! `perf/README.md`.
 
 use crate::accel::BuildOptions;
-use crate::bench::{self, Contender, MeshSpec, STRAHL_MODES};
-use crate::engine::{AccelKind, Engine, TriKind, default_threads, with_threads};
+use crate::accel::registry::{AccelKind, Engine, TriKind};
 use crate::io::rays::{RaySet, write_file_atomic};
 use crate::io::raysets::{SET_NAMES, StandardSets, View};
-use crate::report::{Stats, Table, cpu_model, isa, time};
+use crate::measure::bench::{self, Contender, MeshSpec, STRAHL_MODES};
+use crate::measure::{Stats, Table, cpu_model, isa, time};
+use crate::trace::driver::{default_threads, with_threads};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -926,7 +927,7 @@ impl Default for RunOptions {
 
 /// How this build references cases.
 pub fn reference_description() -> &'static str {
-    if cfg!(feature = "embree") {
+    if cfg!(embree) {
         "embree best mode (single, packet8, packet16, stream)"
     } else {
         "strahl bvh2 single (same triangle test)"
@@ -982,7 +983,7 @@ impl Machine {
             commit: commit(),
             date: utc_now(),
             suite: suite.path.display().to_string(),
-            embree: cfg!(feature = "embree"),
+            embree: cfg!(embree),
             reference: reference_description().into(),
             strahl_modes: STRAHL_MODES.iter().map(|s| s.to_string()).collect(),
             threads: resolve_threads(suite.settings.threads),
@@ -1146,7 +1147,7 @@ fn mesh_cases(
     for (_, c) in cases {
         let tri = parse_tri(&c.triangle).expect("checked");
         let mut need = vec![(parse_accel(&c.accel).expect("checked"), tri)];
-        if !cfg!(feature = "embree") {
+        if !cfg!(embree) {
             need.push((AccelKind::Bvh2, tri));
         }
         for k in need {
@@ -1170,7 +1171,7 @@ fn mesh_cases(
         &spec.view,
         st.res,
     );
-    #[cfg(feature = "embree")]
+    #[cfg(embree)]
     let scene = crate::embree::EmbreeScene::new(
         &spec.mesh,
         crate::embree::EmbreeOptions {
@@ -1178,7 +1179,7 @@ fn mesh_cases(
             ..Default::default()
         },
     )?;
-    #[cfg(feature = "embree")]
+    #[cfg(embree)]
     let embree = bench::vs_embree::contenders(&scene);
     let mut out = Vec::new();
     let mut skipped = Vec::new();
@@ -1195,11 +1196,11 @@ fn mesh_cases(
         let tri = parse_tri(&c.triangle).expect("checked");
         let e = find(parse_accel(&c.accel).expect("checked"), tri);
         let me = Contender::strahl(e, &c.mode)?;
-        #[cfg(feature = "embree")]
+        #[cfg(embree)]
         let refs: Vec<&Contender> = embree.iter().collect();
-        #[cfg(not(feature = "embree"))]
+        #[cfg(not(embree))]
         let own = Contender::strahl(find(AccelKind::Bvh2, tri), "single")?;
-        #[cfg(not(feature = "embree"))]
+        #[cfg(not(embree))]
         let refs: Vec<&Contender> = vec![&own];
         let mut cs: Vec<&Contender> = vec![&me];
         cs.extend(refs.iter().copied());
@@ -1319,7 +1320,7 @@ fn growth_mesh(
         &maker_own
     };
     let sets = bench::make_sets(maker, &spec.view, plan.res);
-    #[cfg(feature = "embree")]
+    #[cfg(embree)]
     let (scene, ms_embree) = build_timed(plan.build_passes, || {
         crate::embree::EmbreeScene::new(
             mesh,
@@ -1329,7 +1330,7 @@ fn growth_mesh(
             },
         )
     })?;
-    #[cfg(feature = "embree")]
+    #[cfg(embree)]
     let embree = Some(Entrant {
         engine: "embree".into(),
         accel: "bvh".into(),
@@ -1338,7 +1339,7 @@ fn growth_mesh(
         bytes_per_tri: scene.memory_bytes() as f64 / mesh.len().max(1) as f64,
         contenders: bench::vs_embree::contenders(&scene),
     });
-    #[cfg(not(feature = "embree"))]
+    #[cfg(not(embree))]
     let embree: Option<Entrant> = None;
     // strahl bvh4, strahl bvh2, then Embree (the reference) where built.
     let entrants: Vec<Entrant> = [strahl_entrant(&bvh4, ms4)?, strahl_entrant(&bvh2, ms2)?]
@@ -1354,11 +1355,7 @@ fn growth_mesh(
             owner.push(k);
         }
     }
-    let reference_group = if cfg!(feature = "embree") {
-        entrants.len() - 1
-    } else {
-        1
-    };
+    let reference_group = if cfg!(embree) { entrants.len() - 1 } else { 1 };
     let mut out = Vec::new();
     let mut skipped = Vec::new();
     for name in &plan.sets {
@@ -1377,7 +1374,7 @@ fn growth_mesh(
             .collect();
         let group =
             |k: usize| -> Vec<usize> { (0..all.len()).filter(|&i| owner[i] == k).collect() };
-        let ref_idx = if cfg!(feature = "embree") {
+        let ref_idx = if cfg!(embree) {
             best_of(&group(reference_group), &secs, set.len())
         } else {
             *group(reference_group)
@@ -1424,7 +1421,7 @@ fn growth_mesh(
 
 /// Least-squares slope of `y` on `x`; none under two distinct `x`.
 pub fn slope(points: &[(f64, f64)]) -> Option<f64> {
-    crate::plot::fit_line(points).map(|(b, _)| b)
+    crate::measure::plot::fit_line(points).map(|(b, _)| b)
 }
 
 /// The growth fits: per family and structure, the build-time exponent and

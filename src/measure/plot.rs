@@ -51,7 +51,7 @@ pub const COLORS: [RGBColor; 8] = [
 
 /// Whether the charts get text (a font was found).
 pub fn labelled() -> bool {
-    crate::perf::font_ready()
+    crate::measure::perf::font_ready()
 }
 
 /// A number in at most 3 significant digits, without trailing zeros.

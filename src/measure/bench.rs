@@ -5,12 +5,12 @@
 //! stated. Build time is reported separately.
 
 use crate::accel::BuildOptions;
-use crate::engine::{AccelKind, Engine, TriKind};
+use crate::accel::registry::{AccelKind, Engine, TriKind};
 use crate::geometry::TriangleMesh;
 use crate::io::rays::{Answer, RaySet};
 use crate::io::raysets::{StandardSets, View, primary_rays, sets_from_primary_hits};
 use crate::math::Hit;
-use crate::report::{Stats, time};
+use crate::measure::{Stats, time};
 use std::path::Path;
 
 /// A mesh by name: a path to an OBJ (`.obj`, `.obj.gz`, with its `.view`
@@ -143,7 +143,7 @@ pub fn trace_line(
         rays,
         mrays_per_s: rays as f64 / s.median / 1e6,
         seconds: s,
-        isa: crate::report::isa(),
+        isa: crate::measure::isa(),
     }
 }
 
@@ -172,7 +172,7 @@ pub struct Contender<'a> {
 impl<'a> Contender<'a> {
     /// strahl's engine in a mode (one of [`STRAHL_MODES`]).
     pub fn strahl(e: &'a Engine<'a>, mode: &str) -> crate::Result<Self> {
-        let m = crate::engine::Mode::parse(mode).ok_or_else(|| {
+        let m = crate::accel::registry::Mode::parse(mode).ok_or_else(|| {
             crate::Error::invalid(format!(
                 "unknown mode '{mode}' (known: {})",
                 STRAHL_MODES.join(", ")
@@ -211,7 +211,7 @@ impl<'a> Contender<'a> {
             rays,
             mrays_per_s: rays as f64 / s.median / 1e6,
             seconds: s,
-            isa: crate::report::isa(),
+            isa: crate::measure::isa(),
         }
     }
 }
@@ -246,7 +246,7 @@ pub fn coherent(set_name: &str) -> bool {
     matches!(set_name, "primary" | "shadow")
 }
 
-#[cfg(feature = "embree")]
+#[cfg(embree)]
 pub mod vs_embree {
     //! Embree's side of `strahl bench --vs embree`.
     use super::Contender;

@@ -27,10 +27,10 @@ use crate::geometry::aabox::AaBox;
 use crate::geometry::plane::Plane;
 use crate::geometry::sphere::Sphere;
 use crate::math::aabb::IZE_FAR;
+use crate::math::packet::{LANES, Packet8, lane_mask};
 use crate::math::{Aabb, Hit, Ray};
 use crate::scene::Scene;
 use crate::trace::Intersector;
-use crate::trace::packet8::{LANES, Packet8, lane_mask};
 use crate::trace::stream::{
     BATCH, COHERENT_BELOW, StreamPolicy, Wavefront, direction_spread, sort_batch,
 };
@@ -823,7 +823,7 @@ pub fn with_tracer<R>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::procedural::SplitMix64;
+    use crate::math::rng::SplitMix64;
 
     fn scene(name: &str) -> Scene {
         let p =

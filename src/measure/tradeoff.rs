@@ -21,15 +21,17 @@
 //! warm-up, the median per set; "all" is the sets' rays over the sum of
 //! their medians.
 
+use crate::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use crate::accel::{Algorithm, BuildOptions};
-use crate::bench::{self, Contender, MeshSpec};
-use crate::engine::{AccelKind, Engine, Mode, TriKind, with_threads};
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
-use crate::geometry::procedural::{SplitMix64, icosphere};
+use crate::geometry::procedural::icosphere;
 use crate::io::raysets::SET_NAMES;
+use crate::math::rng::SplitMix64;
 use crate::math::{Hit, Ray};
-use crate::plot::{self, Panel, Series, csv_field};
+use crate::measure::bench::{self, Contender, MeshSpec};
+use crate::measure::plot::{self, Panel, Series, csv_field};
+use crate::trace::driver::with_threads;
 use glam::Vec3;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -79,7 +81,7 @@ impl Default for TradeoffOptions {
         TradeoffOptions {
             res: 512,
             passes: 5,
-            threads: crate::engine::default_threads(),
+            threads: crate::trace::driver::default_threads(),
             sets: Vec::new(),
             modes: Vec::new(),
             icosphere_levels: vec![0, 2, 4, 6],
@@ -351,7 +353,7 @@ fn speeds(
         let r = bench::run_interleaved_refs(cs, name, set, passes);
         rays += set.len();
         for (i, (_, s)) in r.iter().enumerate() {
-            let m = crate::report::Stats::of(s).median;
+            let m = crate::measure::Stats::of(s).median;
             per[i].push(set.len() as f64 / m.max(1e-12) / 1e6);
             secs[i] += m;
         }
@@ -474,7 +476,7 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
             let e = last.expect("one build at least");
             brows.push(BuilderRow {
                 builder: algo.name(),
-                build_ms: crate::report::Stats::of(&times).median * 1e3,
+                build_ms: crate::measure::Stats::of(&times).median * 1e3,
                 builds,
                 sah_cost: e.info.sah_cost,
                 nodes: e.info.nodes,
@@ -731,7 +733,7 @@ pub fn run_bench(a: &crate::cli::BenchArgs, dir: &Path) -> Result<i32> {
         rep.sets.join(", "),
         rep.res
     );
-    let mut t = crate::report::Table::new(&[
+    let mut t = crate::measure::Table::new(&[
         "triangle",
         "mode",
         "rays",
@@ -752,7 +754,7 @@ pub fn run_bench(a: &crate::cli::BenchArgs, dir: &Path) -> Result<i32> {
         ]);
     }
     println!("\n{}", t.markdown());
-    let mut t = crate::report::Table::new(&["builder", "build ms", "SAH", "nodes", "Mrays/s"]);
+    let mut t = crate::measure::Table::new(&["builder", "build ms", "SAH", "nodes", "Mrays/s"]);
     for r in &rep.builders {
         t.row(vec![
             r.builder.clone(),
