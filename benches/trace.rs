@@ -229,7 +229,7 @@ fn trace(c: &mut Criterion) {
         for (set_name, set) in scene.sets.iter().filter(|(_, s)| !s.rays.is_empty()) {
             g.throughput(Throughput::Elements(set.len() as u64));
             for engine in &scene.engines {
-                for mode in Mode::ALL {
+                for &mode in Mode::ALL {
                     let id = format!(
                         "{set_name}/{}-{}-{}-rayon",
                         engine.accel.name(),

@@ -25,6 +25,7 @@ pub mod geometry;
 pub mod io;
 pub mod math;
 pub mod measure;
+pub mod names;
 pub mod render;
 pub mod scene;
 pub mod trace;

@@ -10,7 +10,6 @@
 //! - renders of every scene in scenes/ (Whitted, distribution effects,
 //!   splatting filters, adaptive sampling) on 1, 2 and 3 threads.
 
-use clap::ValueEnum;
 use glam::Vec3;
 use std::path::Path;
 use strahl::accel::build::build_mesh;
@@ -81,7 +80,7 @@ fn answers_are_bitwise_identical_across_thread_counts_and_runs() {
             RaySet::new(RayKind::Closest, rs.clone()),
             RaySet::new(RayKind::Occlusion, rs),
         ];
-        for &accel in AccelKind::value_variants() {
+        for &accel in AccelKind::ALL {
             if accel == AccelKind::Brute && mesh.len() > 20_000 {
                 continue;
             }

@@ -19,7 +19,6 @@
 #[path = "watertight.rs"]
 mod watertight;
 
-use clap::ValueEnum;
 use glam::{DVec3, Vec3};
 use std::sync::OnceLock;
 use std::time::Instant;
@@ -1400,7 +1399,7 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
         t.elapsed().as_secs_f64()
     ));
     let n = mesh.len().max(1) as f64;
-    for &kind in AccelKind::value_variants() {
+    for &kind in AccelKind::ALL {
         if kind == AccelKind::Brute {
             continue;
         }

@@ -27,7 +27,6 @@
 //! `tests/edges.rs` includes this file as a module and puts these cases in
 //! its table (`cargo test --release --test edges -- --nocapture`).
 
-use clap::ValueEnum;
 use glam::Vec3;
 use std::sync::OnceLock;
 use strahl::accel::BuildOptions;
@@ -201,7 +200,7 @@ pub fn each_accel<T: TriangleTest, V: Visit>(
     brute: bool,
     v: &mut V,
 ) -> Result<(), String> {
-    let kinds = AccelKind::value_variants();
+    let kinds = AccelKind::ALL;
     for &kind in kinds {
         if kind == AccelKind::Brute && !brute {
             continue;

@@ -6,8 +6,10 @@
 pub mod build;
 pub mod bvh;
 pub mod bvh2;
+pub mod clip;
 pub mod grid;
 pub mod kdtree;
+pub mod mailbox;
 pub mod registry;
 pub mod validate;
 

@@ -16,14 +16,13 @@ use crate::trace::{Intersector, driver};
 use std::time::Instant;
 
 /// The acceleration structure.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AccelKind {
     /// The compact 4-wide BVH (collapsed from the SAH binary BVH).
     Bvh4,
     /// The 8-wide BVH (collapsed the same way; 8 child boxes per node test).
     Bvh8,
     /// The SAH kd-tree (Wald and Havran 2006).
-    #[value(name = "kdtree")]
     KdTree,
     /// The uniform grid (3D-DDA, mailboxes).
     Grid,
@@ -35,22 +34,8 @@ pub enum AccelKind {
     Brute,
 }
 
-impl AccelKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            AccelKind::Bvh4 => "bvh4",
-            AccelKind::Bvh8 => "bvh8",
-            AccelKind::KdTree => "kdtree",
-            AccelKind::Grid => "grid",
-            AccelKind::Grid2 => "grid2",
-            AccelKind::Bvh2 => "bvh2",
-            AccelKind::Brute => "brute",
-        }
-    }
-}
-
 /// The triangle test.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TriKind {
     /// Möller–Trumbore.
     Fast,
@@ -58,17 +43,8 @@ pub enum TriKind {
     Watertight,
 }
 
-impl TriKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            TriKind::Fast => "fast",
-            TriKind::Watertight => "watertight",
-        }
-    }
-}
-
 /// How a ray set is traced.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Mode {
     /// One ray at a time.
     Single,
@@ -79,19 +55,12 @@ pub enum Mode {
     Stream,
 }
 
-impl Mode {
-    pub const ALL: [Mode; 3] = [Mode::Single, Mode::Packet, Mode::Stream];
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Single => "single",
-            Mode::Packet => "packet",
-            Mode::Stream => "stream",
-        }
-    }
-    pub fn parse(s: &str) -> Option<Mode> {
-        Mode::ALL.into_iter().find(|m| m.name() == s)
-    }
-}
+crate::named_enum!(AccelKind, "accelerator", [
+    Bvh4 => "bvh4", Bvh8 => "bvh8", KdTree => "kdtree", Grid => "grid", Grid2 => "grid2",
+    Bvh2 => "bvh2", Brute => "brute",
+]);
+crate::named_enum!(TriKind, "triangle test", [Fast => "fast", Watertight => "watertight"]);
+crate::named_enum!(Mode, "mode", [Single => "single", Packet => "packet", Stream => "stream"]);
 
 /// A structure built for one of the two triangle tests.
 pub enum ByTri<F, W> {

@@ -692,9 +692,8 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
             ("interval", "off") => e.set_packet_interval(false),
             ("single-below", n) => e.set_single_below(n.parse().map_err(|_| bad())?),
             ("stream", p) => {
-                e.stream_policy =
-                    <crate::trace::stream::StreamPolicy as clap::ValueEnum>::from_str(p, true)
-                        .map_err(|_| bad())?
+                e.stream_policy = crate::trace::stream::StreamPolicy::parse(&p.to_ascii_lowercase())
+                    .ok_or_else(bad)?
             }
             _ => return Err(bad()),
         }

@@ -51,7 +51,7 @@ const _: () = assert!(BATCH <= 4096, "the sort key holds a 12-bit index");
 pub const COHERENT_BELOW: f32 = 0.5;
 
 /// How a stream picks its kernel per batch.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StreamPolicy {
     /// By the measured coherence of the batch: coherent batches as packets in
     /// the given order, incoherent ones ray by ray.
@@ -63,6 +63,10 @@ pub enum StreamPolicy {
     /// Always single rays.
     Single,
 }
+
+crate::named_enum!(StreamPolicy, "stream policy", [
+    Auto => "auto", Sorted => "sorted", Packets => "packets", Single => "single",
+]);
 
 /// A batch of rays in SoA, in sorted order, with their positions in the
 /// caller's array.

@@ -53,9 +53,9 @@ mod two_level;
 
 pub use two_level::{Grid2, SUB_MIN, TOP_FACTOR};
 
-use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
-use crate::accel::kdtree::traverse::{Mailbox, T_UP, widen};
-use crate::accel::kdtree::{copy_triangles, finite};
+use crate::accel::clip::{clip_bounds, f32_down, f32_up};
+use crate::accel::clip::{copy_triangles, finite};
+use crate::accel::mailbox::{Mailbox, T_UP, widen};
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::{Aabb, Hit, Ray, TravRay};
 use crate::trace::Intersector;
@@ -755,7 +755,7 @@ impl<T: TriangleTest> Grid<T> {
     /// Build over `mesh`. Triangles with a non-finite corner are left out.
     pub fn build(mesh: &TriangleMesh, opts: &GridOptions) -> crate::Result<Self> {
         opts.check()?;
-        let tris = copy_triangles(mesh)?;
+        let tris = copy_triangles(mesh, u32::MAX as usize - 1)?;
         let (ids, bounds) = finite_ids(&tris);
         let res = resolution(ids.len(), &bounds, opts.density, opts.max_cells);
         let level = Level::build(bounds, res, &tris, &ids, WORK_PER_TRI * ids.len() as u64)?;

@@ -15,9 +15,9 @@ use super::{
     GRID_MAILBOX, GridOptions, Level, WORK_PER_TRI, check_copy, check_level, covered, finite_ids,
     listed, lower, overlap, resolution, test_list,
 };
-use crate::accel::kdtree::clip::{clip_bounds, f32_down, f32_up};
-use crate::accel::kdtree::copy_triangles;
-use crate::accel::kdtree::traverse::{Mailbox, fmin, widen};
+use crate::accel::clip::copy_triangles;
+use crate::accel::clip::{clip_bounds, f32_down, f32_up};
+use crate::accel::mailbox::{Mailbox, fmin, widen};
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::{Aabb, Hit, Ray, TravRay};
 use crate::trace::Intersector;
@@ -84,7 +84,7 @@ impl<T: TriangleTest> Grid2<T> {
                 "coarse density factor {top_factor} must be finite and positive"
             )));
         }
-        let tris = copy_triangles(mesh)?;
+        let tris = copy_triangles(mesh, u32::MAX as usize - 1)?;
         let (ids, bounds) = finite_ids(&tris);
         let res = resolution(
             ids.len(),

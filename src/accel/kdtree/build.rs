@@ -12,8 +12,9 @@
 //! straddling ones are clipped to both child boxes, their new events sorted
 //! (few: O(√N) for a typical plane) and merged into the children's lists.
 
-use super::clip::clip_bounds;
-use super::{KdNode, KdOptions, MAX_KD_INDEX, finite};
+use super::{KdNode, KdOptions, MAX_KD_INDEX};
+use crate::accel::clip::clip_bounds;
+use crate::accel::clip::finite;
 use crate::math::Aabb;
 use glam::Vec3;
 use std::cmp::Ordering;

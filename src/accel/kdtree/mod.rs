@@ -55,7 +55,6 @@
 //!   parallel (deterministic: each node's reference budget is its own).
 
 mod build;
-pub(crate) mod clip;
 mod packet;
 pub(crate) mod traverse;
 mod validate;
@@ -234,7 +233,7 @@ impl<T: TriangleTest> KdTree<T> {
     /// left out (no ray hits them in the oracle either).
     pub fn build(mesh: &TriangleMesh, opts: &KdOptions) -> crate::Result<Self> {
         opts.check()?;
-        let tris = copy_triangles(mesh)?;
+        let tris = crate::accel::clip::copy_triangles(mesh, MAX_KD_INDEX)?;
         let out = build::build(&tris, opts)?;
         Ok(KdTree {
             nodes: out.nodes,
@@ -282,33 +281,4 @@ impl<T: TriangleTest> KdTree<T> {
     pub fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
         validate::validate(self, mesh)
     }
-}
-
-/// The mesh's triangles, with every index checked.
-pub(crate) fn copy_triangles(mesh: &TriangleMesh) -> crate::Result<Vec<[Vec3; 3]>> {
-    if mesh.len() > MAX_KD_INDEX {
-        return Err(crate::Error::invalid(format!(
-            "{} triangles are more than {MAX_KD_INDEX}",
-            mesh.len()
-        )));
-    }
-    let np = mesh.positions.len();
-    mesh.indices
-        .iter()
-        .enumerate()
-        .map(|(i, t)| {
-            if t.iter().any(|&k| k as usize >= np) {
-                return Err(crate::Error::invalid(format!(
-                    "triangle {i} has a corner index out of range ({t:?}, {np} positions)"
-                )));
-            }
-            Ok(t.map(|k| mesh.positions[k as usize]))
-        })
-        .collect()
-}
-
-/// Whether a triangle can be stored (all corners finite).
-#[inline]
-pub(crate) fn finite(t: &[Vec3; 3]) -> bool {
-    t.iter().all(|p| p.is_finite())
 }

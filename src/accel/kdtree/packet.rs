@@ -20,7 +20,8 @@
 
 use super::KdTree;
 use super::MAX_KD_DEPTH;
-use super::traverse::{KD_MAILBOX, T_DOWN, T_UP};
+use super::traverse::KD_MAILBOX;
+use crate::accel::mailbox::{T_DOWN, T_UP};
 use crate::geometry::TriangleTest;
 use crate::math::packet::{LANES, Packet8};
 use crate::math::{Hit, TravRay};

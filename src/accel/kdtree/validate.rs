@@ -9,7 +9,8 @@
 //! check (a triangle that only touches a plane belongs to one side) and
 //! grown by it for the "may list" check.
 
-use super::{KdTree, MAX_KD_DEPTH, finite};
+use super::{KdTree, MAX_KD_DEPTH};
+use crate::accel::clip::finite;
 use crate::accel::grid::overlap::{grown, tri_box_overlap64};
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::Aabb;

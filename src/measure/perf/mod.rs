@@ -359,11 +359,11 @@ pub struct Growth {
 }
 
 fn parse_accel(s: &str) -> Option<AccelKind> {
-    <AccelKind as clap::ValueEnum>::from_str(s, false).ok()
+    AccelKind::parse(s)
 }
 
 fn parse_tri(s: &str) -> Option<TriKind> {
-    <TriKind as clap::ValueEnum>::from_str(s, false).ok()
+    TriKind::parse(s)
 }
 
 fn resolve_threads(t: usize) -> usize {

@@ -1,4 +1,6 @@
-//! Triangle–box clipping for "perfect splits" (Havran 2000, §4.5; Wald and
+//! What the spatial-subdivision builders (the kd-tree and the grids) share:
+//! the mesh's triangles copied with their indices checked, and triangle–box
+//! clipping for "perfect splits" (Havran 2000, §4.5; Wald and
 //! Havran 2006, §4.3): the exact bounds of the part of a triangle inside a
 //! box, so that split candidates are where the clipped triangle really
 //! starts and ends, not where its bounding box does.
@@ -9,6 +11,7 @@
 //! contains the exact clipped region, so a triangle is never classified off
 //! a side it touches.
 
+use crate::geometry::TriangleMesh;
 use crate::math::Aabb;
 use glam::Vec3;
 
@@ -95,6 +98,35 @@ pub(crate) fn clip_bounds(tri: &[Vec3; 3], b: &Aabb) -> Option<Aabb> {
     let lo = Vec3::new(f32_down(lo[0]), f32_down(lo[1]), f32_down(lo[2]));
     let hi = Vec3::new(f32_up(hi[0]), f32_up(hi[1]), f32_up(hi[2]));
     Some(Aabb::new(lo.max(b.min), hi.min(b.max)))
+}
+
+/// The mesh's triangles, with every index checked.
+pub(crate) fn copy_triangles(mesh: &TriangleMesh, max: usize) -> crate::Result<Vec<[Vec3; 3]>> {
+    if mesh.len() > max {
+        return Err(crate::Error::invalid(format!(
+            "{} triangles are more than {max}",
+            mesh.len()
+        )));
+    }
+    let np = mesh.positions.len();
+    mesh.indices
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            if t.iter().any(|&k| k as usize >= np) {
+                return Err(crate::Error::invalid(format!(
+                    "triangle {i} has a corner index out of range ({t:?}, {np} positions)"
+                )));
+            }
+            Ok(t.map(|k| mesh.positions[k as usize]))
+        })
+        .collect()
+}
+
+/// Whether a triangle can be stored (all corners finite).
+#[inline]
+pub(crate) fn finite(t: &[Vec3; 3]) -> bool {
+    t.iter().all(|p| p.is_finite())
 }
 
 #[cfg(test)]
