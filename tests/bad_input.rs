@@ -10,6 +10,8 @@
 //! `.hits`, `.occl` [`read_answer`]; `.view` [`read_view`]; `.toml`
 //! [`strahl::scene::load`].
 
+mod common;
+
 use proptest::prelude::*;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -33,9 +35,12 @@ struct Counting;
 thread_local! {
     static LIVE: Cell<isize> = const { Cell::new(0) };
     static PEAK: Cell<isize> = const { Cell::new(0) };
+    /// Allocations and reallocations made on this thread.
+    static CALLS: Cell<usize> = const { Cell::new(0) };
 }
 
 fn track(delta: isize) {
+    let _ = CALLS.try_with(|c| c.set(c.get() + (delta > 0) as usize));
     let _ = LIVE.try_with(|l| {
         let v = l.get() + delta;
         l.set(v);
@@ -76,16 +81,35 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static ALLOC: Counting = Counting;
 
-/// Run `f`, returning its value, the peak of the bytes it had allocated on
-/// this thread at once, and its time.
-fn measured<R>(f: impl FnOnce() -> R) -> (R, usize, Duration) {
+/// What one parse cost, counted on this thread.
+struct Cost {
+    /// The peak of the bytes it had allocated at once.
+    peak: usize,
+    /// The allocations (and growing reallocations) it made.
+    calls: usize,
+    /// Its time: printed, never asserted (a machine's load is no promise;
+    /// a hang shows as the suite's timeout).
+    time: Duration,
+}
+
+/// Run `f`, returning its value and its [`Cost`].
+fn measured<R>(f: impl FnOnce() -> R) -> (R, Cost) {
     let base = LIVE.with(|l| l.get());
     PEAK.with(|p| p.set(base));
+    let calls = CALLS.with(|c| c.get());
     let t = Instant::now();
     let r = f();
-    let d = t.elapsed();
+    let time = t.elapsed();
     let peak = PEAK.with(|p| p.get()) - base;
-    (r, peak.max(0) as usize, d)
+    let calls = CALLS.with(|c| c.get()) - calls;
+    (
+        r,
+        Cost {
+            peak: peak.max(0) as usize,
+            calls,
+            time,
+        },
+    )
 }
 
 /// What a parse of `n` input bytes may allocate at its peak: the parsed
@@ -95,9 +119,13 @@ fn alloc_bound(n: usize) -> usize {
     64 * n + (1 << 20)
 }
 
-/// A parse must be done well within this (the slowest corpus file parses in
-/// microseconds; a hang shows as a failure here, or as the suite's timeout).
-const TIME_BOUND: Duration = Duration::from_secs(2);
+/// How many allocations a parse of `n` input bytes may make: the work of a
+/// parse in proportion to its input (at most a value or a message per
+/// byte, and a fixed allowance), a count where a time bound would depend
+/// on the machine's load.
+fn calls_bound(n: usize) -> usize {
+    2 * n + 4096
+}
 
 // ------------------------------------------------------------ the corpus
 
@@ -155,7 +183,7 @@ fn corpus_files_give_their_messages() {
     for path in &files {
         let (contains, line) = expectation(path);
         let len = std::fs::metadata(path).unwrap().len() as usize;
-        let (res, peak, secs) = measured(|| load(path));
+        let (res, cost) = measured(|| load(path));
         let msg = match res {
             Ok(v) => {
                 failures.push(format!(
@@ -180,10 +208,15 @@ fn corpus_files_give_their_messages() {
         }
         // Bounded: the corpus's largest file is a few kB; the OBJ loader
         // reads through two 1 MiB buffers (the file's and a gzip stream's).
-        if peak > alloc_bound(len.max(4096)) + (2 << 20) || secs > TIME_BOUND {
+        if cost.peak > alloc_bound(len.max(4096)) + (2 << 20)
+            || cost.calls > calls_bound(len.max(4096))
+        {
             failures.push(format!(
-                "{}: {peak} bytes allocated, {secs:?} for {len} bytes",
-                path.display()
+                "{}: {} bytes allocated in {} allocations ({:?}) for {len} bytes",
+                path.display(),
+                cost.peak,
+                cost.calls,
+                cost.time
             ));
         }
     }
@@ -238,71 +271,7 @@ fn valid_rays() -> Vec<u8> {
     rays_to_bytes(&RaySet::new(RayKind::Closest, rays))
 }
 
-const VALID_SCENE: &str = r#"# a scene with most of the format
-[render]
-width = 32
-height = 24
-spp = 2
-max_depth = 3
-ambient = [0.2, 0.2, 0.2]
-
-[film]
-encoding = "srgb"
-exposure = 1.0
-
-[camera]
-eye = [0, 1.5, 5]
-look_at = [0, 0.5, 0]
-up = [0, 1, 0]
-fov = 40
-
-[background]
-sky = { zenith = [0.1, 0.1, 0.3], horizon = [0.6, 0.6, 0.7], up = [0, 1, 0], exponent = 2 }
-
-[[lights]]
-type = "point"
-position = [3, 5, 4]
-intensity = 20
-falloff = "inverse_square"
-
-[[lights]]
-type = "directional"
-direction = [-1, -1, -1]
-color = [0.5, 0.5, 0.5]
-
-[textures.check]
-type = "checker"
-size = 0.5
-colors = [[1, 1, 1], [0.1, 0.1, 0.1]]
-
-[materials.floor]
-diffuse = 0.6
-texture = "check"
-
-[materials.glass]
-transmission = 0.9
-ior = 1.5
-specular = 0.5
-shininess = 80
-
-[[shapes]]
-type = "plane"
-normal = [0, 1, 0]
-point = [0, 0, 0]
-material = "floor"
-
-[[shapes]]
-type = "sphere"
-center = [0, 1, 0]
-radius = 1
-material = "glass"
-
-[[shapes]]
-type = "box"
-min = [-3, 0, -3]
-max = [-2, 1, -2]
-material = "floor"
-"#;
+const VALID_SCENE: &str = include_str!("data/scenes/bad-input-valid.toml");
 
 /// The edits a case applies: `(position, what, byte)`; `what % 4` is
 /// replace, insert, delete or truncate at `position % len`.
@@ -343,7 +312,7 @@ fn bounded_with<T>(
     extra: usize,
     parse: impl FnOnce() -> Result<T, strahl::Error>,
 ) {
-    let (res, peak, secs) = measured(parse);
+    let (res, cost) = measured(parse);
     if let Err(e) = res {
         let msg = e.to_string();
         assert!(
@@ -352,11 +321,19 @@ fn bounded_with<T>(
         );
     }
     assert!(
-        peak <= alloc_bound(input.len()) + extra,
-        "{peak} bytes allocated for {} input bytes",
-        input.len()
+        cost.peak <= alloc_bound(input.len()) + extra,
+        "{} bytes allocated for {} input bytes ({:?})",
+        cost.peak,
+        input.len(),
+        cost.time
     );
-    assert!(secs <= TIME_BOUND, "{secs:?} for {} bytes", input.len());
+    assert!(
+        cost.calls <= calls_bound(input.len()),
+        "{} allocations for {} input bytes ({:?})",
+        cost.calls,
+        input.len(),
+        cost.time
+    );
 }
 
 fn ops() -> impl Strategy<Value = Vec<(usize, u8, u8)>> {
@@ -364,11 +341,9 @@ fn ops() -> impl Strategy<Value = Vec<(usize, u8, u8)>> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig {
-        cases: 2000,
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    })]
+    // Fixed seed, failures persisted under proptest-regressions/ and
+    // replayed first (tests/common).
+    #![proptest_config(common::proptest_config(2000))]
 
     #[test]
     fn mutated_obj_never_panics(ops in ops()) {

@@ -200,24 +200,7 @@ fn every_sampler_is_deterministic_for_a_seed() {
 
 /// A white box face, rotated so that its edges cross the pixels obliquely,
 /// on black: each pixel's value is the share of it that the face covers.
-const EDGE: &str = r#"
-[render]
-width = 48
-height = 48
-ambient = 1
-[camera]
-eye = [0, 0, 10]
-look_at = [0, 0, 0]
-fov = 20
-[materials.white]
-ambient = 1
-[[shapes]]
-type = "box"
-min = [-1.2, -1.2, -1]
-max = [1.2, 1.2, 0]
-rotate = [0, 0, 17]
-material = "white"
-"#;
+const EDGE: &str = include_str!("data/scenes/distribution-edge.toml");
 
 fn edge_reference(sc: &Scene) -> Film {
     let mut o = RenderOptions::of(sc);
@@ -264,33 +247,7 @@ fn error_falls_with_spp_faster_for_jitter_than_for_random() {
 
 /// A diffuse sphere on a floor under a point light: smooth shading, a
 /// silhouette and a hard shadow edge.
-const SHADED: &str = r#"
-[render]
-width = 48
-height = 48
-ambient = 0.1
-[camera]
-eye = [0, 1.5, 5]
-look_at = [0, 0, 0]
-fov = 40
-[[lights]]
-type = "point"
-position = [2, 4, 3]
-intensity = 25
-[materials.m]
-ambient = 1
-diffuse = 0.8
-[[shapes]]
-type = "sphere"
-center = [0, 0, 0]
-radius = 1
-material = "m"
-[[shapes]]
-type = "plane"
-normal = [0, 1, 0]
-point = [0, -1, 0]
-material = "m"
-"#;
+const SHADED: &str = include_str!("data/scenes/distribution-shaded.toml");
 
 #[test]
 fn adaptive_sampling_saves_rays_at_equal_error() {

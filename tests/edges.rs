@@ -2,11 +2,20 @@
 //! figure and the bound that strahl promises (docs/robustness.md).
 //!
 //! `cargo test --release --test edges -- --nocapture` prints the table of
-//! every case (the watertightness cases of tests/watertight.rs included).
-//! Each case is computed once per process (the table and the case's own test
-//! share it) and asserted by its own test.
+//! these cases (`--test watertight -- --nocapture` prints the rows of
+//! section 1). Each case is computed once per process (the table and the
+//! case's own test share it) and asserted by its own test.
 //!
-//! 1. watertightness (tests/watertight.rs, included here for the table);
+//! The degenerate meshes of section 6 that share one point have 2^16
+//! triangles by default; `STRAHL_EDGES_FULL=1` gives them the 2^20 of the
+//! issue (a few minutes more). Their builds are held to a count, not a time:
+//! a grid's insertion work within twice `WORK_PER_TRI` per triangle and one
+//! per cell (`Grid::build_work`), whatever the size; the bad rays of
+//! section 5 to the triangle tests they cost, counted (`Counted`), against
+//! those of good rays. Times are printed, never asserted.
+//!
+//! 1. watertightness (tests/watertight.rs; the harness is
+//!    tests/common/robust.rs);
 //! 2. axis-parallel rays with `±0` components from the planes of boxes,
 //!    grazing rays, rays that start on a surface;
 //! 3. spheres far away, tiny and huge against an f64 reference;
@@ -15,39 +24,42 @@
 //! 5. NaN, infinite and zero-direction rays: misses, and what they cost;
 //! 6. degenerate geometry: bounded builds, correct queries.
 
-#[allow(dead_code)]
-#[path = "watertight.rs"]
-mod watertight;
+mod common;
 
+use common::robust::{
+    Check, NoValidate, Row, Run, Validate, Visit, agree_rel, assert_rows, each_accel, markdown,
+    pct, trace_run, ulp,
+};
 use glam::{DVec3, Vec3};
 use std::sync::OnceLock;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 use strahl::accel::bvh::Bvh;
 use strahl::accel::bvh2::Bvh2Tracer;
-use strahl::accel::grid::{Grid, Grid2};
+use strahl::accel::grid::{Grid, Grid2, GridOptions, WORK_PER_TRI};
+use strahl::accel::kdtree::KdOptions;
 use strahl::accel::kdtree::KdTree;
 use strahl::accel::registry::{AccelKind, Engine};
 use strahl::accel::validate::validate_bvh2;
-use strahl::accel::{Algorithm, BuildOptions, MAX_DEPTH};
+use strahl::accel::{Algorithm, BuildOptions, Bvh4, Bvh8, MAX_DEPTH};
 use strahl::geometry::aabox::AaBox;
 use strahl::geometry::plane::Plane;
 use strahl::geometry::procedural;
 use strahl::geometry::sphere::{Sphere, pack8};
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::math::packet::Packet8;
 use strahl::math::rng::SplitMix64;
 use strahl::math::{Aabb, Hit, Ray, TravRay};
-use strahl::measure::Table;
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
-use watertight::{
-    Check, NoValidate, Row, Run, Validate, Visit, agree, assert_rows, each_accel, pct, trace_run,
-};
+use wide::f32x8;
 
 const EPS: f64 = f32::EPSILON as f64;
 
-/// Every case's rows, in the order of the issue.
+/// Every case's rows, in the order of the issue (section 1 is
+/// tests/watertight.rs's).
 fn all_rows() -> Vec<Row> {
-    let mut rows = watertight::watertight_rows();
+    let mut rows = Vec::new();
     for case in [
         axis_planes as fn() -> &'static [Row],
         grazing,
@@ -63,21 +75,14 @@ fn all_rows() -> Vec<Row> {
     rows
 }
 
+/// The table of every case: the rows are the cases' own (memoised, shared
+/// with their tests, not computed again), printed, and held to their
+/// promises here too (so that `--test edges table` alone checks them all).
 #[test]
 fn table() {
     let rows = all_rows();
-    let mut t = Table::new(&["case", "figure", "promise", "kept"]);
-    // `|` in a cell (|Δt|) would end it in Markdown
-    let cell = |s: &str| s.replace('|', "\\|");
-    for r in &rows {
-        t.row(vec![
-            cell(&r.case),
-            cell(&r.figure),
-            cell(&r.promise),
-            if r.ok { "yes" } else { "NO" }.into(),
-        ]);
-    }
-    println!("\n{}", t.markdown());
+    println!("\n{}", markdown(&rows));
+    assert_rows(&rows);
 }
 
 /// Memoise a case's rows for the process.
@@ -523,8 +528,7 @@ fn on_surface() -> &'static [Row] {
             // triangle or a neighbour, within a few ulps of the point across
             // the surface (the point itself is rounded to an ulp).
             let ulps = |i: usize, t: f32| {
-                t as f64 * cosines[i] as f64
-                    / watertight::ulp(rays[i].org.abs().max_element()) as f64
+                t as f64 * cosines[i] as f64 / ulp(rays[i].org.abs().max_element()) as f64
             };
             let check = |i: usize, hit: &Hit, any: bool| {
                 let t_ok = !hit.is_hit() || (hit.t >= 0.0 && hit.t.is_finite());
@@ -839,7 +843,7 @@ fn self_intersection() -> &'static [Row] {
                 }
             }
             // (ray, start triangle, leaves outward) for each start variant.
-            let mut sets: Vec<Vec<(Ray, u32, bool)>> = vec![Vec::new(); 4];
+            let mut sets: Vec<Vec<(Ray, u32, bool)>> = vec![Vec::new(); 3];
             for (k, (r, h)) in hits.iter().enumerate() {
                 let [p0, p1, p2] = mesh.triangle(h.prim as usize);
                 let bary = p0 * (1.0 - h.u - h.v) + p1 * h.u + p2 * h.v;
@@ -866,7 +870,6 @@ fn self_intersection() -> &'static [Row] {
                 ));
                 sets[1].push((Ray::new(p, d, 0.0, f32::INFINITY), h.prim, out));
                 sets[2].push((Ray::new(p, d, 1e-4, f32::INFINITY), h.prim, out));
-                let _ = &mut sets[3];
             }
             // Right: out of a convex or flat surface nothing is hit; into the
             // sphere, its far side.
@@ -898,8 +901,8 @@ fn self_intersection() -> &'static [Row] {
                     pct(plain, n),
                     pct(eps, n)
                 ),
-                "no re-hit of the surface with the offset origin",
-                wrong == 0 && offset == 0,
+                "no re-hit of the surface with the offset origin (and some without it: the case is stiff)",
+                wrong == 0 && offset == 0 && plain > 0,
             ));
         }
         rows
@@ -1075,43 +1078,135 @@ fn bad_rays(n: usize, seed: u64) -> Vec<Ray> {
         .collect()
 }
 
-/// The best of `k` timings of `f`, in seconds.
-fn best_of(k: usize, mut f: impl FnMut()) -> f64 {
-    (0..k)
-        .map(|_| {
-            let t = Instant::now();
-            f();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
+/// The time of one call of `f`, in seconds (printed, never asserted).
+fn secs_of(f: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    f();
+    t.elapsed().as_secs_f64()
+}
+
+/// Triangle tests done by [`Counted`] kernels (only the bad-ray case traces
+/// with them, one run at a time, so a difference of two readings is one
+/// run's count, whatever threads the run used).
+static TRI_TESTS: AtomicU64 = AtomicU64::new(0);
+
+/// A triangle test that counts its ray-triangle tests (one per triangle
+/// and ray: a block counts its four lanes, a packet its active lanes) in
+/// [`TRI_TESTS`] and answers as `T` does.
+#[derive(Clone, Copy, Debug, Default)]
+struct Counted<T>(T);
+
+fn count(n: u32) {
+    TRI_TESTS.fetch_add(n as u64, Ordering::Relaxed);
+}
+
+impl<T: TriangleTest> TriangleTest for Counted<T> {
+    const NAME: &'static str = T::NAME;
+    type Block = T::Block;
+    fn intersect(r: &TravRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
+        count(1);
+        T::intersect(r, p, tmax)
+    }
+    fn make_block(tris: &[([Vec3; 3], u32)]) -> Self::Block {
+        T::make_block(tris)
+    }
+    fn block_ids(b: &Self::Block) -> &[u32; 4] {
+        T::block_ids(b)
+    }
+    fn block_triangle(b: &Self::Block, i: usize) -> [Vec3; 3] {
+        T::block_triangle(b, i)
+    }
+    fn intersect_block(
+        r: &TravRay,
+        b: &Self::Block,
+        tmax: f32,
+    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+        count(4);
+        T::intersect_block(r, b, tmax)
+    }
+    fn intersect8(
+        p: &Packet8,
+        b: &Self::Block,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8) {
+        count(active.count_ones());
+        T::intersect8(p, b, i, tmax, active)
+    }
+}
+
+/// The triangle tests of `f` (one run of [`Counted`] kernels).
+fn tests_of(f: impl FnOnce()) -> u64 {
+    let before = TRI_TESTS.load(Ordering::SeqCst);
+    f();
+    TRI_TESTS.load(Ordering::SeqCst) - before
+}
+
+/// Every structure of the engine's kinds (brute force aside) built directly
+/// with the counting test `Counted<T>` (the engine builds only `Fast` and
+/// `Watertight`), and visited in every mode. Returns the names visited.
+fn each_counted<T: TriangleTest, V: Visit>(mesh: &TriangleMesh, v: &mut V) -> Vec<&'static str> {
+    type C<T> = Counted<T>;
+    let opts = BuildOptions::default();
+    let b2 = strahl::accel::build::build_mesh(mesh, &opts).unwrap();
+    v.visit("bvh2", &b2.tracer::<C<T>>(mesh), &Run::ALL);
+    v.visit(
+        "bvh4",
+        &Bvh4::<C<T>>::build(mesh, &opts).unwrap(),
+        &Run::ALL,
+    );
+    v.visit(
+        "bvh8",
+        &Bvh8::<C<T>>::build(mesh, &opts).unwrap(),
+        &Run::ALL,
+    );
+    let kd = KdTree::<C<T>>::build(mesh, &KdOptions::default()).unwrap();
+    v.visit("kdtree", &kd, &Run::ALL);
+    let g = Grid::<C<T>>::build(mesh, &GridOptions::default()).unwrap();
+    v.visit("grid", &g, &Run::ALL);
+    let g2 = Grid2::<C<T>>::build(mesh, &GridOptions::default()).unwrap();
+    v.visit("grid2", &g2, &Run::ALL);
+    vec!["bvh2", "bvh4", "bvh8", "kdtree", "grid", "grid2"]
 }
 
 /// Every accelerator and mode on a set of bad rays (all must miss), on a
-/// set of good rays (timed against the bad ones), and on the two mixed
-/// (the good rays' answers must not change).
+/// set of good rays, and on the two mixed (the good rays' answers must not
+/// change); with `counted`, the triangle tests of the bad set against the
+/// good set's (the structures are then `Counted` ones), and both times.
 struct BadRays<'a> {
     good: &'a [Ray],
     bad: &'a [Ray],
     mixed: &'a [Ray],
-    timed: bool,
+    counted: bool,
     runs: usize,
     wrong: usize,
+    /// The largest bad/good ratio of triangle tests, and its run.
     worst: (f64, String),
-    ratios: Vec<f64>,
+    /// Triangle tests of the bad and the good sets, over every counted run.
+    tests: (u64, u64),
+    /// Seconds of the bad and the good sets, over every counted run.
+    secs: (f64, f64),
 }
 
 impl Visit for BadRays<'_> {
     fn visit<A: Intersector>(&mut self, name: &str, a: &A, runs: &[Run]) {
         for &run in runs {
             self.runs += 1;
-            let (h, o) = trace_run(a, self.bad, run);
+            let (mut h, mut o) = (Vec::new(), Vec::new());
+            let tb = tests_of(|| {
+                self.secs.0 += secs_of(|| (h, o) = trace_run(a, self.bad, run));
+            });
             let missed = h
                 .iter()
                 .zip(&o)
                 .filter(|(h, o)| !h.is_hit() && !**o)
                 .count();
             self.wrong += self.bad.len() - missed;
-            let (gh, go) = trace_run(a, self.good, run);
+            let (mut gh, mut go) = (Vec::new(), Vec::new());
+            let tg = tests_of(|| {
+                self.secs.1 += secs_of(|| (gh, go) = trace_run(a, self.good, run));
+            });
             let (mh, mo) = trace_run(a, self.mixed, run);
             for i in 0..self.mixed.len() {
                 let same = if i % 2 == 0 {
@@ -1122,16 +1217,16 @@ impl Visit for BadRays<'_> {
                 };
                 self.wrong += !same as usize;
             }
-            if self.timed {
-                let tg = best_of(3, || {
-                    std::hint::black_box(trace_run(a, self.good, run));
-                });
-                let tb = best_of(3, || {
-                    std::hint::black_box(trace_run(a, self.bad, run));
-                });
-                let ratio = tb / tg;
-                self.ratios.push(ratio);
-                if ratio > self.worst.0 {
+            if self.counted {
+                self.tests.0 += tb;
+                self.tests.1 += tg;
+                // A run whose good set did no test would hide a bad set's.
+                let ratio = if tg == 0 {
+                    f64::INFINITY
+                } else {
+                    tb as f64 / tg as f64
+                };
+                if ratio > self.worst.0 || self.worst.1.is_empty() {
                     self.worst = (ratio, format!("{name}/{}", run.name()));
                 }
             }
@@ -1165,32 +1260,40 @@ fn invalid_rays() -> &'static [Row] {
             good: &good,
             bad: &bad,
             mixed: &mixed,
-            timed: true,
+            counted: false,
             runs: 0,
             wrong: 0,
             worst: (0.0, String::new()),
-            ratios: Vec::new(),
+            tests: (0, 0),
+            secs: (0.0, 0.0),
         };
         let err_w = each_accel::<Watertight, _>(&mesh, true, &mut v).err();
-        v.timed = false;
         let err_f = each_accel::<Fast, _>(&mesh, false, &mut v).err();
         let built = err_w.is_none() && err_f.is_none();
-        v.ratios.sort_by(f64::total_cmp);
-        let median = v
-            .ratios
-            .get(v.ratios.len() / 2)
-            .copied()
-            .unwrap_or(f64::NAN);
+        // The cost: the same structures, counting their triangle tests.
+        v.counted = true;
+        let counted = each_counted::<Watertight, _>(&mesh, &mut v);
+        let kinds: Vec<&str> = AccelKind::ALL
+            .iter()
+            .filter(|&&k| k != AccelKind::Brute)
+            .map(|k| k.name())
+            .collect();
+        let all_counted = kinds.iter().all(|k| counted.contains(k));
+        if !all_counted {
+            eprintln!("bad rays: kinds {kinds:?}, counted {counted:?}");
+        }
         let mut rows = vec![Row::new(
             format!(
                 "5. NaN/inf/zero-direction rays, every accel and mode ({n} bad, {n} good, mixed)"
             ),
             format!(
-                "{} wrong in {} runs; bad set / good set time: median {median:.3}, worst {:.3} ({})",
-                v.wrong, v.runs, v.worst.0, v.worst.1
+                "{} wrong in {} runs; triangle tests of the bad set / the good set: {} / {} in all, \
+                 worst run {:.3} ({}); time {:.3} s / {:.3} s",
+                v.wrong, v.runs, v.tests.0, v.tests.1, v.worst.0, v.worst.1, v.secs.0, v.secs.1
             ),
-            "all miss, neighbours unchanged, cost < 20x a good set",
-            built && v.wrong == 0 && v.worst.0 < 20.0,
+            "all miss, neighbours unchanged, a bad set costs no more triangle tests than a good one \
+             in any run",
+            built && all_counted && v.wrong == 0 && v.worst.0 <= 1.0,
         )];
         // The primitives' own tests.
         let mut wrong = Vec::new();
@@ -1200,7 +1303,7 @@ fn invalid_rays() -> &'static [Row] {
         let sphere = Sphere::new(Vec3::ZERO, 1.0);
         let plane = Plane::from_point_normal(Vec3::ZERO, Vec3::new(0.2, 1.0, -0.3)).unwrap();
         let bx = AaBox::new(Vec3::splat(-1.0), Vec3::ONE);
-        let mut hits = [0usize; 5];
+        let mut hits = [0usize; 4];
         for chunk in bad.chunks(8) {
             let (o8, d8, t0, t1) = pack8(chunk);
             let wide = [
@@ -1210,22 +1313,14 @@ fn invalid_rays() -> &'static [Row] {
             ];
             for (l, r) in chunk.iter().enumerate() {
                 let tr = TravRay::new(r);
-                let t = [
+                let s = [
                     Fast::intersect(&tr, tri, r.tmax).is_some()
                         || Fast::intersect_block(&tr, &blk_f, r.tmax).0 != 0
                         || Watertight::intersect(&tr, tri, r.tmax).is_some()
                         || Watertight::intersect_block(&tr, &blk_w, r.tmax).0 != 0,
-                    false,
-                    false,
-                    false,
-                    false,
-                ];
-                let s = [
-                    t[0],
                     sphere.intersect(r, r.tmax).is_some() || wide[0] >> l & 1 == 1,
                     plane.intersect(r, r.tmax).is_some() || wide[1] >> l & 1 == 1,
                     bx.intersect(r, r.tmax).is_some() || wide[2] >> l & 1 == 1,
-                    false,
                 ];
                 for k in 0..4 {
                     if s[k] {
@@ -1334,6 +1429,49 @@ trait NoStats {
 
 impl<A> NoStats for &Check<'_, A> {}
 
+/// A grid build's insertion work where the structure is a grid (autoref
+/// specialisation, as [`Stats`]): `(kept, spent, bound)`, the kept lists'
+/// work (`build_work`), the whole build's (`build_work_spent`), and the
+/// bound of the kept work: twice `WORK_PER_TRI` per triangle and one per
+/// cell for each level (the fine grids of `Grid2` share one more budget).
+trait Work {
+    fn work(&self, tris: usize) -> Option<(u64, u64, u64)>;
+}
+
+impl<T: TriangleTest> Work for Check<'_, Grid<T>> {
+    fn work(&self, tris: usize) -> Option<(u64, u64, u64)> {
+        let g = self.0;
+        let bound = 2 * (WORK_PER_TRI * tris as u64 + g.cell_count() as u64);
+        Some((g.build_work(), g.build_work_spent(), bound))
+    }
+}
+
+impl<T: TriangleTest> Work for Check<'_, Grid2<T>> {
+    fn work(&self, tris: usize) -> Option<(u64, u64, u64)> {
+        let g = self.0;
+        let bound = 2 * (2 * WORK_PER_TRI * tris as u64 + g.cell_count() as u64);
+        Some((g.build_work(), g.build_work_spent(), bound))
+    }
+}
+
+trait NoWork {
+    fn work(&self, _tris: usize) -> Option<(u64, u64, u64)> {
+        None
+    }
+}
+
+impl<A> NoWork for &Check<'_, A> {}
+
+/// One grid build on a degenerate mesh: its case and structure, the build
+/// seconds (printed only) and its work `(kept, spent, bound)` ([`Work`]).
+#[derive(Clone, Debug)]
+struct GridBuild {
+    case: String,
+    name: String,
+    secs: f64,
+    work: (u64, u64, u64),
+}
+
 fn bvh2_depth(b: &strahl::accel::Bvh2) -> usize {
     let mut depth = 0;
     let mut stack = vec![(0usize, 1usize)];
@@ -1363,8 +1501,8 @@ struct Degen {
     worst_bytes: (f64, String),
     over_depth: Vec<String>,
     refused: Vec<String>,
-    /// `(structure, build seconds)`.
-    builds: Vec<(String, f64)>,
+    /// The grids' builds (the case is filled in by [`degenerate_row`]).
+    grids: Vec<GridBuild>,
     wrong: usize,
     runs: usize,
 }
@@ -1419,7 +1557,6 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
             }
         };
         let name = kind.name();
-        d.builds.push((name.to_string(), secs));
         verbose(&format!("{} tris: {name} built in {secs:.2}s", mesh.len()));
         strahl::dispatch!(e, |a| {
             let t = Instant::now();
@@ -1431,6 +1568,14 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
                 "  {name} validated in {:.2}s",
                 t.elapsed().as_secs_f64()
             ));
+            if let Some(work) = (&Check(a)).work(mesh.len()) {
+                d.grids.push(GridBuild {
+                    case: String::new(),
+                    name: name.to_string(),
+                    secs,
+                    work,
+                });
+            }
             if let Some((depth, limit, bytes)) = (&Check(a)).stats() {
                 let bpt = bytes as f64 / n;
                 d.lines
@@ -1454,7 +1599,7 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
                 ));
                 d.runs += 1;
                 for i in 0..rays.len() {
-                    if !agree(&h[i], &want[i]) || o[i] != want[i].is_hit() {
+                    if !agree_rel(&h[i], &want[i]) || o[i] != want[i].is_hit() {
                         d.wrong += 1;
                         if d.wrong <= 3 {
                             eprintln!(
@@ -1500,7 +1645,9 @@ fn degen_case(mesh: &TriangleMesh, rays: &[Ray]) -> Degen {
         let tr = b.tracer::<Watertight>(mesh);
         let h: Vec<Hit> = rays.iter().map(|r| tr.first_hit(r)).collect();
         d.runs += 1;
-        d.wrong += (0..rays.len()).filter(|&i| !agree(&h[i], &want[i])).count();
+        d.wrong += (0..rays.len())
+            .filter(|&i| !agree_rel(&h[i], &want[i]))
+            .count();
     }
     d
 }
@@ -1545,7 +1692,7 @@ fn degenerate_mesh(k: usize) -> (String, TriangleMesh, usize) {
         }
         m
     };
-    let million = 1usize << 20;
+    let million = million_size();
     match k {
         0 => (
             "zero-area and duplicate triangles (degenerate_mix)".into(),
@@ -1573,10 +1720,14 @@ fn degenerate_mesh(k: usize) -> (String, TriangleMesh, usize) {
                 fan.positions.push(b);
                 fan.indices.push([0, 2 * i as u32 + 1, 2 * i as u32 + 2]);
             }
-            ("2^20 triangles sharing one corner (a fan)".into(), fan, 64)
+            (
+                format!("{} triangles sharing one corner (a fan)", pow2(million)),
+                fan,
+                64,
+            )
         }
         4 => (
-            "2^20 copies of one triangle".into(),
+            format!("{} copies of one triangle", pow2(million)),
             TriangleMesh::new(
                 vec![
                     Vec3::ZERO,
@@ -1588,16 +1739,33 @@ fn degenerate_mesh(k: usize) -> (String, TriangleMesh, usize) {
             32,
         ),
         _ => (
-            "2^20 triangles with every corner at one point".into(),
+            format!("{} triangles with every corner at one point", pow2(million)),
             TriangleMesh::new(vec![Vec3::splat(0.5)], vec![[0, 0, 0]; million]),
             32,
         ),
     }
 }
 
-/// One degenerate mesh over every accelerator, as a table row, with each
-/// structure's build seconds.
-fn degenerate_row(k: usize) -> (Row, Vec<(String, f64)>) {
+/// The size of the meshes that share one point: 2^16 triangles, or the
+/// issue's 2^20 with `STRAHL_EDGES_FULL=1` (the promises are the same:
+/// depth, bytes per triangle, validity, agreement, and the grids' work per
+/// triangle, none of which grows with the size; the full size adds a few
+/// minutes).
+fn million_size() -> usize {
+    match std::env::var("STRAHL_EDGES_FULL").as_deref() {
+        Ok("1") => 1 << 20,
+        _ => 1 << 16,
+    }
+}
+
+/// `2^k` for a power of two.
+fn pow2(n: usize) -> String {
+    format!("2^{}", n.trailing_zeros())
+}
+
+/// One degenerate mesh over every accelerator, as a table row, with its
+/// grids' builds.
+fn degenerate_row(k: usize) -> (Row, Vec<GridBuild>) {
     let (label, mesh, nrays) = degenerate_mesh(k);
     let rays = rays_at_mesh(&mesh, nrays, 100 + k as u64);
     let d = degen_case(&mesh, &rays);
@@ -1621,11 +1789,19 @@ fn degenerate_row(k: usize) -> (Row, Vec<(String, f64)>) {
         "depth within each limit, ≤ 1 KiB per triangle, valid, agrees with brute force",
         ok,
     );
-    (row, d.builds)
+    let grids = d
+        .grids
+        .into_iter()
+        .map(|g| GridBuild {
+            case: row.case.clone(),
+            ..g
+        })
+        .collect();
+    (row, grids)
 }
 
-/// Zero-area triangles, duplicates, all triangles in one plane, and a
-/// million triangles sharing one point (a fan around a shared corner, one
+/// Zero-area triangles, duplicates, all triangles in one plane, and 2^16
+/// (2^20 with `STRAHL_EDGES_FULL=1`) triangles sharing one point (a fan around a shared corner, one
 /// triangle repeated, every corner at the same point): builds stay within
 /// their depth limits and a bounded number of bytes per triangle (or refuse
 /// with an error), every tree validates, and queries agree with brute force.
@@ -1641,18 +1817,16 @@ fn degenerate_small() -> &'static [Row] {
     once!((0..3).map(|k| degenerate_row(k).0).collect())
 }
 
-/// The million-triangle rows, and `(case, structure, build seconds)`.
-type Million = (Vec<Row>, Vec<(String, String, f64)>);
+/// The rows of the meshes that share one point, and their grids' builds.
+type Million = (Vec<Row>, Vec<GridBuild>);
 
 fn million() -> &'static Million {
     static CELL: OnceLock<Million> = OnceLock::new();
     CELL.get_or_init(|| {
         let mut m = Million::default();
         for k in 3..6 {
-            let (row, builds) = degenerate_row(k);
-            for (name, secs) in builds {
-                m.1.push((row.case.clone(), name, secs));
-            }
+            let (row, grids) = degenerate_row(k);
+            m.1.extend(grids);
             m.0.push(row);
         }
         m
@@ -1673,29 +1847,46 @@ fn degenerate_million_triangles_sharing_a_point() {
     assert_rows(degenerate_million());
 }
 
-/// The grid builds on the million-triangle meshes take seconds. They used
-/// to visit every cell of each triangle's bounding box (and test the
-/// triangle against it) before the reference limit could refuse, so their
-/// time grew with the sum of the boxes' cells: on fans of 2^12, 2^14 and
-/// 2^16 slivers the grid took 0.1, 0.9 and 10.6 s and the two-level grid
-/// 0.5, 18 and 186 s, and 2^20 copies of one triangle ran for over 10
-/// minutes. Now a large box is narrowed to the triangle's rows, and the
-/// resolution is lowered until the insertion work is within
-/// `WORK_PER_TRI` per triangle (src/accel/grid).
+/// The grid builds on the meshes that share one point are held to their
+/// work. They used to visit every cell of each triangle's bounding box (and
+/// test the triangle against it) before the reference limit could refuse,
+/// so their time grew with the sum of the boxes' cells: on fans of 2^12,
+/// 2^14 and 2^16 slivers the grid took 0.1, 0.9 and 10.6 s and the
+/// two-level grid 0.5, 18 and 186 s, and 2^20 copies of one triangle ran
+/// for over 10 minutes. Now a large box is narrowed to the triangle's rows,
+/// and the resolution is lowered until the insertion work is within
+/// `WORK_PER_TRI` per triangle (src/accel/grid): the kept lists' work,
+/// counted while filling them, is at most twice that budget and one per
+/// cell (the fill stops past twice; [`Work`]), and the whole build, the
+/// resolutions tried and given up included, at most twice that bound (at
+/// 2^16 and 2^20 it spends less than the bound). The seconds are printed as
+/// information.
 #[test]
-fn degenerate_grids_on_a_million_triangles() {
-    let grids: Vec<_> = million()
-        .1
-        .iter()
-        .filter(|(_, name, _)| name.starts_with("grid"))
-        .collect();
+fn degenerate_grids_are_held_to_their_work() {
+    let grids = &million().1;
     assert_eq!(
         grids.len(),
         6,
-        "grid and grid2 on each million-triangle mesh"
+        "grid and grid2 on each mesh sharing one point"
     );
-    for (case, name, secs) in grids {
-        eprintln!("{case}: {name} built in {secs:.2} s");
-        assert!(*secs < 10.0, "{case}: {name} took {secs:.1} s");
+    for g in grids {
+        let (kept, spent, bound) = g.work;
+        eprintln!(
+            "{}: {} built in {:.2} s, insertion work {kept} kept, {spent} spent, bound {bound}",
+            g.case, g.name, g.secs
+        );
+        assert!(kept > 0, "{}: {}: no work counted", g.case, g.name);
+        assert!(
+            kept <= bound,
+            "{}: {}: insertion work {kept} > {bound}",
+            g.case,
+            g.name
+        );
+        assert!(
+            spent >= kept && spent <= 2 * bound,
+            "{}: {}: build spent {spent} for a bound of {bound}",
+            g.case,
+            g.name
+        );
     }
 }

@@ -12,6 +12,12 @@
 //! kd-tree costs, `STRAHL_ONLY_KD=1` leaves the grids out of the table,
 //! `STRAHL_BUILD_ONLY=1` stops after the builds.
 
+mod common;
+
+use common::{
+    SENTINEL, agree, check_against, check_lanes, grid_line_rays, oracle, packet_rays, same,
+    test_rays,
+};
 use glam::Vec3;
 use std::time::Instant;
 use strahl::accel::grid::{Grid, Grid2, GridOptions};
@@ -24,63 +30,9 @@ use strahl::io::rays::{RayKind, RaySet};
 use strahl::math::packet::Packet8;
 use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};
-use strahl::measure::bench::{load_mesh, make_sets};
+use strahl::measure::bench::make_sets;
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
-
-/// The protocol's agreement rule.
-fn agree(a: &Hit, b: &Hit) -> bool {
-    (!a.is_hit() && !b.is_hit())
-        || (a.is_hit()
-            && b.is_hit()
-            && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(1.0)))
-}
-
-/// Bit for bit.
-fn same(a: &Hit, b: &Hit) -> bool {
-    a.prim == b.prim
-        && a.t.to_bits() == b.t.to_bits()
-        && a.u.to_bits() == b.u.to_bits()
-        && a.v.to_bits() == b.v.to_bits()
-}
-
-/// Rays of several kinds around a mesh (tests/agreement.rs's generator):
-/// from outside toward the centre, random inside the box, short segments,
-/// and axis-parallel ones with +0 and -0 components.
-fn test_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
-    let b = mesh.bounds();
-    let c = b.center();
-    let d = b.extent().length().max(1e-6);
-    let mut rng = SplitMix64::new(seed);
-    let mut rays = Vec::with_capacity(n);
-    for i in 0..n {
-        let inside = b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let ray = match i % 4 {
-            0 => {
-                let o = c + rng.unit_vector() * d;
-                let target =
-                    b.min + b.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
-                Ray::new(o, (target - o).normalize(), 0.0, f32::INFINITY)
-            }
-            1 => Ray::new(inside, rng.unit_vector(), 0.0, f32::INFINITY),
-            2 => Ray::new(inside, rng.unit_vector() * d, 0.01, 0.3),
-            _ => {
-                let axis = (i / 4) % 3;
-                let mut dir = Vec3::splat(if (i / 12) % 2 == 0 { 0.0 } else { -0.0 });
-                dir[axis] = if (i / 24) % 2 == 0 { 1.0 } else { -1.0 };
-                let mut o = inside;
-                o[axis] = if dir[axis] > 0.0 {
-                    b.min[axis] - 1.0
-                } else {
-                    b.max[axis] + 1.0
-                };
-                Ray::new(o, dir, 0.0, f32::INFINITY)
-            }
-        };
-        rays.push(ray);
-    }
-    rays
-}
 
 /// Build and validate (every structure built in these tests is validated).
 fn kd<T: TriangleTest>(mesh: &TriangleMesh, opts: &KdOptions) -> KdTree<T> {
@@ -104,100 +56,12 @@ fn grid2<T: TriangleTest>(mesh: &TriangleMesh, opts: &GridOptions) -> Grid2<T> {
     g
 }
 
-/// The oracle's answers, computed once per mesh, test and ray set.
-struct Want {
-    hits: Vec<Hit>,
-    occl: Vec<bool>,
-}
-
-fn oracle<T: TriangleTest>(mesh: &TriangleMesh, rays: &[Ray]) -> Want {
-    let brute = Brute::<T>::new(mesh);
-    Want {
-        hits: rays.iter().map(|r| brute.first_hit(r)).collect(),
-        occl: rays.iter().map(|r| brute.any_hit(r)).collect(),
-    }
-}
-
-fn check_against<A: Intersector>(name: &str, accel: &A, rays: &[Ray], want: &Want) {
-    let mut bad = 0;
-    for (i, r) in rays.iter().enumerate() {
-        let got = accel.first_hit(r);
-        if !agree(&want.hits[i], &got) {
-            bad += 1;
-            if bad < 5 {
-                eprintln!(
-                    "{name}: ray {i} {r:?}: brute {:?}, got {got:?}",
-                    want.hits[i]
-                );
-            }
-        }
-        let occ = accel.any_hit(r);
-        if occ != want.occl[i] {
-            bad += 1;
-            if bad < 5 {
-                eprintln!(
-                    "{name} any-hit: ray {i} {r:?}: brute {}, got {occ}",
-                    want.occl[i]
-                );
-            }
-        }
-    }
-    assert_eq!(
-        bad,
-        0,
-        "{name}: {bad} of {} rays disagree with brute force",
-        rays.len()
-    );
-}
-
-/// Coherent rays (a small camera), incoherent ones, and invalid ones.
-fn packet_rays(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
-    let b = mesh.bounds();
-    let c = b.center();
-    let d = b.extent().length();
-    let mut rng = SplitMix64::new(seed);
-    let eye = c + Vec3::new(0.3, 0.4, 1.0) * d;
-    (0..n)
-        .map(|i| match i % 5 {
-            0 | 1 => {
-                let target = c + Vec3::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), 0.0) * d;
-                Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
-            }
-            2 => Ray::new(
-                rng.point_in(b.min, b.max),
-                rng.unit_vector(),
-                0.0,
-                f32::INFINITY,
-            ),
-            3 => Ray::new(rng.point_in(b.min, b.max), rng.unit_vector() * d, 1e-3, 0.5),
-            _ => match (i / 5) % 9 {
-                0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
-                1 => Ray::new(eye, Vec3::ZERO, 0.0, f32::INFINITY),
-                2 => Ray::new(eye, Vec3::new(f32::INFINITY, 0.0, 0.0), 0.0, f32::INFINITY),
-                3 => Ray::new(eye, (c - eye).normalize(), 2.0 * d, d),
-                4 => Ray::new(
-                    Vec3::new(c.x, c.y, b.max.z + 1.0),
-                    Vec3::new(0.0, -0.0, -1.0),
-                    0.0,
-                    f32::INFINITY,
-                ),
-                _ => Ray::new(eye, (c - eye).normalize(), 0.0, f32::INFINITY),
-            },
-        })
-        .collect()
-}
-
 /// The packet kernel gives the single-ray kernel's answers bit for bit, for
 /// every ray count 1..=29 cut into packets, with the masked lanes untouched.
 fn check_packets<T: TriangleTest>(label: &str, kd: &KdTree<T>, rays: &[Ray]) {
     let single: Vec<Hit> = rays.iter().map(|r| kd.first_hit(r)).collect();
     let occl: Vec<bool> = rays.iter().map(|r| kd.any_hit(r)).collect();
-    let sentinel = Hit {
-        t: -7.0,
-        prim: 12345,
-        u: 0.5,
-        v: 0.5,
-    };
+    let sentinel = SENTINEL;
     for single_below in [0, 2, 9] {
         for n in 1..=29usize {
             for offset in [0, 3] {
@@ -210,29 +74,13 @@ fn check_packets<T: TriangleTest>(label: &str, kd: &KdTree<T>, rays: &[Ray]) {
                     kd.trace8::<false>(&p, &mut h, single_below);
                     let mut o = [sentinel; 8];
                     kd.trace8::<true>(&p, &mut o, single_below);
-                    for l in 0..8 {
-                        let i = offset + k * 8 + l;
-                        if l >= chunk.len() || !chunk[l].is_valid() {
-                            assert!(
-                                same(&h[l], &sentinel),
-                                "{label}: masked lane {l} was written"
-                            );
-                            assert!(
-                                same(&o[l], &sentinel),
-                                "{label}: masked lane {l} was written (any-hit)"
-                            );
-                            continue;
-                        }
-                        assert!(
-                            same(&h[l], &single[i]),
-                            "{label} {} n {n} below {single_below}: ray {i} {:?}: packet {:?}, single {:?}",
-                            T::NAME,
-                            chunk[l],
-                            h[l],
-                            single[i]
-                        );
-                        assert_eq!(o[l].is_hit(), occl[i], "{label}: any-hit ray {i}");
-                    }
+                    check_lanes(
+                        &format!("{label} {} n {n} below {single_below}", T::NAME),
+                        chunk,
+                        offset + k * 8,
+                        (&h, &o),
+                        (&single, &occl),
+                    );
                 }
             }
         }
@@ -384,30 +232,12 @@ fn box_mesh() {
 fn axis_aligned_quads_with_signed_zero_rays() {
     let mesh = procedural::quad_grid(12);
     check_mesh("quads", &mesh, 2000);
-    // Rays exactly along the grid lines, with +0 and -0 components.
-    let mut rays = Vec::new();
+    // Rays exactly along the grid lines, with +0 and -0 components, and
+    // in a split or cell plane, along it.
+    let mut rays = grid_line_rays(12);
     for i in 0..=12 {
         for z in [0.0f32, -0.0] {
             let x = i as f32 * 0.5;
-            rays.push(Ray::new(
-                Vec3::new(x, x, 5.0),
-                Vec3::new(z, z, -1.0),
-                0.0,
-                f32::INFINITY,
-            ));
-            rays.push(Ray::new(
-                Vec3::new(x, -5.0, x),
-                Vec3::new(z, 1.0, z),
-                0.0,
-                f32::INFINITY,
-            ));
-            rays.push(Ray::new(
-                Vec3::new(5.0, x, x),
-                Vec3::new(-1.0, z, z),
-                0.0,
-                f32::INFINITY,
-            ));
-            // in a split or cell plane, along it
             rays.push(Ray::new(
                 Vec3::new(x - 3.0, -7.0, 0.0),
                 Vec3::new(z, 1.0, z),
@@ -631,26 +461,8 @@ fn invalid_rays_miss() {
     let kd = kd::<Fast>(&mesh, &KdOptions::default());
     let g = grid::<Fast>(&mesh, &GridOptions::default());
     let g2 = grid2::<Fast>(&mesh, &GridOptions::default());
-    let (nan, inf) = (f32::NAN, f32::INFINITY);
-    for r in [
-        Ray::new(Vec3::new(nan, 0.0, 0.0), Vec3::X, 0.0, inf),
-        Ray::new(
-            Vec3::new(-5.0, 0.0, 0.0),
-            Vec3::new(nan, 0.0, 0.0),
-            0.0,
-            inf,
-        ),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::ZERO, 0.0, inf),
-        Ray::new(Vec3::new(-inf, 0.0, 0.0), Vec3::X, 0.0, inf),
-        Ray::new(
-            Vec3::new(-5.0, 0.0, 0.0),
-            Vec3::new(inf, 0.0, 0.0),
-            0.0,
-            inf,
-        ),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, nan, inf),
-        Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 3.0, 2.0),
-    ] {
+    let inf = f32::INFINITY;
+    for r in common::invalid_rays() {
         assert!(!kd.first_hit(&r).is_hit() && !kd.any_hit(&r));
         assert!(!g.first_hit(&r).is_hit() && !g.any_hit(&r));
         assert!(!g2.first_hit(&r).is_hit() && !g2.any_hit(&r));
@@ -683,18 +495,6 @@ fn builds_are_deterministic() {
         (h.cell_count(), h.ref_count(), h.bytes())
     );
     g.validate(&mesh).unwrap();
-}
-
-fn bunny() -> Option<strahl::measure::bench::MeshSpec> {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/meshes/stanford-bunny.obj"
-    );
-    if !std::path::Path::new(path).exists() {
-        eprintln!("skipping: {path} not found (../shared is absent)");
-        return None;
-    }
-    Some(load_mesh(path).unwrap())
 }
 
 /// Every `step`-th ray of a set, at most `n`.
@@ -747,7 +547,7 @@ fn check_bunny_with<T: TriangleTest>(
 
 #[test]
 fn bunny_standard_sets() {
-    let Some(spec) = bunny() else {
+    let Some(spec) = common::bunny("kdtree_grid") else {
         return;
     };
     let e = Engine::build(
@@ -760,6 +560,7 @@ fn bunny_standard_sets() {
     let sets = make_sets(&e, &spec.view, 96);
     check_bunny_with::<Watertight>(&spec.mesh, &sets, 1500);
     check_bunny_with::<Fast>(&spec.mesh, &sets, 300);
+    common::ran("kdtree_grid");
 }
 
 // ---------------------------------------------------------------------------
@@ -851,7 +652,7 @@ fn table(sets: &strahl::io::raysets::StandardSets, runs: &[(String, Run)], passe
 #[test]
 #[ignore = "prints figures; run with --ignored --nocapture"]
 fn bunny_figures() {
-    let Some(spec) = bunny() else {
+    let Some(spec) = common::bunny("kdtree_grid") else {
         return;
     };
     let mesh = &spec.mesh;

@@ -2,6 +2,9 @@
 //! bit: t, triangle, u, v), for every ray count, with NaN and infinite rays
 //! mixed in, with masked-off lanes left untouched.
 
+mod common;
+
+use common::{SENTINEL, check_lanes, packet_rays, same};
 use glam::Vec3;
 use strahl::accel::bvh::Bvh;
 use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
@@ -9,73 +12,15 @@ use strahl::accel::{BuildOptions, Bvh4, Bvh8};
 use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
 use strahl::math::packet::Packet8;
-use strahl::math::rng::SplitMix64;
 use strahl::math::simd::{W, Width};
 use strahl::math::{Hit, Ray};
-use strahl::measure::bench::{load_mesh, make_sets};
+use strahl::measure::bench::make_sets;
 use strahl::trace::Intersector;
 use strahl::trace::stream::{self, StreamPolicy};
 
-fn same(a: &Hit, b: &Hit) -> bool {
-    a.prim == b.prim
-        && a.t.to_bits() == b.t.to_bits()
-        && a.u.to_bits() == b.u.to_bits()
-        && a.v.to_bits() == b.v.to_bits()
-}
-
-fn rand_dir(rng: &mut SplitMix64) -> Vec3 {
-    loop {
-        let v = Vec3::new(
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-            rng.range(-1.0, 1.0),
-        );
-        if v.length_squared() > 1e-3 && v.length_squared() <= 1.0 {
-            return v.normalize();
-        }
-    }
-}
-
-/// Coherent rays (a small camera), incoherent ones, and a few bad ones.
+/// The packet kernels' rays ([`common::packet_rays`]).
 fn rays_for(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
-    let b = mesh.bounds();
-    let c = b.center();
-    let d = b.extent().length();
-    let mut rng = SplitMix64::new(seed);
-    let eye = c + Vec3::new(0.3, 0.4, 1.0) * d;
-    (0..n)
-        .map(|i| match i % 5 {
-            0 | 1 => {
-                let target = c + Vec3::new(rng.range(-0.5, 0.5), rng.range(-0.5, 0.5), 0.0) * d;
-                Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
-            }
-            2 => Ray::new(
-                rng.point_in(b.min, b.max),
-                rand_dir(&mut rng),
-                0.0,
-                f32::INFINITY,
-            ),
-            3 => Ray::new(
-                rng.point_in(b.min, b.max),
-                rand_dir(&mut rng) * d,
-                1e-3,
-                0.5,
-            ),
-            _ => match (i / 5) % 9 {
-                0 => Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::X, 0.0, f32::INFINITY),
-                1 => Ray::new(eye, Vec3::ZERO, 0.0, f32::INFINITY),
-                2 => Ray::new(eye, Vec3::new(f32::INFINITY, 0.0, 0.0), 0.0, f32::INFINITY),
-                3 => Ray::new(eye, (c - eye).normalize(), 2.0 * d, d),
-                4 => Ray::new(
-                    Vec3::new(c.x, c.y, b.max.z + 1.0),
-                    Vec3::new(0.0, -0.0, -1.0),
-                    0.0,
-                    f32::INFINITY,
-                ),
-                _ => Ray::new(eye, (c - eye).normalize(), 0.0, f32::INFINITY),
-            },
-        })
-        .collect()
+    packet_rays(mesh, n, seed)
 }
 
 fn check_bvh4<T: TriangleTest>(label: &str, mesh: &TriangleMesh, rays: &[Ray]) {
@@ -103,39 +48,18 @@ where
         for width in 1..=8 {
             for (k, chunk) in rays.chunks(width).enumerate() {
                 let p = Packet8::new(chunk);
-                let sentinel = Hit {
-                    t: -7.0,
-                    prim: 12345,
-                    u: 0.5,
-                    v: 0.5,
-                };
+                let sentinel = SENTINEL;
                 let mut h = [sentinel; 8];
                 bvh.trace8::<false>(&p, &mut h, single_below);
                 let mut o = [sentinel; 8];
                 bvh.trace8::<true>(&p, &mut o, single_below);
-                for l in 0..8 {
-                    let i = k * width + l;
-                    if l >= chunk.len() || !chunk[l].is_valid() {
-                        assert!(
-                            same(&h[l], &sentinel),
-                            "{label}: masked lane {l} was written"
-                        );
-                        assert!(
-                            same(&o[l], &sentinel),
-                            "{label}: masked lane {l} was written (any-hit)"
-                        );
-                        continue;
-                    }
-                    assert!(
-                        same(&h[l], &single[i]),
-                        "{label} {} width {width} below {single_below}: ray {i} {:?}: packet {:?}, single {:?}",
-                        T::NAME,
-                        chunk[l],
-                        h[l],
-                        single[i]
-                    );
-                    assert_eq!(o[l].is_hit(), occl[i], "{label}: any-hit ray {i}");
-                }
+                check_lanes(
+                    &format!("{label} {} width {width} below {single_below}", T::NAME),
+                    chunk,
+                    k * width,
+                    (&h, &o),
+                    (&single, &occl),
+                );
             }
         }
     }
@@ -252,15 +176,9 @@ fn bad_rays_in_packets_do_not_change_other_lanes() {
 
 #[test]
 fn engine_modes_agree_on_bunny_sets() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/meshes/stanford-bunny.obj"
-    );
-    if !std::path::Path::new(path).exists() {
-        eprintln!("skipping: {path} not found (../shared is absent)");
+    let Some(spec) = common::bunny("packets") else {
         return;
-    }
-    let spec = load_mesh(path).unwrap();
+    };
     for tri in [TriKind::Fast, TriKind::Watertight] {
         let e = Engine::build(&spec.mesh, AccelKind::Bvh4, tri, &BuildOptions::default()).unwrap();
         let sets = make_sets(&e, &spec.view, 160);
@@ -282,6 +200,7 @@ fn engine_modes_agree_on_bunny_sets() {
             }
         }
     }
+    common::ran("packets");
 }
 
 /// The binary BVH's packet kernel uses the block form of the triangle test,

@@ -1,6 +1,8 @@
 //! The benchmark protocol end to end: OBJ numbering and errors, view files,
 //! the binary ray/hit/occlusion files, and the standard ray sets.
 
+mod common;
+
 use glam::{DVec3, Vec3};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -197,11 +199,9 @@ fn view_files() {
 
 #[test]
 fn stanford_bunny_counts_and_bounds() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/stanford-bunny.obj");
-    if !p.exists() {
-        eprintln!("skipped: {} not found", p.display());
+    let Some(p) = common::shared_file("protocol", "meshes/stanford-bunny.obj") else {
         return;
-    }
+    };
     let m = load_obj(&p).unwrap();
     assert_eq!(m.len(), 69_451);
     assert_eq!(m.positions.len(), 34_834);
@@ -210,11 +210,13 @@ fn stanford_bunny_counts_and_bounds() {
     let hi = Vec3::new(0.061009, 0.187321, 0.0588);
     assert!((b.min - lo).abs().max_element() < 1e-6, "{:?}", b.min);
     assert!((b.max - hi).abs().max_element() < 1e-6, "{:?}", b.max);
+    common::ran("protocol");
 }
 
 #[test]
 fn shared_meshes_with_views_load() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes");
+    let dir = common::shared_path("meshes");
+    let mut loaded = 0;
     for (name, tris) in [
         ("dabrovic-sponza", 66_445),
         ("living-room", 143_163),
@@ -223,15 +225,25 @@ fn shared_meshes_with_views_load() {
     ] {
         let p = dir.join(format!("{name}.obj"));
         if !p.exists() || !dir.join(format!("{name}.view")).exists() {
-            eprintln!("skipped: {} or its view not found", p.display());
+            common::skip(
+                "protocol",
+                &format!(
+                    "{} or its view not found (../shared is absent)",
+                    p.display()
+                ),
+            );
             continue;
         }
+        loaded += 1;
         let (m, v) = load_obj_with_view(&p).unwrap();
         assert_eq!(m.len(), tris, "{name}");
         assert!(
             v.eye.is_some() && v.look_at.is_some() && v.light.is_some(),
             "{name}"
         );
+    }
+    if loaded > 0 {
+        common::ran("protocol");
     }
 }
 
@@ -240,17 +252,16 @@ fn shared_meshes_with_views_load() {
 #[test]
 #[ignore]
 fn crown_loads_fast() {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/embree-crown.obj.gz");
-    if !p.exists() {
-        eprintln!("skipped: {} not found", p.display());
+    let Some(p) = common::shared_file("protocol", "meshes/embree-crown.obj.gz") else {
         return;
-    }
+    };
     let t = std::time::Instant::now();
     let m = load_obj(&p).unwrap();
     let s = t.elapsed().as_secs_f64();
     eprintln!("crown: {} triangles in {s:.2} s", m.len());
     assert_eq!(m.len(), 3_531_752);
     assert_eq!(m.positions.len(), 1_788_486);
+    common::ran("protocol");
 }
 
 // ------------------------------------------------------------ ray files

@@ -4,6 +4,8 @@
 //! with `STRAHL_BLESS=1 cargo test --release --test render`), no acne far
 //! from the origin, and clear errors for bad scene files.
 
+mod common;
+
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
 use strahl::geometry::aabox::AaBox;
@@ -36,13 +38,18 @@ fn sized(scene: &Scene, w: u32, h: u32) -> RenderOptions {
 /// The camera's ray through pixel centre (x, y), in f64, as the camera
 /// defines it (unit direction through the image plane at unit distance).
 fn pixel_dir(scene: &Scene, w: u32, h: u32, x: u32, y: u32) -> DVec3 {
+    dir_at(scene, w, h, x as f64 + 0.5, y as f64 + 0.5)
+}
+
+/// The camera's pinhole ray through image point (px, py) (in pixels).
+fn dir_at(scene: &Scene, w: u32, h: u32, px: f64, py: f64) -> DVec3 {
     let c = &scene.camera;
     let f = c.forward.as_dvec3();
     let right = f.cross(c.up.as_dvec3()).normalize();
     let up = right.cross(f).normalize();
     let th = (c.fov as f64 * 0.5).to_radians().tan();
-    let u = (2.0 * (x as f64 + 0.5) / w as f64 - 1.0) * th * (w as f64 / h as f64);
-    let v = (1.0 - 2.0 * (y as f64 + 0.5) / h as f64) * th;
+    let u = (2.0 * px / w as f64 - 1.0) * th * (w as f64 / h as f64);
+    let v = (1.0 - 2.0 * py / h as f64) * th;
     (f + right * u + up * v).normalize()
 }
 
@@ -58,36 +65,7 @@ fn sphere_hit(o: DVec3, d: DVec3, c: DVec3, r: f64) -> (Option<f64>, f64) {
     (Some(-b - disc.sqrt()), perp)
 }
 
-const ANALYTIC: &str = r#"
-[render]
-width = 64
-height = 48
-ambient = 0.5
-
-[camera]
-eye = [0.3, 0.2, 5]
-look_at = [0, 0, 0]
-fov = 30
-
-[background]
-color = [0.05, 0.1, 0.2]
-
-[[lights]]
-type = "point"
-position = [3, 4, 5]
-color = [1, 0.9, 0.8]
-intensity = 40
-
-[materials.matte]
-ambient = [0.2, 0.1, 0.1]
-diffuse = [0.7, 0.6, 0.5]
-
-[[shapes]]
-type = "sphere"
-center = [0, 0, 0]
-radius = 1
-material = "matte"
-"#;
+const ANALYTIC: &str = include_str!("data/scenes/render-analytic.toml");
 
 #[test]
 fn diffuse_sphere_matches_the_closed_form() {
@@ -405,11 +383,151 @@ fn rmse(a: &[u8], b: &[u8]) -> f64 {
     (s / a.len() as f64).sqrt()
 }
 
+/// The angle of one pixel of a `h` pixels high image.
+fn pixel_angle(scene: &Scene, h: u32) -> f64 {
+    2.0 * (scene.camera.fov as f64 * 0.5).to_radians().tan() / h as f64
+}
+
+/// How far (in pixels) from its centre a pixel's samples look: the pixel,
+/// the reconstruction filter (at most 2 pixels) and the lens (its rays meet
+/// at the plane in focus, so they spread by the aperture over the focus
+/// distance).
+fn reach(scene: &Scene, h: u32) -> f64 {
+    let c = &scene.camera;
+    let lens = if c.aperture > 0.0 {
+        1.5 * c.aperture as f64 / c.focus_distance as f64 / pixel_angle(scene, h)
+    } else {
+        0.0
+    };
+    3.0 + lens
+}
+
+/// Whether the camera's rays through pixel (x, y) of a `w x h` image leave
+/// the scene at once, whatever their place in the pixel and on the lens: the
+/// pinhole ray misses every primitive grown by the samples' reach
+/// ([`reach`]) and the lens at the primitive's distance, and heads away from
+/// every plane by more than that. Meshes and boxes count as their bounding
+/// spheres; moving shapes are swept over the shutter.
+fn leaves_at_once(scene: &Scene, w: u32, h: u32, x: u32, y: u32) -> bool {
+    let c = &scene.camera;
+    let eye = c.eye.as_dvec3();
+    let d = pixel_dir(scene, w, h, x, y);
+    let pix = reach(scene, h) * pixel_angle(scene, h);
+    let lens = c.aperture as f64 * 1.5;
+    let misses = |centre: DVec3, r: f64| {
+        let dist = (centre - eye).length();
+        let (_, perp) = sphere_hit(eye, d, centre, 0.0);
+        // behind the eye (and not around it) or beside the ray
+        let behind = (centre - eye).dot(d) < -(r + lens) && dist > r + lens;
+        behind || perp > r + lens + pix * dist
+    };
+    let mut shapes: Vec<(DVec3, f64)> = Vec::new();
+    for s in &scene.spheres {
+        shapes.push((s.center.as_dvec3(), s.radius as f64));
+    }
+    for b in &scene.boxes {
+        let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+        shapes.push(((lo + hi) * 0.5, (hi - lo).length() * 0.5));
+    }
+    if scene.mesh.len() > 0 {
+        let b = scene.mesh.bounds();
+        let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+        shapes.push(((lo + hi) * 0.5, (hi - lo).length() * 0.5));
+    }
+    let [t0, t1] = scene.camera.shutter.map(|t| t as f64);
+    for m in &scene.moving_spheres {
+        let (c0, v) = (m.sphere.center.as_dvec3(), m.velocity.as_dvec3());
+        let (a, b) = (c0 + v * t0, c0 + v * t1);
+        shapes.push((
+            (a + b) * 0.5,
+            m.sphere.radius as f64 + (b - a).length() * 0.5,
+        ));
+    }
+    for m in &scene.moving_meshes {
+        let bb = m.mesh.bounds();
+        let (lo, hi) = (bb.min.as_dvec3(), bb.max.as_dvec3());
+        let v = m.velocity.as_dvec3();
+        let sweep = (v * (t1 - t0)).length();
+        let centre = (lo + hi) * 0.5 + v * (t0 + t1) * 0.5;
+        shapes.push((centre, (hi - lo).length() * 0.5 + sweep * 0.5));
+    }
+    let planes_ok = scene.planes.iter().all(|p| {
+        let n = p.normal.as_dvec3();
+        let side = n.dot(eye) - p.d as f64;
+        // heading away from the plane (or along it from afar) by more than
+        // the footprint
+        side * n.dot(d) > 0.0 && n.dot(d).abs() > pix
+    });
+    planes_ok && shapes.iter().all(|&(c, r)| misses(c, r))
+}
+
+/// What the background gives a unit direction `d`, in f64.
+fn background_of(scene: &Scene, d: DVec3) -> DVec3 {
+    match scene.background {
+        scene::Background::Color(c) => c.as_dvec3(),
+        scene::Background::Sky {
+            zenith,
+            horizon,
+            up,
+            exponent,
+        } => {
+            let (z, hz) = (zenith.as_dvec3(), horizon.as_dvec3());
+            let k = (1.0 - d.dot(up.as_dvec3().normalize())).powf(exponent as f64);
+            z + (hz - z) * k
+        }
+    }
+}
+
+/// The golden's independent check: every pixel whose rays leave the scene
+/// at once ([`leaves_at_once`]) is the background's closed form for its
+/// directions (within the range over 5 x 5 points across the samples'
+/// [`reach`], and 1 % and a hair beyond it), and there are at least
+/// `min_sky` of them.
+fn check_background(name: &str, scene: &Scene, film: &Film, w: u32, h: u32, min_sky: usize) {
+    let mut sky = 0;
+    for y in 0..h {
+        for x in 0..w {
+            if !leaves_at_once(scene, w, h, x, y) {
+                continue;
+            }
+            sky += 1;
+            // the closed form over the samples' footprint (5 x 5 points)
+            let r = reach(scene, h);
+            let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+            for j in -2..=2 {
+                for i in -2..=2 {
+                    let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                    let (dx, dy) = (i as f64 * r / 2.0, j as f64 * r / 2.0);
+                    let d = dir_at(scene, w, h, px + dx, py + dy);
+                    let v = background_of(scene, d);
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+            }
+            let got = film.get(x, y).as_dvec3();
+            let tol = 0.01 * hi.max_element() + 1e-4;
+            let ok = (got.cmpge(lo - DVec3::splat(tol)) & got.cmple(hi + DVec3::splat(tol))).all();
+            assert!(
+                ok,
+                "{name}: pixel ({x}, {y}) leaves the scene: rendered {got}, background {lo}..{hi}"
+            );
+        }
+    }
+    eprintln!("{name}: {sky} background pixels match the closed form");
+    assert!(
+        sky >= min_sky,
+        "{name}: {sky} background pixels checked (< {min_sky})"
+    );
+}
+
 /// Render at 128 x 128 and compare with tests/data/golden/NAME.png by RMSE
-/// (8-bit units); with STRAHL_BLESS=1 write the golden instead.
-fn golden(name: &str, scene: &Scene) {
+/// (8-bit units); with STRAHL_BLESS=1 write the golden instead. The film is
+/// also checked against the background's closed form ([`check_background`],
+/// at least `min_sky` pixels): the golden is not its own oracle.
+fn golden(name: &str, scene: &Scene, min_sky: usize) {
     let opts = sized(scene, 128, 128);
     let film = render_film(scene, &opts);
+    check_background(name, scene, &film, 128, 128, min_sky);
     let bytes = film.to_rgb8(&scene.film);
     let path = root().join(format!("tests/data/golden/{name}.png"));
     if std::env::var_os("STRAHL_BLESS").is_some_and(|v| v == "1") {
@@ -434,11 +552,62 @@ fn golden(name: &str, scene: &Scene) {
     );
 }
 
+// The background pixels each golden scene must have (the closed form is
+// checked on all of them; the counts at 128 x 128 are a little above).
+// (card 4769, distribution 3588, whitted 4818, the bunny's fallback 764).
+const MIN_SKY_CARD: usize = 4000;
+const MIN_SKY_DISTRIBUTION: usize = 3000;
+const MIN_SKY_WHITTED: usize = 4000;
+const MIN_SKY_BUNNY: usize = 300;
+
+/// The card scene against the card program itself
+/// (../shared/reference/card.cpp, compiled with g++): both at 512 x 512 and
+/// 64 samples, the 8-bit images within the noise of two independent
+/// renders (README: 2.1 RMSE between them, 1.5 each against a 1024-sample
+/// reference; 3.0 allowed). Skipped, visibly, without ../shared or g++.
+#[test]
+fn card_matches_the_card_program() {
+    let Some(src) = common::shared_file("render", "reference/card.cpp") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("strahl-card-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let exe = dir.join("card");
+    let built = std::process::Command::new("g++")
+        .args(["-O2", "-o"])
+        .arg(&exe)
+        .arg(&src)
+        .status();
+    if !built.is_ok_and(|s| s.success()) {
+        common::skip("render", "g++ is absent or could not compile card.cpp");
+        return;
+    }
+    let out = std::process::Command::new(&exe).output().unwrap();
+    assert!(out.status.success(), "card.cpp failed");
+    std::fs::remove_dir_all(&dir).ok();
+    // P6 512 512 255, then the bytes
+    let header = b"P6 512 512 255 ";
+    assert!(
+        out.stdout.starts_with(header),
+        "card.cpp's output is no 512 x 512 P6"
+    );
+    let card = &out.stdout[header.len()..];
+    assert_eq!(card.len(), 512 * 512 * 3);
+    let scene = scene::load(&root().join("scenes/card.toml")).unwrap();
+    let film = render_film(&scene, &sized(&scene, 512, 512));
+    let ours = film.to_rgb8(&scene.film);
+    let e = rmse(card, &ours);
+    eprintln!("card: RMSE {e:.3} against card.cpp");
+    assert!(e <= 3.0, "card: RMSE {e:.3} against card.cpp (> 3.0)");
+    common::ran("render");
+}
+
 #[test]
 fn golden_card() {
     golden(
         "card",
         &scene::load(&root().join("scenes/card.toml")).unwrap(),
+        MIN_SKY_CARD,
     );
 }
 
@@ -447,6 +616,7 @@ fn golden_distribution() {
     golden(
         "distribution",
         &scene::load(&root().join("scenes/distribution.toml")).unwrap(),
+        MIN_SKY_DISTRIBUTION,
     );
 }
 
@@ -455,6 +625,7 @@ fn golden_whitted() {
     golden(
         "whitted",
         &scene::load(&root().join("scenes/whitted.toml")).unwrap(),
+        MIN_SKY_WHITTED,
     );
 }
 
@@ -463,10 +634,14 @@ fn golden_bunny() {
     let path = root().join("scenes/bunny.toml");
     let scene = scene::load(&path).unwrap();
     if !scene.notes.is_empty() {
-        eprintln!("skipping the bunny golden: {}", scene.notes.join("; "));
+        common::skip(
+            "render",
+            &format!("the bunny golden: {}", scene.notes.join("; ")),
+        );
         return;
     }
-    golden("bunny", &scene);
+    golden("bunny", &scene, MIN_SKY_BUNNY);
+    common::ran("render");
 }
 
 #[test]
@@ -480,7 +655,7 @@ fn golden_bunny_fallback() {
     let scene = scene::parse(&text, &path).unwrap();
     assert_eq!(scene.notes.len(), 1, "{:?}", scene.notes);
     assert!(scene.notes[0].contains("builtin:icosphere"));
-    golden("bunny-fallback", &scene);
+    golden("bunny-fallback", &scene, MIN_SKY_BUNNY);
 }
 
 // -------------------------------------------------------------------- acne
@@ -488,41 +663,7 @@ fn golden_bunny_fallback() {
 /// A matte floor and sphere around (1e4, 1e4, 1e4), where an ulp is about
 /// 0.001: floor pixels not in the sphere's shadow and sphere pixels facing
 /// the light must all be lit exactly as the closed form says.
-const FAR: &str = r#"
-[render]
-width = 96
-height = 72
-ambient = 0.2
-
-[camera]
-eye = [10025, 10030, 10060]
-look_at = [10000, 10005, 10000]
-fov = 50
-
-[background]
-color = 0
-
-[[lights]]
-type = "directional"
-direction = [-0.3, -1, -0.2]
-color = 1
-
-[materials.matte]
-ambient = 0.5
-diffuse = 0.8
-
-[[shapes]]
-type = "plane"
-normal = [0, 1, 0]
-point = [10000, 10000, 10000]
-material = "matte"
-
-[[shapes]]
-type = "sphere"
-center = [10000, 10010, 10000]
-radius = 10
-material = "matte"
-"#;
+const FAR: &str = include_str!("data/scenes/render-far.toml");
 
 /// Pixels that the closed form says are lit but that came out darker.
 fn acne_pixels(offset: OffsetMode) -> (usize, usize) {

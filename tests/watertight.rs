@@ -24,263 +24,38 @@
 //! The Stanford bunny is not closed (holes in its base), so it is left out
 //! here: a ray from its inside may leave through a hole.
 //!
-//! `tests/edges.rs` includes this file as a module and puts these cases in
-//! its table (`cargo test --release --test edges -- --nocapture`).
+//! `cargo test --release --test watertight -- --nocapture` prints these
+//! cases as rows of the robustness table (tests/edges.rs prints the others;
+//! the harness both use is tests/common/robust.rs).
 
+mod common;
+
+use common::robust::{
+    Row, Run, Visit, agree_rel, assert_rows, each_accel, pct, print_rows, trace_run, ulp,
+};
 use glam::Vec3;
 use std::sync::OnceLock;
-use strahl::accel::BuildOptions;
-use strahl::accel::bvh::Bvh;
-use strahl::accel::bvh2::Bvh2Tracer;
-use strahl::accel::grid::{Grid, Grid2, GridOptions};
-use strahl::accel::kdtree::{KdOptions, KdTree};
-use strahl::accel::registry::{AccelKind, Engine, TriKind};
-use strahl::accel::validate::{validate_bvh2, validate_bvh4};
 use strahl::geometry::procedural;
-use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
+use strahl::geometry::{Fast, TriangleMesh, Watertight};
 use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};
 use strahl::trace::brute::Brute;
-use strahl::trace::stream::{self, StreamPolicy};
 use strahl::trace::{Intersector, driver};
-
-// ------------------------------------------------------------ shared helpers
-
-/// One line of the robustness table: the case, its measured figure, what
-/// strahl promises, and whether the figure keeps the promise.
-#[derive(Clone, Debug)]
-pub struct Row {
-    pub case: String,
-    pub figure: String,
-    pub promise: String,
-    pub ok: bool,
-}
-
-impl Row {
-    pub fn new(case: impl Into<String>, figure: impl Into<String>, promise: &str, ok: bool) -> Row {
-        Row {
-            case: case.into(),
-            figure: figure.into(),
-            promise: promise.to_string(),
-            ok,
-        }
-    }
-}
-
-/// Fail with every broken row listed.
-pub fn assert_rows(rows: &[Row]) {
-    let bad: Vec<String> = rows
-        .iter()
-        .filter(|r| !r.ok)
-        .map(|r| format!("{}: {} (promise: {})", r.case, r.figure, r.promise))
-        .collect();
-    assert!(bad.is_empty(), "broken promises:\n{}", bad.join("\n"));
-}
-
-/// How a ray set is traced: the engine's three modes, and the stream mode
-/// with the sorted policy forced (the automatic policy traces incoherent
-/// batches ray by ray, so sorting and cutting into packets would go untested).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Run {
-    Single,
-    Packet,
-    Stream,
-    Sorted,
-}
-
-impl Run {
-    pub const ALL: [Run; 4] = [Run::Single, Run::Packet, Run::Stream, Run::Sorted];
-    pub fn name(self) -> &'static str {
-        match self {
-            Run::Single => "single",
-            Run::Packet => "packet",
-            Run::Stream => "stream",
-            Run::Sorted => "stream-sorted",
-        }
-    }
-}
-
-/// Closest hits and any-hit answers of `rays` through `a` in `run`.
-pub fn trace_run<A: Intersector>(a: &A, rays: &[Ray], run: Run) -> (Vec<Hit>, Vec<bool>) {
-    let mut h = vec![Hit::MISS; rays.len()];
-    let mut o = vec![false; rays.len()];
-    match run {
-        Run::Single => {
-            driver::first_hits(a, rays, &mut h);
-            driver::any_hits(a, rays, &mut o);
-        }
-        Run::Packet => {
-            stream::trace_packets::<_, false, _>(a, rays, &mut h, |x| *x);
-            stream::trace_packets::<_, true, _>(a, rays, &mut o, |x| x.is_hit());
-        }
-        Run::Stream | Run::Sorted => {
-            let p = if run == Run::Stream {
-                StreamPolicy::Auto
-            } else {
-                StreamPolicy::Sorted
-            };
-            stream::trace::<_, false, _>(a, rays, &mut h, p, |x| *x);
-            stream::trace::<_, true, _>(a, rays, &mut o, p, |x| x.is_hit());
-        }
-    }
-    (h, o)
-}
-
-/// Something done with every accelerator in turn.
-pub trait Visit {
-    fn visit<A: Intersector>(&mut self, name: &str, a: &A, runs: &[Run]);
-}
-
-/// The triangle test's engine name.
-pub fn tri_kind<T: TriangleTest>() -> TriKind {
-    if T::NAME == Fast::NAME {
-        TriKind::Fast
-    } else {
-        TriKind::Watertight
-    }
-}
-
-/// Validation of a built structure, where its type has one (autoref
-/// specialisation: the impls for `Check<Bvh..>` and the others are picked
-/// over the catch-all for `&Check<_>` on concrete types, inside
-/// `strahl::dispatch!`; a structure the engine gains later is traced
-/// unvalidated until an impl is added here).
-pub struct Check<'a, A>(pub &'a A);
-
-pub trait Validate {
-    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String>;
-}
-
-impl<T: TriangleTest, const N: usize> Validate for Check<'_, Bvh<T, N>> {
-    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
-        validate_bvh4(self.0, mesh)
-    }
-}
-
-impl<T: TriangleTest> Validate for Check<'_, Bvh2Tracer<'_, T>> {
-    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
-        validate_bvh2(self.0.bvh, mesh)
-    }
-}
-
-impl<T: TriangleTest> Validate for Check<'_, KdTree<T>> {
-    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
-        self.0.validate(mesh)
-    }
-}
-
-impl<T: TriangleTest> Validate for Check<'_, Grid<T>> {
-    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
-        self.0.validate(mesh)
-    }
-}
-
-impl<T: TriangleTest> Validate for Check<'_, Grid2<T>> {
-    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
-        self.0.validate(mesh)
-    }
-}
-
-pub trait NoValidate {
-    fn validate(&self, _mesh: &TriangleMesh) -> Result<(), String> {
-        Ok(())
-    }
-}
-
-impl<A> NoValidate for &Check<'_, A> {}
-
-/// Build every accelerator over `mesh` for test `T`, validate it, and visit
-/// it: every `AccelKind` of the engine (brute force only with `brute`, and
-/// only in single-ray mode: its other modes trace the same single rays),
-/// and the kd-tree and the grids built directly where the engine does not
-/// offer them. New kinds of the engine are picked up by themselves; other
-/// structures go at the end.
-pub fn each_accel<T: TriangleTest, V: Visit>(
-    mesh: &TriangleMesh,
-    brute: bool,
-    v: &mut V,
-) -> Result<(), String> {
-    let kinds = AccelKind::ALL;
-    for &kind in kinds {
-        if kind == AccelKind::Brute && !brute {
-            continue;
-        }
-        let e = Engine::build(mesh, kind, tri_kind::<T>(), &BuildOptions::default())
-            .map_err(|e| format!("{}: {e}", kind.name()))?;
-        let runs: &[Run] = if kind == AccelKind::Brute {
-            &[Run::Single]
-        } else {
-            &Run::ALL
-        };
-        strahl::dispatch!(e, |a| {
-            // `&Check(a)`: the borrow picks the specialised impl (autoref)
-            #[allow(clippy::needless_borrow)]
-            (&Check(a))
-                .validate(mesh)
-                .map_err(|m| format!("{}: invalid structure: {m}", kind.name()))?;
-            v.visit(kind.name(), a, runs)
-        });
-    }
-    let offered = |name: &str| kinds.iter().any(|k| k.name() == name);
-    if !offered("kdtree") {
-        let kd =
-            KdTree::<T>::build(mesh, &KdOptions::default()).map_err(|e| format!("kdtree: {e}"))?;
-        kd.validate(mesh)
-            .map_err(|m| format!("kdtree: invalid tree: {m}"))?;
-        v.visit("kdtree", &kd, &Run::ALL);
-    }
-    if !offered("grid") {
-        let g =
-            Grid::<T>::build(mesh, &GridOptions::default()).map_err(|e| format!("grid: {e}"))?;
-        g.validate(mesh)
-            .map_err(|m| format!("grid: invalid grid: {m}"))?;
-        v.visit("grid", &g, &Run::ALL);
-    }
-    if !offered("grid2") {
-        let g2 =
-            Grid2::<T>::build(mesh, &GridOptions::default()).map_err(|e| format!("grid2: {e}"))?;
-        g2.validate(mesh)
-            .map_err(|m| format!("grid2: invalid grid: {m}"))?;
-        v.visit("grid2", &g2, &Run::ALL);
-    }
-    // Structures outside the engine that land later: build, validate and
-    // visit them here.
-    Ok(())
-}
-
-/// The protocol's agreement rule, with the `t` tolerance relative (so that
-/// it means something on meshes scaled to 1e-6 too).
-pub fn agree(a: &Hit, b: &Hit) -> bool {
-    (!a.is_hit() && !b.is_hit())
-        || (a.is_hit()
-            && b.is_hit()
-            && (a.prim == b.prim || (a.t - b.t).abs() <= 1e-4 * a.t.abs().max(b.t.abs())))
-}
-
-/// The distance from `x` to the next f32 up.
-pub fn ulp(x: f32) -> f32 {
-    let a = x.abs();
-    f32::from_bits(a.to_bits() + 1) - a
-}
-
-pub fn pct(k: usize, n: usize) -> String {
-    format!("{:.3}%", 100.0 * k as f64 / n.max(1) as f64)
-}
 
 // ------------------------------------------------------------ the cases
 
 /// Where a closed mesh is put.
 #[derive(Clone, Copy, Debug)]
-pub struct Placement {
-    pub label: &'static str,
+struct Placement {
+    label: &'static str,
     /// Added to every vertex, times (1, 0.7, -0.4).
-    pub offset: f32,
+    offset: f32,
     /// The radius of the mesh.
-    pub scale: f32,
+    scale: f32,
 }
 
 /// The offsets of the issue (1e4 to 1e7), the origin and the tiny scale.
-pub fn placements() -> Vec<Placement> {
+fn placements() -> Vec<Placement> {
     let far = |label, offset: f32| Placement {
         label,
         offset,
@@ -309,7 +84,7 @@ const OFFSET_DIR: Vec3 = Vec3::new(1.0, 0.7, -0.4);
 
 /// The kinds of rays, for the fast test's figures.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum RayKind {
+enum RayKind {
     Random,
     Vertex,
     Edge,
@@ -317,22 +92,17 @@ pub enum RayKind {
 }
 
 /// A closed mesh, placed, with its interior rays.
-pub struct ClosedCase {
-    pub label: String,
-    pub mesh: TriangleMesh,
-    pub rays: Vec<Ray>,
-    pub kinds: Vec<RayKind>,
+struct ClosedCase {
+    label: String,
+    mesh: TriangleMesh,
+    rays: Vec<Ray>,
+    kinds: Vec<RayKind>,
 }
 
 /// Rays from the inner half of a closed mesh around `center` of radius `r`
 /// (inradius at least 0.79 r): random ones, and ones aimed at vertices,
 /// shared edges and along the axes.
-pub fn interior_rays(
-    mesh: &TriangleMesh,
-    center: Vec3,
-    r: f32,
-    seed: u64,
-) -> (Vec<Ray>, Vec<RayKind>) {
+fn interior_rays(mesh: &TriangleMesh, center: Vec3, r: f32, seed: u64) -> (Vec<Ray>, Vec<RayKind>) {
     let mut rng = SplitMix64::new(seed);
     let mut rays = Vec::new();
     let mut kinds = Vec::new();
@@ -390,7 +160,7 @@ pub fn interior_rays(
 }
 
 /// A closed mesh (radius 1 around the origin) placed as `p`.
-pub fn place(label: &str, mut mesh: TriangleMesh, p: Placement, seed: u64) -> ClosedCase {
+fn place(label: &str, mut mesh: TriangleMesh, p: Placement, seed: u64) -> ClosedCase {
     let offset = OFFSET_DIR * p.offset;
     mesh.transform(p.scale, offset);
     let (rays, kinds) = interior_rays(&mesh, offset, p.scale, seed);
@@ -404,19 +174,19 @@ pub fn place(label: &str, mut mesh: TriangleMesh, p: Placement, seed: u64) -> Cl
 
 /// What the watertight check found on one case.
 #[derive(Clone, Debug, Default)]
-pub struct WtFigures {
-    pub rays: usize,
+struct WtFigures {
+    rays: usize,
     /// `accel/mode` runs checked.
-    pub runs: usize,
+    runs: usize,
     /// Watertight misses (closest or any-hit) over every run, with examples.
-    pub misses: usize,
+    misses: usize,
     /// Closest hits that disagree with brute force.
-    pub disagree: usize,
-    pub failures: Vec<String>,
+    disagree: usize,
+    failures: Vec<String>,
     /// Fast test: misses of the brute-force oracle, by ray kind `(misses, rays)`.
-    pub fast_by_kind: [(usize, usize); 4],
+    fast_by_kind: [(usize, usize); 4],
     /// The fast test's worst run: misses and its name.
-    pub fast_worst: (usize, String),
+    fast_worst: (usize, String),
 }
 
 struct WtCheck<'a> {
@@ -443,7 +213,7 @@ impl Visit for WtCheck<'_> {
                             o[i]
                         ));
                     }
-                } else if !self.fast && !agree(&h[i], &self.want[i]) {
+                } else if !self.fast && !agree_rel(&h[i], &self.want[i]) {
                     self.f.disagree += 1;
                     if self.f.failures.len() < 6 {
                         self.f.failures.push(format!(
@@ -469,7 +239,7 @@ impl Visit for WtCheck<'_> {
 }
 
 /// Check one closed case in every accelerator and mode.
-pub fn check_closed(c: &ClosedCase) -> WtFigures {
+fn check_closed(c: &ClosedCase) -> WtFigures {
     let n = c.rays.len();
     let mut f = WtFigures {
         rays: n,
@@ -526,7 +296,7 @@ pub fn check_closed(c: &ClosedCase) -> WtFigures {
 
 /// One closed-mesh family at one placement: the cases (one per mesh), as a
 /// table row.
-pub fn family_row(family: &str, meshes: &[(String, TriangleMesh)], p: Placement) -> Row {
+fn family_row(family: &str, meshes: &[(String, TriangleMesh)], p: Placement) -> Row {
     let mut rays = 0;
     let mut runs = 0;
     let mut misses = 0;
@@ -572,14 +342,14 @@ pub fn family_row(family: &str, meshes: &[(String, TriangleMesh)], p: Placement)
     )
 }
 
-pub fn icospheres() -> Vec<(String, TriangleMesh)> {
+fn icospheres() -> Vec<(String, TriangleMesh)> {
     [0u32, 2, 4]
         .iter()
         .map(|&s| (format!("icosphere-{s}"), procedural::icosphere(s, 1.0)))
         .collect()
 }
 
-pub fn boxes() -> Vec<(String, TriangleMesh)> {
+fn boxes() -> Vec<(String, TriangleMesh)> {
     [1u32, 4, 16]
         .iter()
         .map(|&s| {
@@ -592,7 +362,7 @@ pub fn boxes() -> Vec<(String, TriangleMesh)> {
 }
 
 /// The rows of one family at every placement (computed once per process).
-pub fn family_rows(family: &'static str) -> &'static [Row] {
+fn family_rows(family: &'static str) -> &'static [Row] {
     static ICO: OnceLock<Vec<Row>> = OnceLock::new();
     static BOX: OnceLock<Vec<Row>> = OnceLock::new();
     type Meshes = fn() -> Vec<(String, TriangleMesh)>;
@@ -607,24 +377,6 @@ pub fn family_rows(family: &'static str) -> &'static [Row] {
             .map(|p| family_row(family, &meshes, p))
             .collect()
     })
-}
-
-/// Every watertightness row, for the table of tests/edges.rs.
-pub fn watertight_rows() -> Vec<Row> {
-    let mut v = family_rows("icospheres").to_vec();
-    v.extend_from_slice(family_rows("boxes"));
-    v
-}
-
-fn print_rows(rows: &[Row]) {
-    for r in rows {
-        println!(
-            "{}: {} [{}]",
-            r.case,
-            r.figure,
-            if r.ok { "ok" } else { "BROKEN" }
-        );
-    }
 }
 
 #[test]

@@ -190,6 +190,13 @@ pub(crate) struct Level {
     pub refs: Vec<u32>,
     /// How much the cells are grown for insertion (and shrunk by validate).
     pub slack: f64,
+    /// The insertion work of the kept lists' counting pass (`fill`, as
+    /// [`candidates`](Self::candidates) counts it): within twice the
+    /// build's budget and one per cell (`Level::build`).
+    pub work: u64,
+    /// The insertion work of the whole build: the estimates and counting
+    /// passes of every resolution tried, the kept one included.
+    pub spent: u64,
 }
 
 impl Level {
@@ -221,6 +228,8 @@ impl Level {
             start: Vec::new(),
             refs: Vec::new(),
             slack,
+            work: 0,
+            spent: 0,
         }
     }
 
@@ -412,7 +421,8 @@ impl Level {
     /// `SAMPLE` of them at a fixed stride; counting stops once the sample
     /// passes its share of twice `cap` (the estimate is then a lower bound
     /// above `cap`).
-    fn estimate(&self, tris: &[[Vec3; 3]], ids: &[u32], cap: u64) -> u64 {
+    /// Returns the estimate and the work the sample itself cost.
+    fn estimate(&self, tris: &[[Vec3; 3]], ids: &[u32], cap: u64) -> (u64, u64) {
         let stride = ids.len().div_ceil(SAMPLE).max(1);
         let sample = ids.len().div_ceil(stride);
         let allowed = (2.0 * cap as f64 * sample as f64 / ids.len().max(1) as f64) as u64;
@@ -428,7 +438,10 @@ impl Level {
                 break;
             }
         }
-        (work as f64 * ids.len() as f64 / seen.max(1) as f64) as u64
+        (
+            (work as f64 * ids.len() as f64 / seen.max(1) as f64) as u64,
+            work,
+        )
     }
 
     /// A level over `bounds` for the triangles `ids`, at resolution `res`
@@ -450,19 +463,26 @@ impl Level {
             let f = (cap as f64 / work).powf(1.0 / axes.min(2) as f64).min(0.9);
             res.map(|r| ((r as f64 * f) as u32).max(1))
         };
+        let mut spent = 0u64;
         loop {
             let mut level = Level::new(bounds, res);
             let cap = budget.saturating_add(level.cells() as u64);
             if res != [1; 3] {
-                let est = level.estimate(tris, ids, cap);
+                let (est, sampled) = level.estimate(tris, ids, cap);
+                spent = spent.saturating_add(sampled);
                 if est > cap {
                     res = shrink(res, cap, est as f64);
                     continue;
                 }
             }
             match level.fill(tris, ids, cap.saturating_mul(2))? {
-                None => return Ok(level),
-                Some((work, seen)) => {
+                Ok(work) => {
+                    level.work = work;
+                    level.spent = spent.saturating_add(work);
+                    return Ok(level);
+                }
+                Err((work, seen)) => {
+                    spent = spent.saturating_add(work);
                     let est = work as f64 * ids.len() as f64 / seen.max(1) as f64;
                     res = shrink(res, cap, est);
                 }
@@ -473,13 +493,14 @@ impl Level {
     /// Fill the lists with `ids` (ascending), in two passes so that the
     /// number of references is checked before the list is allocated. When
     /// the first pass's work passes `work_cap`, it stops and returns the
-    /// work and the triangles counted so far (the level stays empty).
+    /// work and the triangles counted so far as `Err` (the level stays
+    /// empty); a filled level returns its first pass's work as `Ok`.
     fn fill(
         &mut self,
         tris: &[[Vec3; 3]],
         ids: &[u32],
         work_cap: u64,
-    ) -> crate::Result<Option<(u64, usize)>> {
+    ) -> crate::Result<Result<u64, (u64, usize)>> {
         let cells = self.cells();
         let mut count = vec![0u32; cells + 1];
         let mut total = 0usize;
@@ -499,7 +520,7 @@ impl Level {
                 }
             });
             if work > work_cap && self.res != [1; 3] {
-                return Ok(Some((work, k + 1)));
+                return Ok(Err((work, k + 1)));
             }
             if total > limit {
                 return Err(crate::Error::invalid(format!(
@@ -524,7 +545,7 @@ impl Level {
         }
         self.start = count;
         self.refs = refs;
-        Ok(None)
+        Ok(Ok(work))
     }
 
     /// The `t` at which the ray crosses plane `i` of axis `a` (the box's
@@ -794,6 +815,21 @@ impl<T: TriangleTest> Grid<T> {
     /// Bytes of the cell offsets, the lists and the copied triangles.
     pub fn bytes(&self) -> usize {
         self.node_bytes() + self.leaf_bytes()
+    }
+
+    /// The insertion work of the kept lists (cells offered, slabs and rows
+    /// clipped, as counted while filling them): at most twice
+    /// [`WORK_PER_TRI`] per finite triangle and one per cell (the budget of
+    /// `Level::build`). A count, not a time, for tests to bound.
+    pub fn build_work(&self) -> u64 {
+        self.level.work
+    }
+
+    /// The insertion work of the whole build: the kept lists'
+    /// ([`build_work`](Self::build_work)) and that of every coarser
+    /// resolution tried first (estimates and abandoned counting passes).
+    pub fn build_work_spent(&self) -> u64 {
+        self.level.spent
     }
 
     /// Check the grid against `mesh`: lists well formed and ascending, no
@@ -1082,8 +1118,39 @@ mod tests {
                 "{:?}: work {work} for budget {budget}",
                 l.res
             );
+            // the recorded work is the kept lists' work, and the whole
+            // build (coarser resolutions tried first) spent more
+            assert_eq!(l.work, work);
+            assert!(l.spent > l.work, "{} spent, {} kept", l.spent, l.work);
             check_level(&l, &tris, "level").unwrap();
         }
+    }
+
+    /// `build_work` is the kept lists' insertion work, counted again here
+    /// triangle by triangle, within twice the budget; an ordinary mesh's
+    /// build keeps its first resolution (all it spent is the kept work and
+    /// the estimate's sample).
+    #[test]
+    fn build_work_is_exposed_and_bounded() {
+        let mesh = crate::geometry::procedural::icosphere(3, 1.0);
+        let n = mesh.len() as u64;
+        let g = Grid::<crate::geometry::Watertight>::build(&mesh, &GridOptions::default()).unwrap();
+        let l = &g.level;
+        let (ids, _) = finite_ids(&g.tris);
+        let again: u64 = ids
+            .iter()
+            .map(|&id| l.candidates(&g.tris[id as usize], u64::MAX, |_, _, _, _| {}))
+            .sum();
+        assert_eq!(g.build_work(), again);
+        assert!(g.build_work() >= n, "every triangle is offered a cell");
+        assert!(g.build_work() <= 2 * (WORK_PER_TRI * n + g.cell_count() as u64));
+        assert!(g.build_work_spent() >= g.build_work());
+        assert!(g.build_work_spent() <= 2 * g.build_work());
+        let g2 =
+            Grid2::<crate::geometry::Watertight>::build(&mesh, &GridOptions::default()).unwrap();
+        assert!(g2.build_work() >= n);
+        assert!(g2.build_work() <= 2 * (2 * WORK_PER_TRI * n + g2.cell_count() as u64));
+        assert!(g2.build_work_spent() >= g2.build_work());
     }
 
     #[test]

@@ -200,6 +200,21 @@ impl<T: TriangleTest> Grid2<T> {
         self.node_bytes() + self.leaf_bytes()
     }
 
+    /// The insertion work of the kept lists of both levels, as
+    /// [`Grid::build_work`](super::Grid::build_work): the coarse level
+    /// within twice [`WORK_PER_TRI`] per finite triangle and one per cell,
+    /// the fine grids together within twice that budget again and one per
+    /// fine cell.
+    pub fn build_work(&self) -> u64 {
+        self.top.work + self.subs.iter().map(|s| s.work).sum::<u64>()
+    }
+
+    /// The insertion work of the whole build, both levels, as
+    /// [`Grid::build_work_spent`](super::Grid::build_work_spent).
+    pub fn build_work_spent(&self) -> u64 {
+        self.top.spent + self.subs.iter().map(|s| s.spent).sum::<u64>()
+    }
+
     /// Check both levels against `mesh`: as [`Grid::validate`](super::Grid::validate)
     /// for each, every fine grid inside its coarse cell and holding the
     /// whole part of every triangle inside the cell, and each fine grid
