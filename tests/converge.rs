@@ -5,7 +5,7 @@ use clap::Parser;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use strahl::cli::{Cli, run};
-use strahl::measure::converge::{self, ConvergeArgs};
+use strahl::measure::converge::{self, ConvergeOptions as ConvergeArgs};
 use strahl::render::film::Film;
 
 /// A fresh, empty directory path under the system's temp dir (not made).
@@ -19,55 +19,7 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 /// A sphere over a checkered plane with a point light: an edge and a shadow.
-const SCENE: &str = r#"
-[render]
-width = 64
-height = 64
-spp = 1
-max_depth = 2
-
-[camera]
-eye = [0, 1.5, 5]
-look_at = [0, 0.7, 0]
-up = [0, 1, 0]
-fov = 40
-
-[background]
-sky = { zenith = [0.2, 0.3, 0.7], horizon = [0.8, 0.8, 0.9], up = [0, 1, 0], exponent = 2 }
-
-[[lights]]
-type = "point"
-position = [-3, 5, 3]
-color = 1
-intensity = 40
-
-[textures.checker]
-type = "checker"
-size = 0.5
-axes = "xz"
-colors = [[0.9, 0.9, 0.9], [0.2, 0.2, 0.2]]
-
-[materials.floor]
-diffuse = 0.8
-texture = "checker"
-
-[materials.ball]
-diffuse = 0.7
-specular = 0.3
-shininess = 40
-
-[[shapes]]
-type = "plane"
-normal = [0, 1, 0]
-point = [0, 0, 0]
-material = "floor"
-
-[[shapes]]
-type = "sphere"
-center = [0, 0.8, 0]
-radius = 0.8
-material = "ball"
-"#;
+const SCENE: &str = include_str!("data/scenes/converge-ball.toml");
 
 fn scene_file(dir: &Path) -> PathBuf {
     std::fs::create_dir_all(dir).unwrap();

@@ -6,7 +6,9 @@
 
 use clap::Parser;
 use std::path::{Path, PathBuf};
-use strahl::measure::perf::{self, Figure, Output, PerfArgs, Results, Status, Suite};
+use strahl::measure::perf::{
+    self, Figure, Output, PerfOptions as PerfArgs, Results, Status, Suite,
+};
 
 /// A fresh scratch folder for one test.
 fn scratch(name: &str) -> PathBuf {

@@ -5,60 +5,13 @@
 //! stated. Build time is reported separately.
 
 use crate::accel::BuildOptions;
-use crate::accel::registry::{AccelKind, Engine, TriKind};
-use crate::geometry::TriangleMesh;
+use crate::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use crate::io::rays::{Answer, RaySet};
 use crate::io::raysets::{StandardSets, View, primary_rays, sets_from_primary_hits};
 use crate::math::Hit;
-use crate::measure::{Stats, time};
-use std::path::Path;
+use crate::measure::{Stats, isa, time};
 
-/// A mesh by name: a path to an OBJ (`.obj`, `.obj.gz`, with its `.view`
-/// file if present), or `builtin:NAME` for a procedural mesh.
-pub struct MeshSpec {
-    pub name: String,
-    pub mesh: TriangleMesh,
-    pub view: View,
-    pub load_secs: f64,
-}
-
-/// The built-in mesh of `strahl bench` with no mesh given.
-pub const DEFAULT_MESH: &str = "builtin:terrain";
-
-pub fn load_mesh(spec: &str) -> crate::Result<MeshSpec> {
-    if let Some(name) = spec.strip_prefix("builtin:") {
-        let (mesh, secs) = time(|| crate::geometry::procedural::by_name(name));
-        let mesh = mesh.ok_or_else(|| {
-            crate::Error::invalid(format!(
-                "unknown built-in mesh '{name}' (known: {})",
-                crate::geometry::procedural::NAMES.join(", ")
-            ))
-        })?;
-        return Ok(MeshSpec {
-            name: name.to_string(),
-            mesh,
-            view: View::default(),
-            load_secs: secs,
-        });
-    }
-    let path = Path::new(spec);
-    let (res, secs) = time(|| crate::io::obj::load_obj_with_view(path));
-    let (mesh, view) = res?;
-    let file = path
-        .file_name()
-        .map(|f| f.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let name = file
-        .trim_end_matches(".gz")
-        .trim_end_matches(".obj")
-        .to_string();
-    Ok(MeshSpec {
-        name,
-        mesh,
-        view,
-        load_secs: secs,
-    })
-}
+pub use crate::measure::mesh::{DEFAULT_MESH, MeshSpec, load_mesh};
 
 /// The standard sets of a mesh at `res` x `res`, made with `engine`'s hits.
 pub fn make_sets(engine: &Engine, view: &View, res: usize) -> StandardSets {
@@ -71,38 +24,64 @@ pub fn make_sets(engine: &Engine, view: &View, res: usize) -> StandardSets {
 /// One timed trace of one set.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct TraceLine {
+    /// The mesh's name.
     pub mesh: String,
+    /// The ray set's name (primary, shadow, diffuse, random).
     pub set: String,
+    /// `strahl` or `embree`.
     pub engine: String,
+    /// The structure (`bvh4`, ...; Embree's is `bvh`).
     pub accel: String,
+    /// The triangle test (Embree: `robust` or `default`).
     pub triangle: String,
+    /// The query mode (with a variant's label in brackets).
     pub mode: String,
+    /// Worker threads.
     pub threads: usize,
+    /// Rays in the set.
     pub rays: usize,
+    /// Rays over the median pass time, in millions per second.
     pub mrays_per_s: f64,
+    /// The pass times in seconds.
     pub seconds: Stats,
+    /// The SIMD instruction sets of the build ([`isa`]).
     pub isa: String,
 }
 
 /// One build.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct BuildLine {
+    /// The mesh's name.
     pub mesh: String,
+    /// The structure (Embree: `embree`).
     pub accel: String,
+    /// The triangle test (Embree: `robust` or `default`).
     pub triangle: String,
+    /// The builder (Embree: its build quality).
     pub builder: String,
+    /// Worker threads.
     pub threads: usize,
+    /// Triangles in the mesh.
     pub triangles: usize,
+    /// The whole build, in milliseconds.
     pub build_ms: f64,
+    /// Of which the binary BVH.
     pub bvh2_ms: f64,
+    /// Of which the conversion to the wide structure.
     pub convert_ms: f64,
+    /// Nodes of the structure.
     pub nodes: usize,
+    /// Bytes of the nodes (Embree: of everything).
     pub node_bytes: usize,
+    /// Bytes of the leaves.
     pub leaf_bytes: usize,
+    /// The structure's bytes per triangle (mesh buffers excluded).
     pub bytes_per_tri: f64,
+    /// The SAH cost of the structure (NaN where it has none).
     pub sah_cost: f32,
 }
 
+/// The build figures of a strahl engine.
 pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -> BuildLine {
     BuildLine {
         mesh: mesh.to_string(),
@@ -122,31 +101,6 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
     }
 }
 
-pub fn trace_line(
-    mesh: &str,
-    set: &str,
-    e: &Engine,
-    mode: &str,
-    threads: usize,
-    rays: usize,
-    secs: &[f64],
-) -> TraceLine {
-    let s = Stats::of(secs);
-    TraceLine {
-        mesh: mesh.to_string(),
-        set: set.to_string(),
-        engine: "strahl".into(),
-        accel: e.accel.name().into(),
-        triangle: e.tri.name().into(),
-        mode: mode.into(),
-        threads,
-        rays,
-        mrays_per_s: rays as f64 / s.median / 1e6,
-        seconds: s,
-        isa: crate::measure::isa(),
-    }
-}
-
 /// `(accel, triangle)` pairs in a stable order.
 pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKind)> {
     accels
@@ -160,9 +114,13 @@ pub const STRAHL_MODES: &[&str] = &["single", "packet", "stream"];
 
 /// One way of tracing a set, timed against the others in the same run.
 pub struct Contender<'a> {
+    /// `strahl` or `embree`.
     pub engine: String,
+    /// The structure.
     pub accel: String,
+    /// The triangle test.
     pub triangle: String,
+    /// The query mode (and a variant's label).
     pub mode: String,
     /// Trace a set into an answer buffer of its kind.
     #[allow(clippy::type_complexity)]
@@ -172,7 +130,7 @@ pub struct Contender<'a> {
 impl<'a> Contender<'a> {
     /// strahl's engine in a mode (one of [`STRAHL_MODES`]).
     pub fn strahl(e: &'a Engine<'a>, mode: &str) -> crate::Result<Self> {
-        let m = crate::accel::registry::Mode::parse(mode).ok_or_else(|| {
+        let m = Mode::parse(mode).ok_or_else(|| {
             crate::Error::invalid(format!(
                 "unknown mode '{mode}' (known: {})",
                 STRAHL_MODES.join(", ")
@@ -187,10 +145,12 @@ impl<'a> Contender<'a> {
         })
     }
 
+    /// `engine accel mode`.
     pub fn label(&self) -> String {
         format!("{} {} {}", self.engine, self.accel, self.mode)
     }
 
+    /// The line of one timed set: the pass times `secs` of `rays` rays.
     pub fn line(
         &self,
         mesh: &str,
@@ -211,7 +171,7 @@ impl<'a> Contender<'a> {
             rays,
             mrays_per_s: rays as f64 / s.median / 1e6,
             seconds: s,
-            isa: crate::measure::isa(),
+            isa: isa(),
         }
     }
 }

@@ -26,13 +26,14 @@
 //! (PNG, PPM/PGM) and in linear units for float ones (PFM, EXR).
 
 use crate::error::{Error, Result};
+use crate::measure::Table;
+use crate::measure::machine::threads_or_all;
 use crate::measure::plot::{self, Panel, Series, csv_field, short};
 use crate::render::film::{Film, read_pfm};
 use crate::render::sampling::SamplerKind;
 use crate::render::{RayCounts, RenderOptions, render_with, tracer::SceneAccel};
 use crate::scene::{self, Scene};
-use crate::trace::driver::{default_threads, with_threads};
-use clap::Args;
+use crate::trace::driver::with_threads;
 use glam::Vec3;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -48,62 +49,44 @@ pub const DEFAULT_THRESHOLDS: &str = "0.2,0.1,0.05,0.02,0.01,0.005";
 /// The image width when neither `--width` nor `--reference` sets it.
 pub const DEFAULT_WIDTH: u32 = 128;
 
-/// `strahl converge`.
-#[derive(Args, Debug, Clone)]
-pub struct ConvergeArgs {
+/// What `strahl converge` runs (the command line builds it; lists are
+/// comma-separated, as `--samplers` and `--spp-series` take them).
+#[derive(Debug, Clone)]
+pub struct ConvergeOptions {
     /// Scene file (TOML), or builtin:card / builtin:whitted.
     pub scene: PathBuf,
-    /// Output directory (made if missing): converge.csv, converge.json,
-    /// converge.png, equal_time.png, and reference.pfm when rendered here.
-    #[arg(short, long)]
+    /// Output directory (made if missing).
     pub out: PathBuf,
-    /// Samplers to compare, comma-separated: grid, random, poisson, jitter,
-    /// adaptive, hammersley.
-    #[arg(long, default_value = DEFAULT_SAMPLERS)]
+    /// Samplers to compare, comma-separated.
     pub samplers: String,
-    /// Read the reference image (.pfm, or .exr) instead of rendering one; its
-    /// size is the size of the renders unless --width is given (then they
-    /// must agree).
-    #[arg(long)]
+    /// Read the reference image (.pfm, or .exr) instead of rendering one.
     pub reference: Option<PathBuf>,
-    /// Samples per pixel of the rendered reference (16 times the series' largest
-    /// count by default, so that its own noise adds 3% to their RMSE).
-    #[arg(long, default_value_t = DEFAULT_REFERENCE_SPP)]
+    /// Samples per pixel of the rendered reference.
     pub reference_spp: u32,
-    /// Sampler of the rendered reference.
-    #[arg(long, value_enum, default_value = "jitter")]
+    /// Sampler of the rendered reference (a uniform one).
     pub reference_sampler: SamplerKind,
     /// Samples per pixel of the uniform samplers' renders, comma-separated.
-    #[arg(long, default_value = DEFAULT_SPP)]
     pub spp_series: String,
     /// Refinement thresholds of the adaptive sampler's renders, comma-separated.
-    #[arg(long, default_value = DEFAULT_THRESHOLDS)]
     pub thresholds: String,
-    /// Image width (the height follows the scene's aspect); default 128, or
+    /// Image width (the height follows the scene's aspect); `None`: 128, or
     /// the reference's size.
-    #[arg(long)]
     pub width: Option<u32>,
     /// Worker threads (0: one per core).
-    #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Seed of the series' renders (the rendered reference uses another,
-    /// derived from it, so that its noise is independent of theirs).
-    #[arg(long, default_value_t = 1)]
+    /// Seed of the series' renders.
     pub seed: u64,
-    /// Time each render this many times and keep the fastest (the images
-    /// are the same: rendering is deterministic).
-    #[arg(long, default_value_t = 1)]
+    /// Time each render this many times and keep the fastest.
     pub repeats: u32,
-    /// Time budget of the equal-time grid in seconds (default: the longest
+    /// Time budget of the equal-time grid in seconds (`None`: the longest
     /// time that every sampler reaches).
-    #[arg(long)]
     pub budget: Option<f64>,
 }
 
-impl ConvergeArgs {
-    /// The arguments with their defaults, for `scene` and `out`.
+impl ConvergeOptions {
+    /// The options with their defaults, for `scene` and `out`.
     pub fn new(scene: impl Into<PathBuf>, out: impl Into<PathBuf>) -> Self {
-        ConvergeArgs {
+        ConvergeOptions {
             scene: scene.into(),
             out: out.into(),
             samplers: DEFAULT_SAMPLERS.into(),
@@ -124,37 +107,50 @@ impl ConvergeArgs {
 /// One render of the series.
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
+    /// The sampler's name.
     pub sampler: String,
     /// Samples per pixel asked for (1 for the adaptive sampler, whose cost is
     /// set by the threshold).
     pub spp: u32,
+    /// The adaptive sampler's refinement threshold.
     pub threshold: Option<f32>,
+    /// The render's wall time (the fastest of the repeats).
     pub render_secs: f64,
+    /// Rays traced, of every kind.
     pub rays: u64,
+    /// Of which primary rays.
     pub primary_rays: u64,
+    /// Rays per pixel.
     pub rays_per_pixel: f64,
     /// Primary rays per pixel: the samples actually taken.
     pub primary_per_pixel: f64,
+    /// RMSE against the reference, over pixels and channels.
     pub rmse: f64,
+    /// Relative MSE, the mean of `(x - ref)^2 / (ref^2 + 0.01)`.
     pub rel_mse: f64,
 }
 
 /// A sampler's fitted convergence.
 #[derive(Clone, Debug, Serialize)]
 pub struct Fit {
+    /// The sampler's name.
     pub sampler: String,
     /// Slope of ln RMSE against ln seconds.
     pub slope_time: Option<f64>,
     /// Slope of ln RMSE against ln rays.
     pub slope_rays: Option<f64>,
+    /// Renders in the fit.
     pub points: usize,
 }
 
 /// An adaptive render against jitter at the same RMSE.
 #[derive(Clone, Debug, Serialize)]
 pub struct Saving {
+    /// The adaptive render's threshold.
     pub threshold: f32,
+    /// Its RMSE.
     pub rmse: f64,
+    /// Its rays.
     pub adaptive_rays: u64,
     /// The rays jitter needs for the same RMSE (interpolated in log-log).
     pub jitter_rays: f64,
@@ -168,6 +164,7 @@ pub struct Saving {
 /// The render of each sampler closest to the time budget.
 #[derive(Clone, Debug, Serialize)]
 pub struct EqualTime {
+    /// The time budget in seconds.
     pub budget_secs: f64,
     /// Indices into the rows, one per sampler.
     pub picks: Vec<usize>,
@@ -178,27 +175,42 @@ pub struct EqualTime {
 pub struct ReferenceInfo {
     /// The file read, or `None` when rendered here.
     pub file: Option<PathBuf>,
+    /// The sampler it was rendered with.
     pub sampler: Option<String>,
+    /// Its samples per pixel.
     pub spp: Option<u32>,
+    /// Its seed.
     pub seed: Option<u64>,
+    /// Its render time.
     pub render_secs: Option<f64>,
 }
 
 /// What `converge` measured and wrote.
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    /// The scene file.
     pub scene: String,
+    /// Image width.
     pub width: u32,
+    /// Image height.
     pub height: u32,
+    /// Worker threads.
     pub threads: usize,
+    /// Seed of the series.
     pub seed: u64,
+    /// Where the reference came from.
     pub reference: ReferenceInfo,
+    /// The renders.
     pub rows: Vec<Row>,
+    /// Per sampler, the fitted slopes.
     pub fits: Vec<Fit>,
+    /// The adaptive renders against jitter at equal RMSE.
     pub adaptive_vs_jitter: Vec<Saving>,
+    /// The equal-time picks.
     pub equal_time: Option<EqualTime>,
     /// Warnings: the scene's notes, a reference with too few samples.
     pub notes: Vec<String>,
+    /// The files written.
     pub files: Vec<PathBuf>,
 }
 
@@ -506,7 +518,7 @@ fn error_plot(rep: &Report, samplers: &[SamplerKind]) -> Result<Vec<u8>> {
                         .map(|r| (f(r), r.rmse))
                         .collect(),
                     line: true,
-                    point_labels: Vec::new(),
+                    ..Default::default()
                 }
             })
             .collect()
@@ -615,7 +627,7 @@ fn grid_png(
 }
 
 /// Run the convergence study and write its files; see the module docs.
-pub fn converge(a: &ConvergeArgs) -> Result<Report> {
+pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     // Everything that can be checked is checked before the first render.
     let samplers = parse_samplers(&a.samplers)?;
     let mut spps: Vec<u32> = parse_list(&a.spp_series, "--spp-series")?;
@@ -658,11 +670,7 @@ pub fn converge(a: &ConvergeArgs) -> Result<Report> {
         None => None,
     };
     let (width, height) = size(&scene, a.width, given.as_ref())?;
-    let threads = if a.threads == 0 {
-        default_threads()
-    } else {
-        a.threads
-    };
+    let threads = threads_or_all(a.threads);
     let mut notes = scene.notes.clone();
     let most = *spps.last().expect("non-empty");
     if a.reference.is_none() && (a.reference_spp as u64) < 4 * most as u64 {
@@ -795,7 +803,7 @@ pub fn write_pfm_bytes(f: &Film, out: &mut Vec<u8>) {
 }
 
 /// `strahl converge`: run, print the series, the slopes and the savings.
-pub fn run(a: ConvergeArgs) -> Result<i32> {
+pub fn run(a: ConvergeOptions) -> Result<i32> {
     let rep = converge(&a)?;
     for n in &rep.notes {
         eprintln!("note: {n}");
@@ -813,7 +821,7 @@ pub fn run(a: ConvergeArgs) -> Result<i32> {
             rep.reference.render_secs.unwrap_or(0.0)
         ),
     }
-    let mut t = crate::measure::Table::new(&[
+    let mut t = Table::new(&[
         "sampler",
         "spp",
         "threshold",
@@ -894,18 +902,16 @@ pub fn run(a: ConvergeArgs) -> Result<i32> {
 
 // ---------------------------------------------------------------- imgdiff
 
-/// `strahl imgdiff`.
-#[derive(Args, Debug, Clone)]
-pub struct ImgdiffArgs {
+/// What `strahl imgdiff` compares and how it prints.
+#[derive(Debug, Clone)]
+pub struct ImgdiffOptions {
     /// First image: .png, .ppm/.pgm/.pnm (8-bit), .pfm or .exr (float).
     pub a: PathBuf,
     /// Second image, of the same size and kind (8-bit or float).
     pub b: PathBuf,
     /// Leave out this many pixels at each edge.
-    #[arg(long, default_value_t = 0)]
     pub ignore_border: u32,
     /// Print one JSON object.
-    #[arg(long)]
     pub json: bool,
 }
 
@@ -991,25 +997,33 @@ pub fn read_image(path: &Path) -> Result<Image> {
 /// What `imgdiff` found.
 #[derive(Clone, Debug, Serialize)]
 pub struct Diff {
+    /// The first image.
     pub a: PathBuf,
+    /// The second image.
     pub b: PathBuf,
+    /// Their width.
     pub width: u32,
+    /// Their height.
     pub height: u32,
     /// "8-bit" (differences in 8-bit units) or "float" (linear units).
     pub kind: String,
+    /// Pixels left out at each edge.
     pub ignore_border: u32,
     /// Pixels compared (inside the border).
     pub pixels: u64,
+    /// RMSE over pixels and channels.
     pub rmse: f64,
+    /// The largest difference of a channel.
     pub max_diff: f64,
     /// Where the largest difference is (x, y from the top left).
     pub max_at: (u32, u32),
     /// Pixels with any channel different.
     pub differing_pixels: u64,
+    /// `differing_pixels / pixels`.
     pub differing_share: f64,
 }
 
-/// Compare two images (see [`ImgdiffArgs`]).
+/// Compare two images (see [`ImgdiffOptions`]).
 pub fn imgdiff(a: &Path, b: &Path, border: u32) -> Result<Diff> {
     let x = read_image(a)?;
     let y = read_image(b)?;
@@ -1094,7 +1108,7 @@ pub fn diff_images(x: &Image, y: &Image, border: u32) -> Result<Diff> {
 }
 
 /// `strahl imgdiff`.
-pub fn run_imgdiff(a: ImgdiffArgs) -> Result<i32> {
+pub fn run_imgdiff(a: ImgdiffOptions) -> Result<i32> {
     let d = imgdiff(&a.a, &a.b, a.ignore_border)?;
     if a.json {
         println!(

@@ -1,11 +1,13 @@
-//! Small PNG charts for the trade-off reports (`strahl converge`, `strahl
-//! bench --tradeoffs`): panels of lines or labelled points, linear or
-//! logarithmic axes, drawn with plotters into a buffer and encoded as PNG
-//! bytes, so that the caller writes all of a report's files together.
+//! The one plotting stack: small PNG charts for the reports (`strahl
+//! converge`, `strahl bench --tradeoffs`, `strahl perf`'s growth plot):
+//! panels of lines or labelled points, linear or logarithmic axes, drawn
+//! with plotters into a buffer and encoded as PNG bytes, so that the caller
+//! writes all of a report's files together; and the report helpers around
+//! them (atomic file sets, least-squares lines, CSV fields).
 //!
-//! Text needs a TrueType font (see `perf::font_ready`: `STRAHL_FONT`, else
-//! DejaVu or Liberation Sans); without one the charts have a frame, lines at
-//! each power of ten on log axes, and no text.
+//! Text needs a TrueType font ([`font_ready`]: `STRAHL_FONT`, else DejaVu or
+//! Liberation Sans); without one the charts have a frame, lines at each
+//! power of ten on log axes, and no text.
 
 use crate::error::{Error, Result};
 use crate::io::rays::write_file_atomic;
@@ -13,25 +15,61 @@ use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+/// How the points of a series are marked.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Marker {
+    /// A filled circle.
+    #[default]
+    Circle,
+    /// A filled triangle.
+    Triangle,
+    /// A cross.
+    Cross,
+    /// A filled square.
+    Square,
+}
+
+impl Marker {
+    /// The markers in the order they are handed out.
+    pub const ALL: [Marker; 4] = [
+        Marker::Circle,
+        Marker::Triangle,
+        Marker::Cross,
+        Marker::Square,
+    ];
+}
+
 /// One line (or set of points) of a panel.
 #[derive(Clone, Debug, Default)]
 pub struct Series {
+    /// The legend's text (empty: not in the legend).
     pub label: String,
+    /// The points, in data units.
     pub points: Vec<(f64, f64)>,
     /// Join the points (sorted by x) with a line.
     pub line: bool,
     /// A label per point (empty: none).
     pub point_labels: Vec<String>,
+    /// The colour, an index into [`COLORS`] (`None`: the series' position).
+    pub color: Option<usize>,
+    /// How the points are marked.
+    pub marker: Marker,
 }
 
 /// One chart.
 #[derive(Clone, Debug, Default)]
 pub struct Panel {
+    /// The caption above the chart.
     pub title: String,
+    /// The x axis's description.
     pub x_desc: String,
+    /// The y axis's description.
     pub y_desc: String,
+    /// A logarithmic x axis (points with x <= 0 are left out).
     pub log_x: bool,
+    /// A logarithmic y axis (points with y <= 0 are left out).
     pub log_y: bool,
+    /// The lines and point sets.
     pub series: Vec<Series>,
     /// Where the legend goes (`None`: no legend).
     pub legend: Option<SeriesLabelPosition>,
@@ -49,9 +87,51 @@ pub const COLORS: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
+/// Register a TrueType font with plotters once: `STRAHL_FONT` (a path; set
+/// but empty: none), else DejaVu Sans or Liberation Sans where the system
+/// has them. Whether a font is there.
+pub fn font_ready() -> bool {
+    static READY: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *READY.get_or_init(|| {
+        let candidates: Vec<PathBuf> = match std::env::var_os("STRAHL_FONT") {
+            Some(p) if p.is_empty() => Vec::new(),
+            Some(p) => vec![PathBuf::from(p)],
+            None => [
+                "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/TTF/DejaVuSans.ttf",
+                "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+                "/usr/share/fonts/dejavu-sans-fonts/DejaVuSans.ttf",
+                "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
+                "/usr/share/fonts/liberation/LiberationSans-Regular.ttf",
+                "/System/Library/Fonts/Supplemental/Arial.ttf",
+                "/Library/Fonts/Arial.ttf",
+                "C:\\Windows\\Fonts\\arial.ttf",
+            ]
+            .iter()
+            .map(PathBuf::from)
+            .collect(),
+        };
+        for p in candidates {
+            if let Ok(bytes) = std::fs::read(&p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font(
+                    "sans-serif",
+                    plotters::style::FontStyle::Normal,
+                    bytes,
+                )
+                .is_ok()
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
 /// Whether the charts get text (a font was found).
 pub fn labelled() -> bool {
-    crate::measure::perf::font_ready()
+    font_ready()
 }
 
 /// A number in at most 3 significant digits, without trailing zeros.
@@ -276,7 +356,7 @@ pub fn chart_png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Resu
                     .map_err(|e| fail(e.to_string()))?;
             }
             for (i, s) in p.series.iter().enumerate() {
-                let color = COLORS[i % COLORS.len()];
+                let color = COLORS[s.color.unwrap_or(i) % COLORS.len()];
                 let mut v: Vec<(f64, f64, String)> = s
                     .points
                     .iter()
@@ -303,20 +383,44 @@ pub fn chart_png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Resu
                         });
                     }
                 }
-                let drawn = chart
-                    .draw_series(v.iter().enumerate().map(|(k, (x, y, l))| {
-                        let l = if text { l.clone() } else { String::new() };
-                        // Labels of neighbouring points above and below.
-                        let dy = if k.is_multiple_of(2) { -18 } else { 5 };
-                        EmptyElement::at((*x, *y))
-                            + Circle::new((0, 0), 4, color.filled())
-                            + Text::new(l, (7, dy), ("sans-serif", 13))
-                    }))
-                    .map_err(|e| fail(e.to_string()))?;
-                if text && !s.line && !s.label.is_empty() {
-                    drawn
-                        .label(s.label.as_str())
-                        .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
+                // Each marker is its own element type, so each gets its own
+                // arm (the same body).
+                macro_rules! points {
+                    ($m:expr) => {{
+                        let m = $m;
+                        let drawn = chart
+                            .draw_series(v.iter().enumerate().map(|(k, (x, y, l))| {
+                                let l = if text { l.clone() } else { String::new() };
+                                // Labels of neighbouring points above and below.
+                                let dy = if k.is_multiple_of(2) { -18 } else { 5 };
+                                EmptyElement::at((*x, *y))
+                                    + m((0, 0))
+                                    + Text::new(l, (7, dy), ("sans-serif", 13))
+                            }))
+                            .map_err(|e| fail(e.to_string()))?;
+                        if text && !s.line && !s.label.is_empty() {
+                            drawn
+                                .label(s.label.as_str())
+                                .legend(move |(x, y)| m((x + 10, y)));
+                        }
+                    }};
+                }
+                match s.marker {
+                    Marker::Circle => {
+                        points!(move |c: (i32, i32)| Circle::new(c, 4, color.filled()))
+                    }
+                    Marker::Triangle => {
+                        points!(move |c: (i32, i32)| TriangleMarker::new(c, 5, color.filled()))
+                    }
+                    Marker::Cross => points!(move |c: (i32, i32)| Cross::new(
+                        c,
+                        4,
+                        ShapeStyle::from(&color).stroke_width(2)
+                    )),
+                    Marker::Square => points!(move |(x, y): (i32, i32)| Rectangle::new(
+                        [(x - 4, y - 4), (x + 4, y + 4)],
+                        color.filled()
+                    )),
                 }
             }
             if let Some(pos) = p.legend.clone()
@@ -494,10 +598,27 @@ mod tests {
                 points: vec![(1.0, 1.0), (10.0, 0.1), (0.0, 1.0)],
                 line: true,
                 point_labels: vec![],
+                ..Default::default()
             }],
             legend: Some(SeriesLabelPosition::UpperRight),
         };
-        let png = chart_png(&[p.clone(), p], 2, 400, 200).unwrap();
+        let png = chart_png(&[p.clone(), p.clone()], 2, 400, 200).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        // Every marker, with and without a line, coloured by index.
+        let mut q = p;
+        q.series = Marker::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| Series {
+                label: format!("{m:?}"),
+                points: vec![(1.0 + i as f64, 2.0), (3.0, 1.0 + i as f64)],
+                line: i % 2 == 0,
+                color: Some(i / 2),
+                marker: m,
+                ..Default::default()
+            })
+            .collect();
+        let png = chart_png(&[q], 1, 400, 300).unwrap();
         assert_eq!(&png[1..4], b"PNG");
     }
 }

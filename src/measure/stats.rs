@@ -1,54 +1,19 @@
-//! Reports: the instruction set in use, timing statistics, text tables and
-//! JSON lines.
-
-/// The SIMD instruction sets this build was compiled for (and so which
-/// `wide` uses: `f32x8` is one AVX register when `avx` is on, two SSE halves
-/// otherwise; `f32x4` is SSE).
-pub fn isa() -> String {
-    let mut v = Vec::new();
-    if cfg!(target_feature = "avx512f") {
-        v.push("avx512f");
-    }
-    if cfg!(target_feature = "avx2") {
-        v.push("avx2");
-    }
-    if cfg!(target_feature = "fma") {
-        v.push("fma");
-    }
-    if cfg!(target_feature = "avx") {
-        v.push("avx");
-    }
-    if cfg!(target_feature = "sse4.1") {
-        v.push("sse4.1");
-    }
-    if v.is_empty() {
-        v.push("sse2");
-    }
-    v.join("+")
-}
-
-/// The CPU model, from /proc/cpuinfo where there is one.
-pub fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split(':').nth(1))
-                .map(|m| m.trim().to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
-}
+//! Statistics and tables: the median, minimum and maximum of a series of
+//! timings, and plain text (markdown) tables.
 
 /// Median, minimum and maximum of a series of seconds.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct Stats {
+    /// The median (the mean of the middle two of an even count).
     pub median: f64,
+    /// The smallest value.
     pub min: f64,
+    /// The largest value.
     pub max: f64,
 }
 
 impl Stats {
+    /// The statistics of a non-empty series.
     pub fn of(xs: &[f64]) -> Stats {
         assert!(!xs.is_empty(), "statistics of an empty series");
         let mut v = xs.to_vec();
@@ -67,6 +32,7 @@ impl Stats {
     }
 }
 
+/// Time `f` once, in seconds (the tracer's own timer, re-exported here).
 pub use crate::trace::driver::time;
 
 /// A plain text table with right-aligned numeric columns.
@@ -76,12 +42,14 @@ pub struct Table {
 }
 
 impl Table {
-    pub fn new(header: &[&str]) -> Self {
+    /// An empty table with these column names.
+    pub fn new<S: AsRef<str>>(header: &[S]) -> Self {
         Table {
-            header: header.iter().map(|s| s.to_string()).collect(),
+            header: header.iter().map(|s| s.as_ref().to_string()).collect(),
             rows: Vec::new(),
         }
     }
+    /// Add a row (cells past the header's width are left out).
     pub fn row(&mut self, cells: Vec<String>) {
         self.rows.push(cells);
     }

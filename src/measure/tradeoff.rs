@@ -29,8 +29,10 @@ use crate::geometry::procedural::icosphere;
 use crate::io::raysets::SET_NAMES;
 use crate::math::rng::SplitMix64;
 use crate::math::{Hit, Ray};
-use crate::measure::bench::{self, Contender, MeshSpec};
+use crate::measure::bench::{self, Contender};
+use crate::measure::mesh::{MeshSpec, load_mesh};
 use crate::measure::plot::{self, Panel, Series, csv_field};
+use crate::measure::{Stats, Table};
 use crate::trace::driver::with_threads;
 use glam::Vec3;
 use serde::Serialize;
@@ -61,6 +63,7 @@ pub struct TradeoffOptions {
     pub res: usize,
     /// Timed passes per set, after one warm-up.
     pub passes: usize,
+    /// Worker threads.
     pub threads: usize,
     /// Only these sets (empty: all four).
     pub sets: Vec<String>,
@@ -72,7 +75,9 @@ pub struct TradeoffOptions {
     pub offsets: Vec<f32>,
     /// An open mesh measured by rays aimed at its surface (the bunny).
     pub bunny: Option<PathBuf>,
+    /// The builders compared (names as `--builder` takes them).
     pub builders: Vec<String>,
+    /// Seed of the random rays.
     pub seed: u64,
 }
 
@@ -95,10 +100,15 @@ impl Default for TradeoffOptions {
 
 /// One closed (or open, aimed-at) mesh with its rays.
 pub struct HoleCase {
+    /// The case's name in tables.
     pub label: String,
+    /// The mesh.
     pub mesh: TriangleMesh,
+    /// How far it was moved from the origin.
     pub offset: f32,
+    /// How much it was scaled (so an ulp at the offset stays small).
     pub scale: f32,
+    /// Its rays.
     pub rays: Vec<Ray>,
     /// Whether each ray is aimed at a vertex or an edge (else random).
     pub aimed: Vec<bool>,
@@ -107,29 +117,48 @@ pub struct HoleCase {
 /// Misses of one case, one triangle test, one mode.
 #[derive(Clone, Debug, Serialize)]
 pub struct HoleRow {
+    /// The case's label.
     pub case: String,
+    /// Triangles in its mesh.
     pub triangles: usize,
+    /// The mesh's offset from the origin.
     pub offset: f32,
+    /// The mesh's scale.
     pub scale: f32,
+    /// The triangle test.
     pub triangle: String,
+    /// The query mode.
     pub mode: String,
+    /// Rays traced.
     pub rays: usize,
+    /// Rays that found no hit (closest or any).
     pub misses: usize,
+    /// Of the rays, those aimed at a vertex or an edge.
     pub aimed_rays: usize,
+    /// Of the misses, those of aimed rays.
     pub aimed_misses: usize,
+    /// `misses / rays`.
     pub hole_rate: f64,
 }
 
 /// One triangle test in one mode: its holes against its speed.
 #[derive(Clone, Debug, Serialize)]
 pub struct TriRow {
+    /// The triangle test.
     pub triangle: String,
+    /// The query mode.
     pub mode: String,
+    /// Rays traced, over all hole cases.
     pub rays: usize,
+    /// Rays that found no hit.
     pub misses: usize,
+    /// `misses / rays`.
     pub hole_rate: f64,
+    /// Of the rays, those aimed at a vertex or an edge.
     pub aimed_rays: usize,
+    /// Of the misses, those of aimed rays.
     pub aimed_misses: usize,
+    /// `aimed_misses / aimed_rays`.
     pub aimed_hole_rate: f64,
     /// Over the measured sets.
     pub mrays_per_s: f64,
@@ -140,31 +169,50 @@ pub struct TriRow {
 /// One builder: cost against quality.
 #[derive(Clone, Debug, Serialize)]
 pub struct BuilderRow {
+    /// The builder's name.
     pub builder: String,
     /// Median over the builds.
     pub build_ms: f64,
+    /// Builds timed.
     pub builds: usize,
+    /// The SAH cost of the 4-wide BVH.
     pub sah_cost: f32,
+    /// Its nodes.
     pub nodes: usize,
+    /// Its bytes per triangle.
     pub bytes_per_tri: f64,
+    /// Mrays/s over the measured sets.
     pub mrays_per_s: f64,
+    /// Per set, in the order of the report's `sets`.
     pub set_mrays_per_s: Vec<f64>,
 }
 
 /// The trade-offs measured, and the files written.
 #[derive(Clone, Debug, Serialize)]
 pub struct TradeoffReport {
+    /// The bench mesh's name.
     pub mesh: String,
+    /// Its triangles.
     pub triangles: usize,
+    /// Worker threads.
     pub threads: usize,
+    /// Primary set resolution.
     pub res: usize,
+    /// Timed passes per set.
     pub passes: usize,
+    /// The sets measured.
     pub sets: Vec<String>,
+    /// Their rays.
     pub set_rays: Vec<usize>,
+    /// The triangle tests, per mode.
     pub triangle_tests: Vec<TriRow>,
+    /// The hole cases, per test and mode.
     pub holes: Vec<HoleRow>,
+    /// The builders.
     pub builders: Vec<BuilderRow>,
+    /// The mode the builders' structures are traced in.
     pub builder_mode: String,
+    /// The files written.
     pub files: Vec<PathBuf>,
 }
 
@@ -353,7 +401,7 @@ fn speeds(
         let r = bench::run_interleaved_refs(cs, name, set, passes);
         rays += set.len();
         for (i, (_, s)) in r.iter().enumerate() {
-            let m = crate::measure::Stats::of(s).median;
+            let m = Stats::of(s).median;
             per[i].push(set.len() as f64 / m.max(1e-12) / 1e6);
             secs[i] += m;
         }
@@ -476,7 +524,7 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
             let e = last.expect("one build at least");
             brows.push(BuilderRow {
                 builder: algo.name(),
-                build_ms: crate::measure::Stats::of(&times).median * 1e3,
+                build_ms: Stats::of(&times).median * 1e3,
                 builds,
                 sah_cost: e.info.sah_cost,
                 nodes: e.info.nodes,
@@ -619,6 +667,7 @@ fn write(mut rep: TradeoffReport, dir: &Path) -> Result<TradeoffReport> {
                     .collect(),
                 line: false,
                 point_labels: rows.iter().map(|r| r.mode.clone()).collect(),
+                ..Default::default()
             }
         })
         .collect();
@@ -644,6 +693,7 @@ fn write(mut rep: TradeoffReport, dir: &Path) -> Result<TradeoffReport> {
                 points: vec![(r.build_ms, f(r))],
                 line: false,
                 point_labels: vec![r.builder.clone()],
+                ..Default::default()
             })
             .collect()
     };
@@ -708,23 +758,15 @@ fn write(mut rep: TradeoffReport, dir: &Path) -> Result<TradeoffReport> {
 }
 
 /// `strahl bench MESH --tradeoffs DIR`: measure, write, print a summary.
-pub fn run_bench(a: &crate::cli::BenchArgs, dir: &Path) -> Result<i32> {
-    let spec = bench::load_mesh(&a.mesh)?;
-    let o = TradeoffOptions {
-        res: a.res,
-        passes: a.passes,
-        threads: a.accel.threads(),
-        sets: a.set.clone(),
-        modes: a.mode.clone(),
-        ..Default::default()
-    };
+pub fn run_bench(mesh: &str, dir: &Path, o: &TradeoffOptions) -> Result<i32> {
+    let spec = load_mesh(mesh)?;
     if o.bunny.is_none() {
         eprintln!(
             "note: no bunny at {}: closed icospheres only",
             BUNNY_PATHS.join(" or ")
         );
     }
-    let rep = run(&spec, dir, &o)?;
+    let rep = run(&spec, dir, o)?;
     println!(
         "strahl bench --tradeoffs: {} ({} triangles), {} threads, sets {} at {}",
         rep.mesh,
@@ -733,7 +775,7 @@ pub fn run_bench(a: &crate::cli::BenchArgs, dir: &Path) -> Result<i32> {
         rep.sets.join(", "),
         rep.res
     );
-    let mut t = crate::measure::Table::new(&[
+    let mut t = Table::new(&[
         "triangle",
         "mode",
         "rays",
@@ -754,7 +796,7 @@ pub fn run_bench(a: &crate::cli::BenchArgs, dir: &Path) -> Result<i32> {
         ]);
     }
     println!("\n{}", t.markdown());
-    let mut t = crate::measure::Table::new(&["builder", "build ms", "SAH", "nodes", "Mrays/s"]);
+    let mut t = Table::new(&["builder", "build ms", "SAH", "nodes", "Mrays/s"]);
     for r in &rep.builders {
         t.row(vec![
             r.builder.clone(),

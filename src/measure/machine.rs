@@ -1,0 +1,105 @@
+//! The machine a measurement ran on: the SIMD instruction sets of the
+//! build, the CPU model, the worker threads, the commit and the time.
+
+use crate::trace::driver::default_threads;
+
+/// The SIMD instruction sets this build was compiled for (and so which
+/// `wide` uses: `f32x8` is one AVX register when `avx` is on, two SSE halves
+/// otherwise; `f32x4` is SSE).
+pub fn isa() -> String {
+    let mut v = Vec::new();
+    if cfg!(target_feature = "avx512f") {
+        v.push("avx512f");
+    }
+    if cfg!(target_feature = "avx2") {
+        v.push("avx2");
+    }
+    if cfg!(target_feature = "fma") {
+        v.push("fma");
+    }
+    if cfg!(target_feature = "avx") {
+        v.push("avx");
+    }
+    if cfg!(target_feature = "sse4.1") {
+        v.push("sse4.1");
+    }
+    if v.is_empty() {
+        v.push("sse2");
+    }
+    v.join("+")
+}
+
+/// The CPU model, from /proc/cpuinfo where there is one.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// A thread count as the command line gives it: `n`, or one per core for 0.
+pub fn threads_or_all(n: usize) -> usize {
+    if n == 0 { default_threads() } else { n }
+}
+
+/// `git rev-parse --short HEAD`, or "unknown".
+pub fn commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The current time, UTC, as `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, sod) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (H. Hinnant, "chrono-compatible
+    // low-level date algorithms").
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        sod / 3600,
+        sod % 3600 / 60,
+        sod % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn date_is_iso() {
+        let d = utc_now();
+        assert_eq!(d.len(), 20, "{d}");
+        assert!(d.starts_with("20") && d.ends_with('Z'), "{d}");
+    }
+
+    #[test]
+    fn zero_threads_is_one_per_core() {
+        assert_eq!(threads_or_all(3), 3);
+        assert_eq!(threads_or_all(0), default_threads());
+    }
+}
