@@ -1,47 +1,25 @@
 //! Embree as the reference: every query mode gives the same answers, and the
 //! answers agree with the brute-force watertight oracle by the protocol's rule.
-//! Run with `cargo test --features embree --test embree -- --nocapture` to see
-//! the agreement rates.
+//! Built where `cfg(embree)` is set (Embree found by `build.rs`); run with
+//! `cargo test --release --test embree -- --nocapture` to see the agreement
+//! rates.
 #![cfg(embree)]
 
 use glam::Vec3;
 use strahl::embree::{EmbreeMode, EmbreeOptions, EmbreeScene, Quality};
-use strahl::geometry::{TriangleMesh, Watertight};
+use strahl::geometry::{TriangleMesh, Watertight, procedural};
+use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
 
-/// SplitMix64 (Steele, Lea, Flood 2014): enough randomness for test rays.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
-    }
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.f32()
-    }
-    fn in_box(&mut self, lo: Vec3, hi: Vec3) -> Vec3 {
-        Vec3::new(
-            self.range(lo.x, hi.x),
-            self.range(lo.y, hi.y),
-            self.range(lo.z, hi.z),
-        )
-    }
-    fn on_sphere(&mut self) -> Vec3 {
-        let z = self.range(-1.0, 1.0);
-        let phi = self.range(0.0, std::f32::consts::TAU);
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        Vec3::new(r * phi.cos(), r * phi.sin(), z)
-    }
+/// A direction uniform on the unit sphere (z uniform in [-1, 1], then the
+/// azimuth): two draws, unlike the crate's rejection-sampled `unit_vector`.
+fn on_sphere(rng: &mut SplitMix64) -> Vec3 {
+    let z = rng.range(-1.0, 1.0);
+    let phi = rng.range(0.0, std::f32::consts::TAU);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
 }
 
 /// The unit quad in z = 0, two triangles sharing the diagonal (0,0)-(1,1).
@@ -57,46 +35,11 @@ fn quad() -> TriangleMesh {
     )
 }
 
-/// The regular icosahedron on (0, ±1, ±φ) and its cyclic permutations.
+/// The regular icosahedron on (0, ±1, ±φ) and its cyclic permutations (up
+/// to rounding): the icosphere without subdivision, at their radius.
 fn icosahedron() -> TriangleMesh {
-    let p = (1.0 + 5f32.sqrt()) / 2.0;
-    let positions = vec![
-        Vec3::new(-1.0, p, 0.0),
-        Vec3::new(1.0, p, 0.0),
-        Vec3::new(-1.0, -p, 0.0),
-        Vec3::new(1.0, -p, 0.0),
-        Vec3::new(0.0, -1.0, p),
-        Vec3::new(0.0, 1.0, p),
-        Vec3::new(0.0, -1.0, -p),
-        Vec3::new(0.0, 1.0, -p),
-        Vec3::new(p, 0.0, -1.0),
-        Vec3::new(p, 0.0, 1.0),
-        Vec3::new(-p, 0.0, -1.0),
-        Vec3::new(-p, 0.0, 1.0),
-    ];
-    let indices = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    TriangleMesh::new(positions, indices)
+    let phi = (1.0 + 5f32.sqrt()) / 2.0;
+    procedural::icosphere(0, (1.0 + phi * phi).sqrt())
 }
 
 /// `n` random triangles of size about 0.3 in [-1, 1]^3 (overlapping).
@@ -104,9 +47,9 @@ fn soup(rng: &mut SplitMix64, n: usize) -> TriangleMesh {
     let mut positions = Vec::with_capacity(3 * n);
     let mut indices = Vec::with_capacity(n);
     for i in 0..n as u32 {
-        let c = rng.in_box(Vec3::splat(-1.0), Vec3::splat(1.0));
+        let c = rng.point_in(Vec3::splat(-1.0), Vec3::splat(1.0));
         for _ in 0..3 {
-            positions.push(c + 0.3 * rng.in_box(Vec3::splat(-1.0), Vec3::splat(1.0)));
+            positions.push(c + 0.3 * rng.point_in(Vec3::splat(-1.0), Vec3::splat(1.0)));
         }
         indices.push([3 * i, 3 * i + 1, 3 * i + 2]);
     }
@@ -121,24 +64,24 @@ fn random_rays(rng: &mut SplitMix64, mesh: &TriangleMesh, n: usize) -> Vec<Ray> 
     let (c, h) = (b.center(), b.extent().max(Vec3::splat(1e-3)));
     (0..n)
         .map(|_| {
-            let org = rng.in_box(c - h, c + h);
-            let mut dir = if rng.f32() < 0.8 {
-                rng.in_box(b.min, b.max) - org
+            let org = rng.point_in(c - h, c + h);
+            let mut dir = if rng.next_f32() < 0.8 {
+                rng.point_in(b.min, b.max) - org
             } else {
-                rng.on_sphere()
+                on_sphere(rng)
             };
             if dir == Vec3::ZERO {
                 dir = Vec3::X;
             }
-            if rng.f32() < 0.5 {
+            if rng.next_f32() < 0.5 {
                 dir = dir.normalize();
             }
-            let tmin = if rng.f32() < 0.7 {
+            let tmin = if rng.next_f32() < 0.7 {
                 0.0
             } else {
                 rng.range(0.0, 0.3)
             };
-            let tmax = if rng.f32() < 0.6 {
+            let tmax = if rng.next_f32() < 0.6 {
                 f32::INFINITY
             } else {
                 tmin + rng.range(0.0, 3.0)
@@ -214,7 +157,7 @@ fn check_mesh(name: &str, mesh: &TriangleMesh, rays: &[Ray]) {
         assert!(scene.peak_memory_bytes() >= scene.memory_bytes());
 
         let (ref_hits, ref_occl) = trace_all(&scene, rays, EmbreeMode::Single, false);
-        for mode in EmbreeMode::ALL {
+        for &mode in EmbreeMode::ALL {
             for coherent in [false, true] {
                 let (hits, occl) = trace_all(&scene, rays, mode, coherent);
                 let bad: Vec<usize> = (0..rays.len())
@@ -296,7 +239,7 @@ fn check_mesh(name: &str, mesh: &TriangleMesh, rays: &[Ray]) {
 
 #[test]
 fn quad_agrees_with_brute() {
-    let mut rng = SplitMix64(1);
+    let mut rng = SplitMix64::new(1);
     let mesh = quad();
     let rays = random_rays(&mut rng, &mesh, 5000);
     check_mesh("quad", &mesh, &rays);
@@ -316,10 +259,10 @@ fn icosahedron_agrees_with_brute() {
     assert_eq!(edges.len(), 30);
     assert!(edges.values().all(|&c| c == 2));
 
-    let mut rng = SplitMix64(2);
+    let mut rng = SplitMix64::new(2);
     let mut rays = random_rays(&mut rng, &mesh, 8000);
     // Rays from the centre must all leave through a face.
-    rays.extend((0..2000).map(|_| Ray::new(Vec3::ZERO, rng.on_sphere(), 0.0, f32::INFINITY)));
+    rays.extend((0..2000).map(|_| Ray::new(Vec3::ZERO, on_sphere(&mut rng), 0.0, f32::INFINITY)));
     check_mesh("icosahedron", &mesh, &rays);
 
     let scene = EmbreeScene::new(&mesh, EmbreeOptions::default()).unwrap();
@@ -331,7 +274,7 @@ fn icosahedron_agrees_with_brute() {
 
 #[test]
 fn triangle_soup_agrees_with_brute() {
-    let mut rng = SplitMix64(3);
+    let mut rng = SplitMix64::new(3);
     let mesh = soup(&mut rng, 400);
     let rays = random_rays(&mut rng, &mesh, 20_000);
     check_mesh("soup", &mesh, &rays);
@@ -341,7 +284,7 @@ fn triangle_soup_agrees_with_brute() {
 /// Each answer must equal the answer the same ray gets in a long batch.
 #[test]
 fn packet_tails_and_chunk_boundaries() {
-    let mut rng = SplitMix64(4);
+    let mut rng = SplitMix64::new(4);
     let mesh = soup(&mut rng, 200);
     let rays = random_rays(&mut rng, &mesh, 2 * strahl::embree::CHUNK + 13);
     let scene = EmbreeScene::new(&mesh, EmbreeOptions::default()).unwrap();
@@ -355,7 +298,7 @@ fn packet_tails_and_chunk_boundaries() {
         "{disagree} disagreements with brute force"
     );
 
-    for mode in EmbreeMode::ALL {
+    for &mode in EmbreeMode::ALL {
         for coherent in [false, true] {
             for n in (1..=29).chain([rays.len()]) {
                 let (hits, occl) = trace_all(&scene, &rays[..n], mode, coherent);
@@ -410,7 +353,7 @@ fn invalid_rays_miss() {
     let rays: Vec<Ray> = (0..40)
         .map(|i| if i % 3 == 0 { good } else { bad[i % bad.len()] })
         .collect();
-    for mode in EmbreeMode::ALL {
+    for &mode in EmbreeMode::ALL {
         for coherent in [false, true] {
             let (hits, occl) = trace_all(&scene, &rays, mode, coherent);
             for (i, r) in rays.iter().enumerate() {
@@ -436,7 +379,7 @@ fn empty_mesh_and_errors() {
     let scene = EmbreeScene::new(&empty, EmbreeOptions::default()).expect("empty scene");
     assert!(scene.is_empty());
     let rays = [Ray::new(Vec3::ZERO, Vec3::X, 0.0, f32::INFINITY); 20];
-    for mode in EmbreeMode::ALL {
+    for &mode in EmbreeMode::ALL {
         let (hits, occl) = trace_all(&scene, &rays, mode, false);
         assert!(hits.iter().all(|h| *h == Hit::MISS) && occl.iter().all(|&o| !o));
     }
@@ -449,11 +392,11 @@ fn empty_mesh_and_errors() {
 
     assert!("nope".parse::<EmbreeMode>().is_err());
     assert!("best".parse::<Quality>().is_err());
-    for mode in EmbreeMode::ALL {
-        assert_eq!(mode.as_str().parse::<EmbreeMode>().unwrap(), mode);
+    for &mode in EmbreeMode::ALL {
+        assert_eq!(mode.name().parse::<EmbreeMode>().unwrap(), mode);
     }
     for q in [Quality::Medium, Quality::High] {
-        assert_eq!(q.as_str().parse::<Quality>().unwrap(), q);
+        assert_eq!(q.name().parse::<Quality>().unwrap(), q);
     }
 }
 

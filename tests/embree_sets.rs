@@ -17,10 +17,10 @@ use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::embree::{EmbreeMode, EmbreeOptions, EmbreeScene};
 use strahl::geometry::TriangleMesh;
 use strahl::geometry::procedural;
-use strahl::io::rays::{Answer, RayKind, compare_hits, compare_occl};
+use strahl::io::rays::{Answer, RayKind, compare_answers};
 use strahl::io::raysets::View;
 use strahl::math::Hit;
-use strahl::measure::bench::{load_mesh, make_sets};
+use strahl::measure::bench::{coherent, load_mesh, make_sets};
 
 fn check(label: &str, mesh: &TriangleMesh, view: &View, res: usize) {
     let engine = Engine::build(
@@ -41,39 +41,27 @@ fn check(label: &str, mesh: &TriangleMesh, view: &View, res: usize) {
         )
         .unwrap();
         for (name, set) in sets.iter() {
-            let coherent = matches!(name, "primary" | "shadow");
+            let coherent = coherent(name);
             let ours = engine.trace(set, Mode::Stream);
-            match (&ours, set.kind) {
-                (Answer::Hits(h), RayKind::Closest) => {
-                    let mut theirs = vec![Hit::MISS; set.len()];
-                    scene.intersect(&set.rays, EmbreeMode::Packet8, coherent, &mut theirs);
-                    let c = compare_hits(h, &theirs).unwrap();
-                    println!(
-                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
-                        c.share() * 100.0
-                    );
-                    assert!(
-                        c.share() >= 0.9999,
-                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
-                        c.share() * 100.0
-                    );
+            let theirs = match set.kind {
+                RayKind::Closest => {
+                    let mut h = vec![Hit::MISS; set.len()];
+                    scene.intersect(&set.rays, EmbreeMode::Packet8, coherent, &mut h);
+                    Answer::Hits(h)
                 }
-                (Answer::Occl(o), RayKind::Occlusion) => {
-                    let mut theirs = vec![false; set.len()];
-                    scene.occluded(&set.rays, EmbreeMode::Packet8, coherent, &mut theirs);
-                    let c = compare_occl(o, &theirs).unwrap();
-                    println!(
-                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
-                        c.share() * 100.0
-                    );
-                    assert!(
-                        c.share() >= 0.9999,
-                        "{label} {name} robust={robust}: {:.5}% agree\n{c}",
-                        c.share() * 100.0
-                    );
+                RayKind::Occlusion => {
+                    let mut o = vec![false; set.len()];
+                    scene.occluded(&set.rays, EmbreeMode::Packet8, coherent, &mut o);
+                    Answer::Occl(o)
                 }
-                _ => unreachable!("answer kind follows the set kind"),
-            }
+            };
+            let c = compare_answers(&ours, &theirs).expect("answer kind follows the set kind");
+            let report = format!(
+                "{label} {name} robust={robust}: {:.5}% agree\n{c}",
+                c.share() * 100.0
+            );
+            println!("{report}");
+            assert!(c.share() >= 0.9999, "{report}");
         }
     }
 }
