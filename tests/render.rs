@@ -429,7 +429,7 @@ fn leaves_at_once(scene: &Scene, w: u32, h: u32, x: u32, y: u32) -> bool {
         let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
         shapes.push(((lo + hi) * 0.5, (hi - lo).length() * 0.5));
     }
-    if scene.mesh.len() > 0 {
+    if !scene.mesh.is_empty() {
         let b = scene.mesh.bounds();
         let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
         shapes.push(((lo + hi) * 0.5, (hi - lo).length() * 0.5));

@@ -1,5 +1,6 @@
 //! Input and output: OBJ meshes, the protocol's ray files, images.
 
+pub mod image;
 pub mod obj;
 pub mod rays;
 pub mod raysets;

@@ -44,6 +44,7 @@ pub struct Camera {
 }
 
 impl Camera {
+    /// The camera of `desc` for an image of `width x height` pixels.
     pub fn new(desc: &CameraDesc, width: u32, height: u32) -> Self {
         let right = desc.forward.cross(desc.up).normalize();
         let up = right.cross(desc.forward).normalize();
@@ -88,10 +89,12 @@ impl Camera {
         self.aperture > 0.0
     }
 
+    /// The eye point.
     pub fn eye(&self) -> Vec3 {
         self.eye
     }
 
+    /// The unit view direction.
     pub fn forward(&self) -> Vec3 {
         self.forward
     }

@@ -10,74 +10,14 @@
 //! - `tent`: `f = max(0, 1 - |d| / r)`, default `r = 1`;
 //! - `gaussian`: `f = max(0, exp(-d²/(2 s²)) - exp(-r²/(2 s²)))` with
 //!   `s = r / 3` (cut to zero at the radius), default `r = 1.5`.
+//!
+//! The filter's settings (its [`FilterKind`] and radius, checked by
+//! [`Filter::new`]) are the scene's ([`crate::scene::settings`]); its
+//! weights are evaluated here.
 
-use crate::error::{Error, Result};
-
-/// The filter's shape.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FilterKind {
-    Box,
-    Tent,
-    Gaussian,
-}
-
-impl FilterKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            FilterKind::Box => "box",
-            FilterKind::Tent => "tent",
-            FilterKind::Gaussian => "gaussian",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        [FilterKind::Box, FilterKind::Tent, FilterKind::Gaussian]
-            .into_iter()
-            .find(|k| k.name() == s)
-    }
-
-    /// The default radius, in pixels.
-    pub fn default_radius(self) -> f32 {
-        match self {
-            FilterKind::Box => 0.5,
-            FilterKind::Tent => 1.0,
-            FilterKind::Gaussian => 1.5,
-        }
-    }
-}
-
-/// The largest filter radius, in pixels.
-pub const MAX_RADIUS: f32 = 4.0;
-
-/// A reconstruction filter.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct Filter {
-    pub kind: FilterKind,
-    /// In pixels.
-    pub radius: f32,
-}
-
-impl Default for Filter {
-    fn default() -> Self {
-        Filter {
-            kind: FilterKind::Box,
-            radius: 0.5,
-        }
-    }
-}
+pub use crate::scene::settings::{Filter, FilterKind, MAX_RADIUS};
 
 impl Filter {
-    pub fn new(kind: FilterKind, radius: Option<f32>) -> Result<Self> {
-        let radius = radius.unwrap_or(kind.default_radius());
-        if !(radius.is_finite() && (0.5..=MAX_RADIUS).contains(&radius)) {
-            return Err(Error::invalid(format!(
-                "filter radius {radius} is out of range 0.5..={MAX_RADIUS} pixels"
-            )));
-        }
-        Ok(Filter { kind, radius })
-    }
-
     /// Whether every sample counts for its own pixel only, equally: the
     /// box of radius 1/2, rendered without splatting.
     #[inline]
@@ -109,6 +49,7 @@ impl Filter {
         }
     }
 
+    /// The 2D weight at offset `(dx, dy)` (pixels) from a pixel centre.
     #[inline]
     pub fn eval(&self, dx: f32, dy: f32) -> f32 {
         self.eval1(dx) * self.eval1(dy)

@@ -11,14 +11,24 @@
 //!                  └──── reflection / refraction ──────┘   (until max depth or empty)
 //! ```
 //!
-//! - [`camera`]: the pinhole; [`sampling`]: pixel sample positions.
-//! - [`accel`]: the accelerators per primitive kind and the combined
-//!   intersector, one const flag per kind.
-//! - [`integrator::whitted`]: the wavefront integrator.
+//! - [`camera`]: the pinhole and the thin lens; [`sampling`]: pixel sample
+//!   positions and the random numbers of distribution effects; [`filter`]:
+//!   the reconstruction filters' weights.
+//! - [`tracer`]: the accelerators per primitive kind and the combined
+//!   intersector, one const flag per kind; [`motion`]: moving objects.
+//! - [`integrator`]: the integrator ([`integrator::whitted`]), its shared
+//!   wavefront loop ([`integrator::wavefront`]), the distribution effects
+//!   ([`integrator::distribution`]) and adaptive sampling
+//!   ([`integrator::adaptive`]).
 //! - [`shading`], [`lights`]: the lecture's local illumination, mirror and
 //!   refraction directions, light samples.
 //! - [`offset`]: where secondary rays start (Wächter and Binder 2019).
-//! - [`film`]: PNG (sRGB or the card's linear mapping) and PFM output.
+//! - [`film`]: the image, mapped to 8-bit PNG (sRGB or the card's linear
+//!   mapping) or kept as linear PFM (the files: [`crate::io::image`]).
+//!
+//! The settings a render reads (sampler, filter, adaptive sampling) are
+//! the scene's ([`crate::scene::settings`]); [`sampling`] and [`filter`]
+//! re-export them.
 
 pub mod camera;
 pub mod film;
@@ -49,9 +59,13 @@ use tracer::{SceneAccel, with_tracer};
 /// What to render: the scene's `[render]` settings, possibly overridden.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
+    /// Image width, in pixels.
     pub width: u32,
+    /// Image height, in pixels.
     pub height: u32,
+    /// Samples per pixel (not used by adaptive sampling).
     pub spp: u32,
+    /// Reflection and refraction bounces.
     pub max_depth: u32,
     /// Test every primitive layer (triangles, spheres, boxes, planes)
     /// whatever the scene has: for measuring what specialising saves.
@@ -59,6 +73,7 @@ pub struct RenderOptions {
     /// Run the general shading path (transparent shadows, refraction,
     /// textures) whatever the scene uses. The image is the same either way.
     pub general_shading: bool,
+    /// Where secondary rays start.
     pub offset: OffsetMode,
     /// How wavefronts are traced: packets of 8 in tile order (`Packets`,
     /// the default: a tile's rays of one bounce and one light are neighbours,
@@ -68,8 +83,11 @@ pub struct RenderOptions {
     pub policy: StreamPolicy,
     /// The per-pixel sample pattern (or adaptive sampling) and its seed.
     pub sampler: SamplerKind,
+    /// The seed of the random samplers and distribution effects.
     pub seed: u64,
+    /// The reconstruction filter.
     pub filter: Filter,
+    /// Adaptive sampling's parameters (used with [`SamplerKind::Adaptive`]).
     pub adaptive: AdaptiveOptions,
     /// Run the distribution path (a lens sample, a time and an area sample
     /// per light for every sample) whatever the scene uses: for testing
@@ -102,17 +120,20 @@ impl RenderOptions {
 /// What a render measured.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct RenderStats {
+    /// Rays traced, by kind.
     pub rays: RayCounts,
     /// Seconds to build the accelerators.
     pub build_secs: f64,
     /// Seconds to trace and shade.
     pub render_secs: f64,
+    /// Worker threads.
     pub threads: usize,
     /// The code path: the layers tested and the shading variant.
     pub path: String,
 }
 
 impl RenderStats {
+    /// Rays traced per second, in millions.
     pub fn mrays_per_s(&self) -> f64 {
         self.rays.total() as f64 / self.render_secs.max(1e-12) / 1e6
     }
@@ -121,7 +142,9 @@ impl RenderStats {
 /// A rendered image and its statistics.
 #[derive(Clone, Debug)]
 pub struct RenderOutput {
+    /// The linear radiance.
     pub film: Film,
+    /// What the render measured.
     pub stats: RenderStats,
 }
 

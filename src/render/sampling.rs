@@ -25,108 +25,7 @@
 use crate::error::{Error, Result};
 use glam::Vec2;
 
-/// How the samples of a pixel are placed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SamplerKind {
-    Hammersley,
-    Grid,
-    Random,
-    Poisson,
-    Jitter,
-    Adaptive,
-}
-
-impl SamplerKind {
-    pub fn name(self) -> &'static str {
-        match self {
-            SamplerKind::Hammersley => "hammersley",
-            SamplerKind::Grid => "grid",
-            SamplerKind::Random => "random",
-            SamplerKind::Poisson => "poisson",
-            SamplerKind::Jitter => "jitter",
-            SamplerKind::Adaptive => "adaptive",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        [
-            SamplerKind::Hammersley,
-            SamplerKind::Grid,
-            SamplerKind::Random,
-            SamplerKind::Poisson,
-            SamplerKind::Jitter,
-            SamplerKind::Adaptive,
-        ]
-        .into_iter()
-        .find(|k| k.name() == s)
-    }
-}
-
-/// How adaptive sampling interpolates a cell and decides to refine it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Interpolation {
-    /// The cell's value is the mean of its corners; refine where the corners
-    /// differ by more than the threshold.
-    Constant,
-    /// Bilinear between the corners; refine where a ray through the cell's
-    /// centre differs from the interpolated value by more than the threshold.
-    Bilinear,
-}
-
-/// The lecture's adaptive sampling ("Primärstrahlen Adaptives Sampling").
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct AdaptiveOptions {
-    /// The side of the starting grid's cells, in pixels (a power of two, at
-    /// most the tile side).
-    pub start: u32,
-    /// Levels of refinement below the pixel (0: down to pixel-sized cells;
-    /// `k`: to cells of `1/2^k` pixel).
-    pub finer: u32,
-    /// The largest difference (per channel, linear radiance) a cell may show
-    /// without being refined.
-    pub threshold: f32,
-    pub interpolation: Interpolation,
-}
-
-impl Default for AdaptiveOptions {
-    fn default() -> Self {
-        AdaptiveOptions {
-            start: 8,
-            finer: 2,
-            threshold: 0.05,
-            interpolation: Interpolation::Bilinear,
-        }
-    }
-}
-
-/// The most levels of adaptive refinement below the pixel.
-pub const MAX_FINER: u32 = 4;
-
-impl AdaptiveOptions {
-    pub fn check(&self, tile: u32) -> Result<()> {
-        if !self.start.is_power_of_two() || self.start > tile {
-            return Err(Error::invalid(format!(
-                "adaptive start {} must be a power of two of at most {tile} pixels",
-                self.start
-            )));
-        }
-        if self.finer > MAX_FINER {
-            return Err(Error::invalid(format!(
-                "adaptive refinement below the pixel is 0..={MAX_FINER} levels, got {}",
-                self.finer
-            )));
-        }
-        if !(self.threshold.is_finite() && self.threshold >= 0.0) {
-            return Err(Error::invalid(format!(
-                "adaptive threshold must be >= 0, got {}",
-                self.threshold
-            )));
-        }
-        Ok(())
-    }
-}
+pub use crate::scene::settings::{AdaptiveOptions, Interpolation, MAX_FINER, SamplerKind};
 
 /// Dimensions of the sample vector (each a 2D pattern).
 pub mod dim {
@@ -141,7 +40,9 @@ pub mod dim {
     pub const BOUNCE: u32 = 3;
     /// Per bounce: the glossy lobe, then one per light.
     pub const PER_BOUNCE: u32 = 64;
+    /// The glossy lobe's direction.
     pub const GLOSS: u32 = 0;
+    /// The first light's position (one dimension per light).
     pub const LIGHT: u32 = 1;
 
     /// The dimension of purpose `k` at bounce `depth`.
@@ -157,18 +58,24 @@ const POISSON_BANK: usize = 32;
 /// The per-pixel sample pattern of one render.
 #[derive(Clone, Debug)]
 pub struct Sampler {
+    /// The pattern.
     pub kind: SamplerKind,
+    /// Samples per pixel.
     pub spp: u32,
+    /// The seed of the random numbers.
     pub seed: u64,
     /// Grid and jitter cells: `nx * ny = spp`.
     pub nx: u32,
+    /// Grid and jitter rows (`ny = spp / nx`).
     pub ny: u32,
     /// Poisson disk: the patterns and their (toroidal) minimum distance.
     poisson: Vec<Vec<Vec2>>,
+    /// The smallest toroidal distance of two points of a Poisson pattern.
     pub poisson_radius: f32,
 }
 
 impl Sampler {
+    /// The sampler of `kind` with `spp` samples per pixel (at least one) under `seed`.
     pub fn new(kind: SamplerKind, spp: u32, seed: u64) -> Result<Self> {
         if spp == 0 {
             return Err(Error::invalid(
@@ -322,6 +229,7 @@ pub fn pixel_sample(i: u32, n: u32) -> Vec2 {
 
 pub use crate::math::rng::mix64;
 
+/// A hash of three words (the key of a pixel, a sample, a dimension).
 #[inline]
 pub fn hash3(a: u64, b: u64, c: u64) -> u64 {
     mix64(a ^ mix64(b.wrapping_add(0x9e37_79b9_7f4a_7c15) ^ mix64(c)))

@@ -76,16 +76,24 @@ impl<'de> Deserialize<'de> for Triple {
 #[derive(Deserialize, Debug, Default)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
+    /// `[render]`.
     pub render: Option<Spanned<RenderDef>>,
+    /// `[film]`.
     pub film: Option<Spanned<FilmDef>>,
+    /// `[camera]` (required).
     pub camera: Option<Spanned<CameraDef>>,
+    /// `[background]`.
     pub background: Option<Spanned<BackgroundDef>>,
+    /// `[[lights]]`.
     #[serde(default)]
     pub lights: Vec<Spanned<LightDef>>,
+    /// `[textures.NAME]`, by name.
     #[serde(default)]
     pub textures: BTreeMap<String, Spanned<TextureDef>>,
+    /// `[materials.NAME]`, by name.
     #[serde(default)]
     pub materials: BTreeMap<String, Spanned<MaterialDef>>,
+    /// `[[shapes]]`.
     #[serde(default)]
     pub shapes: Vec<Spanned<ShapeDef>>,
 }
@@ -94,7 +102,9 @@ pub struct SceneFile {
 #[derive(Deserialize, Debug, Default)]
 #[serde(deny_unknown_fields)]
 pub struct RenderDef {
+    /// Image width in pixels.
     pub width: Option<Spanned<u64>>,
+    /// Image height in pixels.
     pub height: Option<Spanned<u64>>,
     /// Samples per pixel.
     pub spp: Option<Spanned<u64>>,
@@ -137,6 +147,7 @@ pub struct AdaptiveDef {
 pub struct FilmDef {
     /// `"srgb"` (the sRGB curve) or `"linear"` (`byte = offset + 255 * exposure * L`).
     pub encoding: Option<Spanned<String>>,
+    /// The factor on the radiance before encoding (default 1).
     pub exposure: Option<Spanned<f32>>,
     /// Added to the byte value in the linear encoding (the card starts each pixel at 13).
     pub offset: Option<Spanned<f32>>,
@@ -149,9 +160,13 @@ pub struct FilmDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct CameraDef {
+    /// The eye point.
     pub eye: V3,
+    /// The point looked at (or give `direction`).
     pub look_at: Option<V3>,
+    /// The view direction (or give `look_at`).
     pub direction: Option<V3>,
+    /// The up direction (default `+y`).
     pub up: Option<V3>,
     /// The vertical field of view in degrees.
     pub fov: Option<Spanned<f32>>,
@@ -171,7 +186,9 @@ pub struct CameraDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct BackgroundDef {
+    /// One colour in every direction.
     pub color: Option<Triple>,
+    /// A sky gradient.
     pub sky: Option<Spanned<SkyDef>>,
 }
 
@@ -181,9 +198,13 @@ pub struct BackgroundDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct SkyDef {
+    /// The colour straight up.
     pub zenith: Triple,
+    /// The colour at the horizon.
     pub horizon: Triple,
+    /// The up direction (default `+y`).
     pub up: Option<V3>,
+    /// The exponent of the blend (default 1).
     pub exponent: Option<Spanned<f32>>,
 }
 
@@ -191,12 +212,16 @@ pub struct SkyDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct LightDef {
+    /// `type`: "point", "directional", "rect", "disk" or "sphere".
     #[serde(rename = "type")]
     pub kind: Spanned<String>,
+    /// A point light's position, an area light's corner or centre.
     pub position: Option<V3>,
     /// The direction the light travels in (directional lights).
     pub direction: Option<V3>,
+    /// The colour (default white).
     pub color: Option<Triple>,
+    /// The factor on the colour (default 1).
     pub intensity: Option<Spanned<f32>>,
     /// Point and area lights: `"inverse_square"` (the default) or `"none"`.
     pub falloff: Option<Spanned<String>>,
@@ -212,6 +237,7 @@ pub struct LightDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct TextureDef {
+    /// `type`: "checker".
     #[serde(rename = "type")]
     pub kind: Spanned<String>,
     /// The edge of a checker cell.
@@ -220,6 +246,7 @@ pub struct TextureDef {
     pub colors: Option<[Triple; 2]>,
     /// The world axes the pattern varies along: `"xyz"` (default), `"xy"`, `"xz"`, ...
     pub axes: Option<Spanned<String>>,
+    /// The origin of the cells (default 0).
     pub offset: Option<V3>,
 }
 
@@ -228,22 +255,31 @@ pub struct TextureDef {
 #[derive(Deserialize, Debug, Default)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialDef {
+    /// `r_a`, the ambient reflection.
     #[serde(alias = "r_a")]
     pub ambient: Option<Spanned<Triple>>,
+    /// `r_d`, the diffuse reflection.
     #[serde(alias = "r_d")]
     pub diffuse: Option<Spanned<Triple>>,
+    /// `r_s`, the specular reflection.
     #[serde(alias = "r_s")]
     pub specular: Option<Spanned<Triple>>,
+    /// `s`, the Phong exponent.
     #[serde(alias = "s")]
     pub shininess: Option<Spanned<f32>>,
+    /// `r_r`, the share of ideal mirror reflection.
     #[serde(alias = "r_r")]
     pub mirror: Option<Spanned<f32>>,
+    /// `r_t`, the share of refracted light.
     #[serde(alias = "r_t")]
     pub transmission: Option<Spanned<f32>>,
+    /// `n`, the refractive index inside.
     #[serde(alias = "n")]
     pub ior: Option<Spanned<f32>>,
+    /// `sigma`, the absorption per unit length inside.
     #[serde(alias = "sigma")]
     pub absorption: Option<Spanned<f32>>,
+    /// A texture's name, multiplying `r_a` and `r_d`.
     pub texture: Option<Spanned<String>>,
     /// Glossy reflection: the Phong exponent of the lobe that mirror rays
     /// are drawn from about the mirror direction (0 or absent: an ideal mirror).
@@ -255,27 +291,41 @@ pub struct MaterialDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct ShapeDef {
+    /// `type`: "sphere", "plane", "box" or "mesh".
     #[serde(rename = "type")]
     pub kind: Spanned<String>,
+    /// The material's name (meshes: default their MTL's, else grey).
     pub material: Option<Spanned<String>>,
     // sphere
+    /// A sphere's centre.
     pub center: Option<V3>,
     /// Several spheres of one radius and material.
     pub centers: Option<Vec<V3>>,
+    /// A sphere's radius.
     pub radius: Option<Spanned<f32>>,
     // plane
+    /// A plane's normal.
     pub normal: Option<Spanned<V3>>,
+    /// A point of a plane (default the origin).
     pub point: Option<V3>,
     // box
+    /// A box's lower corner.
     pub min: Option<V3>,
+    /// A box's upper corner.
     pub max: Option<Spanned<V3>>,
     // mesh
+    /// A mesh's source: an OBJ file (relative to the scene file) or `builtin:NAME`.
     pub file: Option<Spanned<String>>,
+    /// The mesh used when `file` is missing.
     pub fallback: Option<Spanned<FallbackDef>>,
+    /// Smooth shading (vertex normals).
     pub smooth: Option<bool>,
     // every kind
+    /// The translation, applied last.
     pub translate: Option<V3>,
+    /// The scale: one number, or one per axis.
     pub scale: Option<Spanned<Triple>>,
+    /// The rotations about x, y and z, in degrees.
     pub rotate: Option<V3>,
     /// Spheres and meshes: linear motion, units per unit of time (the
     /// position given is the one at time 0); see `[camera] shutter`.
@@ -287,8 +337,12 @@ pub struct ShapeDef {
 #[derive(Deserialize, Debug)]
 #[serde(deny_unknown_fields)]
 pub struct FallbackDef {
+    /// The mesh source.
     pub file: String,
+    /// The translation, applied last.
     pub translate: Option<V3>,
+    /// The scale: one number, or one per axis.
     pub scale: Option<Spanned<Triple>>,
+    /// The rotations about x, y and z, in degrees.
     pub rotate: Option<V3>,
 }

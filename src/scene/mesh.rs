@@ -13,8 +13,11 @@ use std::path::Path;
 /// the translation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Transform {
+    /// The scale per axis.
     pub scale: Vec3,
+    /// The rotation.
     pub rotation: Mat3,
+    /// The translation.
     pub translate: Vec3,
     /// Whether any rotation angle is non-zero.
     pub rotated: bool,
@@ -70,6 +73,7 @@ impl Transform {
         }
     }
 
+    /// The image of the point `p`.
     #[inline]
     pub fn point(&self, p: Vec3) -> Vec3 {
         self.rotation * (self.scale * p) + self.translate
@@ -104,6 +108,7 @@ pub struct ComposedTransform {
 }
 
 impl ComposedTransform {
+    /// Move `mesh` by the first transform, then by the second.
     pub fn apply(&self, mesh: &mut TriangleMesh) {
         transform_mesh(mesh, &self.first);
         transform_mesh(mesh, &self.second);
@@ -130,8 +135,11 @@ pub fn transform_mesh(mesh: &mut TriangleMesh, t: &Transform) {
 /// triangles without one).
 #[derive(Debug, Default)]
 pub struct MeshPart {
+    /// The mesh.
     pub mesh: TriangleMesh,
+    /// The MTL file's materials, by name.
     pub materials: Vec<(String, Material)>,
+    /// The material of each triangle: an index into `materials`, `u32::MAX` for none.
     pub face_material: Vec<u32>,
 }
 

@@ -1,7 +1,18 @@
-//! Integrators: how radiance is gathered along rays. [`whitted`]: Whitted
-//! ray tracing (mirror and refraction rays, point and directional lights,
-//! transparent shadows) on wavefronts; the distribution ray tracer of the
-//! next issue (area lights, lens, time, several samples per effect) runs
-//! on the same wavefronts and buffers.
+//! Integrators: how radiance is gathered along rays.
+//!
+//! - [`whitted`]: the integrator ([`whitted::Whitted`]): Whitted ray
+//!   tracing (mirror and refraction rays, point and directional lights,
+//!   transparent shadows), its image loop and its tiles;
+//! - [`wavefront`]: the shared wavefront loop (trace, shade, shadow rays,
+//!   the next bounce) and each thread's buffers;
+//! - [`distribution`]: the distribution ray tracer's samples (lens, time,
+//!   area lights, glossy reflection) on the same wavefronts and buffers;
+//! - [`adaptive`]: the lecture's adaptive sampling of a tile.
+//!
+//! One monomorphised path per combination of the const flags
+//! `TRANSPARENT`, `TEXTURES` and `DIST`.
 
+pub mod adaptive;
+pub mod distribution;
+pub mod wavefront;
 pub mod whitted;

@@ -1,0 +1,102 @@
+//! The distribution ray tracer's samples (const `DIST` of
+//! [`Whitted::render`]): every sample draws its own lens position and time
+//! (depth of field, motion blur), a position on each area light (soft
+//! shadows) and a direction in the glossy lobe of a glossy mirror. Without
+//! `DIST` the pinhole, the shutter's opening, the lights' centres and the
+//! ideal mirror direction are used and no random number is drawn.
+//!
+//! The random numbers come from the [`Sampler`](crate::render::sampling::Sampler),
+//! keyed by pixel (or adaptive node), sample and dimension ([`dim`]).
+
+use super::wavefront::PathState;
+use super::whitted::Whitted;
+use crate::math::Ray;
+use crate::render::lights::basis;
+use crate::render::sampling::dim;
+use crate::scene::Light;
+use glam::{Vec2, Vec3};
+
+impl Whitted<'_> {
+    /// The time of a sample for the 1D sample `u`.
+    #[inline]
+    fn time(&self, u: f32) -> f32 {
+        let [a, b] = self.shutter;
+        a + (b - a) * u
+    }
+
+    /// The primary ray of sample `s` at film position `(x, y)` of pixel
+    /// (or adaptive node) `(gx, gy)`, and its time.
+    #[inline]
+    pub(super) fn primary<const DIST: bool>(
+        &self,
+        x: f32,
+        y: f32,
+        gx: u32,
+        gy: u32,
+        s: u32,
+    ) -> (Ray, f32) {
+        if !DIST {
+            return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
+        }
+        let lens = self.sampler.get(gx, gy, s, dim::LENS);
+        let time = self.time(self.sampler.get1(gx, gy, s, dim::TIME));
+        (self.camera.ray(x, y, lens), time)
+    }
+
+    /// The 2D sample of light `li` (`light`) for the path `st` at bounce
+    /// `depth`: drawn for an area light under `DIST`, zero otherwise (the
+    /// light's centre).
+    #[inline]
+    pub(super) fn light_sample<const DIST: bool>(
+        &self,
+        light: &Light,
+        li: usize,
+        depth: u32,
+        st: &PathState,
+    ) -> Vec2 {
+        if DIST && light.is_area() {
+            let d = dim::bounce(depth, dim::LIGHT + li as u32 % (dim::PER_BOUNCE - 1));
+            self.sampler.get(st.gx, st.gy, st.sample, d)
+        } else {
+            Vec2::ZERO
+        }
+    }
+
+    /// The direction of the reflection ray about the mirror direction `v_r`
+    /// (surface normal `ng`): drawn from the lobe of exponent `gloss` under
+    /// `DIST` when the mirror is glossy, `v_r` otherwise.
+    #[inline]
+    pub(super) fn reflection<const DIST: bool>(
+        &self,
+        v_r: Vec3,
+        ng: Vec3,
+        gloss: f32,
+        depth: u32,
+        st: &PathState,
+    ) -> Vec3 {
+        if DIST && gloss > 0.0 {
+            let u = self
+                .sampler
+                .get(st.gx, st.gy, st.sample, dim::bounce(depth, dim::GLOSS));
+            glossy(v_r, ng, gloss, u)
+        } else {
+            v_r
+        }
+    }
+}
+
+/// A direction drawn about the mirror direction `v_r` from the Phong lobe
+/// `cos^e` (the lecture's "diffuse Spiegelung": the secondary ray's
+/// direction chosen at random about the ideal mirror direction), for the
+/// sample `u` in `[0, 1)²`: `cos θ = u.x^(1/(e+1))`, `φ = 2π u.y`. A
+/// direction below the surface (normal `ng`) falls back to `v_r`.
+#[inline]
+pub fn glossy(v_r: Vec3, ng: Vec3, e: f32, u: Vec2) -> Vec3 {
+    let w = v_r.normalize();
+    let (t1, t2) = basis(w);
+    let cos = u.x.powf(1.0 / (e + 1.0));
+    let sin = (1.0 - cos * cos).max(0.0).sqrt();
+    let phi = std::f32::consts::TAU * u.y;
+    let d = (t1 * (sin * phi.cos()) + t2 * (sin * phi.sin()) + w * cos).normalize();
+    if d.dot(ng) > 0.0 { d } else { w }
+}

@@ -1,0 +1,255 @@
+//! The settings a scene file's `[render]` and `[film]` tables hold,
+//! resolved: image size, samples, the sampler, the reconstruction filter,
+//! adaptive sampling and the 8-bit encoding.
+//!
+//! These are plain values checked on load; the renderer reads them (and
+//! re-exports the sampler and filter types where it uses them: its
+//! `sampling` and `filter` modules). Nothing here depends on the renderer.
+
+use crate::error::{Error, Result};
+use glam::Vec3;
+
+/// The side of a render tile, in pixels: the integrator's unit of work,
+/// and the largest cell adaptive sampling starts from.
+pub const TILE: u32 = 16;
+
+/// `[render]`, resolved.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// Image width, in pixels.
+    pub width: u32,
+    /// Image height, in pixels.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// Reflection and refraction bounces.
+    pub max_depth: u32,
+    /// The ambient light `L_a`.
+    pub ambient: Vec3,
+    /// The refractive index of the space between objects.
+    pub ior: f32,
+    /// The per-pixel sample pattern (or adaptive sampling).
+    pub sampler: SamplerKind,
+    /// The seed of the random samplers and distribution effects.
+    pub seed: u64,
+    /// The reconstruction filter.
+    pub filter: Filter,
+    /// Adaptive sampling's parameters (used with [`SamplerKind::Adaptive`]).
+    pub adaptive: AdaptiveOptions,
+}
+
+/// How linear radiance is mapped to 8-bit PNG values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Encoding {
+    /// The sRGB transfer curve of `exposure * L`, rounded.
+    Srgb,
+    /// `offset + 255 * exposure * L`, clamped and truncated: the card
+    /// program's mapping (`13 + 3.5 * sum of 64 samples`).
+    Linear,
+}
+
+/// `[film]`, resolved.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilmSettings {
+    /// The mapping of linear radiance to bytes.
+    pub encoding: Encoding,
+    /// The factor on the radiance before encoding.
+    pub exposure: f32,
+    /// Linear encoding: the byte value of zero radiance.
+    pub offset: f32,
+    /// Linear encoding: bytes past 255 wrap modulo 256 (the card program's
+    /// `printf("%c", (int) v)`) instead of clamping.
+    pub wrap: bool,
+}
+
+/// How the samples of a pixel are placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SamplerKind {
+    /// The Hammersley set (the default: deterministic, low-discrepancy).
+    Hammersley,
+    /// Regular: a sample at the centre of each cell of a grid.
+    Grid,
+    /// Uniform, independent.
+    Random,
+    /// Poisson disk: random with a minimum distance.
+    Poisson,
+    /// One uniform sample in each cell of the grid.
+    Jitter,
+    /// The lecture's adaptive refinement of a coarse grid.
+    Adaptive,
+}
+
+crate::named_enum!(SamplerKind, "sampler", [
+    Hammersley => "hammersley",
+    Grid => "grid",
+    Random => "random",
+    Poisson => "poisson",
+    Jitter => "jitter",
+    Adaptive => "adaptive",
+]);
+
+/// How adaptive sampling interpolates a cell and decides to refine it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Interpolation {
+    /// The cell's value is the mean of its corners; refine where the corners
+    /// differ by more than the threshold.
+    Constant,
+    /// Bilinear between the corners; refine where a ray through the cell's
+    /// centre differs from the interpolated value by more than the threshold.
+    Bilinear,
+}
+
+crate::named_enum!(Interpolation, "interpolation", [
+    Constant => "constant",
+    Bilinear => "bilinear",
+]);
+
+/// The lecture's adaptive sampling ("Primärstrahlen Adaptives Sampling").
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AdaptiveOptions {
+    /// The side of the starting grid's cells, in pixels (a power of two, at
+    /// most the tile side).
+    pub start: u32,
+    /// Levels of refinement below the pixel (0: down to pixel-sized cells;
+    /// `k`: to cells of `1/2^k` pixel).
+    pub finer: u32,
+    /// The largest difference (per channel, linear radiance) a cell may show
+    /// without being refined.
+    pub threshold: f32,
+    /// How a cell is interpolated and tested.
+    pub interpolation: Interpolation,
+}
+
+impl Default for AdaptiveOptions {
+    fn default() -> Self {
+        AdaptiveOptions {
+            start: 8,
+            finer: 2,
+            threshold: 0.05,
+            interpolation: Interpolation::Bilinear,
+        }
+    }
+}
+
+/// The most levels of adaptive refinement below the pixel.
+pub const MAX_FINER: u32 = 4;
+
+impl AdaptiveOptions {
+    /// Check the options for tiles of side `tile` (the renderer's
+    /// [`TILE`]): the start a power of two of at most `tile` pixels, at
+    /// most [`MAX_FINER`] levels, a threshold `>= 0`.
+    pub fn check(&self, tile: u32) -> Result<()> {
+        if !self.start.is_power_of_two() || self.start > tile {
+            return Err(Error::invalid(format!(
+                "adaptive start {} must be a power of two of at most {tile} pixels",
+                self.start
+            )));
+        }
+        if self.finer > MAX_FINER {
+            return Err(Error::invalid(format!(
+                "adaptive refinement below the pixel is 0..={MAX_FINER} levels, got {}",
+                self.finer
+            )));
+        }
+        if !(self.threshold.is_finite() && self.threshold >= 0.0) {
+            return Err(Error::invalid(format!(
+                "adaptive threshold must be >= 0, got {}",
+                self.threshold
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The reconstruction filter's shape (its weights: the renderer's `filter`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FilterKind {
+    /// `f = 1` within the radius.
+    Box,
+    /// `f = max(0, 1 - |d| / r)`.
+    Tent,
+    /// A Gaussian of standard deviation `r / 3`, cut to zero at the radius.
+    Gaussian,
+}
+
+crate::named_enum!(FilterKind, "filter", [
+    Box => "box",
+    Tent => "tent",
+    Gaussian => "gaussian",
+]);
+
+impl FilterKind {
+    /// The default radius, in pixels.
+    pub fn default_radius(self) -> f32 {
+        match self {
+            FilterKind::Box => 0.5,
+            FilterKind::Tent => 1.0,
+            FilterKind::Gaussian => 1.5,
+        }
+    }
+}
+
+/// The largest filter radius, in pixels.
+pub const MAX_RADIUS: f32 = 4.0;
+
+/// A reconstruction filter: its shape and radius. Its weights are
+/// evaluated by the renderer (its `filter` module).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Filter {
+    /// The shape.
+    pub kind: FilterKind,
+    /// In pixels.
+    pub radius: f32,
+}
+
+impl Default for Filter {
+    fn default() -> Self {
+        Filter {
+            kind: FilterKind::Box,
+            radius: 0.5,
+        }
+    }
+}
+
+impl Filter {
+    /// The filter of `kind` with `radius` (default: the kind's), checked
+    /// against `0.5..=`[`MAX_RADIUS`].
+    pub fn new(kind: FilterKind, radius: Option<f32>) -> Result<Self> {
+        let radius = radius.unwrap_or(kind.default_radius());
+        if !(radius.is_finite() && (0.5..=MAX_RADIUS).contains(&radius)) {
+            return Err(Error::invalid(format!(
+                "filter radius {radius} is out of range 0.5..={MAX_RADIUS} pixels"
+            )));
+        }
+        Ok(Filter { kind, radius })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_the_command_lines() {
+        for (k, n) in [
+            (SamplerKind::Hammersley, "hammersley"),
+            (SamplerKind::Grid, "grid"),
+            (SamplerKind::Random, "random"),
+            (SamplerKind::Poisson, "poisson"),
+            (SamplerKind::Jitter, "jitter"),
+            (SamplerKind::Adaptive, "adaptive"),
+        ] {
+            assert_eq!(k.name(), n);
+            assert_eq!(n.parse::<SamplerKind>(), Ok(k));
+        }
+        assert_eq!(FilterKind::parse("gaussian"), Some(FilterKind::Gaussian));
+        assert_eq!(
+            Interpolation::parse("constant"),
+            Some(Interpolation::Constant)
+        );
+        assert!("Box".parse::<FilterKind>().is_err());
+    }
+}
