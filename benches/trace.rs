@@ -233,7 +233,7 @@ fn trace(c: &mut Criterion) {
                     let id = format!(
                         "{set_name}/{}-{}-{}-rayon",
                         engine.accel.name(),
-                        engine.tri.name(),
+                        engine.tri().name(),
                         mode.name()
                     );
                     let mut ans = Answer::empty_for(set);

@@ -1,16 +1,28 @@
-//! Choosing and building an accelerator, and tracing ray sets through it.
+//! The registry of accelerators: choosing and building one, and tracing ray
+//! sets through it. The one thin place where every structure is
+//! instantiated with every triangle test (as Embree's
+//! `bvh_intersector1_bvh4.cpp` instantiates its kernels).
 //!
-//! The command-line choices (`--accel`, `--triangle`) are resolved once
-//! here, into a concrete, monomorphised kernel: [`dispatch!`] matches the
-//! built structure and binds it as a concrete [`Intersector`] type, so the
-//! per-ray code has no `dyn` and no branch on either choice.
+//! The choices (`--accel`, `--triangle`) are resolved once here into a
+//! concrete, monomorphised kernel: a [`Built<T>`] is one structure for
+//! triangle test `T`, [`AnyBuilt`] one of the two tests, and
+//! [`dispatch!`](crate::dispatch) binds the built structure as a concrete
+//! [`Intersector`] type, so the per-ray code has no `dyn` and no branch on
+//! either choice. Every structure reports its figures and takes its knobs
+//! through the [`Structure`] trait. A new accelerator is one variant of
+//! [`AccelKind`] and of [`Built`], one arm in [`Built::build`] and one in
+//! [`dispatch_built!`](crate::dispatch_built).
 
+use crate::accel::bvh::Bvh;
+use crate::accel::bvh2::{Bvh2Node, Bvh2Tracer};
 use crate::accel::grid::{Grid, Grid2, GridOptions};
 use crate::accel::kdtree::{KdOptions, KdTree};
 use crate::accel::{BuildOptions, Bvh2, Bvh4, Bvh8};
-use crate::geometry::{Fast, TriangleMesh, Watertight};
+use crate::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
 use crate::io::rays::{Answer, RayKind, RaySet};
 use crate::math::Hit;
+use crate::math::simd::{W, Width};
+use crate::trace::brute::Brute;
 use crate::trace::stream::{self, StreamPolicy};
 use crate::trace::{Intersector, driver};
 use std::time::Instant;
@@ -62,21 +74,150 @@ crate::named_enum!(AccelKind, "accelerator", [
 crate::named_enum!(TriKind, "triangle test", [Fast => "fast", Watertight => "watertight"]);
 crate::named_enum!(Mode, "mode", [Single => "single", Packet => "packet", Stream => "stream"]);
 
-/// A structure built for one of the two triangle tests.
-pub enum ByTri<F, W> {
-    Fast(F),
-    Watertight(W),
+/// What a structure reports and which knobs it takes: one impl per
+/// structure instead of one match arm per structure and test.
+pub trait Structure {
+    /// `(nodes, node bytes, leaf bytes, SAH cost)`: nodes or cells, the
+    /// bytes of the structure (the mesh's own buffers excluded), and the SAH
+    /// cost with `C_t = C_i = 1` (NaN where there is none).
+    fn figures(&self) -> (usize, usize, usize, f32);
+    /// The packet kernel's switch to single rays below `n` active lanes
+    /// (wide BVHs only; the others ignore it).
+    fn set_single_below(&mut self, _n: u32) {}
+    /// The packet kernel's whole-packet interval early-out (wide BVHs only).
+    fn set_packet_interval(&mut self, _on: bool) {}
 }
 
-/// A built structure.
-pub enum Built {
-    Bvh4(ByTri<Bvh4<Fast>, Bvh4<Watertight>>),
-    Bvh8(ByTri<Bvh8<Fast>, Bvh8<Watertight>>),
-    KdTree(ByTri<KdTree<Fast>, KdTree<Watertight>>),
-    Grid(ByTri<Grid<Fast>, Grid<Watertight>>),
-    Grid2(ByTri<Grid2<Fast>, Grid2<Watertight>>),
+impl<T: TriangleTest, const N: usize> Structure for Bvh<T, N>
+where
+    W<N>: Width,
+{
+    fn figures(&self) -> (usize, usize, usize, f32) {
+        let sah = self.sah_cost(1.0, 1.0);
+        (self.nodes.len(), self.node_bytes(), self.leaf_bytes(), sah)
+    }
+    fn set_single_below(&mut self, n: u32) {
+        self.single_below = n;
+    }
+    fn set_packet_interval(&mut self, on: bool) {
+        self.packet_interval = on;
+    }
+}
+
+impl<T: TriangleTest> Structure for KdTree<T> {
+    fn figures(&self) -> (usize, usize, usize, f32) {
+        (self.node_count(), self.bytes(), 0, self.sah_cost())
+    }
+}
+
+impl<T: TriangleTest> Structure for Grid<T> {
+    fn figures(&self) -> (usize, usize, usize, f32) {
+        (self.cell_count(), self.bytes(), 0, f32::NAN)
+    }
+}
+
+impl<T: TriangleTest> Structure for Grid2<T> {
+    fn figures(&self) -> (usize, usize, usize, f32) {
+        (self.cell_count(), self.bytes(), 0, f32::NAN)
+    }
+}
+
+impl<T: TriangleTest> Structure for Bvh2Tracer<'_, T> {
+    fn figures(&self) -> (usize, usize, usize, f32) {
+        let b = self.bvh;
+        let node_bytes = b.nodes.len() * std::mem::size_of::<Bvh2Node>();
+        (
+            b.nodes.len(),
+            node_bytes,
+            b.prim_ids.len() * 4,
+            b.sah_cost(1.0, 1.0),
+        )
+    }
+}
+
+impl<T: TriangleTest> Structure for Brute<'_, T> {
+    fn figures(&self) -> (usize, usize, usize, f32) {
+        (0, 0, 0, f32::NAN)
+    }
+}
+
+/// A structure built for triangle test `T`. The binary BVH and brute force
+/// are bound to the mesh and the test when traced.
+pub enum Built<T: TriangleTest> {
+    /// The 4-wide BVH.
+    Bvh4(Bvh4<T>),
+    /// The 8-wide BVH.
+    Bvh8(Bvh8<T>),
+    /// The SAH kd-tree.
+    KdTree(KdTree<T>),
+    /// The uniform grid.
+    Grid(Grid<T>),
+    /// The two-level grid.
+    Grid2(Grid2<T>),
+    /// The binary BVH (test-independent; bound per trace).
     Bvh2(Bvh2),
+    /// No structure.
     Brute,
+}
+
+/// A built structure for one of the two triangle tests.
+pub enum AnyBuilt {
+    /// Built for Möller–Trumbore.
+    Fast(Built<Fast>),
+    /// Built for the watertight test.
+    Watertight(Built<Watertight>),
+}
+
+impl<T: TriangleTest> Built<T> {
+    /// Build `accel` over `mesh`; the binary SAH build's and the
+    /// conversion's seconds go into `info` (BVHs), or the whole build's into
+    /// `info.bvh2_secs` (the others). The BVHs use `opts`; the kd-tree and
+    /// the grids their own default options.
+    pub fn build(
+        mesh: &TriangleMesh,
+        accel: AccelKind,
+        opts: &BuildOptions,
+        info: &mut BuildInfo,
+    ) -> crate::Result<Self> {
+        let t = Instant::now();
+        let built = match accel {
+            AccelKind::Brute => Built::Brute,
+            AccelKind::KdTree => Built::KdTree(KdTree::build(mesh, &KdOptions::default())?),
+            AccelKind::Grid => Built::Grid(Grid::build(mesh, &GridOptions::default())?),
+            AccelKind::Grid2 => Built::Grid2(Grid2::build(mesh, &GridOptions::default())?),
+            AccelKind::Bvh2 | AccelKind::Bvh4 | AccelKind::Bvh8 => {
+                let mut opts = *opts;
+                if accel != AccelKind::Bvh2 {
+                    // Leaves are 4-triangle blocks: cost them as such.
+                    opts.block_size = 4;
+                }
+                let b2 = crate::accel::build::build_mesh(mesh, &opts)?;
+                info.bvh2_secs = t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let built = match accel {
+                    AccelKind::Bvh4 => Built::Bvh4(Bvh4::from_bvh2(&b2, mesh)),
+                    AccelKind::Bvh8 => Built::Bvh8(Bvh8::from_bvh2(&b2, mesh)),
+                    _ => Built::Bvh2(b2),
+                };
+                info.convert_secs = t.elapsed().as_secs_f64();
+                return Ok(built);
+            }
+        };
+        info.bvh2_secs = t.elapsed().as_secs_f64();
+        Ok(built)
+    }
+
+    /// The structure's knobs, where it has any to set.
+    fn knobs(&mut self) -> Option<&mut dyn Structure> {
+        match self {
+            Built::Bvh4(b) => Some(b),
+            Built::Bvh8(b) => Some(b),
+            Built::KdTree(b) => Some(b),
+            Built::Grid(b) => Some(b),
+            Built::Grid2(b) => Some(b),
+            Built::Bvh2(_) | Built::Brute => None,
+        }
+    }
 }
 
 /// What a build cost and made.
@@ -86,14 +227,18 @@ pub struct BuildInfo {
     pub bvh2_secs: f64,
     /// Seconds for the conversion to the final layout (0 for bvh2).
     pub convert_secs: f64,
+    /// Nodes (cells for the grids).
     pub nodes: usize,
+    /// Bytes of the nodes (of the whole structure for the kd-tree and grids).
     pub node_bytes: usize,
+    /// Bytes of the leaves' triangle data or primitive order.
     pub leaf_bytes: usize,
     /// SAH cost of the final tree (C_t = C_i = 1).
     pub sah_cost: f32,
 }
 
 impl BuildInfo {
+    /// Seconds of the whole build.
     pub fn build_secs(&self) -> f64 {
         self.bvh2_secs + self.convert_secs
     }
@@ -105,10 +250,13 @@ impl BuildInfo {
 
 /// A mesh with a built accelerator and a triangle test.
 pub struct Engine<'m> {
+    /// The mesh the structure was built over.
     pub mesh: &'m TriangleMesh,
+    /// Which structure.
     pub accel: AccelKind,
-    pub tri: TriKind,
-    pub built: Built,
+    /// The structure, for its triangle test.
+    pub built: AnyBuilt,
+    /// What the build cost and made.
     pub info: BuildInfo,
     /// How the stream mode picks packets or single rays per batch.
     pub stream_policy: StreamPolicy,
@@ -119,84 +267,56 @@ pub struct Engine<'m> {
 #[macro_export]
 macro_rules! dispatch {
     ($engine:expr, |$a:ident| $body:expr) => {{
-        use $crate::accel::registry::{Built, ByTri, TriKind};
-        use $crate::geometry::{Fast, Watertight};
         let e = &$engine;
-        match (&e.built, e.tri) {
-            (Built::Bvh4(ByTri::Fast(b)), _) => {
-                let $a = b;
-                $body
+        match &e.built {
+            $crate::accel::registry::AnyBuilt::Fast(b) => {
+                $crate::dispatch_built!(b, e.mesh, $crate::geometry::Fast, |$a| $body)
             }
-            (Built::Bvh4(ByTri::Watertight(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Bvh8(ByTri::Fast(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Bvh8(ByTri::Watertight(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::KdTree(ByTri::Fast(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::KdTree(ByTri::Watertight(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Grid(ByTri::Fast(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Grid(ByTri::Watertight(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Grid2(ByTri::Fast(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Grid2(ByTri::Watertight(b)), _) => {
-                let $a = b;
-                $body
-            }
-            (Built::Bvh2(b), TriKind::Fast) => {
-                let $a = &b.tracer::<Fast>(e.mesh);
-                $body
-            }
-            (Built::Bvh2(b), TriKind::Watertight) => {
-                let $a = &b.tracer::<Watertight>(e.mesh);
-                $body
-            }
-            (Built::Brute, TriKind::Fast) => {
-                let $a = &$crate::trace::brute::Brute::<Fast>::new(e.mesh);
-                $body
-            }
-            (Built::Brute, TriKind::Watertight) => {
-                let $a = &$crate::trace::brute::Brute::<Watertight>::new(e.mesh);
-                $body
+            $crate::accel::registry::AnyBuilt::Watertight(b) => {
+                $crate::dispatch_built!(b, e.mesh, $crate::geometry::Watertight, |$a| $body)
             }
         }
     }};
 }
 
-/// Build the BVH-family structure `$ty` for the engine's triangle test.
-macro_rules! by_tri {
-    ($tri:expr, |$t:ident| $make:expr) => {
-        match $tri {
-            TriKind::Fast => {
-                type $t = Fast;
-                ByTri::Fast($make)
+/// Run `$body` with `$a` bound to the concrete intersector of a
+/// [`Built<T>`] over `$mesh` for test `$t` (the binary BVH and brute force
+/// are bound to the mesh here).
+#[macro_export]
+macro_rules! dispatch_built {
+    ($built:expr, $mesh:expr, $t:ty, |$a:ident| $body:expr) => {{
+        use $crate::accel::registry::Built;
+        match $built {
+            Built::Bvh4(x) => {
+                let $a = x;
+                $body
             }
-            TriKind::Watertight => {
-                type $t = Watertight;
-                ByTri::Watertight($make)
+            Built::Bvh8(x) => {
+                let $a = x;
+                $body
+            }
+            Built::KdTree(x) => {
+                let $a = x;
+                $body
+            }
+            Built::Grid(x) => {
+                let $a = x;
+                $body
+            }
+            Built::Grid2(x) => {
+                let $a = x;
+                $body
+            }
+            Built::Bvh2(x) => {
+                let $a = &x.tracer::<$t>($mesh);
+                $body
+            }
+            Built::Brute => {
+                let $a = &$crate::trace::brute::Brute::<$t>::new($mesh);
+                $body
             }
         }
-    };
+    }};
 }
 
 impl<'m> Engine<'m> {
@@ -209,97 +329,33 @@ impl<'m> Engine<'m> {
         opts: &BuildOptions,
     ) -> crate::Result<Self> {
         let mut info = BuildInfo::default();
-        let t = Instant::now();
-        let built = match accel {
-            AccelKind::Brute => Built::Brute,
-            AccelKind::KdTree => Built::KdTree(by_tri!(tri, |T| KdTree::<T>::build(
-                mesh,
-                &KdOptions::default()
-            )?)),
-            AccelKind::Grid => Built::Grid(by_tri!(tri, |T| Grid::<T>::build(
-                mesh,
-                &GridOptions::default()
-            )?)),
-            AccelKind::Grid2 => Built::Grid2(by_tri!(tri, |T| Grid2::<T>::build(
-                mesh,
-                &GridOptions::default()
-            )?)),
-            AccelKind::Bvh2 | AccelKind::Bvh4 | AccelKind::Bvh8 => {
-                let mut opts = *opts;
-                if accel != AccelKind::Bvh2 {
-                    // Leaves are 4-triangle blocks: cost them as such.
-                    opts.block_size = 4;
-                }
-                let b2 = crate::accel::build::build_mesh(mesh, &opts)?;
-                info.bvh2_secs = t.elapsed().as_secs_f64();
-                let t = Instant::now();
-                let built = match accel {
-                    AccelKind::Bvh4 => {
-                        Built::Bvh4(by_tri!(tri, |T| Bvh4::<T>::from_bvh2(&b2, mesh)))
-                    }
-                    AccelKind::Bvh8 => {
-                        Built::Bvh8(by_tri!(tri, |T| Bvh8::<T>::from_bvh2(&b2, mesh)))
-                    }
-                    _ => Built::Bvh2(b2),
-                };
-                info.convert_secs = t.elapsed().as_secs_f64();
-                built
+        let built = match tri {
+            TriKind::Fast => AnyBuilt::Fast(Built::build(mesh, accel, opts, &mut info)?),
+            TriKind::Watertight => {
+                AnyBuilt::Watertight(Built::build(mesh, accel, opts, &mut info)?)
             }
         };
-        if !matches!(accel, AccelKind::Bvh2 | AccelKind::Bvh4 | AccelKind::Bvh8) {
-            info.bvh2_secs = t.elapsed().as_secs_f64();
-        }
-        let (nodes, node_bytes, leaf_bytes, sah) = match &built {
-            Built::Bvh4(ByTri::Fast(b)) => (
-                b.nodes.len(),
-                b.node_bytes(),
-                b.leaf_bytes(),
-                b.sah_cost(1.0, 1.0),
-            ),
-            Built::Bvh4(ByTri::Watertight(b)) => (
-                b.nodes.len(),
-                b.node_bytes(),
-                b.leaf_bytes(),
-                b.sah_cost(1.0, 1.0),
-            ),
-            Built::Bvh8(ByTri::Fast(b)) => (
-                b.nodes.len(),
-                b.node_bytes(),
-                b.leaf_bytes(),
-                b.sah_cost(1.0, 1.0),
-            ),
-            Built::Bvh8(ByTri::Watertight(b)) => (
-                b.nodes.len(),
-                b.node_bytes(),
-                b.leaf_bytes(),
-                b.sah_cost(1.0, 1.0),
-            ),
-            Built::KdTree(ByTri::Fast(b)) => (b.node_count(), b.bytes(), 0, b.sah_cost()),
-            Built::KdTree(ByTri::Watertight(b)) => (b.node_count(), b.bytes(), 0, b.sah_cost()),
-            Built::Grid(ByTri::Fast(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
-            Built::Grid(ByTri::Watertight(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
-            Built::Grid2(ByTri::Fast(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
-            Built::Grid2(ByTri::Watertight(b)) => (b.cell_count(), b.bytes(), 0, f32::NAN),
-            Built::Bvh2(b) => (
-                b.nodes.len(),
-                b.nodes.len() * std::mem::size_of::<crate::accel::bvh2::Bvh2Node>(),
-                b.prim_ids.len() * 4,
-                b.sah_cost(1.0, 1.0),
-            ),
-            Built::Brute => (0, 0, 0, f32::NAN),
-        };
-        info.nodes = nodes;
-        info.node_bytes = node_bytes;
-        info.leaf_bytes = leaf_bytes;
-        info.sah_cost = sah;
-        Ok(Engine {
+        let mut e = Engine {
             mesh,
             accel,
-            tri,
             built,
             info,
             stream_policy: StreamPolicy::Auto,
-        })
+        };
+        let (nodes, node_bytes, leaf_bytes, sah) = crate::dispatch!(e, |a| a.figures());
+        e.info.nodes = nodes;
+        e.info.node_bytes = node_bytes;
+        e.info.leaf_bytes = leaf_bytes;
+        e.info.sah_cost = sah;
+        Ok(e)
+    }
+
+    /// The triangle test the structure was built for.
+    pub fn tri(&self) -> TriKind {
+        match self.built {
+            AnyBuilt::Fast(_) => TriKind::Fast,
+            AnyBuilt::Watertight(_) => TriKind::Watertight,
+        }
     }
 
     /// Trace a ray set: closest hits or occlusion, as its kind says.
@@ -322,6 +378,7 @@ impl<'m> Engine<'m> {
         self.first_hits_mode(rays, out, Mode::Single)
     }
 
+    /// Closest hits in `mode`.
     pub fn first_hits_mode(&self, rays: &[crate::math::Ray], out: &mut [Hit], mode: Mode) {
         dispatch!(self, |a| match mode {
             Mode::Single => driver::first_hits(a, rays, out),
@@ -330,6 +387,7 @@ impl<'m> Engine<'m> {
         })
     }
 
+    /// Occlusion in `mode`.
     pub fn any_hits_mode(&self, rays: &[crate::math::Ray], out: &mut [bool], mode: Mode) {
         dispatch!(self, |a| match mode {
             Mode::Single => driver::any_hits(a, rays, out),
@@ -342,23 +400,18 @@ impl<'m> Engine<'m> {
     /// Set the packet kernel's switch to single rays (wide BVHs only).
     pub fn set_single_below(&mut self, n: u32) {
         match &mut self.built {
-            Built::Bvh4(ByTri::Fast(b)) => b.single_below = n,
-            Built::Bvh4(ByTri::Watertight(b)) => b.single_below = n,
-            Built::Bvh8(ByTri::Fast(b)) => b.single_below = n,
-            Built::Bvh8(ByTri::Watertight(b)) => b.single_below = n,
-            _ => {}
-        }
+            AnyBuilt::Fast(b) => b.knobs().map(|k| k.set_single_below(n)),
+            AnyBuilt::Watertight(b) => b.knobs().map(|k| k.set_single_below(n)),
+        };
     }
 
-    /// Turn the packet kernel's whole-packet interval early-out on or off (wide BVHs only).
+    /// Turn the packet kernel's whole-packet interval early-out on or off
+    /// (wide BVHs only).
     pub fn set_packet_interval(&mut self, on: bool) {
         match &mut self.built {
-            Built::Bvh4(ByTri::Fast(b)) => b.packet_interval = on,
-            Built::Bvh4(ByTri::Watertight(b)) => b.packet_interval = on,
-            Built::Bvh8(ByTri::Fast(b)) => b.packet_interval = on,
-            Built::Bvh8(ByTri::Watertight(b)) => b.packet_interval = on,
-            _ => {}
-        }
+            AnyBuilt::Fast(b) => b.knobs().map(|k| k.set_packet_interval(on)),
+            AnyBuilt::Watertight(b) => b.knobs().map(|k| k.set_packet_interval(on)),
+        };
     }
 
     /// The engine as a plain closest-hit function (to make ray sets).

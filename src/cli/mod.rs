@@ -302,7 +302,7 @@ fn cmd_trace(a: TraceArgs) -> Result<i32> {
             set.len(),
             set.kind.name(),
             engine.accel.name(),
-            engine.tri.name(),
+            engine.tri().name(),
             a.mode.name(),
             secs,
             set.len() as f64 / secs / 1e6

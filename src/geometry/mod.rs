@@ -5,6 +5,7 @@ pub mod mesh;
 pub mod plane;
 pub mod procedural;
 pub mod sphere;
+pub mod surface;
 pub mod triangle;
 
 pub use mesh::TriangleMesh;

@@ -14,7 +14,7 @@
 //! at the origin. The scalar and 8-wide forms perform the same IEEE
 //! operations in the same order and agree bit for bit.
 
-use super::sphere::{SurfaceHit, valid8};
+use super::surface::{SurfaceHit, valid8};
 use crate::math::Ray;
 use glam::Vec3;
 use wide::f32x8;

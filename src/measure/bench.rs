@@ -107,7 +107,7 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
     BuildLine {
         mesh: mesh.to_string(),
         accel: e.accel.name().into(),
-        triangle: e.tri.name().into(),
+        triangle: e.tri().name().into(),
         builder: opts.algorithm.name(),
         threads,
         triangles: e.mesh.len(),
@@ -137,7 +137,7 @@ pub fn trace_line(
         set: set.to_string(),
         engine: "strahl".into(),
         accel: e.accel.name().into(),
-        triangle: e.tri.name().into(),
+        triangle: e.tri().name().into(),
         mode: mode.into(),
         threads,
         rays,
@@ -181,7 +181,7 @@ impl<'a> Contender<'a> {
         Ok(Contender {
             engine: "strahl".into(),
             accel: e.accel.name().into(),
-            triangle: e.tri.name().into(),
+            triangle: e.tri().name().into(),
             mode: mode.into(),
             run: Box::new(move |_, set, ans| e.trace_into(set, ans, m)),
         })

@@ -29,6 +29,7 @@ pub mod motion;
 pub mod offset;
 pub mod sampling;
 pub mod shading;
+pub mod surface;
 pub mod tracer;
 
 use crate::error::{Error, Result};

@@ -20,7 +20,7 @@ use crate::accel::bvh::Bvh4;
 use crate::geometry::sphere::Sphere;
 use crate::geometry::{TriangleMesh, Watertight};
 use crate::math::{Aabb, Ray};
-use crate::render::tracer::Surf;
+use crate::render::surface::Surf;
 use crate::scene::{MovingSphere, Scene};
 use crate::trace::Intersector;
 use glam::Vec3;

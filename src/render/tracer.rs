@@ -20,20 +20,18 @@
 //! per ray), answered as [`Surf`] records built once per final hit.
 
 use crate::accel::build::{BuildPrim, build};
-use crate::accel::bvh2::Bvh2Node;
-use crate::accel::{BuildOptions, Bvh4, MAX_DEPTH};
+use crate::accel::bvh2::{Bvh2Node, traverse1, traverse8};
+use crate::accel::{BuildOptions, Bvh4};
 use crate::geometry::Watertight;
 use crate::geometry::aabox::AaBox;
 use crate::geometry::plane::Plane;
 use crate::geometry::sphere::Sphere;
-use crate::math::aabb::IZE_FAR;
 use crate::math::packet::{LANES, Packet8, lane_mask};
 use crate::math::{Aabb, Hit, Ray};
+pub use crate::render::surface::Surf;
 use crate::scene::Scene;
 use crate::trace::Intersector;
-use crate::trace::stream::{
-    BATCH, COHERENT_BELOW, StreamPolicy, Wavefront, direction_spread, sort_batch,
-};
+use crate::trace::stream::{BATCH, StreamPolicy, trace_batch};
 use bumpalo::Bump;
 use glam::Vec3;
 use wide::f32x8;
@@ -125,6 +123,8 @@ impl<T: Shape> ShapeBvh<T> {
     /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index)`;
     /// of hits at the same `t` the lower index, so that the answer does not
     /// depend on the order of the visit (and equals [`ShapeBvh::trace8`]'s).
+    /// The binary BVH's single-ray traversal with the primitives' own tests
+    /// in the leaves.
     #[inline]
     pub fn trace<const ANY_HIT: bool>(
         &self,
@@ -132,82 +132,37 @@ impl<T: Shape> ShapeBvh<T> {
         inv: Vec3,
         tmax: f32,
     ) -> Option<(f32, u32)> {
-        let nodes = &self.nodes;
-        let org = ray.org;
-        nodes[0].bounds().intersect(org, inv, ray.tmin, tmax)?;
-        let mut tmax = tmax;
         let mut best = None;
-        let mut stack = [(0u32, 0f32); MAX_DEPTH];
-        let mut sp = 0;
-        let mut cur = 0usize;
-        loop {
-            let n = &nodes[cur];
-            if n.is_leaf() {
-                // -- leaf: the primitives' own tests
-                for i in n.first..n.first + n.count {
-                    if let Some(t) = self.prims[i as usize].hit(ray, tmax)
+        traverse1::<ANY_HIT>(
+            &self.nodes,
+            ray.org,
+            inv,
+            ray.tmin,
+            tmax,
+            |first, count, tmax| {
+                for i in first..first + count {
+                    if let Some(t) = self.prims[i as usize].hit(ray, *tmax)
                         && best.is_none_or(|(bt, bi)| t < bt || i < bi)
                     {
                         best = Some((t, i));
                         if ANY_HIT {
-                            return best;
+                            return true;
                         }
-                        tmax = t;
+                        *tmax = t;
                     }
                 }
-            } else {
-                // -- interior: both children, the nearer first
-                let a = n.first as usize;
-                let ha = nodes[a].bounds().intersect(org, inv, ray.tmin, tmax);
-                let hb = nodes[a + 1].bounds().intersect(org, inv, ray.tmin, tmax);
-                match (ha, hb) {
-                    (Some(x), Some(y)) => {
-                        let (near, far, tfar) = if ANY_HIT || x.0 <= y.0 {
-                            (a, a + 1, y.0)
-                        } else {
-                            (a + 1, a, x.0)
-                        };
-                        stack[sp] = (far as u32, tfar);
-                        sp += 1;
-                        cur = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        cur = a;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        cur = a + 1;
-                        continue;
-                    }
-                    (None, None) => {}
-                }
-            }
-            // -- pop the next node still in front of the closest hit
-            loop {
-                if sp == 0 {
-                    return best;
-                }
-                sp -= 1;
-                let (node, tn) = stack[sp];
-                if tn <= tmax {
-                    cur = node as usize;
-                    break;
-                }
-            }
-        }
+                false
+            },
+        );
+        best
     }
-}
 
-impl<T: Shape> ShapeBvh<T> {
     /// The packet form of [`ShapeBvh::trace`]: the lanes of `active`, each
     /// below its `tmax` lane; `t` and `id` receive each lane's closest hit
     /// (or, with `ANY_HIT`, a hit), lanes without one are left as they are.
-    /// A node is visited when any active lane's slab interval (the near and
-    /// far planes chosen by that lane's octant, the far distance widened by
-    /// Ize's factor) is not empty; the leaves use the primitives' 8-wide
-    /// tests, bit for bit as the scalar ones, and ties go to the lower index,
-    /// so every lane gets the answer of the single-ray traversal.
+    /// The binary BVH's packet traversal with the primitives' 8-wide tests
+    /// in the leaves, bit for bit as the scalar ones; ties go to the lower
+    /// index, so every lane gets the answer of the single-ray traversal.
     #[inline]
     pub fn trace8<const ANY_HIT: bool>(
         &self,
@@ -217,40 +172,15 @@ impl<T: Shape> ShapeBvh<T> {
         t: &mut [f32; LANES],
         id: &mut [u32; LANES],
     ) {
-        let nodes = &self.nodes;
-        let mut active = active;
-        let near_is_max = p.neg.map(lane_mask);
-        let far_scale = f32x8::splat(IZE_FAR);
-        // The lanes of `active` whose interval through node `k` is not empty.
-        let test = |k: usize, active: u32, tmax: f32x8| -> u32 {
-            let n = &nodes[k];
-            let mut tn = p.tmin;
-            let mut tf = tmax;
-            for (a, swap) in near_is_max.iter().enumerate() {
-                let (lo, hi) = (f32x8::splat(n.min[a]), f32x8::splat(n.max[a]));
-                let near = swap.select(hi, lo);
-                let far = swap.select(lo, hi);
-                let x = (near - p.org[a]) * p.inv[a];
-                let y = (far - p.org[a]) * p.inv[a] * far_scale;
-                tn = x.fast_max(tn);
-                tf = y.fast_min(tf);
-            }
-            tn.simd_le(tf).to_bitmask() & active
-        };
-        if test(0, active, *tmax) == 0 {
-            return;
-        }
-        let mut stack = [0u32; MAX_DEPTH];
-        let mut sp = 0;
-        let mut cur = 0usize;
-        loop {
-            let n = &nodes[cur];
-            let mut next = None;
-            if n.is_leaf() {
-                // -- leaf: the primitives' 8-wide tests
-                for i in n.first..n.first + n.count {
+        traverse8::<ANY_HIT>(
+            &self.nodes,
+            p,
+            active,
+            tmax,
+            |first, count, active, tmax| {
+                for i in first..first + count {
                     let (hit, ti) = self.prims[i as usize].hit8(p.org, p.dir, p.tmin, *tmax);
-                    let mut m = hit & active;
+                    let mut m = hit & *active;
                     if m == 0 {
                         continue;
                     }
@@ -266,48 +196,17 @@ impl<T: Shape> ShapeBvh<T> {
                         }
                     }
                     if ANY_HIT {
-                        active &= !won;
+                        *active &= !won;
                         *tmax = lane_mask(won).select(f32x8::NEG_INFINITY, *tmax);
-                        if active == 0 {
+                        if *active == 0 {
                             return;
                         }
                     } else {
                         *tmax = lane_mask(won).select(ti, *tmax);
                     }
                 }
-            } else {
-                // -- interior: the children some lane enters, the first first
-                let a = n.first as usize;
-                let ha = test(a, active, *tmax) != 0;
-                let hb = test(a + 1, active, *tmax) != 0;
-                match (ha, hb) {
-                    (true, true) => {
-                        stack[sp] = a as u32 + 1;
-                        sp += 1;
-                        next = Some(a);
-                    }
-                    (true, false) => next = Some(a),
-                    (false, true) => next = Some(a + 1),
-                    (false, false) => {}
-                }
-            }
-            if let Some(k) = next {
-                cur = k;
-                continue;
-            }
-            // -- pop the next node some lane still reaches
-            loop {
-                if sp == 0 {
-                    return;
-                }
-                sp -= 1;
-                let k = stack[sp] as usize;
-                if test(k, active, *tmax) != 0 {
-                    cur = k;
-                    break;
-                }
-            }
-        }
+            },
+        );
     }
 }
 
@@ -349,39 +248,6 @@ impl SceneAccel {
             plane_base,
             motion: crate::render::motion::MotionLayer::build(scene)?,
         })
-    }
-}
-
-/// The surface at a ray's closest hit: what shading needs, built once.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Surf {
-    /// `+inf` on a miss.
-    pub t: f32,
-    /// Global primitive id; `u32::MAX` on a miss.
-    pub prim: u32,
-    pub material: u32,
-    /// Unit geometric normal: outward for closed primitives, the winding's
-    /// for triangles, the stored one for planes.
-    pub ng: Vec3,
-    /// Unit shading normal, on the same side as `ng`.
-    pub ns: Vec3,
-    /// Whether the primitive bounds a volume (spheres, boxes, triangles;
-    /// not planes), so that crossing it enters or leaves a medium.
-    pub closed: bool,
-}
-
-impl Surf {
-    pub const MISS: Surf = Surf {
-        t: f32::INFINITY,
-        prim: u32::MAX,
-        material: 0,
-        ng: Vec3::Z,
-        ns: Vec3::Z,
-        closed: false,
-    };
-    #[inline]
-    pub fn is_hit(&self) -> bool {
-        self.prim != u32::MAX
     }
 }
 
@@ -665,79 +531,6 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
     }
 }
 
-/// Trace up to [`BATCH`] rays into `hits` by the stream kernel's policies
-/// ([`StreamPolicy`]): `Auto` traces a batch as packets of 8 in the given
-/// order when it is coherent (the caller says so, as for primary rays in
-/// tile order, or [`direction_spread`] measures below [`COHERENT_BELOW`]),
-/// one ray at a time when not; `Sorted` sorts it into a wavefront (octant,
-/// then Morton order of origin and direction, [`sort_batch`]) and cuts it
-/// into packets of one octant; `Packets` and `Single` force one kernel.
-pub fn trace_chunk<I: Intersector, const ANY_HIT: bool>(
-    accel: &I,
-    arena: &mut Bump,
-    rays: &[Ray],
-    hits: &mut [Hit],
-    coherent: bool,
-    policy: StreamPolicy,
-) {
-    assert!(rays.len() <= BATCH && rays.len() == hits.len());
-    let policy = match policy {
-        StreamPolicy::Auto if coherent || direction_spread(rays) < COHERENT_BELOW => {
-            StreamPolicy::Packets
-        }
-        StreamPolicy::Auto => StreamPolicy::Single,
-        p => p,
-    };
-    match policy {
-        StreamPolicy::Single => {
-            for (r, h) in rays.iter().zip(hits.iter_mut()) {
-                *h = accel.trace1::<ANY_HIT>(r);
-            }
-            return;
-        }
-        StreamPolicy::Packets => {
-            for (r8, h8) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
-                let p = Packet8::new(r8);
-                let mut h = [Hit::MISS; LANES];
-                accel.trace8::<ANY_HIT>(&p, &mut h);
-                h8.copy_from_slice(&h[..r8.len()]);
-            }
-            return;
-        }
-        _ => {}
-    }
-    arena.reset();
-    let keys = sort_batch(arena, rays);
-    let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
-    let n = wf.len();
-    let cols = [
-        &*wf.org[0],
-        &*wf.org[1],
-        &*wf.org[2],
-        &*wf.dir[0],
-        &*wf.dir[1],
-        &*wf.dir[2],
-        &*wf.tmin,
-        &*wf.tmax,
-    ];
-    let octant = |i: usize| keys[i] >> 60;
-    let mut start = 0;
-    while start < n {
-        let o = octant(start);
-        let mut end = start + 1;
-        while end < n && end - start < LANES && octant(end) == o {
-            end += 1;
-        }
-        let p = Packet8::from_soa(cols, start, end - start);
-        let mut h = [Hit::MISS; LANES];
-        accel.trace8::<ANY_HIT>(&p, &mut h);
-        for (l, i) in (start..end).enumerate() {
-            hits[wf.index[i] as usize] = h[l];
-        }
-        start = end;
-    }
-}
-
 impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
     for SceneGeom<'_, M, S, B, P>
 {
@@ -749,17 +542,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
         hits: &mut [Hit],
         out: &mut [Surf],
     ) {
-        assert!(rays.len() == hits.len() && rays.len() == out.len());
-        for ((r, h), o) in rays
-            .chunks(BATCH)
-            .zip(hits.chunks_mut(BATCH))
-            .zip(out.chunks_mut(BATCH))
-        {
-            trace_chunk::<Self, false>(self, q.arena, r, h, coherent, q.policy);
-            for ((ray, hit), s) in r.iter().zip(h.iter()).zip(o.iter_mut()) {
-                *s = self.surface(ray, hit);
-            }
-        }
+        self.wavefront::<false, _>(q, rays, coherent, hits, out, |r, h| self.surface(r, h));
     }
 
     fn occluded(
@@ -770,15 +553,32 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
         hits: &mut [Hit],
         out: &mut [bool],
     ) {
+        self.wavefront::<true, _>(q, rays, coherent, hits, out, |_, h| h.is_hit());
+    }
+}
+
+impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M, S, B, P> {
+    /// A wavefront in batches through the stream's batch kernel; `finish`
+    /// makes each ray's answer from its hit.
+    #[inline]
+    fn wavefront<const ANY_HIT: bool, O>(
+        &self,
+        q: &mut Query,
+        rays: &[Ray],
+        coherent: bool,
+        hits: &mut [Hit],
+        out: &mut [O],
+        finish: impl Fn(&Ray, &Hit) -> O,
+    ) {
         assert!(rays.len() == hits.len() && rays.len() == out.len());
         for ((r, h), o) in rays
             .chunks(BATCH)
             .zip(hits.chunks_mut(BATCH))
             .zip(out.chunks_mut(BATCH))
         {
-            trace_chunk::<Self, true>(self, q.arena, r, h, coherent, q.policy);
-            for (hit, b) in h.iter().zip(o.iter_mut()) {
-                *b = hit.is_hit();
+            trace_batch::<Self, ANY_HIT, Hit>(self, q.arena, r, h, coherent, q.policy, |h| *h);
+            for ((ray, hit), x) in r.iter().zip(h.iter()).zip(o.iter_mut()) {
+                *x = finish(ray, hit);
             }
         }
     }

@@ -245,40 +245,53 @@ pub fn sort_batch<'a>(arena: &'a Bump, rays: &[Ray]) -> &'a [u64] {
     keys
 }
 
-/// Trace a batch as a sorted wavefront; answers in `out` (the batch's order).
-fn trace_batch<A: Intersector, const ANY_HIT: bool>(
+/// Trace up to [`BATCH`] rays into `out` (the batch's order; `conv` turns a
+/// hit into the answer type) by the policy ([`StreamPolicy`]): `Auto`
+/// traces the batch as packets of 8 in the given order when it is coherent
+/// (the caller says so with `coherent`, as for primary rays in tile order,
+/// or [`direction_spread`] measures below [`COHERENT_BELOW`]), one ray at a
+/// time when not; `Sorted` sorts it into a wavefront (octant, then Morton
+/// order of origin and direction, [`sort_batch`]) in `arena` and cuts it
+/// into packets of one octant; `Packets` and `Single` force one kernel.
+/// The one batch kernel of the stream mode and of the renderer.
+pub fn trace_batch<A: Intersector, const ANY_HIT: bool, O>(
     accel: &A,
     arena: &mut Bump,
     rays: &[Ray],
+    out: &mut [O],
+    coherent: bool,
     policy: StreamPolicy,
-    out: &mut dyn FnMut(usize, &Hit),
+    conv: impl Fn(&Hit) -> O,
 ) {
-    arena.reset();
+    assert!(rays.len() <= BATCH && rays.len() == out.len());
     let policy = match policy {
-        StreamPolicy::Auto if direction_spread(rays) < COHERENT_BELOW => StreamPolicy::Packets,
+        StreamPolicy::Auto if coherent || direction_spread(rays) < COHERENT_BELOW => {
+            StreamPolicy::Packets
+        }
         StreamPolicy::Auto => StreamPolicy::Single,
         p => p,
     };
     match policy {
         StreamPolicy::Single => {
-            for (i, r) in rays.iter().enumerate() {
-                out(i, &accel.trace1::<ANY_HIT>(r));
+            for (r, o) in rays.iter().zip(out.iter_mut()) {
+                *o = conv(&accel.trace1::<ANY_HIT>(r));
             }
             return;
         }
         StreamPolicy::Packets => {
-            for (k, chunk) in rays.chunks(LANES).enumerate() {
-                let p = Packet8::new(chunk);
+            for (r8, o8) in rays.chunks(LANES).zip(out.chunks_mut(LANES)) {
+                let p = Packet8::new(r8);
                 let mut hits = [Hit::MISS; LANES];
                 accel.trace8::<ANY_HIT>(&p, &mut hits);
-                for (l, h) in hits[..chunk.len()].iter().enumerate() {
-                    out(k * LANES + l, h);
+                for (o, h) in o8.iter_mut().zip(&hits) {
+                    *o = conv(h);
                 }
             }
             return;
         }
         _ => {}
     }
+    arena.reset();
     let keys = sort_batch(arena, rays);
     let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
     let n = wf.len();
@@ -305,7 +318,7 @@ fn trace_batch<A: Intersector, const ANY_HIT: bool>(
         let mut hits = [Hit::MISS; LANES];
         accel.trace8::<ANY_HIT>(&p, &mut hits);
         for (l, i) in (start..end).enumerate() {
-            out(wf.index[i] as usize, &hits[l]);
+            out[wf.index[i] as usize] = conv(&hits[l]);
         }
         start = end;
     }
@@ -325,7 +338,7 @@ pub fn trace<A: Intersector, const ANY_HIT: bool, O: Send>(
         .zip(rays.par_chunks(BATCH))
         .for_each(|(o, r)| {
             ARENA.with_borrow_mut(|arena| {
-                trace_batch::<A, ANY_HIT>(accel, arena, r, policy, &mut |i, h| o[i] = conv(h));
+                trace_batch::<A, ANY_HIT, O>(accel, arena, r, o, false, policy, &conv);
             })
         });
 }

@@ -1163,7 +1163,7 @@ fn mesh_cases(
     let find = |a: AccelKind, t: TriKind| {
         engines
             .iter()
-            .find(|e| e.accel == a && e.tri == t)
+            .find(|e| e.accel == a && e.tri() == t)
             .expect("built above")
     };
     let sets: StandardSets = bench::make_sets(
@@ -1287,7 +1287,7 @@ fn strahl_entrant<'a>(e: &'a Engine<'a>, build_ms: f64) -> Result<Entrant<'a>> {
     Ok(Entrant {
         engine: "strahl".into(),
         accel: e.accel.name().into(),
-        triangle: e.tri.name().into(),
+        triangle: e.tri().name().into(),
         build_ms,
         bytes_per_tri: e.info.bytes_per_tri(e.mesh.len()),
         contenders: STRAHL_MODES

@@ -1,0 +1,345 @@
+//! Ray–triangle tests, scalar and 4 triangles at a time.
+//!
+//! Two tests, selected as a type parameter so that kernels are monomorphised:
+//! - [`Fast`]: Möller–Trumbore (1997), with the edges precomputed in the leaf
+//!   blocks. Not watertight: a ray through a shared edge can slip between the
+//!   two triangles' rounded edge functions.
+//! - [`Watertight`]: Woop, Benthin, Wald (2013). The ray is sheared so that it
+//!   runs along +z; the 2D edge functions are then exact in sign (recomputed
+//!   in f64 when one is exactly zero), so a ray through a shared edge or vertex
+//!   hits at least one of the triangles. Leaf blocks keep the exact vertices.
+//!
+//! Both return `t, u, v` as the protocol defines them: the hit point is
+//! `(1-u-v) p0 + u p1 + v p2`, and a hit counts when `tmin <= t <= tmax`.
+//! Both sides of a triangle are hit; a zero-area triangle is never hit and
+//! never produces NaN.
+
+mod fast;
+mod watertight;
+
+use crate::math::TravRay;
+use crate::math::packet::Packet8;
+use glam::Vec3;
+use wide::{f32x4, f32x8};
+
+pub use fast::{Fast, FastBlock};
+pub use watertight::{ExactBlock, Watertight};
+
+/// The id of a padding lane in a block.
+pub const NO_PRIM: u32 = u32::MAX;
+
+/// A triangle test: a scalar form, and a block form over 4 triangles stored
+/// in SoA in a BVH leaf.
+pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
+    /// The name used on the command line and in reports.
+    const NAME: &'static str;
+    /// Four triangles in SoA, laid out for this test.
+    type Block: Copy + Send + Sync + std::fmt::Debug;
+
+    /// Intersect one triangle; `Some((t, u, v))` when `r.tmin <= t <= tmax`.
+    fn intersect(r: &TravRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)>;
+
+    /// Pack up to 4 triangles (fewer are padded with lanes that never hit).
+    fn make_block(tris: &[([Vec3; 3], u32)]) -> Self::Block;
+
+    /// The triangle ids of a block (`NO_PRIM` for padding).
+    fn block_ids(b: &Self::Block) -> &[u32; 4];
+
+    /// The corners of lane `i` of a block.
+    fn block_triangle(b: &Self::Block, i: usize) -> [Vec3; 3];
+
+    /// Intersect the 4 triangles of a block: a bitmask of the lanes hit with
+    /// `r.tmin <= t <= tmax`, and per lane `t, u, v`.
+    fn intersect_block(
+        r: &TravRay,
+        b: &Self::Block,
+        tmax: f32,
+    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
+
+    /// Intersect triangle `i` of a block with the rays of a packet: the
+    /// bitmask of the lanes of `active` hit with `tmin <= t <= tmax`, and per
+    /// lane `t, u, v`. The arithmetic is the block form's, lane for lane, so
+    /// a packet finds bit-identical hits to a single ray.
+    fn intersect8(
+        p: &Packet8,
+        b: &Self::Block,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8);
+
+    /// The closest hit in a block, if any (ties go to the lower triangle number).
+    #[inline(always)]
+    fn closest_in_block(r: &TravRay, b: &Self::Block, tmax: f32) -> Option<(f32, u32, f32, f32)> {
+        let (mut mask, t, u, v) = Self::intersect_block(r, b, tmax);
+        let mut best: Option<(f32, u32, f32, f32)> = None;
+        while mask != 0 {
+            let i = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            let id = Self::block_ids(b)[i];
+            if best.is_none_or(|b| t[i] < b.0 || (t[i] == b.0 && id < b.1)) {
+                best = Some((t[i], id, u[i], v[i]));
+            }
+        }
+        best
+    }
+}
+
+#[inline]
+pub(super) fn lanes(xs: [f32; 4]) -> f32x4 {
+    f32x4::new(xs)
+}
+
+/// Split up to 4 triangles into SoA coordinate lanes (`comp(tri)` per lane).
+pub(super) fn soa(
+    tris: &[([Vec3; 3], u32)],
+    f: impl Fn(&[Vec3; 3]) -> Vec3,
+    pad: Vec3,
+) -> [f32x4; 3] {
+    let p: [Vec3; 4] = std::array::from_fn(|i| tris.get(i).map(|(t, _)| f(t)).unwrap_or(pad));
+    [0, 1, 2].map(|a| lanes([p[0][a], p[1][a], p[2][a], p[3][a]]))
+}
+
+pub(super) fn ids_of(tris: &[([Vec3; 3], u32)]) -> [u32; 4] {
+    assert!(tris.len() <= 4, "a block holds at most 4 triangles");
+    let mut ids = [NO_PRIM; 4];
+    for (i, (_, id)) in tris.iter().enumerate() {
+        ids[i] = *id;
+    }
+    ids
+}
+
+#[inline]
+pub(super) fn pad_mask(ids: &[u32; 4]) -> u32 {
+    (ids[0] != NO_PRIM) as u32
+        | ((ids[1] != NO_PRIM) as u32) << 1
+        | ((ids[2] != NO_PRIM) as u32) << 2
+        | ((ids[3] != NO_PRIM) as u32) << 3
+}
+
+#[inline]
+pub(super) fn lane(v: &[f32x4; 3], i: usize) -> Vec3 {
+    Vec3::new(v[0].as_array()[i], v[1].as_array()[i], v[2].as_array()[i])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Ray;
+
+    fn tri() -> [Vec3; 3] {
+        [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ]
+    }
+
+    fn both(ray: Ray, p: [Vec3; 3]) -> [Option<(f32, f32, f32)>; 4] {
+        let r = TravRay::new(&ray);
+        let fb = Fast::make_block(&[(p, 7)]);
+        let wb = Watertight::make_block(&[(p, 7)]);
+        let blk = |m: u32, t: [f32; 4], u: [f32; 4], v: [f32; 4]| {
+            (m & 1 != 0).then_some((t[0], u[0], v[0]))
+        };
+        let (m, t, u, v) = Fast::intersect_block(&r, &fb, ray.tmax);
+        let f4 = blk(m, t, u, v);
+        let (m, t, u, v) = Watertight::intersect_block(&r, &wb, ray.tmax);
+        let w4 = blk(m, t, u, v);
+        [
+            Fast::intersect(&r, p, ray.tmax),
+            Watertight::intersect(&r, p, ray.tmax),
+            f4,
+            w4,
+        ]
+    }
+
+    #[test]
+    fn hit_gives_protocol_barycentrics() {
+        let ray = Ray::new(
+            Vec3::new(0.25, 0.5, 1.0),
+            Vec3::new(0.0, 0.0, -2.0),
+            0.0,
+            f32::INFINITY,
+        );
+        for h in both(ray, tri()) {
+            let (t, u, v) = h.expect("hit");
+            assert!((t - 0.5).abs() < 1e-6);
+            assert!((u - 0.25).abs() < 1e-6, "u is the weight of p1");
+            assert!((v - 0.5).abs() < 1e-6, "v is the weight of p2");
+        }
+        // from below, negative winding: still a hit
+        let ray = Ray::new(
+            Vec3::new(0.25, 0.5, -1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            0.0,
+            f32::INFINITY,
+        );
+        for h in both(ray, tri()) {
+            assert!((h.unwrap().0 - 1.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn miss_outside_and_clipped() {
+        let out = Ray::new(
+            Vec3::new(0.75, 0.75, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            0.0,
+            f32::INFINITY,
+        );
+        assert!(both(out, tri()).iter().all(|h| h.is_none()));
+        let short = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            0.0,
+            0.999,
+        );
+        assert!(both(short, tri()).iter().all(|h| h.is_none()));
+        let late = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            1.001,
+            5.0,
+        );
+        assert!(both(late, tri()).iter().all(|h| h.is_none()));
+        // tmin and tmax are inclusive
+        let exact = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            1.0,
+            1.0,
+        );
+        assert!(both(exact, tri()).iter().all(|h| h.is_some()));
+    }
+
+    #[test]
+    fn parallel_and_in_plane_rays_miss_without_nan() {
+        let par = Ray::new(
+            Vec3::new(0.2, 0.2, 1.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            0.0,
+            f32::INFINITY,
+        );
+        assert!(both(par, tri()).iter().all(|h| h.is_none()));
+        let inplane = Ray::new(
+            Vec3::new(-1.0, 0.2, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            0.0,
+            f32::INFINITY,
+        );
+        for (t, u, v) in both(inplane, tri()).into_iter().flatten() {
+            assert!(t.is_finite() && u.is_finite() && v.is_finite());
+        }
+    }
+
+    #[test]
+    fn origin_on_surface() {
+        let ray = Ray::new(
+            Vec3::new(0.2, 0.2, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            0.0,
+            f32::INFINITY,
+        );
+        for h in both(ray, tri()) {
+            assert_eq!(h.unwrap().0, 0.0);
+        }
+        let ray = Ray::new(
+            Vec3::new(0.2, 0.2, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            1e-4,
+            f32::INFINITY,
+        );
+        assert!(both(ray, tri()).iter().all(|h| h.is_none()));
+    }
+
+    #[test]
+    fn zero_area_triangles_never_hit() {
+        let p = Vec3::new(0.3, 0.3, 0.0);
+        let degenerate = [
+            [p, p, p],
+            [
+                Vec3::ZERO,
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(2.0, 2.0, 0.0),
+            ],
+            [
+                Vec3::ZERO,
+                Vec3::new(1.0, 0.0, 0.0),
+                Vec3::new(1.0, 0.0, 0.0),
+            ],
+        ];
+        for d in degenerate {
+            for dir in [
+                Vec3::new(0.0, 0.0, -1.0),
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(0.1, -0.3, -1.0),
+            ] {
+                let ray = Ray::new(Vec3::new(0.3, 0.3, 1.0) - dir, dir, 0.0, f32::INFINITY);
+                assert!(both(ray, d).iter().all(|h| h.is_none()), "{d:?} {dir:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn watertight_shared_edge_and_vertex() {
+        // Two triangles sharing the diagonal of the unit square; rays exactly
+        // through the diagonal and through the shared vertex must hit one.
+        let a = [
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+        ];
+        let b = [
+            Vec3::ZERO,
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        for k in 0..=64 {
+            let s = k as f32 / 64.0;
+            let ray = Ray::new(
+                Vec3::new(s, s, 3.0),
+                Vec3::new(0.013, -0.007, -1.0),
+                0.0,
+                f32::INFINITY,
+            );
+            let r = TravRay::new(&ray);
+            let hit = Watertight::intersect(&r, a, f32::INFINITY).is_some()
+                || Watertight::intersect(&r, b, f32::INFINITY).is_some();
+            let ray2 = Ray::new(
+                Vec3::new(s, s, 3.0),
+                Vec3::new(0.0, 0.0, -1.0),
+                0.0,
+                f32::INFINITY,
+            );
+            let r2 = TravRay::new(&ray2);
+            let hit2 = Watertight::intersect(&r2, a, f32::INFINITY).is_some()
+                && Watertight::intersect(&r2, b, f32::INFINITY).is_some();
+            assert!(
+                hit2,
+                "a ray straight down the shared edge hits both (edge function 0)"
+            );
+            // The tilted ray meets z = 0 at (s + 0.039, s - 0.021): off the
+            // diagonal, so it hits the square exactly when that point is
+            // inside it (never within 1e-3 of its border for these s).
+            let (x, y) = (s as f64 + 0.039, s as f64 - 0.021);
+            let inside = (0.0..=1.0).contains(&x) && (0.0..=1.0).contains(&y);
+            assert_eq!(hit, inside, "tilted ray at s = {s}: point ({x}, {y})");
+        }
+    }
+
+    #[test]
+    fn block_padding_never_hits() {
+        let ray = Ray::new(
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            0.0,
+            f32::INFINITY,
+        );
+        let r = TravRay::new(&ray);
+        let (m, ..) = Fast::intersect_block(&r, &Fast::make_block(&[]), f32::INFINITY);
+        assert_eq!(m, 0);
+        let (m, ..) = Watertight::intersect_block(&r, &Watertight::make_block(&[]), f32::INFINITY);
+        assert_eq!(m, 0);
+    }
+}
