@@ -44,6 +44,8 @@
 //! - [`render`]: `strahl render` from a scene file to an image.
 //! - [`measure`]: what `strahl bench`, `perf` and `converge` report.
 
+#![warn(missing_docs)]
+
 pub mod accel;
 pub mod cli;
 #[cfg(embree)]

@@ -39,7 +39,9 @@ use wide::f32x8;
 /// The axis-aligned box `[min, max]` as a solid primitive.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AaBox {
+    /// The low corner: the box is `min <= x <= max` on each axis.
     pub min: Vec3,
+    /// The high corner.
     pub max: Vec3,
 }
 
@@ -53,10 +55,12 @@ impl From<Aabb> for AaBox {
 }
 
 impl AaBox {
+    /// The box `[min, max]`, taken as given.
     pub fn new(min: Vec3, max: Vec3) -> Self {
         AaBox { min, max }
     }
 
+    /// The box as an [`Aabb`] (it is its own bounding box).
     pub fn bounds(&self) -> Aabb {
         Aabb::new(self.min, self.max)
     }

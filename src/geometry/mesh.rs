@@ -7,20 +7,26 @@ use glam::Vec3;
 /// triangle `i`, in file order.
 #[derive(Clone, Debug, Default)]
 pub struct TriangleMesh {
+    /// The vertices, shared between triangles.
     pub positions: Vec<Vec3>,
+    /// Per triangle, the indices of its corners `p0, p1, p2` in `positions`.
     pub indices: Vec<[u32; 3]>,
 }
 
 impl TriangleMesh {
+    /// The mesh of `positions` and `indices`, taken as given (indices are not
+    /// checked here).
     pub fn new(positions: Vec<Vec3>, indices: Vec<[u32; 3]>) -> Self {
         TriangleMesh { positions, indices }
     }
 
+    /// The number of triangles.
     #[inline]
     pub fn len(&self) -> usize {
         self.indices.len()
     }
 
+    /// Whether the mesh has no triangles.
     #[inline]
     pub fn is_empty(&self) -> bool {
         self.indices.is_empty()
@@ -37,6 +43,7 @@ impl TriangleMesh {
         ]
     }
 
+    /// The bounding box of triangle `i`'s three corners.
     pub fn triangle_bounds(&self, i: usize) -> Aabb {
         let [a, b, c] = self.triangle(i);
         Aabb::new(a.min(b).min(c), a.max(b).max(c))

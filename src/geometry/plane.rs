@@ -22,7 +22,10 @@ use wide::f32x8;
 /// The plane `normal · x = d`, `normal` of unit length.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Plane {
+    /// The unit normal `n`; also the normal of every hit.
     pub normal: Vec3,
+    /// The offset `d = n·x` of every point `x` on the plane (the signed distance of
+    /// the plane from the origin along `n`).
     pub d: f32,
 }
 

@@ -47,7 +47,9 @@ use wide::{f32x8, f64x8};
 /// A sphere with centre `center` and radius `radius` (its sign is ignored).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sphere {
+    /// The centre.
     pub center: Vec3,
+    /// The radius; its sign is ignored, and radius 0 is never hit.
     pub radius: f32,
 }
 
@@ -64,6 +66,7 @@ struct Roots {
 }
 
 impl Sphere {
+    /// The sphere of `center` and `radius`, taken as given.
     pub fn new(center: Vec3, radius: f32) -> Self {
         Sphere { center, radius }
     }

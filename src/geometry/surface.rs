@@ -9,7 +9,9 @@ use wide::f32x8;
 /// hit point (outward for closed surfaces, as stored for planes).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SurfaceHit {
+    /// The ray parameter of the hit, in `[tmin, tmax]`, in units of the ray's `dir`.
     pub t: f32,
+    /// The unit geometric normal at the hit point.
     pub normal: Vec3,
 }
 

@@ -39,6 +39,8 @@ pub enum RayKind {
 }
 
 impl RayKind {
+    /// The kind stored in a ray file's header: 0 closest hit, 1 occlusion;
+    /// `None` for any other value.
     pub fn from_u32(k: u32) -> Option<Self> {
         match k {
             0 => Some(RayKind::Closest),
@@ -47,6 +49,7 @@ impl RayKind {
         }
     }
 
+    /// `closest-hit` or `occlusion`, for messages and reports.
     pub fn name(self) -> &'static str {
         match self {
             RayKind::Closest => "closest-hit",
@@ -58,19 +61,24 @@ impl RayKind {
 /// The contents of a ray file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RaySet {
+    /// The query the rays ask for.
     pub kind: RayKind,
+    /// The rays, in file order; ray `i` is the protocol's ray `i`.
     pub rays: Vec<Ray>,
 }
 
 impl RaySet {
+    /// A set of `rays` asking `kind`.
     pub fn new(kind: RayKind, rays: Vec<Ray>) -> Self {
         RaySet { kind, rays }
     }
 
+    /// The number of rays.
     pub fn len(&self) -> usize {
         self.rays.len()
     }
 
+    /// Whether the set holds no ray.
     pub fn is_empty(&self) -> bool {
         self.rays.is_empty()
     }
@@ -79,11 +87,14 @@ impl RaySet {
 /// The contents of an answer file, told apart by its magic.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Answer {
+    /// Closest hits, one per ray (a `.hits` file).
     Hits(Vec<Hit>),
+    /// Whether each ray is occluded, one per ray (a `.occl` file).
     Occl(Vec<bool>),
 }
 
 impl Answer {
+    /// The number of answers (one per ray).
     pub fn len(&self) -> usize {
         match self {
             Answer::Hits(h) => h.len(),
@@ -91,6 +102,7 @@ impl Answer {
         }
     }
 
+    /// Whether the file answers no ray.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -419,6 +431,8 @@ pub enum HitAgreement {
 }
 
 impl HitAgreement {
+    /// Whether this class counts as agreement (`BothMiss`, `SameTriangle` or
+    /// `CloseT`).
     pub fn agrees(self) -> bool {
         matches!(
             self,
@@ -451,9 +465,13 @@ pub fn classify_hits(a: &Hit, b: &Hit) -> HitAgreement {
 /// of them misses, or when either `t` is NaN).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HitDiff {
+    /// The ray's index in the set.
     pub index: usize,
+    /// Answer `a` (the first argument of [`compare_hits`]).
     pub a: Hit,
+    /// Answer `b` (the second argument).
     pub b: Hit,
+    /// `|ta - tb|`; `+inf` when one misses or either `t` is NaN.
     pub dt: f32,
 }
 
@@ -463,12 +481,19 @@ pub const WORST_LISTED: usize = 10;
 /// The breakdown of two closest-hit answers by the agreement rule.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct HitComparison {
+    /// Rays compared (the length of each answer).
     pub rays: usize,
+    /// Rays both answers miss.
     pub both_miss: usize,
+    /// Rays both answers hit on the same triangle.
     pub same_triangle: usize,
+    /// Rays hit on different triangles with `t` within the tolerance.
     pub close_t: usize,
+    /// Rays `a` hits and `b` misses.
     pub only_a: usize,
+    /// Rays `a` misses and `b` hits.
     pub only_b: usize,
+    /// Rays hit on different triangles with `t` beyond the tolerance.
     pub different_t: usize,
     /// The worst disagreements, worst first: hit-vs-miss, then by `|dt|`
     /// descending; ties by ray index.
@@ -476,10 +501,12 @@ pub struct HitComparison {
 }
 
 impl HitComparison {
+    /// Rays that agree: `both_miss + same_triangle + close_t`.
     pub fn agree(&self) -> usize {
         self.both_miss + self.same_triangle + self.close_t
     }
 
+    /// Rays that disagree: `only_a + only_b + different_t`.
     pub fn disagree(&self) -> usize {
         self.only_a + self.only_b + self.different_t
     }
@@ -627,7 +654,9 @@ pub const FIRST_LISTED: usize = 10;
 /// The breakdown of two occlusion answers.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct OcclComparison {
+    /// Rays compared (the length of each answer).
     pub rays: usize,
+    /// Rays whose two answers are equal.
     pub agree: usize,
     /// `a` occluded, `b` not.
     pub only_a: usize,
@@ -638,6 +667,7 @@ pub struct OcclComparison {
 }
 
 impl OcclComparison {
+    /// Rays whose answers differ: `only_a + only_b`.
     pub fn disagree(&self) -> usize {
         self.only_a + self.only_b
     }
@@ -716,11 +746,14 @@ impl fmt::Display for OcclComparison {
 /// A comparison of two answers of the same kind.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Comparison {
+    /// A comparison of two closest-hit answers.
     Hits(HitComparison),
+    /// A comparison of two occlusion answers.
     Occl(OcclComparison),
 }
 
 impl Comparison {
+    /// The share of rays that agree, in [0, 1] (1 for no rays).
     pub fn share(&self) -> f64 {
         match self {
             Comparison::Hits(c) => c.share(),

@@ -42,8 +42,11 @@ pub const RANDOM_SEED: u64 = 0x5354_5241_484c_5231; // "STRAHLR1"
 /// What a `.view` file sets; `None` keeps the protocol's default.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct View {
+    /// The eye (camera position).
     pub eye: Option<Vec3>,
+    /// The point the camera looks at (default: the box centre `c`).
     pub look_at: Option<Vec3>,
+    /// The point light of the shadow set.
     pub light: Option<Vec3>,
 }
 
@@ -53,19 +56,26 @@ pub type Rng = crate::math::rng::SplitMix64;
 /// The scene quantities the sets are made from, in f64.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frame {
-    /// The bounding box over the vertices that triangles use.
+    /// The low corner of the bounding box over the vertices that triangles
+    /// use.
     pub lo: DVec3,
+    /// The high corner of that box.
     pub hi: DVec3,
     /// `c = (lo + hi) / 2`.
     pub center: DVec3,
     /// `D = |hi - lo|`.
     pub diag: f64,
+    /// The eye: the view's, or `c + D * EYE_OFFSET`.
     pub eye: DVec3,
+    /// The point looked at: the view's, or `c`.
     pub look_at: DVec3,
+    /// The light: the view's, or `c + D * LIGHT_OFFSET`.
     pub light: DVec3,
 }
 
 impl Frame {
+    /// The frame of `mesh` with the defaults of [`View`] filled in. Not checked
+    /// here: see [`check_view`].
     pub fn new(mesh: &TriangleMesh, view: &View) -> Self {
         let b = mesh.bounds();
         let lo = b.min.as_dvec3();
@@ -97,9 +107,13 @@ impl Frame {
 /// `r = normalize(f x up)`, `u = r x f`, up = +y, 45 degrees vertically.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
+    /// The eye, the origin of every primary ray.
     pub eye: DVec3,
+    /// The unit forward direction `f = normalize(look_at - eye)`.
     pub f: DVec3,
+    /// The unit right direction `r = normalize(f x up)`.
     pub r: DVec3,
+    /// The unit up direction of the image, `u = r x f`.
     pub u: DVec3,
     /// `tan(fov_y / 2)`.
     pub tan_half: f64,
@@ -299,9 +313,14 @@ pub fn random_rays(mesh: &TriangleMesh, n: usize) -> RaySet {
 /// The four standard sets of a mesh.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StandardSets {
+    /// One closest-hit ray per pixel, row by row (see [`primary_rays`]).
     pub primary: RaySet,
+    /// One occlusion ray per primary hit, towards the light (see [`shadow_rays`]).
     pub shadow: RaySet,
+    /// One closest-hit ray per primary hit, cosine-distributed (see [`diffuse_rays`]).
     pub diffuse: RaySet,
+    /// `w * h` closest-hit rays with uniform origins in the box and uniform
+    /// directions (see [`random_rays`]).
     pub random: RaySet,
 }
 

@@ -6,7 +6,10 @@ use glam::Vec3;
 /// growing it by any point gives that point, and no ray ever hits it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
+    /// The low corner: the smallest x, y, z inside the box.
     pub min: Vec3,
+    /// The high corner: the largest x, y, z inside the box (both corners belong
+    /// to it).
     pub max: Vec3,
 }
 
@@ -21,19 +24,24 @@ impl Default for Aabb {
 pub const IZE_FAR: f32 = 1.0 + 2.0 * (3.0 * f32::EPSILON * 0.5) / (1.0 - 3.0 * f32::EPSILON * 0.5);
 
 impl Aabb {
+    /// The empty box: `min = +inf`, `max = -inf`, the identity of
+    /// [`Aabb::grow`] and [`Aabb::union`].
     pub const EMPTY: Aabb = Aabb {
         min: Vec3::splat(f32::INFINITY),
         max: Vec3::splat(f32::NEG_INFINITY),
     };
 
+    /// The box `[min, max]`, taken as given (not reordered or checked).
     pub fn new(min: Vec3, max: Vec3) -> Self {
         Aabb { min, max }
     }
 
+    /// The smallest box holding all of `pts`; [`Aabb::EMPTY`] for none.
     pub fn from_points(pts: &[Vec3]) -> Self {
         pts.iter().fold(Aabb::EMPTY, |b, &p| b.grow(p))
     }
 
+    /// The smallest box holding this box and `p`.
     #[inline]
     pub fn grow(self, p: Vec3) -> Self {
         Aabb {
@@ -42,6 +50,7 @@ impl Aabb {
         }
     }
 
+    /// The smallest box holding both boxes.
     #[inline]
     pub fn union(self, o: Aabb) -> Self {
         Aabb {
@@ -50,16 +59,20 @@ impl Aabb {
         }
     }
 
+    /// Whether the box holds no point: `min > max` on some axis, or a NaN
+    /// corner.
     #[inline]
     pub fn is_empty(&self) -> bool {
         !(self.min.x <= self.max.x && self.min.y <= self.max.y && self.min.z <= self.max.z)
     }
 
+    /// `max - min` per axis (negative infinite for the empty box).
     #[inline]
     pub fn extent(&self) -> Vec3 {
         self.max - self.min
     }
 
+    /// The centre, `(min + max) / 2` (NaN for the empty box).
     #[inline]
     pub fn center(&self) -> Vec3 {
         (self.min + self.max) * 0.5
@@ -85,6 +98,8 @@ impl Aabb {
         e.x * e.y + e.y * e.z + e.z * e.x
     }
 
+    /// The axis (0, 1, 2 for x, y, z) of the largest extent; ties go to the
+    /// lower axis.
     #[inline]
     pub fn largest_axis(&self) -> usize {
         let e = self.extent();
@@ -97,10 +112,13 @@ impl Aabb {
         }
     }
 
+    /// Whether `o` lies inside this box, boundary included; the empty box lies
+    /// inside every box.
     pub fn contains(&self, o: &Aabb) -> bool {
         o.is_empty() || (self.min.cmple(o.min).all() && self.max.cmpge(o.max).all())
     }
 
+    /// Whether `p` lies inside the box, boundary included.
     pub fn contains_point(&self, p: Vec3) -> bool {
         self.min.cmple(p).all() && self.max.cmpge(p).all()
     }

@@ -69,10 +69,15 @@ pub fn hmax(v: f32x8) -> f32 {
 /// Eight rays and their traversal setup.
 #[derive(Clone, Debug)]
 pub struct Packet8 {
+    /// Origins: x, y, z, one lane per ray.
     pub org: [f32x8; 3],
+    /// Directions: x, y, z, one lane per ray.
     pub dir: [f32x8; 3],
+    /// Inverse directions `1 / dir`, `±inf` for `±0`, as in [`TravRay`].
     pub inv: [f32x8; 3],
+    /// The start of each lane's interval.
     pub tmin: f32x8,
+    /// The end of each lane's interval (the invalid padding lanes hold `-1`).
     pub tmax: f32x8,
     /// Lanes that hold a valid ray ([`Ray::is_valid`]); the others are never
     /// touched.
@@ -83,8 +88,9 @@ pub struct Packet8 {
     pub org_k: [f32x8; 3],
     /// ... the shear (Sx, Sy, Sz) ...
     pub shear: [f32x8; 3],
-    /// ... and masks selecting axis 0 / axis 1 for kx, ky, kz (else axis 2).
+    /// ... and, for each of kx, ky, kz, the lanes where it is axis 0 ...
     pub k_is0: [f32x8; 3],
+    /// ... the lanes where it is axis 1 (where neither mask is set, axis 2).
     pub k_is1: [f32x8; 3],
 }
 

@@ -7,13 +7,19 @@ use glam::Vec3;
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C)]
 pub struct Ray {
+    /// The origin.
     pub org: Vec3,
+    /// The direction; `t` is measured in units of its length.
     pub dir: Vec3,
+    /// The start of the interval.
     pub tmin: f32,
+    /// The end of the interval (`+inf` for an unbounded ray).
     pub tmax: f32,
 }
 
 impl Ray {
+    /// The ray `org + t dir`, `tmin <= t <= tmax`, taken as given (see
+    /// [`Ray::is_valid`]).
     pub fn new(org: Vec3, dir: Vec3, tmin: f32, tmax: f32) -> Self {
         Ray {
             org,
@@ -36,6 +42,7 @@ impl Ray {
             && self.tmin <= self.tmax
     }
 
+    /// The point `org + t dir`.
     #[inline]
     pub fn at(&self, t: f32) -> Vec3 {
         self.org + self.dir * t
@@ -48,19 +55,25 @@ impl Ray {
 /// `(1-u-v) p0 + u p1 + v p2`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
+    /// The ray parameter of the hit; `+inf` on a miss.
     pub t: f32,
+    /// The triangle (primitive) number; `u32::MAX` on a miss.
     pub prim: u32,
+    /// Barycentric weight of `p1` (0 on a miss).
     pub u: f32,
+    /// Barycentric weight of `p2` (0 on a miss).
     pub v: f32,
 }
 
 impl Hit {
+    /// No hit: `t = +inf`, `prim = u32::MAX`, `u = v = 0`.
     pub const MISS: Hit = Hit {
         t: f32::INFINITY,
         prim: u32::MAX,
         u: 0.0,
         v: 0.0,
     };
+    /// Whether this records a hit (`prim != u32::MAX`).
     #[inline]
     pub fn is_hit(&self) -> bool {
         self.prim != u32::MAX
@@ -88,21 +101,29 @@ impl Default for Hit {
 /// Wald 2013: `kz` is the axis of the largest direction component).
 #[derive(Clone, Copy, Debug)]
 pub struct TravRay {
+    /// The ray's origin.
     pub org: Vec3,
+    /// The ray's direction.
     pub dir: Vec3,
+    /// `1 / dir` per component, `±inf` for a `±0` component.
     pub inv_dir: Vec3,
     /// `org * inv_dir`, so that a slab distance is one fused multiply-sub.
     pub org_inv: Vec3,
     /// 1 where the inverse direction is negative (sign bit set), per axis.
     pub octant: [usize; 3],
+    /// The ray's `tmin`.
     pub tmin: f32,
+    /// The ray's `tmax`.
     pub tmax: f32,
     /// Watertight test: the permutation of the axes and the shear.
     pub k: [usize; 3],
+    /// `(dir[kx] / dir[kz], dir[ky] / dir[kz], 1 / dir[kz])` for `k = [kx, ky, kz]`.
     pub shear: Vec3,
 }
 
 impl TravRay {
+    /// The setup of `ray`. Does not check [`Ray::is_valid`]; for an invalid ray
+    /// the fields may be infinite or NaN.
     #[inline]
     pub fn new(ray: &Ray) -> Self {
         let d = ray.dir;

@@ -24,6 +24,7 @@ pub struct SplitMix64 {
 }
 
 impl SplitMix64 {
+    /// A generator whose state starts at `seed`; equal seeds give equal streams.
     pub fn new(seed: u64) -> Self {
         SplitMix64 { state: seed }
     }
@@ -36,6 +37,8 @@ impl SplitMix64 {
         ))
     }
 
+    /// The next 64 random bits: the state advances by the golden-ratio
+    /// increment and [`mix64`] maps it.
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(GOLDEN);

@@ -7,12 +7,15 @@ use wide::{f32x4, f32x8};
 
 /// The operations the node tests need, on a vector of `f32` lanes.
 pub trait Lanes: Copy + Sub<Output = Self> + Mul<Output = Self> {
+    /// The number of lanes (4 or 8).
     const LANES: usize;
+    /// Every lane set to `x`.
     fn splat(x: f32) -> Self;
     /// Load exactly `LANES` values.
     fn load(a: &[f32]) -> Self;
     /// `minps`/`maxps`: the second operand when either is NaN.
     fn fast_min(self, o: Self) -> Self;
+    /// `maxps`: the second operand when either is NaN.
     fn fast_max(self, o: Self) -> Self;
     /// Bitmask of lanes with `self <= o`.
     fn le_bits(self, o: Self) -> u32;
@@ -81,6 +84,7 @@ pub struct W<const N: usize>;
 
 /// The vector type that tests `N` children at once.
 pub trait Width {
+    /// The lanes type: `f32x4` for `N = 4`, `f32x8` for `N = 8`.
     type V: Lanes;
 }
 

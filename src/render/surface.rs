@@ -10,6 +10,7 @@ pub struct Surf {
     pub t: f32,
     /// Global primitive id; `u32::MAX` on a miss.
     pub prim: u32,
+    /// Index into the scene's materials (0 on a miss).
     pub material: u32,
     /// Unit geometric normal: outward for closed primitives, the winding's
     /// for triangles, the stored one for planes.
@@ -22,6 +23,8 @@ pub struct Surf {
 }
 
 impl Surf {
+    /// No hit: `t = +inf`, `prim = u32::MAX`, material 0, normals `+z`, not
+    /// closed.
     pub const MISS: Surf = Surf {
         t: f32::INFINITY,
         prim: u32::MAX,
@@ -30,6 +33,7 @@ impl Surf {
         ns: Vec3::Z,
         closed: false,
     };
+    /// Whether this records a hit (`prim != u32::MAX`).
     #[inline]
     pub fn is_hit(&self) -> bool {
         self.prim != u32::MAX

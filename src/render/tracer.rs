@@ -38,6 +38,7 @@ use wide::f32x8;
 
 /// A bounded analytic primitive.
 pub trait Shape: Copy + Send + Sync {
+    /// The bounding box the BVH is built over.
     fn bounds(&self) -> Aabb;
     /// The closest hit with `ray.tmin <= t <= tmax`.
     fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32>;
@@ -88,13 +89,17 @@ impl Shape for AaBox {
 /// A binary BVH over analytic primitives, which are stored in leaf order.
 #[derive(Clone, Debug)]
 pub struct ShapeBvh<T: Shape> {
+    /// The binary BVH's nodes; a leaf's `first .. first + count` index `prims`.
     pub nodes: Vec<Bvh2Node>,
+    /// The primitives in leaf order (not the scene's order).
     pub prims: Vec<T>,
     /// The material of each primitive (in leaf order).
     pub materials: Vec<u32>,
 }
 
 impl<T: Shape> ShapeBvh<T> {
+    /// Build over `items`, with `materials[i]` the material of `items[i]`
+    /// (leaves of at most 4 primitives); both are reordered into leaf order.
     pub fn build(items: &[T], materials: &[u32]) -> Self {
         let prims: Vec<BuildPrim> = items
             .iter()
@@ -212,19 +217,32 @@ impl<T: Shape> ShapeBvh<T> {
 
 /// Every accelerator of a scene, built once.
 pub struct SceneAccel {
+    /// The triangles' 4-wide BVH (watertight test).
     pub mesh: Bvh4<Watertight>,
+    /// The spheres' BVH.
     pub spheres: ShapeBvh<Sphere>,
+    /// The boxes' BVH.
     pub boxes: ShapeBvh<AaBox>,
+    /// The planes, in scene order (unbounded: tested one by one).
     pub planes: Vec<Plane>,
+    /// The material of each plane.
     pub plane_materials: Vec<u32>,
+    /// The global id of the first sphere (the triangle count): a sphere's id is
+    /// `sphere_base` plus its index in `spheres.prims` (leaf order).
     pub sphere_base: u32,
+    /// The global id of the first box: `sphere_base` plus the sphere count; a
+    /// box's id is `box_base` plus its index in `boxes.prims` (leaf order).
     pub box_base: u32,
+    /// The global id of the first plane: `box_base` plus the box count; a
+    /// plane's id is `plane_base` plus its index in `planes`.
     pub plane_base: u32,
     /// The moving objects (motion blur); `None` when nothing moves.
     pub motion: Option<crate::render::motion::MotionLayer>,
 }
 
 impl SceneAccel {
+    /// Build every layer of `scene`. Errors when the scene has too many
+    /// primitives for `u32` ids or a structure fails to build.
     pub fn build(scene: &Scene) -> crate::Result<Self> {
         if scene.primitive_count() >= u32::MAX as usize - 1 {
             return Err(crate::Error::invalid("the scene has too many primitives"));
@@ -254,7 +272,9 @@ impl SceneAccel {
 /// What a wavefront query needs besides the rays: the worker's arena (for
 /// sorting) and the policy.
 pub struct Query<'a> {
+    /// The calling worker's scratch arena, for sorting rays into wavefronts.
     pub arena: &'a mut Bump,
+    /// How each batch picks its kernel.
     pub policy: StreamPolicy,
 }
 
@@ -285,7 +305,10 @@ pub trait SceneTracer: Sync {
 /// The scene's layers as one intersector, with the layers that are present
 /// chosen at compile time: `M` triangles, `S` spheres, `B` boxes, `P` planes.
 pub struct SceneGeom<'a, const M: bool, const S: bool, const B: bool, const P: bool> {
+    /// The scene's accelerators.
     pub accel: &'a SceneAccel,
+    /// The scene, for the surface records: the mesh, its vertex normals and
+    /// the triangles' materials.
     pub scene: &'a Scene,
 }
 

@@ -8,11 +8,13 @@ use std::marker::PhantomData;
 
 /// Brute force over a mesh with triangle test `T`.
 pub struct Brute<'m, T: TriangleTest> {
+    /// The mesh, tested triangle by triangle.
     pub mesh: &'m TriangleMesh,
     _t: PhantomData<T>,
 }
 
 impl<'m, T: TriangleTest> Brute<'m, T> {
+    /// The oracle over `mesh`.
     pub fn new(mesh: &'m TriangleMesh) -> Self {
         Brute {
             mesh,

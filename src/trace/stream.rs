@@ -71,10 +71,15 @@ crate::named_enum!(StreamPolicy, "stream policy", [
 /// A batch of rays in SoA, in sorted order, with their positions in the
 /// caller's array.
 pub struct Wavefront<'a> {
+    /// Origins: x, y, z, one entry per ray.
     pub org: [&'a mut [f32]; 3],
+    /// Directions: x, y, z, one entry per ray.
     pub dir: [&'a mut [f32]; 3],
+    /// The rays' `tmin`.
     pub tmin: &'a mut [f32],
+    /// The rays' `tmax`.
     pub tmax: &'a mut [f32],
+    /// For entry `i`, the index in the caller's array of the ray it holds.
     pub index: &'a mut [u32],
 }
 
@@ -107,14 +112,17 @@ impl<'a> Wavefront<'a> {
         wf
     }
 
+    /// The number of rays.
     pub fn len(&self) -> usize {
         self.index.len()
     }
 
+    /// Whether the batch holds no ray.
     pub fn is_empty(&self) -> bool {
         self.index.is_empty()
     }
 
+    /// Entry `i` as a ray (the caller's ray `index[i]`).
     #[inline]
     pub fn ray(&self, i: usize) -> Ray {
         Ray::new(

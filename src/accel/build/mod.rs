@@ -47,6 +47,8 @@ pub enum Algorithm {
 }
 
 impl Algorithm {
+    /// The name [`Algorithm::parse`] reads back: `binnedN`, `sweep`,
+    /// `median-prim` or `median-space`.
     pub fn name(&self) -> String {
         match self {
             Algorithm::Binned(b) => format!("binned{b}"),
@@ -75,6 +77,7 @@ impl Algorithm {
 /// Builder options.
 #[derive(Clone, Copy, Debug)]
 pub struct BuildOptions {
+    /// How splits are chosen (default: binned SAH, 32 bins).
     pub algorithm: Algorithm,
     /// Cost of one traversal step, `C_t`.
     pub traversal_cost: f32,
@@ -146,8 +149,11 @@ impl BuildOptions {
 /// A primitive as the builder sees it.
 #[derive(Clone, Copy, Debug)]
 pub struct BuildPrim {
+    /// The primitive's bounding box.
     pub bounds: Aabb,
+    /// The point the splits sort and bin it by: the centre of `bounds`.
     pub centroid: Vec3,
+    /// The caller's number for it, stored in [`Bvh2::prim_ids`].
     pub id: u32,
 }
 

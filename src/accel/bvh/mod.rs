@@ -31,8 +31,13 @@ pub type Bvh8<T> = Bvh<T, 8>;
 pub struct Bvh<T: TriangleTest, const N: usize> {
     /// The root reference (an inner node, a leaf, or empty).
     pub root: NodeRef,
+    /// The root box: the binary BVH's root box ([`Aabb::EMPTY`] for an empty tree).
     pub bounds: Aabb,
+    /// The inner nodes, indexed by [`NodeRef::index`].
     pub nodes: Vec<BvhNode<N>>,
+    /// The leaf blocks of up to 4 triangles each, indexed by
+    /// [`NodeRef::first_block`]; they hold the triangles themselves, in the layout
+    /// of the test `T`, so the tree does not borrow the mesh.
     pub blocks: Vec<T::Block>,
     /// The packet kernel traces the rest of a subtree one ray at a time when
     /// fewer lanes than this are active (0: never).
@@ -54,14 +59,18 @@ impl<T: TriangleTest, const N: usize> Bvh<T, N> {
         Ok(Self::from_bvh2(&b2, mesh))
     }
 
+    /// Bytes of the node pool, not counting the leaf blocks.
     pub fn node_bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<BvhNode<N>>()
     }
 
+    /// Bytes of the leaf blocks (the triangles' copies and ids).
     pub fn leaf_bytes(&self) -> usize {
         self.blocks.len() * std::mem::size_of::<T::Block>()
     }
 
+    /// Bytes of nodes and leaf blocks: all the tree holds (the mesh is not
+    /// counted).
     pub fn bytes(&self) -> usize {
         self.node_bytes() + self.leaf_bytes()
     }

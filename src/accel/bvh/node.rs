@@ -14,6 +14,7 @@ use glam::Vec3;
 pub struct NodeRef(pub u32);
 
 impl NodeRef {
+    /// No child: `u32::MAX`.
     pub const EMPTY: NodeRef = NodeRef(u32::MAX);
     const LEAF: u32 = 1 << 31;
     const COUNT_SHIFT: u32 = 27;
@@ -22,11 +23,14 @@ impl NodeRef {
     /// The most blocks the pool can hold.
     pub const MAX_BLOCKS: usize = 1 << Self::COUNT_SHIFT;
 
+    /// A reference to inner node `index`; panics unless `index < 2^31`.
     #[inline]
     pub fn inner(index: usize) -> Self {
         assert!(index < Self::LEAF as usize, "too many inner nodes");
         NodeRef(index as u32)
     }
+    /// A leaf of `blocks` (1 to [`NodeRef::MAX_LEAF_BLOCKS`]) consecutive blocks
+    /// from `first_block`; panics when either is out of range.
     #[inline]
     pub fn leaf(first_block: usize, blocks: usize) -> Self {
         assert!(
@@ -39,26 +43,32 @@ impl NodeRef {
         );
         NodeRef(Self::LEAF | ((blocks as u32 - 1) << Self::COUNT_SHIFT) | first_block as u32)
     }
+    /// Whether this is [`NodeRef::EMPTY`].
     #[inline]
     pub fn is_empty(self) -> bool {
         self.0 == u32::MAX
     }
+    /// Whether this is an inner node (bit 31 clear).
     #[inline]
     pub fn is_inner(self) -> bool {
         self.0 & Self::LEAF == 0
     }
+    /// Whether this is a leaf (bit 31 set, not [`NodeRef::EMPTY`]).
     #[inline]
     pub fn is_leaf(self) -> bool {
         !self.is_inner() && !self.is_empty()
     }
+    /// The inner node's index in the node pool; meaningful only for an inner node.
     #[inline]
     pub fn index(self) -> usize {
         self.0 as usize
     }
+    /// A leaf's first block (bits 0..27).
     #[inline]
     pub fn first_block(self) -> usize {
         (self.0 & ((1 << Self::COUNT_SHIFT) - 1)) as usize
     }
+    /// A leaf's number of blocks, 1 to 16.
     #[inline]
     pub fn leaf_blocks(self) -> usize {
         (((self.0 >> Self::COUNT_SHIFT) & 0xF) + 1) as usize
@@ -73,7 +83,10 @@ impl NodeRef {
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 pub struct BvhNode<const N: usize> {
+    /// The child boxes in SoA: `b[a][c]` is child `c`'s minimum on axis `a`
+    /// (`a` in 0..3), `b[a + 3][c]` its maximum.
     pub b: [[f32; N]; 6],
+    /// The child references; [`NodeRef::EMPTY`] for an unused slot.
     pub child: [NodeRef; N],
 }
 
@@ -101,6 +114,7 @@ impl<const N: usize> Default for BvhNode<N> {
 }
 
 impl<const N: usize> BvhNode<N> {
+    /// Set slot `c` to reference `r` with box `bounds`.
     pub fn set_child(&mut self, c: usize, r: NodeRef, bounds: Aabb) {
         self.child[c] = r;
         for a in 0..3 {
@@ -109,6 +123,7 @@ impl<const N: usize> BvhNode<N> {
         }
     }
 
+    /// The box of slot `c` (the empty box for an unused slot).
     pub fn child_bounds(&self, c: usize) -> Aabb {
         Aabb::new(
             Vec3::new(self.b[0][c], self.b[1][c], self.b[2][c]),

@@ -17,13 +17,19 @@ pub use traverse::{traverse1, traverse8};
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
 pub struct Bvh2Node {
+    /// Box minimum, x, y, z.
     pub min: [f32; 3],
+    /// Interior: the left child's index (the right child is `first + 1`).
+    /// Leaf: the first entry of its list in [`Bvh2::prim_ids`].
     pub first: u32,
+    /// Box maximum, x, y, z.
     pub max: [f32; 3],
+    /// A leaf's number of primitives; 0 for an interior node.
     pub count: u32,
 }
 
 impl Bvh2Node {
+    /// A leaf with box `b` over `prim_ids[first .. first + count]`.
     pub fn leaf(b: Aabb, first: u32, count: u32) -> Self {
         Bvh2Node {
             min: b.min.into(),
@@ -32,6 +38,7 @@ impl Bvh2Node {
             count,
         }
     }
+    /// An interior node with box `b` and children `left` and `left + 1`.
     pub fn inner(b: Aabb, left: u32) -> Self {
         Bvh2Node {
             min: b.min.into(),
@@ -40,10 +47,13 @@ impl Bvh2Node {
             count: 0,
         }
     }
+    /// Whether this is a leaf: `count != 0`, or `first == 0` (no interior node
+    /// points at the root, so that is the empty tree's one empty leaf).
     #[inline]
     pub fn is_leaf(&self) -> bool {
         self.count != 0 || self.first == 0
     }
+    /// The node's box.
     #[inline]
     pub fn bounds(&self) -> Aabb {
         Aabb::new(Vec3::from(self.min), Vec3::from(self.max))
@@ -53,11 +63,15 @@ impl Bvh2Node {
 /// A binary BVH: nodes (root at 0, siblings adjacent) and the primitive order.
 #[derive(Clone, Debug)]
 pub struct Bvh2 {
+    /// The nodes: the root at 0, the two children of an interior node adjacent.
     pub nodes: Vec<Bvh2Node>,
+    /// The primitive numbers ([`crate::accel::build::BuildPrim::id`]) in leaf
+    /// order; a leaf lists `prim_ids[first .. first + count]`.
     pub prim_ids: Vec<u32>,
 }
 
 impl Bvh2 {
+    /// The root's box ([`Aabb::EMPTY`] for an empty tree).
     pub fn bounds(&self) -> Aabb {
         self.nodes[0].bounds()
     }
@@ -82,6 +96,7 @@ impl Bvh2 {
         cost as f32
     }
 
+    /// Bytes of the nodes and the primitive order, not counting the mesh.
     pub fn bytes(&self) -> usize {
         self.nodes.len() * std::mem::size_of::<Bvh2Node>() + self.prim_ids.len() * 4
     }
@@ -98,7 +113,9 @@ impl Bvh2 {
 
 /// The binary BVH bound to its mesh: the baseline single-ray kernel.
 pub struct Bvh2Tracer<'a, T: TriangleTest> {
+    /// The tree.
     pub bvh: &'a Bvh2,
+    /// The mesh the tree was built over; `prim_ids` are its triangle numbers.
     pub mesh: &'a TriangleMesh,
     _t: PhantomData<T>,
 }

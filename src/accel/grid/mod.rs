@@ -745,6 +745,8 @@ pub(crate) fn finite_ids(tris: &[[Vec3; 3]]) -> (Vec<u32>, Aabb) {
 #[derive(Clone, Debug)]
 pub struct Grid<T: TriangleTest> {
     pub(crate) level: Level,
+    /// The corners of triangle `i` (the mesh's, exactly), the non-finite ones
+    /// included (no cell lists them).
     pub tris: Vec<[Vec3; 3]>,
     /// Whether the kernels use the stack mailbox.
     pub mailbox: bool,
@@ -772,6 +774,7 @@ impl<T: TriangleTest> Grid<T> {
         self.level.res
     }
 
+    /// Cells in all: the product of [`Grid::resolution`].
     pub fn cell_count(&self) -> usize {
         self.level.cells()
     }

@@ -47,6 +47,8 @@ pub struct Grid2<T: TriangleTest> {
     /// Per coarse cell: [`NO_SUB`] (its own list) or the index of its fine grid.
     pub(crate) sub_of: Vec<u32>,
     pub(crate) subs: Vec<Level>,
+    /// The corners of triangle `i` (the mesh's, exactly), the non-finite ones
+    /// included (no cell lists them).
     pub tris: Vec<[Vec3; 3]>,
     /// Whether the kernels use the stack mailbox.
     pub mailbox: bool,

@@ -155,6 +155,8 @@ pub struct KdNode {
 pub const MAX_KD_INDEX: usize = (1 << 30) - 1;
 
 impl KdNode {
+    /// An inner node splitting `axis` (0..3) at `split`; `above` is the index of
+    /// the child above the plane, the child below is the next node.
     #[inline]
     pub fn inner(axis: usize, split: f32, above: u32) -> Self {
         debug_assert!(axis < 3 && above as usize <= MAX_KD_INDEX);
@@ -164,6 +166,7 @@ impl KdNode {
         }
     }
 
+    /// A leaf listing `refs[first .. first + count]`.
     #[inline]
     pub fn leaf(first: u32, count: u32) -> Self {
         debug_assert!(count as usize <= MAX_KD_INDEX);
@@ -173,6 +176,7 @@ impl KdNode {
         }
     }
 
+    /// Whether this is a leaf (axis bits `3`).
     #[inline(always)]
     pub fn is_leaf(&self) -> bool {
         self.b & 3 == 3
@@ -184,6 +188,7 @@ impl KdNode {
         (self.b & 3) as usize
     }
 
+    /// The split position of an inner node.
     #[inline(always)]
     pub fn split(&self) -> f32 {
         f32::from_bits(self.a)
@@ -195,11 +200,13 @@ impl KdNode {
         self.b >> 2
     }
 
+    /// A leaf's first entry in [`KdTree::refs`].
     #[inline(always)]
     pub fn first(&self) -> usize {
         self.a as usize
     }
 
+    /// A leaf's number of entries.
     #[inline(always)]
     pub fn count(&self) -> usize {
         (self.b >> 2) as usize
@@ -248,6 +255,7 @@ impl<T: TriangleTest> KdTree<T> {
         })
     }
 
+    /// Nodes, inner and leaf.
     pub fn node_count(&self) -> usize {
         self.nodes.len()
     }

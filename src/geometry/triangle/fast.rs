@@ -16,9 +16,13 @@ pub struct Fast;
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 pub struct FastBlock {
+    /// The first corners `p0`: x, y, z, one lane per triangle.
     pub v0: [f32x4; 3],
+    /// The first edges `p1 - p0`.
     pub e1: [f32x4; 3],
+    /// The second edges `p2 - p0`.
     pub e2: [f32x4; 3],
+    /// The triangle numbers; [`super::NO_PRIM`] for a padding lane.
     pub ids: [u32; 4],
 }
 

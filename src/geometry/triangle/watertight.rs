@@ -17,9 +17,13 @@ pub struct Watertight;
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 pub struct ExactBlock {
+    /// The first corners `p0`: x, y, z, one lane per triangle.
     pub p0: [f32x4; 3],
+    /// The second corners `p1`.
     pub p1: [f32x4; 3],
+    /// The third corners `p2`.
     pub p2: [f32x4; 3],
+    /// The triangle numbers; [`super::NO_PRIM`] for a padding lane.
     pub ids: [u32; 4],
 }
 
