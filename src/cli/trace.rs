@@ -75,7 +75,7 @@ pub fn run(a: TraceArgs) -> Result<i32> {
         let how = format!(
             "{} {} {}",
             engine.accel.name(),
-            engine.tri.name(),
+            engine.tri().name(),
             a.mode.name()
         );
         answer(&a, &set, &ans, &how, threads, secs)

@@ -66,21 +66,9 @@ pub fn write_png_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Resul
 /// float map: `PF`, size, `-1` (little-endian), then the rows from the
 /// bottom up, three `f32` per pixel.
 pub fn write_pfm(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<()> {
-    write_file_atomic(path, |out| {
-        write!(out, "PF\n{width} {height}\n-1.0\n")?;
-        let w = width as usize;
-        let mut row = Vec::with_capacity(w * 12);
-        for y in (0..height as usize).rev() {
-            row.clear();
-            for p in &pixels[y * w..(y + 1) * w] {
-                for c in [p.x, p.y, p.z] {
-                    row.extend_from_slice(&c.to_le_bytes());
-                }
-            }
-            out.write_all(&row)?;
-        }
-        Ok(())
-    })
+    let mut bytes = Vec::with_capacity(32 + pixels.len() * 12);
+    write_pfm_bytes(width, height, pixels, &mut bytes);
+    write_file_atomic(path, |out| out.write_all(&bytes))
 }
 
 /// Read a little-endian colour PFM (as [`write_pfm`] writes it).
@@ -144,6 +132,137 @@ pub fn parse_pfm(bytes: &[u8], path: &Path) -> Result<RgbF32> {
         height: h,
         pixels,
     })
+}
+
+/// Read a float image: PFM, or EXR (its RGB channels).
+pub fn read_float_image(path: &Path) -> Result<RgbF32> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("pfm") => read_pfm(path),
+        Some("exr") => {
+            let img = ::image::ImageReader::open(path)
+                .map_err(|e| Error::io(path, e))?
+                .decode()
+                .map_err(|e| Error::format(path, format!("cannot read the EXR: {e}")))?
+                .into_rgb32f();
+            let (w, h) = img.dimensions();
+            Ok(RgbF32 {
+                width: w,
+                height: h,
+                pixels: img.pixels().map(|p| Vec3::from(p.0)).collect(),
+            })
+        }
+        _ => Err(Error::invalid(format!(
+            "{}: a reference is a float image, .pfm or .exr",
+            path.display()
+        ))),
+    }
+}
+
+/// The PFM bytes of `pixels` (`width * height`, row by row from the top),
+/// appended to `out`: what [`write_pfm`] writes.
+pub fn write_pfm_bytes(width: u32, height: u32, pixels: &[Vec3], out: &mut Vec<u8>) {
+    out.extend_from_slice(format!("PF\n{width} {height}\n-1.0\n").as_bytes());
+    let w = width as usize;
+    for y in (0..height as usize).rev() {
+        for p in &pixels[y * w..(y + 1) * w] {
+            for c in [p.x, p.y, p.z] {
+                out.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+    }
+}
+
+/// An image as `imgdiff` reads it: 8-bit or float, RGB.
+#[derive(Clone, Debug)]
+pub enum Image {
+    /// 8 bits per channel (PNG, PPM, PGM).
+    U8 {
+        /// Width in pixels.
+        width: u32,
+        /// Height in pixels.
+        height: u32,
+        /// `width * height` pixels, row by row from the top.
+        px: Vec<[u8; 3]>,
+    },
+    /// Float channels (PFM, EXR, 16-bit PNG scaled to `[0, 1]`).
+    F32 {
+        /// Width in pixels.
+        width: u32,
+        /// Height in pixels.
+        height: u32,
+        /// `width * height` pixels, row by row from the top.
+        px: Vec<[f32; 3]>,
+    },
+}
+
+impl Image {
+    /// `(width, height)`.
+    pub fn size(&self) -> (u32, u32) {
+        match self {
+            Image::U8 { width, height, .. } | Image::F32 { width, height, .. } => (*width, *height),
+        }
+    }
+    /// "8-bit" or "float".
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Image::U8 { .. } => "8-bit",
+            Image::F32 { .. } => "float",
+        }
+    }
+}
+
+/// Read an image for `imgdiff`: PFM and EXR as float, PNG and PPM/PGM as
+/// 8-bit (16-bit PNGs as float in `[0, 1]`), grey replicated to RGB.
+pub fn read_image(path: &Path) -> Result<Image> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    let film = |f: RgbF32| Image::F32 {
+        width: f.width,
+        height: f.height,
+        px: f.pixels.iter().map(|p| p.to_array()).collect(),
+    };
+    match ext.as_deref() {
+        Some("pfm") | Some("exr") => Ok(film(read_float_image(path)?)),
+        Some("png") | Some("ppm") | Some("pgm") | Some("pnm") | Some("pbm") => {
+            let img = ::image::ImageReader::open(path)
+                .map_err(|e| Error::io(path, e))?
+                .with_guessed_format()
+                .map_err(|e| Error::io(path, e))?
+                .decode()
+                .map_err(|e| Error::format(path, format!("cannot read the image: {e}")))?;
+            use ::image::ColorType as C;
+            match img.color() {
+                C::L8 | C::La8 | C::Rgb8 | C::Rgba8 => {
+                    let rgb = img.into_rgb8();
+                    let (w, h) = rgb.dimensions();
+                    Ok(Image::U8 {
+                        width: w,
+                        height: h,
+                        px: rgb.pixels().map(|p| p.0).collect(),
+                    })
+                }
+                _ => {
+                    let rgb = img.into_rgb32f();
+                    let (w, h) = rgb.dimensions();
+                    Ok(Image::F32 {
+                        width: w,
+                        height: h,
+                        px: rgb.pixels().map(|p| p.0).collect(),
+                    })
+                }
+            }
+        }
+        _ => Err(Error::invalid(format!(
+            "{}: imgdiff reads .png, .ppm, .pgm, .pnm, .pfm and .exr images",
+            path.display()
+        ))),
+    }
 }
 
 #[cfg(test)]

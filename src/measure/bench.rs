@@ -86,7 +86,7 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
     BuildLine {
         mesh: mesh.to_string(),
         accel: e.accel.name().into(),
-        triangle: e.tri.name().into(),
+        triangle: e.tri().name().into(),
         builder: opts.algorithm.name(),
         threads,
         triangles: e.mesh.len(),
@@ -139,7 +139,7 @@ impl<'a> Contender<'a> {
         Ok(Contender {
             engine: "strahl".into(),
             accel: e.accel.name().into(),
-            triangle: e.tri.name().into(),
+            triangle: e.tri().name().into(),
             mode: mode.into(),
             run: Box::new(move |_, set, ans| e.trace_into(set, ans, m)),
         })

@@ -26,15 +26,15 @@
 //! (PNG, PPM/PGM) and in linear units for float ones (PFM, EXR).
 
 use crate::error::{Error, Result};
+use crate::io::image::{self, Image, read_image, write_pfm_bytes};
 use crate::measure::Table;
 use crate::measure::machine::threads_or_all;
 use crate::measure::plot::{self, Panel, Series, csv_field, short};
-use crate::render::film::{Film, read_pfm};
+use crate::render::film::Film;
 use crate::render::sampling::SamplerKind;
 use crate::render::{RayCounts, RenderOptions, render_with, tracer::SceneAccel};
 use crate::scene::{self, Scene};
 use crate::trace::driver::with_threads;
-use glam::Vec3;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -270,32 +270,9 @@ pub fn errors(img: &Film, reference: &Film) -> Result<(f64, f64)> {
     Ok(((se / n).sqrt(), rel / n))
 }
 
-/// Read a float image: PFM, or EXR (its RGB channels).
+/// Read a float image: PFM, or EXR (its RGB channels) ([`image::read_float_image`]).
 pub fn read_float_image(path: &Path) -> Result<Film> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    match ext.as_deref() {
-        Some("pfm") => read_pfm(path),
-        Some("exr") => {
-            let img = image::ImageReader::open(path)
-                .map_err(|e| Error::io(path, e))?
-                .decode()
-                .map_err(|e| Error::format(path, format!("cannot read the EXR: {e}")))?
-                .into_rgb32f();
-            let (w, h) = img.dimensions();
-            Ok(Film {
-                width: w,
-                height: h,
-                pixels: img.pixels().map(|p| Vec3::from(p.0)).collect(),
-            })
-        }
-        _ => Err(Error::invalid(format!(
-            "{}: a reference is a float image, .pfm or .exr",
-            path.display()
-        ))),
-    }
+    image::read_float_image(path).map(Film::from)
 }
 
 /// The reference's seed, for a series seed.
@@ -773,7 +750,12 @@ pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     ];
     if rep.reference.file.is_none() {
         let mut pfm = Vec::new();
-        write_pfm_bytes(&reference, &mut pfm);
+        write_pfm_bytes(
+            reference.width,
+            reference.height,
+            &reference.pixels,
+            &mut pfm,
+        );
         files.push(("reference.pfm".into(), pfm));
     }
     let names: Vec<PathBuf> = files
@@ -787,19 +769,6 @@ pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     files.push(("converge.json".into(), json.into_bytes()));
     plot::write_files(&a.out, &files)?;
     Ok(rep)
-}
-
-/// The PFM bytes of a film (as [`Film::write_pfm`] writes them).
-pub fn write_pfm_bytes(f: &Film, out: &mut Vec<u8>) {
-    out.extend_from_slice(format!("PF\n{} {}\n-1.0\n", f.width, f.height).as_bytes());
-    let w = f.width as usize;
-    for y in (0..f.height as usize).rev() {
-        for p in &f.pixels[y * w..(y + 1) * w] {
-            for c in [p.x, p.y, p.z] {
-                out.extend_from_slice(&c.to_le_bytes());
-            }
-        }
-    }
 }
 
 /// `strahl converge`: run, print the series, the slopes and the savings.
@@ -913,85 +882,6 @@ pub struct ImgdiffOptions {
     pub ignore_border: u32,
     /// Print one JSON object.
     pub json: bool,
-}
-
-/// An image as `imgdiff` reads it: 8-bit or float, RGB.
-#[derive(Clone, Debug)]
-pub enum Image {
-    U8 {
-        width: u32,
-        height: u32,
-        px: Vec<[u8; 3]>,
-    },
-    F32 {
-        width: u32,
-        height: u32,
-        px: Vec<[f32; 3]>,
-    },
-}
-
-impl Image {
-    pub fn size(&self) -> (u32, u32) {
-        match self {
-            Image::U8 { width, height, .. } | Image::F32 { width, height, .. } => (*width, *height),
-        }
-    }
-    fn kind(&self) -> &'static str {
-        match self {
-            Image::U8 { .. } => "8-bit",
-            Image::F32 { .. } => "float",
-        }
-    }
-}
-
-/// Read an image for `imgdiff`: PFM and EXR as float, PNG and PPM/PGM as
-/// 8-bit (16-bit PNGs as float in `[0, 1]`), grey replicated to RGB.
-pub fn read_image(path: &Path) -> Result<Image> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
-    let film = |f: Film| Image::F32 {
-        width: f.width,
-        height: f.height,
-        px: f.pixels.iter().map(|p| p.to_array()).collect(),
-    };
-    match ext.as_deref() {
-        Some("pfm") | Some("exr") => Ok(film(read_float_image(path)?)),
-        Some("png") | Some("ppm") | Some("pgm") | Some("pnm") | Some("pbm") => {
-            let img = image::ImageReader::open(path)
-                .map_err(|e| Error::io(path, e))?
-                .with_guessed_format()
-                .map_err(|e| Error::io(path, e))?
-                .decode()
-                .map_err(|e| Error::format(path, format!("cannot read the image: {e}")))?;
-            use image::ColorType as C;
-            match img.color() {
-                C::L8 | C::La8 | C::Rgb8 | C::Rgba8 => {
-                    let rgb = img.into_rgb8();
-                    let (w, h) = rgb.dimensions();
-                    Ok(Image::U8 {
-                        width: w,
-                        height: h,
-                        px: rgb.pixels().map(|p| p.0).collect(),
-                    })
-                }
-                _ => {
-                    let rgb = img.into_rgb32f();
-                    let (w, h) = rgb.dimensions();
-                    Ok(Image::F32 {
-                        width: w,
-                        height: h,
-                        px: rgb.pixels().map(|p| p.0).collect(),
-                    })
-                }
-            }
-        }
-        _ => Err(Error::invalid(format!(
-            "{}: imgdiff reads .png, .ppm, .pgm, .pnm, .pfm and .exr images",
-            path.display()
-        ))),
-    }
 }
 
 /// What `imgdiff` found.
@@ -1151,6 +1041,7 @@ pub fn run_imgdiff(a: ImgdiffOptions) -> Result<i32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3;
 
     #[test]
     fn interpolation_in_log_log() {

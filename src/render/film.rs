@@ -105,10 +105,15 @@ impl Film {
 /// Read a PFM written by [`Film::write_pfm`] (or any little-endian colour
 /// PFM); a malformed file is an error naming it ([`image::read_pfm`]).
 pub fn read_pfm(path: &Path) -> Result<Film> {
-    let img = image::read_pfm(path)?;
-    Ok(Film {
-        width: img.width,
-        height: img.height,
-        pixels: img.pixels,
-    })
+    image::read_pfm(path).map(Film::from)
+}
+
+impl From<image::RgbF32> for Film {
+    fn from(img: image::RgbF32) -> Film {
+        Film {
+            width: img.width,
+            height: img.height,
+            pixels: img.pixels,
+        }
+    }
 }

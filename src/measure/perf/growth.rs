@@ -60,7 +60,7 @@ fn strahl_entrant<'a>(e: &'a Engine<'a>, build_ms: f64) -> Result<Entrant<'a>> {
     Ok(Entrant {
         engine: "strahl".into(),
         accel: e.accel.name().into(),
-        triangle: e.tri.name().into(),
+        triangle: e.tri().name().into(),
         build_ms,
         bytes_per_tri: e.info.bytes_per_tri(e.mesh.len()),
         contenders: STRAHL_MODES

@@ -243,7 +243,7 @@ fn mesh_cases(
     let find = |a: AccelKind, t: TriKind| {
         engines
             .iter()
-            .find(|e| e.accel == a && e.tri == t)
+            .find(|e| e.accel == a && e.tri() == t)
             .expect("built above")
     };
     let sets: StandardSets = bench::make_sets(
