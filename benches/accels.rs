@@ -12,25 +12,23 @@
 //!
 //! A new structure is one more entry in [`ACCELS`].
 
+#[path = "support/mod.rs"]
+mod support;
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
-use std::path::PathBuf;
-use std::time::Duration;
 use strahl::accel::grid::{Grid, Grid2, GridOptions};
 use strahl::accel::kdtree::{KdOptions, KdTree};
 use strahl::accel::registry::{AccelKind, Engine, TriKind};
 use strahl::accel::{BuildOptions, Bvh4};
 use strahl::geometry::{TriangleMesh, Watertight};
-use strahl::io::rays::{Answer, RaySet};
+use strahl::io::rays::Answer;
 use strahl::io::raysets::{SET_NAMES, StandardSets};
-use strahl::measure::bench::{MeshSpec, load_mesh, make_sets};
-use strahl::trace::Intersector;
+use strahl::measure::bench::{MeshSpec, make_sets};
+use support::{RunSet, single};
 
 /// Pixels per side of the primary set (the other sets follow from it).
 const RES: usize = 256;
-
-/// Traces a whole ray set into an answer buffer of its kind.
-type RunSet<'a> = Box<dyn Fn(&RaySet, &mut Answer) + 'a>;
 
 /// A mesh, its standard sets, and each structure's kernel over it.
 type Scene<'a> = (&'a MeshSpec, StandardSets, Vec<(&'static str, RunSet<'a>)>);
@@ -103,54 +101,6 @@ const ACCELS: &[Accel] = &[
     },
 ];
 
-/// The single-ray kernel of `accel`: one ray after the other, on the
-/// calling thread.
-fn single<'a, A: Intersector + 'a>(accel: A) -> RunSet<'a> {
-    Box::new(move |set, ans| match ans {
-        Answer::Hits(out) => {
-            for (h, ray) in out.iter_mut().zip(&set.rays) {
-                *h = accel.first_hit(ray);
-            }
-        }
-        Answer::Occl(out) => {
-            for (o, ray) in out.iter_mut().zip(&set.rays) {
-                *o = accel.any_hit(ray);
-            }
-        }
-    })
-}
-
-/// The bunny, relative to the package root, where the shared meshes are.
-fn bunny_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/stanford-bunny.obj")
-}
-
-/// The meshes: the bunny when it can be loaded (a printed reason otherwise,
-/// never a panic), and the built-in terrain.
-fn meshes() -> Vec<MeshSpec> {
-    let mut specs = Vec::new();
-    let bunny = bunny_path();
-    if !bunny.exists() {
-        eprintln!(
-            "accels bench: skipping the bunny: {} not found",
-            bunny.display()
-        );
-    } else {
-        match load_mesh(&bunny.to_string_lossy()) {
-            Ok(spec) => specs.push(spec),
-            Err(e) => eprintln!("accels bench: skipping the bunny: {}: {e}", bunny.display()),
-        }
-    }
-    match load_mesh(strahl::measure::bench::DEFAULT_MESH) {
-        Ok(spec) => specs.push(spec),
-        Err(e) => eprintln!(
-            "accels bench: skipping {}: {e}",
-            strahl::measure::bench::DEFAULT_MESH
-        ),
-    }
-    specs
-}
-
 /// The standard sets of a mesh, made with the 4-wide BVH's hits.
 fn sets_of(spec: &MeshSpec) -> strahl::Result<StandardSets> {
     let e = Engine::build(
@@ -163,7 +113,7 @@ fn sets_of(spec: &MeshSpec) -> strahl::Result<StandardSets> {
 }
 
 fn accels(c: &mut Criterion) {
-    let specs = meshes();
+    let specs = support::meshes("accels");
 
     // -- builds
     let mut g = c.benchmark_group("accels/build");
@@ -221,16 +171,9 @@ fn accels(c: &mut Criterion) {
     }
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(10)
-        .measurement_time(Duration::from_secs(2))
-        .warm_up_time(Duration::from_millis(500))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = support::config();
     targets = accels
 }
 criterion_main!(benches);

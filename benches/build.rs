@@ -9,13 +9,14 @@
 //! Names: `build/<algorithm>/<mesh>` (e.g. `build/binned32/terrain200`) and
 //! `build/collapse-bvh4-<triangle>/<mesh>`.
 
+#[path = "support/mod.rs"]
+mod support;
+
 use criterion::measurement::WallTime;
 use criterion::{
     BenchmarkGroup, BenchmarkId, Criterion, Throughput, criterion_group, criterion_main,
 };
 use std::hint::black_box;
-use std::path::PathBuf;
-use std::time::Duration;
 use strahl::accel::build::build_mesh;
 use strahl::accel::{Algorithm, BuildOptions, Bvh4};
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight, procedural};
@@ -29,11 +30,6 @@ const ALGORITHMS: [Algorithm; 5] = [
     Algorithm::MedianSpace,
 ];
 
-/// The bunny, relative to the package root, where the shared meshes are.
-fn bunny_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/stanford-bunny.obj")
-}
-
 /// The meshes: procedural ones always, the bunny when it can be loaded (a
 /// printed reason otherwise, never a panic).
 fn meshes() -> Vec<(String, TriangleMesh)> {
@@ -42,17 +38,8 @@ fn meshes() -> Vec<(String, TriangleMesh)> {
         ("terrain200".to_string(), procedural::terrain(200, 1)),
         ("soup50k".to_string(), procedural::triangle_soup(50_000, 1)),
     ];
-    let path = bunny_path();
-    if !path.exists() {
-        eprintln!(
-            "build bench: skipping the bunny: {} not found",
-            path.display()
-        );
-    } else {
-        match strahl::measure::bench::load_mesh(&path.to_string_lossy()) {
-            Ok(spec) => out.push(("bunny".to_string(), spec.mesh)),
-            Err(e) => eprintln!("build bench: skipping the bunny: {}: {e}", path.display()),
-        }
+    if let Some(spec) = support::bunny("build") {
+        out.push(("bunny".to_string(), spec.mesh));
     }
     out
 }
@@ -97,16 +84,9 @@ fn build(c: &mut Criterion) {
     g.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(10)
-        .measurement_time(Duration::from_secs(2))
-        .warm_up_time(Duration::from_millis(500))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = support::config();
     targets = build
 }
 criterion_main!(benches);

@@ -13,27 +13,26 @@
 //!
 //! A new kernel (packet, stream) is one more entry in [`KERNELS`].
 
+#[path = "support/mod.rs"]
+mod support;
+
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
-use std::path::PathBuf;
-use std::time::Duration;
 use strahl::accel::registry::Mode;
 use strahl::accel::registry::{AccelKind, Engine, TriKind};
 use strahl::accel::{BuildOptions, Bvh2, Bvh4};
 use strahl::geometry::{Fast, TriangleMesh, Watertight};
-use strahl::io::rays::{Answer, RaySet};
+use strahl::io::rays::Answer;
 use strahl::io::raysets::{SET_NAMES, StandardSets};
 use strahl::math::Hit;
 use strahl::math::packet::Packet8;
-use strahl::measure::bench::{MeshSpec, load_mesh, make_sets};
+use strahl::measure::bench::{MeshSpec, make_sets};
 use strahl::trace::Intersector;
 use strahl::trace::stream;
+use support::{RunSet, single};
 
 /// Pixels per side of the primary set (the other sets follow from it).
 const RES: usize = 256;
-
-/// Traces a whole ray set into an answer buffer of its kind.
-type RunSet<'a> = Box<dyn Fn(&RaySet, &mut Answer) + 'a>;
 
 /// A kernel under test: its name in the benchmark id, and how to make it
 /// over a mesh from the mesh's binary BVH (built once with the default
@@ -94,54 +93,6 @@ fn packets<'a, A: Intersector + 'a>(accel: A) -> RunSet<'a> {
 /// each in every mode (single, packet, stream).
 const PARALLEL: &[(AccelKind, TriKind)] = &[(AccelKind::Bvh4, TriKind::Watertight)];
 
-/// The single-ray kernel of `accel`: one ray after the other, on the
-/// calling thread.
-fn single<'a, A: Intersector + 'a>(accel: A) -> RunSet<'a> {
-    Box::new(move |set, ans| match ans {
-        Answer::Hits(out) => {
-            for (h, ray) in out.iter_mut().zip(&set.rays) {
-                *h = accel.first_hit(ray);
-            }
-        }
-        Answer::Occl(out) => {
-            for (o, ray) in out.iter_mut().zip(&set.rays) {
-                *o = accel.any_hit(ray);
-            }
-        }
-    })
-}
-
-/// The bunny, relative to the package root, where the shared meshes are.
-fn bunny_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/stanford-bunny.obj")
-}
-
-/// The meshes: the bunny when it can be loaded (a printed reason otherwise,
-/// never a panic), and the built-in terrain.
-fn meshes() -> Vec<MeshSpec> {
-    let mut specs = Vec::new();
-    let bunny = bunny_path();
-    if !bunny.exists() {
-        eprintln!(
-            "trace bench: skipping the bunny: {} not found",
-            bunny.display()
-        );
-    } else {
-        match load_mesh(&bunny.to_string_lossy()) {
-            Ok(spec) => specs.push(spec),
-            Err(e) => eprintln!("trace bench: skipping the bunny: {}: {e}", bunny.display()),
-        }
-    }
-    match load_mesh(strahl::measure::bench::DEFAULT_MESH) {
-        Ok(spec) => specs.push(spec),
-        Err(e) => eprintln!(
-            "trace bench: skipping {}: {e}",
-            strahl::measure::bench::DEFAULT_MESH
-        ),
-    }
-    specs
-}
-
 /// A mesh with its standard sets and its binary BVH.
 struct Scene<'m> {
     spec: &'m MeshSpec,
@@ -181,7 +132,7 @@ impl<'m> Scene<'m> {
 }
 
 fn trace(c: &mut Criterion) {
-    let specs = meshes();
+    let specs = support::meshes("trace");
     let scenes: Vec<Scene> = specs
         .iter()
         .filter_map(|spec| match Scene::new(spec) {
@@ -274,16 +225,9 @@ fn trace(c: &mut Criterion) {
     g.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(10)
-        .measurement_time(Duration::from_secs(2))
-        .warm_up_time(Duration::from_millis(500))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = support::config();
     targets = trace
 }
 criterion_main!(benches);

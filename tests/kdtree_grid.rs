@@ -199,25 +199,7 @@ fn check_mesh(label: &str, mesh: &TriangleMesh, n: usize) {
     }
 }
 
-#[test]
-fn icosphere() {
-    check_mesh("icosphere", &procedural::icosphere(3, 1.0), 2000);
-}
-
-#[test]
-fn triangle_soup() {
-    check_mesh("soup", &procedural::triangle_soup(3000, 7), 2000);
-}
-
-#[test]
-fn terrain() {
-    check_mesh("terrain", &procedural::terrain(40, 3), 2000);
-}
-
-#[test]
-fn degenerate_and_duplicate_triangles() {
-    check_mesh("degenerate", &procedural::degenerate_mix(11), 2000);
-}
+procedural_mesh_cases!(check_mesh);
 
 #[test]
 fn box_mesh() {

@@ -252,6 +252,24 @@ fn sibling_modules_import_without_cycles() {
     );
 }
 
+/// clap is the command line's business: no module below `cli` derives or
+/// names a clap type.
+#[test]
+fn clap_lives_in_cli_only() {
+    let mut files = Vec::new();
+    rs_files(&src(), &mut files);
+    let bad: Vec<String> = files
+        .iter()
+        .filter(|f| {
+            let m = module_of(f);
+            m[0] != "cli" && m[0] != "main"
+        })
+        .filter(|f| strip_comments(&std::fs::read_to_string(f).unwrap()).contains("clap::"))
+        .map(|f| f.display().to_string())
+        .collect();
+    assert!(bad.is_empty(), "clap outside src/cli: {bad:?}");
+}
+
 #[test]
 fn the_parser_reads_paths_and_groups() {
     let p = paths_after(

@@ -8,10 +8,11 @@ mod common;
 
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
+use strahl::cli::render::RenderArgs;
 use strahl::geometry::aabox::AaBox;
 use strahl::math::Ray;
 use strahl::render::shading::{critical_angle, reflect, refract};
-use strahl::render::{self, Film, OffsetMode, RenderArgs, RenderOptions};
+use strahl::render::{self, Film, OffsetMode, RenderOptions};
 use strahl::scene::{self, Scene};
 use strahl::trace::driver::with_threads;
 
@@ -809,16 +810,16 @@ fn failed_renders_leave_existing_files_alone() {
         ..RenderArgs::default()
     };
     let bad = root().join("tests/data/bad_scenes/negative_radius.toml");
-    assert!(render::run(args(bad, out.clone(), None)).is_err());
+    assert!(strahl::cli::render::run(args(bad, out.clone(), None)).is_err());
     assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
     // Limits are checked before anything is allocated or written.
     let mut a = args(root().join("scenes/card.toml"), out.clone(), None);
     a.spp = Some(1 << 30);
-    assert!(render::run(a).is_err());
+    assert!(strahl::cli::render::run(a).is_err());
     assert_eq!(std::fs::read(&out).unwrap(), b"keep me");
     // A good render replaces it, and the PFM holds the film.
     let pfm = dir.join("out.pfm");
-    render::run(args(
+    strahl::cli::render::run(args(
         root().join("scenes/card.toml"),
         out.clone(),
         Some(pfm.clone()),

@@ -284,29 +284,16 @@ macro_rules! dispatch {
 /// are bound to the mesh here).
 #[macro_export]
 macro_rules! dispatch_built {
-    ($built:expr, $mesh:expr, $t:ty, |$a:ident| $body:expr) => {{
+    ($built:expr, $mesh:expr, $t:ty, |$a:ident| $body:expr) => {
+        $crate::dispatch_built!(@arms $built, $mesh, $t, $a, $body, [Bvh4, Bvh8, KdTree, Grid, Grid2])
+    };
+    (@arms $built:expr, $mesh:expr, $t:ty, $a:ident, $body:expr, [$($v:ident),+]) => {{
         use $crate::accel::registry::Built;
         match $built {
-            Built::Bvh4(x) => {
+            $(Built::$v(x) => {
                 let $a = x;
                 $body
-            }
-            Built::Bvh8(x) => {
-                let $a = x;
-                $body
-            }
-            Built::KdTree(x) => {
-                let $a = x;
-                $body
-            }
-            Built::Grid(x) => {
-                let $a = x;
-                $body
-            }
-            Built::Grid2(x) => {
-                let $a = x;
-                $body
-            }
+            })+
             Built::Bvh2(x) => {
                 let $a = &x.tracer::<$t>($mesh);
                 $body

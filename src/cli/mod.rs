@@ -2,8 +2,7 @@
 //! dispatch, [`run`]. Each subcommand has its file here, with its clap
 //! arguments and the code that checks them and hands the measuring and
 //! tracing layers plain option structs; every clap type of the crate lives
-//! in this module (but `strahl render`'s, which are in [`crate::render`]
-//! for now).
+//! in this module.
 //!
 //! The named choices ([`crate::names::Named`]: `--accel`, `--triangle`,
 //! `--mode`, ...) are parsed with [`named`], which lists their names as the
@@ -15,6 +14,7 @@ pub mod converge;
 pub mod imgdiff;
 pub mod perf;
 pub mod rays;
+pub mod render;
 pub mod trace;
 
 pub use bench::BenchArgs;
@@ -23,6 +23,7 @@ pub use converge::ConvergeArgs;
 pub use imgdiff::ImgdiffArgs;
 pub use perf::PerfArgs;
 pub use rays::RaysArgs;
+pub use render::RenderArgs;
 pub use trace::TraceArgs;
 
 use crate::accel::registry::{AccelKind, TriKind};
@@ -67,7 +68,7 @@ pub enum Command {
     Perf(PerfArgs),
     /// Render a scene file (TOML, see scenes/) to a PNG and/or PFM image with the wavefront
     /// Whitted ray tracer: shadows (transparent ones through glass), mirrors, refraction.
-    Render(crate::render::RenderArgs),
+    Render(render::RenderArgs),
     /// Error against run time: a high-sample reference (rendered or read), then per sampler
     /// a series of renders of growing cost, each timed and measured (RMSE, relative MSE)
     /// against it; writes CSV, JSON, a log-log plot of RMSE against time with the fitted
@@ -86,7 +87,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Trace(a) => trace::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Perf(a) => perf::run(a),
-        Command::Render(a) => crate::render::run(a),
+        Command::Render(a) => render::run(a),
         Command::Converge(a) => converge::run(a),
         Command::Imgdiff(a) => imgdiff::run(a),
     }

@@ -349,3 +349,47 @@ pub fn invalid_rays() -> [Ray; 7] {
         Ray::new(o, Vec3::X, 3.0, 2.0),
     ]
 }
+
+/// The procedural meshes every structure suite checks, as one `#[test]`
+/// each calling `$check(label, &mesh, rays)`: an icosphere, a triangle
+/// soup, a terrain, and degenerate and duplicate triangles.
+#[macro_export]
+macro_rules! procedural_mesh_cases {
+    ($check:ident) => {
+        #[test]
+        fn icosphere() {
+            $check(
+                "icosphere",
+                &strahl::geometry::procedural::icosphere(3, 1.0),
+                2000,
+            );
+        }
+
+        #[test]
+        fn triangle_soup() {
+            $check(
+                "soup",
+                &strahl::geometry::procedural::triangle_soup(3000, 7),
+                2000,
+            );
+        }
+
+        #[test]
+        fn terrain() {
+            $check(
+                "terrain",
+                &strahl::geometry::procedural::terrain(40, 3),
+                2000,
+            );
+        }
+
+        #[test]
+        fn degenerate_and_duplicate_triangles() {
+            $check(
+                "degenerate",
+                &strahl::geometry::procedural::degenerate_mix(11),
+                2000,
+            );
+        }
+    };
+}

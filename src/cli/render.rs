@@ -1,0 +1,260 @@
+//! `strahl render`: the command line's overrides of a scene's settings,
+//! and the command itself (load, build, render with a progress bar, write
+//! the images atomically, print the summary).
+
+use crate::error::{Error, Result};
+use crate::render::film::ImageFormat;
+use crate::render::filter::{Filter, FilterKind};
+use crate::render::sampling::{Interpolation, SamplerKind};
+use crate::render::{RenderOptions, render};
+use crate::scene::settings::TILE;
+use crate::scene::{self, Scene};
+use crate::trace::driver::{default_threads, time, with_threads};
+use crate::trace::stream::StreamPolicy;
+use clap::Args;
+use std::path::PathBuf;
+
+/// `strahl render`.
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    /// Scene file (TOML; see scenes/*.toml), or builtin:card / builtin:whitted (compiled in).
+    #[arg(default_value = "builtin:card")]
+    pub scene: PathBuf,
+    /// Output image: .png (8-bit, as the scene's [film] says) or .pfm (linear radiance, HDR).
+    #[arg(short, long, default_value = "strahl.png")]
+    pub out: PathBuf,
+    /// Also write the linear radiance to this HDR file (.pfm).
+    #[arg(long)]
+    pub hdr: Option<PathBuf>,
+    /// Image width (default: the scene's; the height follows the scene's aspect unless given).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height (default: the scene's; the width follows the scene's aspect unless given).
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Samples per pixel (default: the scene's).
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Reflection and refraction bounces (default: the scene's).
+    #[arg(long)]
+    pub max_depth: Option<u32>,
+    /// How wavefronts are traced: packets (of 8 neighbouring rays, in tile
+    /// order), auto (packets where a batch measures coherent, else ray by
+    /// ray), sorted (octant and Morton order, then packets), single.
+    #[arg(long, default_value = "packets", value_parser = super::named::<StreamPolicy>())]
+    pub policy: StreamPolicy,
+    /// Run the general code path (all primitive kinds, transparent shadows,
+    /// textures, distribution sampling) instead of the one specialised to
+    /// the scene: to measure what specialising saves.
+    #[arg(long)]
+    pub general: bool,
+    /// Per-pixel sample pattern (default: the scene's, else hammersley):
+    /// grid, random, poisson (disk), jitter, or adaptive refinement.
+    #[arg(long, value_parser = super::named::<SamplerKind>())]
+    pub sampler: Option<SamplerKind>,
+    /// Seed of the random samplers and distribution effects (default: the scene's, else 0).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Reconstruction filter (default: the scene's, else box).
+    #[arg(long, value_parser = super::named::<FilterKind>())]
+    pub filter: Option<FilterKind>,
+    /// Filter radius in pixels (default: 0.5 box, 1 tent, 1.5 gaussian).
+    #[arg(long)]
+    pub filter_radius: Option<f32>,
+    /// Adaptive sampling: the largest colour difference left unrefined.
+    #[arg(long)]
+    pub adaptive_threshold: Option<f32>,
+    /// Adaptive sampling: the starting grid's cell side in pixels (power of two, <= 16).
+    #[arg(long)]
+    pub adaptive_start: Option<u32>,
+    /// Adaptive sampling: refinement levels below the pixel (0..=4).
+    #[arg(long)]
+    pub adaptive_finer: Option<u32>,
+    /// Adaptive sampling: bilinear (centre ray against the interpolation) or constant (corners).
+    #[arg(long, value_parser = super::named::<Interpolation>())]
+    pub adaptive_interpolation: Option<Interpolation>,
+}
+
+impl Default for RenderArgs {
+    /// What `strahl render` with no arguments does.
+    fn default() -> Self {
+        RenderArgs {
+            scene: PathBuf::from("builtin:card"),
+            out: PathBuf::from("strahl.png"),
+            hdr: None,
+            width: None,
+            height: None,
+            spp: None,
+            threads: 0,
+            max_depth: None,
+            policy: StreamPolicy::Packets,
+            general: false,
+            sampler: None,
+            seed: None,
+            filter: None,
+            filter_radius: None,
+            adaptive_threshold: None,
+            adaptive_start: None,
+            adaptive_finer: None,
+            adaptive_interpolation: None,
+        }
+    }
+}
+
+/// Options from the scene and the command line's overrides.
+pub fn options(scene: &Scene, a: &RenderArgs) -> Result<RenderOptions> {
+    let mut o = RenderOptions::of(scene);
+    let (sw, sh) = (o.width as u64, o.height as u64);
+    let (w, h) = match (a.width, a.height) {
+        (Some(w), Some(h)) => (w as u64, h as u64),
+        (Some(w), None) => (w as u64, ((w as u64 * sh + sw / 2) / sw).max(1)),
+        (None, Some(h)) => (((h as u64 * sw + sh / 2) / sh).max(1), h as u64),
+        (None, None) => (sw, sh),
+    };
+    let spp = a.spp.map_or(o.spp as u64, |s| s as u64);
+    let depth = a.max_depth.map_or(o.max_depth as u64, |d| d as u64);
+    scene::check_limits(w, h, spp, depth)?;
+    (o.width, o.height, o.spp, o.max_depth) = (w as u32, h as u32, spp as u32, depth as u32);
+    o.policy = a.policy;
+    o.general_layers = a.general;
+    o.general_shading = a.general;
+    o.general_distribution = a.general;
+    if let Some(k) = a.sampler {
+        o.sampler = k;
+    }
+    if let Some(seed) = a.seed {
+        o.seed = seed;
+    }
+    if a.filter.is_some() || a.filter_radius.is_some() {
+        let kind = a.filter.unwrap_or(o.filter.kind);
+        let radius = if a.filter.is_some() && a.filter_radius.is_none() {
+            None
+        } else {
+            a.filter_radius.or(Some(o.filter.radius))
+        };
+        o.filter = Filter::new(kind, radius)?;
+    }
+    let ad = &mut o.adaptive;
+    ad.threshold = a.adaptive_threshold.unwrap_or(ad.threshold);
+    ad.start = a.adaptive_start.unwrap_or(ad.start);
+    ad.finer = a.adaptive_finer.unwrap_or(ad.finer);
+    ad.interpolation = a.adaptive_interpolation.unwrap_or(ad.interpolation);
+    ad.check(TILE)?;
+    Ok(o)
+}
+
+/// Run `strahl render`: load, build, render with a progress bar on stderr
+/// (hidden when stderr is not a terminal), write the image(s), print a
+/// summary. Nothing is written when anything fails.
+pub fn run(a: RenderArgs) -> Result<i32> {
+    // Check the outputs before the work: a bad extension or a missing
+    // directory should not cost a render.
+    let mut outputs = vec![(a.out.clone(), ImageFormat::of(&a.out)?)];
+    if let Some(h) = &a.hdr {
+        if ImageFormat::of(h)? != ImageFormat::Pfm {
+            return Err(Error::invalid(format!(
+                "--hdr {}: the HDR output is a .pfm file",
+                h.display()
+            )));
+        }
+        outputs.push((h.clone(), ImageFormat::Pfm));
+    }
+    for (p, _) in &outputs {
+        if let Some(dir) = p.parent()
+            && !dir.as_os_str().is_empty()
+            && !dir.is_dir()
+        {
+            return Err(Error::invalid(format!(
+                "{}: the directory {} does not exist",
+                p.display(),
+                dir.display()
+            )));
+        }
+    }
+    let (scene, load_secs) = time(|| scene::load(&a.scene));
+    let scene = scene?;
+    let opts = options(&scene, &a)?;
+    for n in &scene.notes {
+        eprintln!("note: {n}");
+    }
+    let threads = if a.threads == 0 {
+        default_threads()
+    } else {
+        a.threads
+    };
+    let bar =
+        indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let out = with_threads(threads, || {
+        render(&scene, &opts, &|n| bar.set_length(n), &|k| bar.inc(k))
+    })??;
+    bar.finish_and_clear();
+    for (p, fmt) in &outputs {
+        match fmt {
+            ImageFormat::Png => out.film.write_png(p, &scene.film)?,
+            ImageFormat::Pfm => out.film.write_pfm(p)?,
+        }
+    }
+    let s = &out.stats;
+    let r = &s.rays;
+    let names: Vec<String> = outputs.iter().map(|o| o.0.display().to_string()).collect();
+    let sampling = if opts.sampler == SamplerKind::Adaptive {
+        let a = &opts.adaptive;
+        format!(
+            "adaptive ({:?}, start {} px, down to 1/{} px, threshold {}: {:.2} primary rays per pixel)",
+            a.interpolation,
+            a.start,
+            1u32 << a.finer,
+            a.threshold,
+            r.primary as f64 / (opts.width as f64 * opts.height as f64)
+        )
+        .to_lowercase()
+    } else {
+        format!(
+            "{} spp ({}), {} filter {} px",
+            opts.spp,
+            opts.sampler.name(),
+            opts.filter.kind.name(),
+            opts.filter.radius
+        )
+    };
+    println!(
+        "{}: {} x {}, {}, depth {}, {} primitives, {} threads",
+        names.join(", "),
+        opts.width,
+        opts.height,
+        sampling,
+        opts.max_depth,
+        scene.primitive_count(),
+        s.threads
+    );
+    println!("features: {}", scene.features);
+    println!("path: {}", s.path);
+    println!(
+        "time: load {:.3} s, build {:.3} s, render {:.3} s",
+        load_secs, s.build_secs, s.render_secs
+    );
+    println!(
+        "rays: {} primary, {} shadow, {} reflection, {} refraction, {} in all{}; {:.2} Mrays/s",
+        r.primary,
+        r.shadow,
+        r.reflection,
+        r.refraction,
+        r.total(),
+        if r.dropped > 0 {
+            format!(" ({} dropped at the wavefront limit)", r.dropped)
+        } else {
+            String::new()
+        },
+        s.mrays_per_s()
+    );
+    Ok(0)
+}
