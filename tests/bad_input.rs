@@ -8,7 +8,8 @@
 //!
 //! Loaders by extension: `.obj`, `.gz` [`load_obj`]; `.rays` [`read_rays`];
 //! `.hits`, `.occl` [`read_answer`]; `.view` [`read_view`]; `.toml`
-//! [`strahl::scene::load`].
+//! [`strahl::scene::load`]; `.pfm`, `.exr`, `.png` [`read_image`] (what
+//! `strahl imgdiff` and `strahl converge --reference` read).
 
 mod common;
 
@@ -19,6 +20,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 use strahl::geometry::procedural;
+use strahl::io::image::{parse_pfm, read_image, write_pfm_bytes};
 use strahl::io::obj::{load_obj, parse_obj, parse_view, read_view};
 use strahl::io::rays::{
     RayKind, RaySet, hits_from_bytes, occl_from_bytes, rays_from_bytes, rays_to_bytes, read_answer,
@@ -146,6 +148,8 @@ fn load(path: &Path) -> Result<String, strahl::Error> {
         "hits" | "occl" => read_answer(path).map(|a| format!("{} answers", a.len())),
         "view" => read_view(path).map(|v| format!("{v:?}")),
         "toml" => strahl::scene::load(path).map(|s| format!("{} primitives", s.primitive_count())),
+        // Images as `strahl imgdiff` and `strahl converge --reference` read them.
+        "pfm" | "exr" | "png" => read_image(path).map(|i| format!("{:?} image", i.size())),
         _ => panic!("{}: no loader for `.{ext}`", path.display()),
     }
 }
@@ -178,7 +182,7 @@ fn corpus_files_give_their_messages() {
         .filter(|p| p.extension().is_some_and(|e| e != "expect"))
         .collect();
     files.sort();
-    assert!(files.len() >= 40, "{} corpus files", files.len());
+    assert!(files.len() >= 48, "{} corpus files", files.len());
     let mut failures = Vec::new();
     for path in &files {
         let (contains, line) = expectation(path);
@@ -275,6 +279,16 @@ const VALID_SCENE: &str = include_str!("data/scenes/bad-input-valid.toml");
 
 /// The edits a case applies: `(position, what, byte)`; `what % 4` is
 /// replace, insert, delete or truncate at `position % len`.
+/// A small valid PFM (3 x 2), which parses back to its pixels.
+fn valid_pfm() -> Vec<u8> {
+    let px: Vec<glam::Vec3> = (0..6).map(|i| glam::Vec3::splat(i as f32 * 0.25)).collect();
+    let mut out = Vec::new();
+    write_pfm_bytes(3, 2, &px, &mut out);
+    let back = parse_pfm(&out, Path::new("valid.pfm")).expect("the valid PFM parses");
+    assert_eq!(back.pixels, px);
+    out
+}
+
 fn mutate(base: &[u8], ops: &[(usize, u8, u8)]) -> Vec<u8> {
     // Half of the bytes are ones the formats care about.
     const ALPHABET: &[u8] = b"0123456789 -+.eE/#\n\r\tvfnaiNIF[]{}=\",";
@@ -349,6 +363,19 @@ proptest! {
     fn mutated_obj_never_panics(ops in ops()) {
         let input = mutate(valid_obj().as_bytes(), &ops);
         bounded(&input, "mut.obj", || parse_obj(&input[..], Path::new("mut.obj")));
+    }
+
+    #[test]
+    fn mutated_pfm_never_panics(ops in ops()) {
+        let input = mutate(&valid_pfm(), &ops);
+        bounded(&input, "mut.pfm", || parse_pfm(&input, Path::new("mut.pfm")));
+    }
+
+    #[test]
+    fn truncated_pfm_never_panics(cut in any::<usize>()) {
+        let base = valid_pfm();
+        let input = &base[..cut % (base.len() + 1)];
+        bounded(input, "cut.pfm", || parse_pfm(input, Path::new("cut.pfm")));
     }
 
     #[test]

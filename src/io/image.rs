@@ -116,8 +116,10 @@ pub fn parse_pfm(bytes: &[u8], path: &Path) -> Result<RgbF32> {
     let need = wu
         .checked_mul(hu)
         .and_then(|n| n.checked_mul(12))
-        .ok_or_else(|| bad("too large"))?;
-    let end = pos.checked_add(need).ok_or_else(|| bad("too large"))?;
+        .ok_or_else(|| bad(&format!("too large: {w} x {h} pixels")))?;
+    let end = pos
+        .checked_add(need)
+        .ok_or_else(|| bad(&format!("too large: {w} x {h} pixels")))?;
     if bytes.len() < end {
         return Err(bad("truncated PFM data"));
     }
