@@ -177,7 +177,7 @@ impl<T: Shape> ShapeBvh<T> {
         t: &mut [f32; LANES],
         id: &mut [u32; LANES],
     ) {
-        traverse8::<ANY_HIT>(
+        traverse8::<ANY_HIT, false>(
             &self.nodes,
             p,
             active,

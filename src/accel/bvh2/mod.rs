@@ -168,7 +168,7 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
         }
         let ids = &self.bvh.prim_ids;
         let mut tmax = p.tmax;
-        traverse8::<ANY_HIT>(
+        traverse8::<ANY_HIT, true>(
             &self.bvh.nodes,
             p,
             p.valid,

@@ -7,6 +7,17 @@
 //!
 //! The leaf owns the answer: the traversal only hands it a node's primitive
 //! range and the current interval end(s), and learns back whether to stop.
+//!
+//! Measured (bunny, 2 threads, 512 x 512 sets, `--mode packet`, two
+//! interleaved runs against the packet kernels these replace, 2-core Xeon
+//! with AVX-512): the ordered packet traversal over mixed octants (the old
+//! triangle kernel split each packet by octant) is 1.00x on primary, 0.92x
+//! on shadow, 1.47x on diffuse and 1.00x on random rays; the renderer's
+//! unordered sphere and box traversal renders scenes/whitted.toml at
+//! 1.12-1.27x and scenes/card.toml at 0.97-1.04x the old speed (images bit
+//! for bit the same). Dead end: picking each slab's near and far plane
+//! once per node when the active lanes share an octant, instead of per lane
+//! with a select: no gain (0.9-1.04x, within noise on all four sets).
 
 use super::Bvh2Node;
 use crate::accel::MAX_DEPTH;
@@ -94,15 +105,20 @@ pub fn traverse1<const ANY_HIT: bool>(
 /// A node is visited when some active lane's slab interval is not empty
 /// (near and far planes chosen per lane by the sign of its inverse
 /// direction, the far distance widened by Ize's factor, so every lane sees
-/// exactly the box test of the single-ray traversal); of two children the
-/// one with the smaller entry distance goes first, and a popped node is
-/// skipped when it is entered beyond every active lane's `tmax`.
+/// exactly the box test of the single-ray traversal). With `ORDERED` (deep
+/// trees: the triangle kernel) of two children the one with the smaller
+/// entry distance goes first, and a popped node is skipped when it is
+/// entered beyond every active lane's `tmax`; without (shallow trees of a
+/// few dozen primitives: the renderer's spheres and boxes, where the
+/// ordering costs more than it saves) the first child goes first and the
+/// second is tested again, against the lanes and intervals left, when it
+/// is popped.
 /// `leaf(first, count, active, tmax)` tests primitives `first .. first +
 /// count` against the lanes of `*active`, lowers their `tmax` lanes to
 /// closer hits and, for an any-hit query, clears the lanes that are done;
 /// the traversal ends when no lane is left.
 #[inline(always)]
-pub fn traverse8<const ANY_HIT: bool>(
+pub fn traverse8<const ANY_HIT: bool, const ORDERED: bool>(
     nodes: &[Bvh2Node],
     p: &Packet8,
     active: u32,
@@ -114,21 +130,26 @@ pub fn traverse8<const ANY_HIT: bool>(
     let far_scale = f32x8::splat(IZE_FAR);
     let inf = f32x8::splat(f32::INFINITY);
     let ninf = f32x8::splat(f32::NEG_INFINITY);
-    // The smallest entry distance into node `k` over the lanes of `active`
-    // whose interval through it is not empty, if there is such a lane.
+    // Whether some lane of `active` has a non-empty interval through node
+    // `k`: with `ORDERED`, the smallest entry distance over those lanes.
     let test = |k: usize, active: u32, tmax: f32x8| -> Option<f32> {
         let n = &nodes[k];
         let mut tn = p.tmin;
         let mut tf = tmax;
         for (a, swap) in near_is_max.iter().enumerate() {
             let (lo, hi) = (f32x8::splat(n.min[a]), f32x8::splat(n.max[a]));
-            let near = swap.select(hi, lo);
-            let far = swap.select(lo, hi);
+            let (near, far) = (swap.select(hi, lo), swap.select(lo, hi));
             tn = ((near - p.org[a]) * p.inv[a]).fast_max(tn);
             tf = ((far - p.org[a]) * p.inv[a] * far_scale).fast_min(tf);
         }
         let hit = tn.simd_le(tf) & lane_mask(active);
-        hit.any().then(|| hmin(hit.select(tn, inf)))
+        if !hit.any() {
+            None
+        } else if ORDERED {
+            Some(hmin(hit.select(tn, inf)))
+        } else {
+            Some(0.0)
+        }
     };
     let Some(d0) = test(0, active, *tmax) else {
         return;
@@ -139,7 +160,12 @@ pub fn traverse8<const ANY_HIT: bool>(
     while sp > 0 {
         sp -= 1;
         let (k, d) = stack[sp];
-        if d > hmax(lane_mask(active).select(*tmax, ninf)) {
+        if ORDERED {
+            if d > hmax(lane_mask(active).select(*tmax, ninf)) {
+                continue;
+            }
+        } else if d.is_nan() && test(k as usize, active, *tmax).is_none() {
+            // a deferred sibling that no lane reaches any more
             continue;
         }
         let n = &nodes[k as usize];
@@ -158,7 +184,10 @@ pub fn traverse8<const ANY_HIT: bool>(
             test(a as usize + 1, active, *tmax),
         ) {
             (Some(da), Some(db)) => {
-                let (near, far) = if da <= db {
+                let (near, far) = if !ORDERED {
+                    // the second child waits, marked to be tested again
+                    ((a, da), (a + 1, f32::NAN))
+                } else if da <= db {
                     ((a, da), (a + 1, db))
                 } else {
                     ((a + 1, db), (a, da))
