@@ -8,10 +8,12 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use strahl::geometry::{Fast, TriangleMesh};
+use strahl::io::atomic::write_file_atomic;
+use strahl::io::compare::{compare_hits, compare_occl};
 use strahl::io::obj::{load_obj, load_obj_with_view, read_view};
 use strahl::io::rays::{
-    Answer, RayKind, RaySet, compare_hits, compare_occl, read_answer, read_hits, read_occl,
-    read_rays, write_file_atomic, write_hits, write_occl, write_rays,
+    Answer, RayKind, RaySet, read_answer, read_hits, read_occl, read_rays, write_hits, write_occl,
+    write_rays,
 };
 use strahl::io::raysets::{
     Camera, Frame, SET_NAMES, View, primary_rays, standard_sets, write_standard_sets,

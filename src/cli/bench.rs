@@ -5,7 +5,6 @@
 
 use super::{AccelArgs, check_res, named};
 use crate::accel::registry::{AccelKind, Engine, Mode};
-use crate::io::rays;
 use crate::io::raysets::{DEFAULT_RESOLUTION, SET_NAMES};
 use crate::measure::bench;
 use crate::measure::mesh::{DEFAULT_MESH, load_mesh};
@@ -321,7 +320,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     .max_by(|x, y| x.1.mrays_per_s.total_cmp(&y.1.mrays_per_s))
             };
             if let (Some((si, sl)), Some((ei, el))) = (best("strahl"), best("embree")) {
-                let agree = rays::compare_answers(&results[si].0, &results[ei].0)
+                let agree = crate::io::compare::compare_answers(&results[si].0, &results[ei].0)
                     .map(|c| c.share())
                     .unwrap_or(f64::NAN);
                 summary.row(vec![

@@ -27,7 +27,7 @@ pub fn run(a: CompareArgs) -> Result<i32> {
     }
     let x = rays::read_answer(&a.a)?;
     let y = rays::read_answer(&a.b)?;
-    let c = rays::compare_answers(&x, &y)
+    let c = crate::io::compare::compare_answers(&x, &y)
         .map_err(|e| Error::invalid(format!("{} vs {}: {e}", a.a.display(), a.b.display())))?;
     println!("{} vs {}", a.a.display(), a.b.display());
     println!("{c}");

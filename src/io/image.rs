@@ -8,7 +8,7 @@
 //! is replaced only by a complete new one. A malformed file is an [`Error`] naming it, never a panic.
 
 use crate::error::{Error, Result};
-use crate::io::rays::write_file_atomic;
+use crate::io::atomic::write_file_atomic;
 use ::image::ImageEncoder;
 use glam::Vec3;
 use std::path::Path;

@@ -10,7 +10,7 @@
 //! power of ten on log axes, and no text.
 
 use crate::error::{Error, Result};
-use crate::io::rays::write_file_atomic;
+use crate::io::atomic::write_file_atomic;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};

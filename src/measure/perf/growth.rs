@@ -7,7 +7,7 @@ use super::run::{against, best_of};
 use crate::Result;
 use crate::accel::BuildOptions;
 use crate::accel::registry::{AccelKind, Engine, TriKind};
-use crate::io::rays::write_file_atomic;
+use crate::io::atomic::write_file_atomic;
 use crate::measure::bench::{self, Contender, STRAHL_MODES};
 use crate::measure::mesh::MeshSpec;
 use crate::measure::plot::{self, Marker, Panel, Series};

@@ -3,7 +3,7 @@
 use super::growth::plot_growth;
 use super::results::{Figure, Output, Results};
 use super::verdict::{Status, Verdict};
-use crate::io::rays::write_file_atomic;
+use crate::io::atomic::write_file_atomic;
 use crate::measure::Table;
 use crate::{Error, Result};
 use std::path::PathBuf;

@@ -2,7 +2,7 @@
 //! record, tagged by `kind` (machine, case, skipped, growth, fit); and the
 //! files of an output folder.
 
-use crate::io::rays::write_file_atomic;
+use crate::io::atomic::write_file_atomic;
 use crate::measure::Stats;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
