@@ -378,3 +378,81 @@ pub fn compare_answers(a: &Answer, b: &Answer) -> Result<Comparison> {
         )),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hit(t: f32, prim: u32) -> Hit {
+        Hit {
+            t,
+            prim,
+            u: 0.25,
+            v: 0.5,
+        }
+    }
+
+    #[test]
+    fn agreement_rule() {
+        use HitAgreement::*;
+        assert_eq!(classify_hits(&Hit::MISS, &Hit::MISS), BothMiss);
+        assert_eq!(classify_hits(&hit(1.0, 3), &hit(2.0, 3)), SameTriangle);
+        assert_eq!(classify_hits(&hit(1.0, 3), &hit(1.00009, 4)), CloseT);
+        assert_eq!(classify_hits(&hit(1.0, 3), &hit(1.0002, 4)), DifferentT);
+        assert_eq!(classify_hits(&hit(100.0, 3), &hit(100.009, 4)), CloseT);
+        assert_eq!(classify_hits(&hit(100.0, 3), &hit(100.02, 4)), DifferentT);
+        assert_eq!(classify_hits(&hit(0.001, 3), &hit(0.00095, 4)), CloseT);
+        assert_eq!(classify_hits(&hit(0.001, 3), &hit(0.00085, 4)), DifferentT);
+        assert_eq!(classify_hits(&hit(1.0, 3), &Hit::MISS), OnlyA);
+        assert_eq!(classify_hits(&Hit::MISS, &hit(1.0, 3)), OnlyB);
+    }
+
+    #[test]
+    fn compare_breakdown_and_worst() {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for i in 0..100u32 {
+            a.push(hit(1.0, i));
+            b.push(hit(1.0, i));
+        }
+        b[5] = Hit::MISS;
+        a[6] = Hit::MISS;
+        a[7] = Hit::MISS;
+        b[7] = Hit::MISS;
+        b[10] = hit(1.5, 99);
+        b[11] = hit(3.0, 98);
+        b[12] = hit(1.00001, 97);
+        for (i, h) in b.iter_mut().enumerate().take(40).skip(20) {
+            *h = hit(1.0 + 0.001 * i as f32, 1000);
+        }
+        let c = compare_hits(&a, &b).unwrap();
+        assert_eq!(c.rays, 100);
+        assert_eq!(c.both_miss, 1);
+        assert_eq!(c.only_a, 1);
+        assert_eq!(c.only_b, 1);
+        assert_eq!(c.close_t, 1);
+        assert_eq!(c.different_t, 22);
+        assert_eq!(c.agree(), 76);
+        assert!((c.share() - 0.76).abs() < 1e-12);
+        assert_eq!(c.worst.len(), 10);
+        let idx: Vec<usize> = c.worst.iter().map(|d| d.index).collect();
+        assert_eq!(&idx[..4], &[5, 6, 11, 10]);
+        assert_eq!(idx[4], 39);
+        assert!(c.worst[0].dt.is_infinite());
+        assert!((c.worst[2].dt - 2.0).abs() < 1e-6);
+        let s = c.to_string();
+        assert!(s.contains("76 agree") && s.contains("ray         5"), "{s}");
+        assert!(compare_hits(&a, &b[..3]).is_err());
+    }
+
+    #[test]
+    fn compare_occlusion() {
+        let a = [true, false, true, true, false];
+        let b = [true, true, false, true, false];
+        let c = compare_occl(&a, &b).unwrap();
+        assert_eq!((c.agree, c.only_a, c.only_b), (3, 1, 1));
+        assert_eq!(c.first, vec![1, 2]);
+        assert!(c.to_string().contains("first differing rays: 1, 2"));
+        assert!(compare_occl(&a, &b[..2]).is_err());
+    }
+}
