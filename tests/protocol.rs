@@ -16,7 +16,7 @@ use strahl::io::rays::{
     write_rays,
 };
 use strahl::io::raysets::{
-    Camera, Frame, SET_NAMES, View, primary_rays, standard_sets, write_standard_sets,
+    Frame, ProtocolCamera, SET_NAMES, View, primary_rays, standard_sets, write_standard_sets,
 };
 use strahl::math::{Hit, Ray};
 use strahl::trace::brute::Brute;
@@ -582,7 +582,7 @@ fn standard_sets_on_a_cube() {
     let centre = prim.rays[(h / 2) * w + w / 2];
     assert!(f32_close(centre.dir, f, 2e-7));
     assert!(f32_close(prim.rays[w * h - 1].dir, pix(w - 1, h - 1), 2e-7));
-    let cam = Camera::new(&fr);
+    let cam = ProtocolCamera::new(&fr);
     assert_eq!(primary_rays(&mesh, &view, w, h), *prim);
     assert!((cam.direction(5, 7, w, h) - pix(5, 7)).length() < 1e-12);
 

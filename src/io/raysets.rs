@@ -104,9 +104,14 @@ impl Frame {
 }
 
 /// The protocol's pinhole camera: `f = normalize(look_at - eye)`,
-/// `r = normalize(f x up)`, `u = r x f`, up = +y, 45 degrees vertically.
+/// `r = normalize(f x up)`, `u = r x f`, up = +y, 45 degrees vertically,
+/// all in f64 as bench-protocol.md computes it, so that the standard ray
+/// sets are bit for bit the protocol's (and Embree's side gets the same
+/// rays). Deliberately not the renderer's camera
+/// ([`crate::render::camera::Camera`]: f32, a scene's field of view, thin
+/// lens and shutter), whose rays are the renderer's business.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Camera {
+pub struct ProtocolCamera {
     /// The eye, the origin of every primary ray.
     pub eye: DVec3,
     /// The unit forward direction `f = normalize(look_at - eye)`.
@@ -119,14 +124,14 @@ pub struct Camera {
     pub tan_half: f64,
 }
 
-impl Camera {
+impl ProtocolCamera {
     /// The camera of a frame. A degenerate view (eye on look_at, or looking
     /// along ±y) gives NaN vectors; [`check_view`] reports it.
     pub fn new(frame: &Frame) -> Self {
         let f = (frame.look_at - frame.eye).normalize();
         let r = f.cross(DVec3::Y).normalize();
         let u = r.cross(f);
-        Camera {
+        ProtocolCamera {
             eye: frame.eye,
             f,
             r,
@@ -175,7 +180,7 @@ pub fn check_view(mesh: &TriangleMesh, view: &View) -> Result<()> {
 /// The primary set: one ray per pixel centre of a `w` x `h` image, row by
 /// row from the top-left, origin at the eye, unit direction, `[0, +inf]`.
 pub fn primary_rays(mesh: &TriangleMesh, view: &View, w: usize, h: usize) -> RaySet {
-    let cam = Camera::new(&Frame::new(mesh, view));
+    let cam = ProtocolCamera::new(&Frame::new(mesh, view));
     let eye = cam.eye.as_vec3();
     let rays = (0..w * h)
         .into_par_iter()
@@ -423,7 +428,7 @@ mod tests {
     #[test]
     fn camera_basis() {
         let m = quad();
-        let cam = Camera::new(&Frame::new(&m, &View::default()));
+        let cam = ProtocolCamera::new(&Frame::new(&m, &View::default()));
         assert!((cam.f.length() - 1.0).abs() < 1e-12);
         assert!(cam.f.dot(cam.r).abs() < 1e-12 && cam.f.dot(cam.u).abs() < 1e-12);
         assert!(cam.u.y > 0.0);
