@@ -1103,7 +1103,11 @@ fn count(n: u32) {
 impl<T: TriangleTest> TriangleTest for Counted<T> {
     const NAME: &'static str = T::NAME;
     type Block = T::Block;
-    fn intersect(r: &TravRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
+    type Ray1 = T::Ray1;
+    fn setup(ray: &Ray) -> T::Ray1 {
+        T::setup(ray)
+    }
+    fn intersect(r: &T::Ray1, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
         count(1);
         T::intersect(r, p, tmax)
     }
@@ -1117,7 +1121,7 @@ impl<T: TriangleTest> TriangleTest for Counted<T> {
         T::block_triangle(b, i)
     }
     fn intersect_block(
-        r: &TravRay,
+        r: &T::Ray1,
         b: &Self::Block,
         tmax: f32,
     ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
@@ -1312,12 +1316,12 @@ fn invalid_rays() -> &'static [Row] {
                 bx.intersect8(o8, d8, t0, t1).0,
             ];
             for (l, r) in chunk.iter().enumerate() {
-                let tr = TravRay::new(r);
+                let (tf, tw) = (Fast::setup(r), Watertight::setup(r));
                 let s = [
-                    Fast::intersect(&tr, tri, r.tmax).is_some()
-                        || Fast::intersect_block(&tr, &blk_f, r.tmax).0 != 0
-                        || Watertight::intersect(&tr, tri, r.tmax).is_some()
-                        || Watertight::intersect_block(&tr, &blk_w, r.tmax).0 != 0,
+                    Fast::intersect(&tf, tri, r.tmax).is_some()
+                        || Fast::intersect_block(&tf, &blk_f, r.tmax).0 != 0
+                        || Watertight::intersect(&tw, tri, r.tmax).is_some()
+                        || Watertight::intersect_block(&tw, &blk_w, r.tmax).0 != 0,
                     sphere.intersect(r, r.tmax).is_some() || wide[0] >> l & 1 == 1,
                     plane.intersect(r, r.tmax).is_some() || wide[1] >> l & 1 == 1,
                     bx.intersect(r, r.tmax).is_some() || wide[2] >> l & 1 == 1,

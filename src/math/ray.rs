@@ -97,8 +97,8 @@ impl Default for Hit {
 
 /// Per-ray setup, computed once before a traversal: the inverse direction
 /// (IEEE `±inf` for `±0` components), the octant (which slab of each box is
-/// the near one) and the watertight test's shear constants (Woop, Benthin,
-/// Wald 2013: `kz` is the axis of the largest direction component).
+/// the near one): the node setup only; each triangle test adds its own
+/// ([`crate::geometry::TriangleTest::Ray1`]).
 #[derive(Clone, Copy, Debug)]
 pub struct TravRay {
     /// The ray's origin.
@@ -115,10 +115,6 @@ pub struct TravRay {
     pub tmin: f32,
     /// The ray's `tmax`.
     pub tmax: f32,
-    /// Watertight test: the permutation of the axes and the shear.
-    pub k: [usize; 3],
-    /// `(dir[kx] / dir[kz], dir[ky] / dir[kz], 1 / dir[kz])` for `k = [kx, ky, kz]`.
-    pub shear: Vec3,
 }
 
 impl TravRay {
@@ -135,21 +131,6 @@ impl TravRay {
             inv_dir.y.is_sign_negative() as usize,
             inv_dir.z.is_sign_negative() as usize,
         ];
-        let a = d.abs();
-        let kz = if a.x >= a.y && a.x >= a.z {
-            0
-        } else if a.y >= a.z {
-            1
-        } else {
-            2
-        };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
-        // Keep the winding: swap kx, ky when the major component is negative.
-        if d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        let shear = Vec3::new(d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
         TravRay {
             org: ray.org,
             dir: d,
@@ -158,8 +139,6 @@ impl TravRay {
             octant,
             tmin: ray.tmin,
             tmax: ray.tmax,
-            k: [kx, ky, kz],
-            shear,
         }
     }
 }

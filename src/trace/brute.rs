@@ -3,7 +3,7 @@
 
 use super::Intersector;
 use crate::geometry::{TriangleMesh, TriangleTest};
-use crate::math::{Hit, Ray, TravRay};
+use crate::math::{Hit, Ray};
 use std::marker::PhantomData;
 
 /// Brute force over a mesh with triangle test `T`.
@@ -30,7 +30,7 @@ impl<T: TriangleTest> Intersector for Brute<'_, T> {
         if !ray.is_valid() {
             return Hit::MISS;
         }
-        let r = TravRay::new(ray);
+        let r = T::setup(ray);
         let mut best = Hit::MISS;
         let mut tmax = ray.tmax;
         for i in 0..self.mesh.len() {

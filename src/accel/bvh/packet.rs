@@ -97,7 +97,7 @@ where
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;
                         m &= m - 1;
-                        self.traverse1::<ANY_HIT>(cur, &p.trav(l), &mut hits[l]);
+                        self.traverse1::<ANY_HIT>(cur, &T::setup(&p.ray(l)), &mut hits[l]);
                         if hits[l].is_hit() {
                             tmax.as_mut_array()[l] = hits[l].t;
                             if ANY_HIT {

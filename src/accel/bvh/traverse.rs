@@ -71,7 +71,7 @@ where
         if !ray.is_valid() || self.root.is_empty() {
             return Hit::MISS;
         }
-        let r = TravRay::new(ray);
+        let r = T::setup(ray);
         let mut best = Hit::MISS;
         self.traverse1::<ANY_HIT>(self.root, &r, &mut best);
         best
@@ -94,7 +94,7 @@ where
     pub(crate) fn traverse1<const ANY_HIT: bool>(
         &self,
         start: NodeRef,
-        r: &TravRay,
+        r: &T::Ray1,
         best: &mut Hit,
     ) {
         let nr = NodeRay::<<W<N> as Width>::V>::new(r);

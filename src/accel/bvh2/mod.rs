@@ -6,7 +6,7 @@ pub mod traverse;
 
 use crate::geometry::{TriangleMesh, TriangleTest};
 use crate::math::packet::{LANES, Packet8};
-use crate::math::{Aabb, Hit, Ray, TravRay};
+use crate::math::{Aabb, Hit, Ray};
 use crate::trace::Intersector;
 use glam::Vec3;
 use std::marker::PhantomData;
@@ -127,7 +127,7 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
         if !ray.is_valid() {
             return Hit::MISS;
         }
-        let r = TravRay::new(ray);
+        let r = T::setup(ray);
         let mut best = Hit::MISS;
         let ids = &self.bvh.prim_ids;
         traverse1::<ANY_HIT>(

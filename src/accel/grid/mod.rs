@@ -726,7 +726,7 @@ pub(crate) fn lower(t: f32) -> f32 {
 pub(crate) fn test_list<T: TriangleTest, const ANY_HIT: bool, const MB: usize>(
     tris: &[[Vec3; 3]],
     ids: &[u32],
-    r: &TravRay,
+    r: &T::Ray1,
     best: &mut Hit,
     tmax: &mut f32,
     mb: &mut Mailbox<MB>,
@@ -856,7 +856,7 @@ impl<T: TriangleTest> Grid<T> {
     }
 
     #[inline(always)]
-    fn trace_mb<const ANY_HIT: bool, const MB: usize>(&self, r: &TravRay, t0: f32) -> Hit {
+    fn trace_mb<const ANY_HIT: bool, const MB: usize>(&self, r: &T::Ray1, t0: f32) -> Hit {
         let mut best = Hit::MISS;
         let mut tmax = r.tmax;
         let mut mb = Mailbox::<MB>::new();
@@ -885,7 +885,7 @@ impl<T: TriangleTest> Intersector for Grid<T> {
         if !ray.is_valid() {
             return Hit::MISS;
         }
-        let r = TravRay::new(ray);
+        let r = T::setup(ray);
         let Some((t0, _)) = self
             .level
             .bounds

@@ -19,7 +19,7 @@ use crate::accel::clip::copy_triangles;
 use crate::accel::clip::{clip_bounds, f32_down, f32_up};
 use crate::accel::mailbox::{Mailbox, fmin, widen};
 use crate::geometry::{TriangleMesh, TriangleTest};
-use crate::math::{Aabb, Hit, Ray, TravRay};
+use crate::math::{Aabb, Hit, Ray};
 use crate::trace::Intersector;
 use glam::Vec3;
 use std::marker::PhantomData;
@@ -285,7 +285,7 @@ impl<T: TriangleTest> Grid2<T> {
     }
 
     #[inline(always)]
-    fn trace_mb<const ANY_HIT: bool, const MB: usize>(&self, r: &TravRay, t0: f32) -> Hit {
+    fn trace_mb<const ANY_HIT: bool, const MB: usize>(&self, r: &T::Ray1, t0: f32) -> Hit {
         let mut best = Hit::MISS;
         let mut tmax = r.tmax;
         let mut mb = Mailbox::<MB>::new();
@@ -344,7 +344,7 @@ impl<T: TriangleTest> Intersector for Grid2<T> {
         if !ray.is_valid() {
             return Hit::MISS;
         }
-        let r = TravRay::new(ray);
+        let r = T::setup(ray);
         let Some((t0, _)) = self.top.bounds.intersect(r.org, r.inv_dir, r.tmin, r.tmax) else {
             return Hit::MISS;
         };

@@ -23,8 +23,8 @@ use super::MAX_KD_DEPTH;
 use super::traverse::KD_MAILBOX;
 use crate::accel::mailbox::{T_DOWN, T_UP};
 use crate::geometry::TriangleTest;
+use crate::math::Hit;
 use crate::math::packet::{LANES, Packet8};
-use crate::math::{Hit, TravRay};
 use std::mem::MaybeUninit;
 use wide::f32x8;
 
@@ -80,7 +80,7 @@ impl<T: TriangleTest> KdTree<T> {
             return;
         }
         // The scalar setups, once per packet (the leaf test is the scalar one).
-        let trav: [TravRay; LANES] = std::array::from_fn(|l| p.trav(l));
+        let trav: [T::Ray1; LANES] = std::array::from_fn(|l| T::setup(&p.ray(l)));
         for (octant, lanes) in p.octant_groups(p.valid) {
             if self.mailbox {
                 self.trace8_octant::<ANY_HIT, KD_MAILBOX>(
@@ -100,7 +100,7 @@ impl<T: TriangleTest> KdTree<T> {
     fn trace8_octant<const ANY_HIT: bool, const MB: usize>(
         &self,
         p: &Packet8,
-        trav: &[TravRay; LANES],
+        trav: &[T::Ray1; LANES],
         octant: u8,
         lanes: u32,
         hits: &mut [Hit; LANES],

@@ -12,7 +12,7 @@ use super::{KdTree, MAX_KD_DEPTH};
 use crate::accel::mailbox::{Mailbox, fmax, fmin, widen};
 use crate::geometry::TriangleTest;
 use crate::math::packet::{LANES, Packet8};
-use crate::math::{Hit, Ray, TravRay};
+use crate::math::{Hit, Ray};
 use crate::trace::Intersector;
 use std::mem::MaybeUninit;
 
@@ -27,7 +27,7 @@ impl<T: TriangleTest> Intersector for KdTree<T> {
         if !ray.is_valid() {
             return Hit::MISS;
         }
-        let r = TravRay::new(ray);
+        let r = T::setup(ray);
         let Some((t0, t1)) = self.bounds.intersect(r.org, r.inv_dir, r.tmin, r.tmax) else {
             return Hit::MISS;
         };
@@ -57,7 +57,7 @@ impl<T: TriangleTest> KdTree<T> {
         start: u32,
         tnear: f32,
         tfar: f32,
-        r: &TravRay,
+        r: &T::Ray1,
         best: &mut Hit,
     ) {
         let mut tmax = if best.is_hit() { best.t } else { r.tmax };

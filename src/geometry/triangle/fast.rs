@@ -3,8 +3,8 @@
 //! two triangles' rounded edge functions).
 
 use super::{TriangleTest, ids_of, lane, pad_mask, soa};
-use crate::math::TravRay;
 use crate::math::packet::Packet8;
+use crate::math::{Ray, TravRay};
 use glam::Vec3;
 use wide::{f32x4, f32x8};
 
@@ -29,9 +29,15 @@ pub struct FastBlock {
 impl TriangleTest for Fast {
     const NAME: &'static str = "fast";
     type Block = FastBlock;
+    type Ray1 = FastRay;
+
+    #[inline(always)]
+    fn setup(ray: &Ray) -> FastRay {
+        FastRay(TravRay::new(ray))
+    }
 
     #[inline]
-    fn intersect(r: &TravRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
+    fn intersect(r: &FastRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
         let e1 = p[1] - p[0];
         let e2 = p[2] - p[0];
         let pv = r.dir.cross(e2);
@@ -69,7 +75,7 @@ impl TriangleTest for Fast {
 
     #[inline(always)]
     fn intersect_block(
-        r: &TravRay,
+        r: &FastRay,
         b: &FastBlock,
         tmax: f32,
     ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
@@ -138,5 +144,17 @@ impl TriangleTest for Fast {
             & t.simd_ge(p.tmin)
             & t.simd_le(tmax);
         (ok.to_bitmask() & active, t, u, v)
+    }
+}
+
+/// Möller–Trumbore's per-ray setup: none beyond the traversal's.
+#[derive(Clone, Copy, Debug)]
+pub struct FastRay(pub TravRay);
+
+impl std::ops::Deref for FastRay {
+    type Target = TravRay;
+    #[inline(always)]
+    fn deref(&self) -> &TravRay {
+        &self.0
     }
 }

@@ -9,6 +9,15 @@
 //!   in f64 when one is exactly zero), so a ray through a shared edge or vertex
 //!   hits at least one of the triangles. Leaf blocks keep the exact vertices.
 //!
+//! Each test owns its per-ray setup ([`TriangleTest::Ray1`], as Embree's
+//! `WoopPrecalculations1`): [`TravRay`] holds only what the node tests
+//! need, and the watertight test adds its axis permutation and shear
+//! ([`WatertightRay`]). Measured when the shear moved out of `TravRay`
+//! (bunny, bvh4 single rays, 2 threads, two interleaved runs): 0.99-1.09x
+//! with the fast test, 0.94-1.06x with the watertight one: no change
+//! beyond noise (the compiler had already dropped the unused shear from
+//! the fast kernels once inlined); the point is the layout.
+//!
 //! Both return `t, u, v` as the protocol defines them: the hit point is
 //! `(1-u-v) p0 + u p1 + v p2`, and a hit counts when `tmin <= t <= tmax`.
 //! Both sides of a triangle are hit; a zero-area triangle is never hit and
@@ -17,13 +26,13 @@
 mod fast;
 mod watertight;
 
-use crate::math::TravRay;
 use crate::math::packet::Packet8;
+use crate::math::{Ray, TravRay};
 use glam::Vec3;
 use wide::{f32x4, f32x8};
 
-pub use fast::{Fast, FastBlock};
-pub use watertight::{ExactBlock, Watertight};
+pub use fast::{Fast, FastBlock, FastRay};
+pub use watertight::{ExactBlock, Watertight, WatertightRay};
 
 /// The id of a padding lane in a block.
 pub const NO_PRIM: u32 = u32::MAX;
@@ -35,9 +44,16 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
     const NAME: &'static str;
     /// Four triangles in SoA, laid out for this test.
     type Block: Copy + Send + Sync + std::fmt::Debug;
+    /// The test's per-ray setup, computed once per ray before a traversal
+    /// (as Embree's `WoopPrecalculations1`): the traversal's node setup
+    /// ([`TravRay`], reached through `Deref`) and whatever the test adds.
+    type Ray1: Copy + std::fmt::Debug + std::ops::Deref<Target = TravRay>;
+
+    /// The setup of one ray.
+    fn setup(ray: &Ray) -> Self::Ray1;
 
     /// Intersect one triangle; `Some((t, u, v))` when `r.tmin <= t <= tmax`.
-    fn intersect(r: &TravRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)>;
+    fn intersect(r: &Self::Ray1, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)>;
 
     /// Pack up to 4 triangles (fewer are padded with lanes that never hit).
     fn make_block(tris: &[([Vec3; 3], u32)]) -> Self::Block;
@@ -51,7 +67,7 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
     /// Intersect the 4 triangles of a block: a bitmask of the lanes hit with
     /// `r.tmin <= t <= tmax`, and per lane `t, u, v`.
     fn intersect_block(
-        r: &TravRay,
+        r: &Self::Ray1,
         b: &Self::Block,
         tmax: f32,
     ) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
@@ -70,7 +86,11 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
 
     /// The closest hit in a block, if any (ties go to the lower triangle number).
     #[inline(always)]
-    fn closest_in_block(r: &TravRay, b: &Self::Block, tmax: f32) -> Option<(f32, u32, f32, f32)> {
+    fn closest_in_block(
+        r: &Self::Ray1,
+        b: &Self::Block,
+        tmax: f32,
+    ) -> Option<(f32, u32, f32, f32)> {
         let (mut mask, t, u, v) = Self::intersect_block(r, b, tmax);
         let mut best: Option<(f32, u32, f32, f32)> = None;
         while mask != 0 {
@@ -136,19 +156,19 @@ mod tests {
     }
 
     fn both(ray: Ray, p: [Vec3; 3]) -> [Option<(f32, f32, f32)>; 4] {
-        let r = TravRay::new(&ray);
+        let (rf, rw) = (Fast::setup(&ray), Watertight::setup(&ray));
         let fb = Fast::make_block(&[(p, 7)]);
         let wb = Watertight::make_block(&[(p, 7)]);
         let blk = |m: u32, t: [f32; 4], u: [f32; 4], v: [f32; 4]| {
             (m & 1 != 0).then_some((t[0], u[0], v[0]))
         };
-        let (m, t, u, v) = Fast::intersect_block(&r, &fb, ray.tmax);
+        let (m, t, u, v) = Fast::intersect_block(&rf, &fb, ray.tmax);
         let f4 = blk(m, t, u, v);
-        let (m, t, u, v) = Watertight::intersect_block(&r, &wb, ray.tmax);
+        let (m, t, u, v) = Watertight::intersect_block(&rw, &wb, ray.tmax);
         let w4 = blk(m, t, u, v);
         [
-            Fast::intersect(&r, p, ray.tmax),
-            Watertight::intersect(&r, p, ray.tmax),
+            Fast::intersect(&rf, p, ray.tmax),
+            Watertight::intersect(&rw, p, ray.tmax),
             f4,
             w4,
         ]
@@ -303,7 +323,7 @@ mod tests {
                 0.0,
                 f32::INFINITY,
             );
-            let r = TravRay::new(&ray);
+            let r = Watertight::setup(&ray);
             let hit = Watertight::intersect(&r, a, f32::INFINITY).is_some()
                 || Watertight::intersect(&r, b, f32::INFINITY).is_some();
             let ray2 = Ray::new(
@@ -312,7 +332,7 @@ mod tests {
                 0.0,
                 f32::INFINITY,
             );
-            let r2 = TravRay::new(&ray2);
+            let r2 = Watertight::setup(&ray2);
             let hit2 = Watertight::intersect(&r2, a, f32::INFINITY).is_some()
                 && Watertight::intersect(&r2, b, f32::INFINITY).is_some();
             assert!(
@@ -336,10 +356,11 @@ mod tests {
             0.0,
             f32::INFINITY,
         );
-        let r = TravRay::new(&ray);
-        let (m, ..) = Fast::intersect_block(&r, &Fast::make_block(&[]), f32::INFINITY);
+        let (m, ..) =
+            Fast::intersect_block(&Fast::setup(&ray), &Fast::make_block(&[]), f32::INFINITY);
         assert_eq!(m, 0);
-        let (m, ..) = Watertight::intersect_block(&r, &Watertight::make_block(&[]), f32::INFINITY);
+        let rw = Watertight::setup(&ray);
+        let (m, ..) = Watertight::intersect_block(&rw, &Watertight::make_block(&[]), f32::INFINITY);
         assert_eq!(m, 0);
     }
 }

@@ -3,8 +3,8 @@
 //! is exactly zero); leaf blocks keep the exact vertices.
 
 use super::{TriangleTest, ids_of, lane, pad_mask, soa};
-use crate::math::TravRay;
 use crate::math::packet::Packet8;
+use crate::math::{Ray, TravRay};
 use glam::Vec3;
 use wide::{f32x4, f32x8};
 
@@ -29,7 +29,13 @@ pub struct ExactBlock {
 
 /// The scalar watertight test, on corners already translated to the ray origin.
 #[inline]
-fn watertight_rel(r: &TravRay, a: Vec3, b: Vec3, c: Vec3, tmax: f32) -> Option<(f32, f32, f32)> {
+fn watertight_rel(
+    r: &WatertightRay,
+    a: Vec3,
+    b: Vec3,
+    c: Vec3,
+    tmax: f32,
+) -> Option<(f32, f32, f32)> {
     let [kx, ky, kz] = r.k;
     let s = r.shear;
     let ax = a[kx] - s.x * a[kz];
@@ -70,9 +76,15 @@ fn watertight_rel(r: &TravRay, a: Vec3, b: Vec3, c: Vec3, tmax: f32) -> Option<(
 impl TriangleTest for Watertight {
     const NAME: &'static str = "watertight";
     type Block = ExactBlock;
+    type Ray1 = WatertightRay;
+
+    #[inline(always)]
+    fn setup(ray: &Ray) -> WatertightRay {
+        WatertightRay::new(ray)
+    }
 
     #[inline]
-    fn intersect(r: &TravRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
+    fn intersect(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
         watertight_rel(r, p[0] - r.org, p[1] - r.org, p[2] - r.org, tmax)
     }
 
@@ -96,7 +108,7 @@ impl TriangleTest for Watertight {
 
     #[inline(always)]
     fn intersect_block(
-        r: &TravRay,
+        r: &WatertightRay,
         b: &ExactBlock,
         tmax: f32,
     ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
@@ -198,7 +210,9 @@ impl TriangleTest for Watertight {
         while rest != 0 {
             let l = rest.trailing_zeros() as usize;
             rest &= rest - 1;
-            if let Some((tl, ul, vl)) = Self::intersect(&p.trav(l), tri, tmax.as_array()[l]) {
+            if let Some((tl, ul, vl)) =
+                Self::intersect(&WatertightRay::new(&p.ray(l)), tri, tmax.as_array()[l])
+            {
                 mask |= 1 << l;
                 t.as_mut_array()[l] = tl;
                 u.as_mut_array()[l] = ul;
@@ -206,5 +220,54 @@ impl TriangleTest for Watertight {
             }
         }
         (mask, t, u, v)
+    }
+}
+
+/// The watertight test's per-ray setup (Woop, Benthin, Wald 2013): the
+/// traversal's, plus the permutation of the axes that makes `kz` the axis
+/// of the largest direction component (`kx`, `ky` swapped when it is
+/// negative, to keep the winding) and the shear `(d[kx]/d[kz],
+/// d[ky]/d[kz], 1/d[kz])`.
+#[derive(Clone, Copy, Debug)]
+pub struct WatertightRay {
+    /// The traversal's setup.
+    pub trav: TravRay,
+    /// `[kx, ky, kz]`.
+    pub k: [usize; 3],
+    /// `(Sx, Sy, Sz)`.
+    pub shear: Vec3,
+}
+
+impl WatertightRay {
+    /// The setup of `ray`.
+    #[inline]
+    pub fn new(ray: &Ray) -> Self {
+        let d = ray.dir;
+        let a = d.abs();
+        let kz = if a.x >= a.y && a.x >= a.z {
+            0
+        } else if a.y >= a.z {
+            1
+        } else {
+            2
+        };
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        WatertightRay {
+            trav: TravRay::new(ray),
+            k: [kx, ky, kz],
+            shear: Vec3::new(d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]),
+        }
+    }
+}
+
+impl std::ops::Deref for WatertightRay {
+    type Target = TravRay;
+    #[inline(always)]
+    fn deref(&self) -> &TravRay {
+        &self.trav
     }
 }
