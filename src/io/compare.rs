@@ -382,15 +382,7 @@ pub fn compare_answers(a: &Answer, b: &Answer) -> Result<Comparison> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn hit(t: f32, prim: u32) -> Hit {
-        Hit {
-            t,
-            prim,
-            u: 0.25,
-            v: 0.5,
-        }
-    }
+    use crate::io::rays::tests::hit;
 
     #[test]
     fn agreement_rule() {

@@ -364,11 +364,12 @@ pub fn write_answer(path: &Path, answer: &Answer) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use std::io;
 
-    fn hit(t: f32, prim: u32) -> Hit {
+    /// A hit at `t` on `prim` (the tests' fixture, shared with io::compare's).
+    pub(crate) fn hit(t: f32, prim: u32) -> Hit {
         Hit {
             t,
             prim,
