@@ -2,8 +2,8 @@
 //! by index, shapes in one array per kind, meshes concatenated into one
 //! [`TriangleMesh`]), and around it:
 //!
-//! - [`format`]: the TOML scene file as written;
-//! - [`load`]: the file checked and resolved into a [`Scene`] ([`load()`],
+//! - [`format`](mod@format): the TOML scene file as written;
+//! - [`load`](mod@load): the file checked and resolved into a [`Scene`] ([`load()`],
 //!   [`parse`]), errors naming the file and the line;
 //! - [`settings`]: the `[render]` and `[film]` settings (sampler, filter,
 //!   adaptive sampling, encoding), which the renderer reads;

@@ -7,9 +7,9 @@
 //! unknown material and texture names, out-of-range values and unreadable
 //! meshes through the spans kept with the values ([`toml::Spanned`]).
 //!
-//! One file per part of the scene file: [`render`] (`[render]`, `[film]`),
-//! [`camera`] (`[camera]`), [`lights`] (`[[lights]]`, `[background]`),
-//! [`materials`] (`[textures]`, `[materials]`), [`shapes`] (`[[shapes]]`).
+//! One file per part of the scene file: `render` (`[render]`, `[film]`),
+//! `camera` (`[camera]`), `lights` (`[[lights]]`, `[background]`),
+//! `materials` (`[textures]`, `[materials]`), `shapes` (`[[shapes]]`).
 
 mod camera;
 mod lights;
