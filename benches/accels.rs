@@ -24,7 +24,8 @@ use strahl::accel::{BuildOptions, Bvh4};
 use strahl::geometry::{TriangleMesh, Watertight};
 use strahl::io::rays::Answer;
 use strahl::io::raysets::{SET_NAMES, StandardSets};
-use strahl::measure::bench::{MeshSpec, make_sets};
+use strahl::measure::bench::make_sets;
+use strahl::measure::mesh::MeshSpec;
 use support::{RunSet, single};
 
 /// Pixels per side of the primary set (the other sets follow from it).

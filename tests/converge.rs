@@ -5,7 +5,7 @@ use clap::Parser;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 use strahl::cli::{Cli, run};
-use strahl::measure::converge::{self, ConvergeOptions as ConvergeArgs};
+use strahl::measure::converge::{self, ConvergeOptions};
 use strahl::render::film::Film;
 
 /// A fresh, empty directory path under the system's temp dir (not made).
@@ -28,8 +28,8 @@ fn scene_file(dir: &Path) -> PathBuf {
     p
 }
 
-fn small_args(scene: &Path, out: &Path) -> ConvergeArgs {
-    let mut a = ConvergeArgs::new(scene, out);
+fn small_args(scene: &Path, out: &Path) -> ConvergeOptions {
+    let mut a = ConvergeOptions::new(scene, out);
     a.samplers = "jitter,random".into();
     a.spp_series = "1,2,4".into();
     a.reference_spp = 64;
@@ -281,7 +281,7 @@ fn imgdiff_of_images() {
 #[test]
 fn tradeoffs_on_a_small_mesh() {
     let out = tmp("tradeoffs");
-    let spec = strahl::measure::bench::MeshSpec {
+    let spec = strahl::measure::mesh::MeshSpec {
         name: "icosphere2".into(),
         mesh: strahl::geometry::procedural::icosphere(2, 1.0),
         view: Default::default(),

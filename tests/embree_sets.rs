@@ -21,7 +21,8 @@ use strahl::io::compare::compare_answers;
 use strahl::io::rays::{Answer, RayKind};
 use strahl::io::raysets::View;
 use strahl::math::Hit;
-use strahl::measure::bench::{coherent, load_mesh, make_sets};
+use strahl::measure::bench::{coherent, make_sets};
+use strahl::measure::mesh::load_mesh;
 
 fn check(label: &str, mesh: &TriangleMesh, view: &View, res: usize) {
     let engine = Engine::build(
@@ -75,7 +76,7 @@ fn procedural_meshes_agree_with_embree() {
     }
 }
 
-fn shared(name: &str) -> Option<strahl::measure::bench::MeshSpec> {
+fn shared(name: &str) -> Option<strahl::measure::mesh::MeshSpec> {
     let path = format!("{}/../shared/meshes/{name}", env!("CARGO_MANIFEST_DIR"));
     if !std::path::Path::new(&path).exists() {
         eprintln!("skipping: {path} not found (../shared is absent)");

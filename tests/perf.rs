@@ -6,9 +6,7 @@
 
 use clap::Parser;
 use std::path::{Path, PathBuf};
-use strahl::measure::perf::{
-    self, Figure, Output, PerfOptions as PerfArgs, Results, Status, Suite,
-};
+use strahl::measure::perf::{self, Figure, Output, PerfOptions, Results, Status, Suite};
 
 /// A fresh scratch folder for one test.
 fn scratch(name: &str) -> PathBuf {
@@ -186,7 +184,7 @@ fn quick_suite_writes_results_report_and_plot() {
     let name = slow.cases[0].case.clone();
     perf::save_results(&o.result("tight"), &tight).unwrap();
     perf::save_results(&o.result("slow"), &slow).unwrap();
-    let mut args = PerfArgs::new(&dir);
+    let mut args = PerfOptions::new(&dir);
     args.from = Some("slow".into());
     args.against = Some("tight".into());
     assert_eq!(perf::run(args).unwrap(), 1);
@@ -199,7 +197,7 @@ fn quick_suite_writes_results_report_and_plot() {
     let mut near = tight.clone();
     near.cases[0].ratio = fig(0.99 * m, 0.99 * 0.995 * m, 0.99 * 1.005 * m);
     perf::save_results(&o.result("near"), &near).unwrap();
-    let mut args = PerfArgs::new(&dir);
+    let mut args = PerfOptions::new(&dir);
     args.from = Some("near".into());
     args.against = Some("tight".into());
     assert_eq!(perf::run(args).unwrap(), 0);

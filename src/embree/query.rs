@@ -39,13 +39,7 @@ crate::named_enum!(EmbreeMode, "embree mode", [
     Stream => "stream",
 ]);
 
-impl EmbreeMode {
-    /// The mode's name, the same as [`EmbreeMode::name`] (for the callers that
-    /// say `as_str`: `strahl bench --vs embree`, `strahl trace --engine embree`).
-    pub fn as_str(self) -> &'static str {
-        self.name()
-    }
-}
+impl EmbreeMode {}
 
 impl EmbreeScene {
     /// The closest hit of every ray, written to `out[i]` for `rays[i]`.

@@ -11,8 +11,6 @@ use crate::io::raysets::{StandardSets, View, primary_rays, sets_from_primary_hit
 use crate::math::Hit;
 use crate::measure::{Stats, isa, time};
 
-pub use crate::measure::mesh::{DEFAULT_MESH, MeshSpec, load_mesh};
-
 /// The standard sets of a mesh at `res` x `res`, made with `engine`'s hits.
 pub fn make_sets(engine: &Engine, view: &View, res: usize) -> StandardSets {
     let primary = primary_rays(engine.mesh, view, res, res);
@@ -225,7 +223,7 @@ pub mod vs_embree {
                 } else {
                     "default".into()
                 },
-                mode: m.as_str().into(),
+                mode: m.name().into(),
                 run: Box::new(move |name, set, ans| match ans {
                     Answer::Hits(h) => scene.intersect(&set.rays, m, super::coherent(name), h),
                     Answer::Occl(o) => scene.occluded(&set.rays, m, super::coherent(name), o),

@@ -654,8 +654,10 @@ mod tests {
         crate::scene::load(&p).unwrap()
     }
 
-    /// Packets of camera rays (coherent) and of random rays give, lane by
-    /// lane, the single-ray answers, for the closest hit bit for bit.
+    /// Camera rays (coherent) and random rays: the single-ray kernel gives
+    /// brute force's answers, and packets (lane by lane) and the stream's
+    /// batch kernel (every policy) give the single-ray answers, the closest
+    /// hit bit for bit.
     fn packets_agree<const M: bool, const S: bool, const B: bool, const P: bool>(sc: &Scene) {
         let accel = SceneAccel::build(sc).unwrap();
         let g = SceneGeom::<M, S, B, P> {
@@ -682,6 +684,7 @@ mod tests {
             let d = rng.point_in(Vec3::splat(-1.0), Vec3::splat(1.0));
             rays.push(Ray::new(o, d, 0.0, rng.range(1.0, 40.0)));
         }
+        let mut hits = 0;
         for r8 in rays.chunks(LANES) {
             let p = Packet8::new(r8);
             let mut h = [Hit::MISS; LANES];
@@ -690,11 +693,92 @@ mod tests {
             g.trace8::<true>(&p, &mut o);
             for (l, r) in r8.iter().enumerate() {
                 let want = g.trace1::<false>(r);
+                // The single-ray kernel against every primitive, one by one.
+                let oracle = brute::<M, S, B, P>(&accel, sc, r);
+                assert_eq!(want.prim, oracle.prim, "{r:?}");
+                assert_eq!(want.t.to_bits(), oracle.t.to_bits(), "{r:?}");
+                assert_eq!(g.trace1::<true>(r).is_hit(), oracle.is_hit(), "{r:?}");
                 assert_eq!(h[l].prim, want.prim, "{r:?}");
                 assert_eq!(h[l].t.to_bits(), want.t.to_bits(), "{r:?}");
-                assert_eq!(o[l].is_hit(), g.trace1::<true>(r).is_hit(), "{r:?}");
+                assert_eq!(o[l].is_hit(), want.is_hit(), "{r:?}");
+                hits += want.is_hit() as usize;
             }
         }
+        assert!(hits > rays.len() / 4, "{hits} of {} rays hit", rays.len());
+        // Whole wavefronts through the stream's batch kernel, every policy.
+        let mut arena = Bump::new();
+        for &policy in StreamPolicy::ALL {
+            let mut q = Query {
+                arena: &mut arena,
+                policy,
+            };
+            let n = rays.len();
+            let (mut h, mut surf, mut occl) =
+                (vec![Hit::MISS; n], vec![Surf::MISS; n], vec![false; n]);
+            g.closest(&mut q, &rays, false, &mut h, &mut surf);
+            g.occluded(&mut q, &rays, false, &mut vec![Hit::MISS; n], &mut occl);
+            for (i, r) in rays.iter().enumerate() {
+                let want = g.trace1::<false>(r);
+                assert_eq!(h[i].prim, want.prim, "{policy}: {r:?}");
+                assert_eq!(h[i].t.to_bits(), want.t.to_bits(), "{policy}: {r:?}");
+                assert_eq!(surf[i].prim, want.prim, "{policy}: {r:?}");
+                assert_eq!(occl[i], want.is_hit(), "{policy}: {r:?}");
+            }
+        }
+    }
+
+    /// The closest hit by testing every primitive of every layer the
+    /// geometry has, in the tracer's order: triangles, then spheres, boxes
+    /// (each below the hit so far; within a layer, equal `t` to the lower
+    /// index) and planes one after the other.
+    fn brute<const M: bool, const S: bool, const B: bool, const P: bool>(
+        a: &SceneAccel,
+        sc: &Scene,
+        r: &Ray,
+    ) -> Hit {
+        let mut best = if M {
+            crate::trace::brute::Brute::<Watertight>::new(&sc.mesh).first_hit(r)
+        } else {
+            Hit::MISS
+        };
+        fn layer<T: Shape>(prims: &[T], base: u32, r: &Ray, best: &mut Hit) {
+            let tmax = r.tmax.min(best.t);
+            let mut found: Option<(f32, u32)> = None;
+            for (i, s) in prims.iter().enumerate() {
+                if let Some(t) = s.hit(r, found.map_or(tmax, |f| f.0))
+                    && found.is_none_or(|f| t < f.0)
+                {
+                    found = Some((t, i as u32));
+                }
+            }
+            if let Some((t, i)) = found {
+                *best = Hit {
+                    t,
+                    prim: base + i,
+                    u: 0.0,
+                    v: 0.0,
+                };
+            }
+        }
+        if S {
+            layer(&a.spheres.prims, a.sphere_base, r, &mut best);
+        }
+        if B {
+            layer(&a.boxes.prims, a.box_base, r, &mut best);
+        }
+        if P {
+            for (k, plane) in a.planes.iter().enumerate() {
+                if let Some(h) = plane.intersect(r, r.tmax.min(best.t)) {
+                    best = Hit {
+                        t: h.t,
+                        prim: a.plane_base + k as u32,
+                        u: 0.0,
+                        v: 0.0,
+                    };
+                }
+            }
+        }
+        best
     }
 
     #[test]

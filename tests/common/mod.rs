@@ -246,9 +246,9 @@ pub fn shared_file(suite: &str, rel: &str) -> Option<PathBuf> {
 }
 
 /// The Stanford bunny of ../shared/meshes with its view, or a visible skip.
-pub fn bunny(suite: &str) -> Option<strahl::measure::bench::MeshSpec> {
+pub fn bunny(suite: &str) -> Option<strahl::measure::mesh::MeshSpec> {
     let p = shared_file(suite, "meshes/stanford-bunny.obj")?;
-    Some(strahl::measure::bench::load_mesh(p.to_str().unwrap()).unwrap())
+    Some(strahl::measure::mesh::load_mesh(p.to_str().unwrap()).unwrap())
 }
 
 // ------------------------------------------------------------ proptest
