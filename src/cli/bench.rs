@@ -4,12 +4,12 @@
 //! instead.
 
 use super::{AccelArgs, check_res, named};
-use crate::accel::registry::{AccelKind, Engine, Mode};
-use crate::io::raysets::{DEFAULT_RESOLUTION, SET_NAMES};
+use crate::accel::registry::{AccelKind, Engine, Mode, TriKind};
+use crate::io::raysets::{DEFAULT_RESOLUTION, SET_NAMES, read_standard_sets};
 use crate::measure::bench;
 use crate::measure::mesh::{DEFAULT_MESH, load_mesh};
 use crate::measure::tradeoff::{self, TradeoffOptions};
-use crate::measure::{Table, cpu_model, isa};
+use crate::measure::{Band, Table, cpu_model, isa, wait_idle};
 use crate::trace::driver::with_threads;
 use crate::trace::stream::StreamPolicy;
 use crate::{Error, Result};
@@ -33,9 +33,19 @@ pub struct BenchArgs {
     /// memory per triangle and Mrays/s per set, with the best one named.
     #[arg(long)]
     pub compare_accels: bool,
-    /// Timed passes per set (after one warm-up); the median is reported.
-    #[arg(long, default_value_t = 5)]
+    /// Timed passes per set (after one warm-up), interleaved across engines; the median
+    /// is reported, and against Embree the median and quartiles of the per-pass ratio.
+    #[arg(long, default_value_t = 7)]
     pub passes: usize,
+    /// Read the four sets from DIR/NAME.{primary,shadow,diffuse,random}.rays (the protocol's
+    /// ray files, e.g. written by another program) instead of making them; NAME is the mesh's
+    /// name (the OBJ file's stem, or the builtin's).
+    #[arg(long, value_name = "DIR")]
+    pub rays: Option<PathBuf>,
+    /// Before measuring, wait up to this many seconds for the one-minute load average to fall
+    /// below 0.3; the load seen is printed either way.
+    #[arg(long, default_value_t = 0.0, value_name = "SECS")]
+    pub idle_wait: f64,
     /// Resolution of the primary set (the protocol uses 1024).
     #[arg(long, default_value_t = DEFAULT_RESOLUTION)]
     pub res: usize,
@@ -67,14 +77,59 @@ pub struct BenchArgs {
     /// Embree: build quality high instead of medium.
     #[arg(long)]
     pub embree_high: bool,
-    /// Embree: the robust scene flag (watertight, tmin handling).
-    #[arg(long)]
-    pub embree_robust: bool,
+    /// With --vs embree: the accuracy pairs to measure: `fast` (strahl's fast test against
+    /// Embree's default scene), `watertight` (strahl's watertight test against Embree with
+    /// RTC_SCENE_FLAG_ROBUST), or `both` (default). --triangle is then ignored.
+    #[arg(long, value_parser = named::<Pairs>(), default_value = "both")]
+    pub pairs: Pairs,
     /// Write the tracer's trade-offs into DIR instead: the fast against the watertight
     /// triangle test (hole rate on closed meshes against Mrays/s) and the BVH builders (SAH
     /// cost and Mrays/s against build time), as CSV, JSON and a PNG plot each.
     #[arg(long, value_name = "DIR")]
     pub tradeoffs: Option<PathBuf>,
+}
+
+/// Which accuracy pairs `strahl bench --vs embree` measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pairs {
+    /// Both pairs, one after the other.
+    Both,
+    /// strahl's fast (Möller–Trumbore) test against Embree's default scene.
+    Fast,
+    /// strahl's watertight test against Embree with `RTC_SCENE_FLAG_ROBUST`.
+    Watertight,
+}
+
+crate::named_enum!(Pairs, "accuracy pair", [
+    Both => "both",
+    Fast => "fast",
+    Watertight => "watertight",
+]);
+
+impl Pairs {
+    /// The pairs as (strahl's triangle test, Embree's robust flag).
+    fn list(self) -> Vec<(TriKind, bool)> {
+        match self {
+            Pairs::Both => vec![(TriKind::Fast, false), (TriKind::Watertight, true)],
+            Pairs::Fast => vec![(TriKind::Fast, false)],
+            Pairs::Watertight => vec![(TriKind::Watertight, true)],
+        }
+    }
+}
+
+/// One group of engines measured together: strahl's engines with one
+/// triangle test and, against Embree, the Embree scene of the same
+/// accuracy class.
+struct Group<'m> {
+    tri: TriKind,
+    engines: Vec<Engine<'m>>,
+    labels: Vec<String>,
+    #[cfg(embree)]
+    embree: Option<crate::embree::EmbreeScene>,
+    #[cfg(not(embree))]
+    embree: Option<std::convert::Infallible>,
+    /// The Embree flag of the pair (`robust` or `default`).
+    embree_flags: &'static str,
 }
 
 /// Run `strahl bench` (or, with `--tradeoffs`, the trade-off study).
@@ -89,6 +144,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     }
     if a.passes == 0 || a.passes > 1000 {
         return Err(Error::invalid("--passes must be in 1..=1000"));
+    }
+    if !(0.0..=86_400.0).contains(&a.idle_wait) {
+        return Err(Error::invalid("--idle-wait must be in 0..=86400 seconds"));
     }
     if let Some(dir) = &a.tradeoffs {
         let o = TradeoffOptions {
@@ -139,219 +197,341 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             kinds.push(*k);
         }
     }
+    let mut labels: Vec<String> = kinds.iter().map(|_| String::new()).collect();
+    for v in &a.variant {
+        kinds.push(kinds[0]);
+        labels.push(v.clone());
+    }
+    // Read the ray files first: a bad file fails before any build.
+    let file_sets = match &a.rays {
+        Some(dir) => Some(read_standard_sets(dir, &spec.name)?),
+        None => None,
+    };
+    let pairs: Vec<(TriKind, Option<bool>)> = if vs_embree {
+        a.pairs
+            .list()
+            .into_iter()
+            .map(|(t, r)| (t, Some(r)))
+            .collect()
+    } else {
+        vec![(a.accel.triangle, None)]
+    };
     let emit = |v: &dyn erased::Json| {
         if a.json {
             println!("{}", v.json());
         }
     };
     with_threads(threads, || -> Result<i32> {
+        let (load, waited) = wait_idle(0.3, a.idle_wait);
+        let load_text = match load {
+            Some(l) if waited >= 1.0 => format!("load average {l:.2} after waiting {waited:.0} s"),
+            Some(l) => format!("load average {l:.2}"),
+            None => "load average unknown".into(),
+        };
         if !a.json {
             println!(
-                "strahl bench: {} ({} triangles, loaded in {:.2} s), {threads} threads, CPU {}, SIMD {}",
+                "strahl bench: {} ({} triangles, loaded in {:.2} s), {threads} threads, CPU {}, SIMD {}, {load_text}",
                 spec.name,
                 spec.mesh.len(),
                 spec.load_secs,
                 cpu_model(),
                 isa()
             );
+        } else {
+            println!(
+                "{}",
+                serde_json::json!({"mesh": spec.name, "machine": true, "threads": threads,
+                    "cpu": cpu_model(), "isa": isa(), "load_average": load, "idle_wait_s": waited})
+            );
         }
-        let mut engines = Vec::new();
         let mut builds = Table::new(&[
             "engine", "accel", "triangle", "builder", "build ms", "Mtris/s", "nodes", "node B",
             "leaf B", "B/tri", "SAH",
         ]);
-        let mut labels: Vec<String> = kinds.iter().map(|_| String::new()).collect();
-        let mut kinds = kinds.clone();
-        for v in &a.variant {
-            kinds.push(kinds[0]);
-            labels.push(v.clone());
-        }
-        for (&k, label) in kinds.iter().zip(&labels) {
-            let mut e = Engine::build(&spec.mesh, k, a.accel.triangle, &opts)?;
-            if let Some(n) = a.single_below {
-                e.set_single_below(n);
-            }
-            e.stream_policy = a.stream_policy;
-            e.set_packet_interval(!a.no_packet_interval);
-            apply_variant(&mut e, label)?;
-            let bl = bench::build_line(&spec.name, &e, &opts, threads);
-            emit(&bl);
-            builds.row(vec![
-                "strahl".into(),
-                bl.accel.clone(),
-                bl.triangle.clone(),
-                bl.builder.clone(),
-                format!("{:.1}", bl.build_ms),
-                format!("{:.2}", spec.mesh.len() as f64 / bl.build_ms / 1e3),
-                bl.nodes.to_string(),
-                bl.node_bytes.to_string(),
-                bl.leaf_bytes.to_string(),
-                format!("{:.1}", bl.bytes_per_tri),
-                format!("{:.2}", bl.sah_cost),
-            ]);
-            engines.push(e);
-        }
-        #[cfg(embree)]
-        let embree_scene = if vs_embree {
-            let eo = super::embree_options(a.embree_high, a.embree_robust, threads);
-            let (scene, secs) =
-                crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
-            let scene = scene?;
-            let bytes = scene.memory_bytes();
-            let bl = bench::BuildLine {
-                mesh: spec.name.clone(),
-                accel: "embree".into(),
-                triangle: if eo.robust {
-                    "robust".into()
+        let mut build_ratios = Table::new(&[
+            "pair",
+            "strahl",
+            "build ms",
+            "embree",
+            "build ms",
+            "embree ms / strahl ms",
+        ]);
+        let mut groups: Vec<Group> = Vec::new();
+        for &(tri, robust) in &pairs {
+            let mut g = Group {
+                tri,
+                engines: Vec::new(),
+                labels: labels.clone(),
+                embree: None,
+                embree_flags: if robust == Some(true) {
+                    "robust"
                 } else {
-                    "default".into()
+                    "default"
                 },
-                builder: eo.quality.name().into(),
-                threads,
-                triangles: spec.mesh.len(),
-                build_ms: secs * 1e3,
-                bvh2_ms: 0.0,
-                convert_ms: 0.0,
-                nodes: 0,
-                node_bytes: bytes,
-                leaf_bytes: 0,
-                bytes_per_tri: bytes as f64 / spec.mesh.len().max(1) as f64,
-                sah_cost: f32::NAN,
             };
-            emit(&bl);
-            builds.row(vec![
-                "embree".into(),
-                "bvh".into(),
-                bl.triangle.clone(),
-                bl.builder.clone(),
-                format!("{:.1}", bl.build_ms),
-                format!("{:.2}", spec.mesh.len() as f64 / bl.build_ms / 1e3),
-                "-".into(),
-                format!("{bytes} (all)"),
-                "-".into(),
-                format!("{:.1}", bl.bytes_per_tri),
-                "-".into(),
-            ]);
-            Some(scene)
-        } else {
-            None
-        };
+            for (&k, label) in kinds.iter().zip(&labels) {
+                let mut e = Engine::build(&spec.mesh, k, tri, &opts)?;
+                if let Some(n) = a.single_below {
+                    e.set_single_below(n);
+                }
+                e.stream_policy = a.stream_policy;
+                e.set_packet_interval(!a.no_packet_interval);
+                apply_variant(&mut e, label)?;
+                let bl = bench::build_line(&spec.name, &e, &opts, threads);
+                emit(&bl);
+                builds.row(vec![
+                    "strahl".into(),
+                    if label.is_empty() {
+                        bl.accel.clone()
+                    } else {
+                        format!("{} [{label}]", bl.accel)
+                    },
+                    bl.triangle.clone(),
+                    bl.builder.clone(),
+                    format!("{:.1}", bl.build_ms),
+                    format!("{:.2}", spec.mesh.len() as f64 / bl.build_ms / 1e3),
+                    bl.nodes.to_string(),
+                    bl.node_bytes.to_string(),
+                    bl.leaf_bytes.to_string(),
+                    format!("{:.1}", bl.bytes_per_tri),
+                    format!("{:.2}", bl.sah_cost),
+                ]);
+                g.engines.push(e);
+            }
+            #[cfg(embree)]
+            if let Some(robust) = robust {
+                let eo = super::embree_options(a.embree_high, robust, threads);
+                let (scene, secs) =
+                    crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
+                let scene = scene?;
+                let bytes = scene.memory_bytes();
+                let bl = bench::BuildLine {
+                    mesh: spec.name.clone(),
+                    accel: "embree".into(),
+                    triangle: g.embree_flags.into(),
+                    builder: eo.quality.name().into(),
+                    threads,
+                    triangles: spec.mesh.len(),
+                    build_ms: secs * 1e3,
+                    bvh2_ms: 0.0,
+                    convert_ms: 0.0,
+                    nodes: 0,
+                    node_bytes: bytes,
+                    leaf_bytes: 0,
+                    bytes_per_tri: bytes as f64 / spec.mesh.len().max(1) as f64,
+                    sah_cost: f32::NAN,
+                };
+                emit(&bl);
+                builds.row(vec![
+                    "embree".into(),
+                    "bvh".into(),
+                    bl.triangle.clone(),
+                    bl.builder.clone(),
+                    format!("{:.1}", bl.build_ms),
+                    format!("{:.2}", spec.mesh.len() as f64 / bl.build_ms / 1e3),
+                    "-".into(),
+                    format!("{bytes} (all)"),
+                    "-".into(),
+                    format!("{:.1}", bl.bytes_per_tri),
+                    "-".into(),
+                ]);
+                let s_ms = g.engines[0].info.build_secs() * 1e3;
+                build_ratios.row(vec![
+                    format!("{} / {}", tri.name(), g.embree_flags),
+                    format!("{} {}", g.engines[0].accel.name(), tri.name()),
+                    format!("{s_ms:.1}"),
+                    format!("embree {} {}", eo.quality.name(), g.embree_flags),
+                    format!("{:.1}", bl.build_ms),
+                    format!("{:.2}", bl.build_ms / s_ms),
+                ]);
+                g.embree = Some(scene);
+            }
+            groups.push(g);
+        }
         if !a.json {
             println!("\n{}", builds.markdown());
+            if vs_embree {
+                println!("build, strahl against embree:\n{}", build_ratios.markdown());
+            }
         }
-        let mut contenders = Vec::new();
-        for (e, label) in engines.iter().zip(&labels) {
-            for mode in bench::STRAHL_MODES {
-                if a.mode.is_empty() || a.mode.iter().any(|m| m.name() == *mode) {
-                    let mut c = bench::Contender::strahl(e, mode)?;
-                    if !label.is_empty() {
-                        c.mode = format!("{mode} [{label}]");
+        // The sets: from files, or made as `strahl rays` makes them (the
+        // watertight bvh4's hits), so that both give the same rays.
+        let sets = match file_sets {
+            Some(s) => s,
+            None => {
+                let made_by = groups
+                    .iter()
+                    .flat_map(|g| &g.engines)
+                    .find(|e| e.accel == AccelKind::Bvh4 && e.tri() == TriKind::Watertight);
+                match made_by {
+                    Some(e) => bench::make_sets(e, &spec.view, a.res),
+                    None => {
+                        let e = Engine::build(
+                            &spec.mesh,
+                            AccelKind::Bvh4,
+                            TriKind::Watertight,
+                            &crate::accel::BuildOptions::default(),
+                        )?;
+                        bench::make_sets(&e, &spec.view, a.res)
                     }
-                    contenders.push(c);
                 }
             }
-        }
-        #[cfg(embree)]
-        if let Some(scene) = &embree_scene {
-            contenders.extend(bench::vs_embree::contenders(scene));
-        }
-        // The sets are made with the first engine's hits (bvh4 by default).
-        let sets = bench::make_sets(&engines[0], &spec.view, a.res);
-        let mut summary = Table::new(&[
-            "set",
-            "rays",
-            "strahl best",
-            "Mrays/s",
-            "embree best",
-            "Mrays/s",
-            "ratio",
-            "agree",
-        ]);
-        for (name, set) in sets.iter() {
-            if !a.set.is_empty() && !a.set.iter().any(|s| s == name) {
-                continue;
-            }
-            let cs: Vec<&bench::Contender> = contenders
-                .iter()
-                .filter(|c| !(c.accel == "brute" && spec.mesh.len() * set.len() > 20_000_000_000))
-                .collect();
-            let results = bench::run_interleaved_refs(&cs, name, set, a.passes);
-            let mut table = Table::new(&[
-                "engine", "accel", "mode", "Mrays/s", "median s", "min s", "max s",
-            ]);
-            let mut lines = Vec::new();
-            for (c, (_, secs)) in cs.iter().zip(&results) {
-                let tl = c.line(&spec.name, name, threads, set.len(), secs);
-                emit(&tl);
-                table.row(vec![
-                    c.engine.clone(),
-                    c.accel.clone(),
-                    c.mode.clone(),
-                    format!("{:.2}", tl.mrays_per_s),
-                    format!("{:.4}", tl.seconds.median),
-                    format!("{:.4}", tl.seconds.min),
-                    format!("{:.4}", tl.seconds.max),
-                ]);
-                lines.push(tl);
-            }
-            if !a.json {
-                println!(
-                    "{name}: {} {} rays\n{}",
-                    set.len(),
-                    set.kind.name(),
-                    table.markdown()
-                );
-                if let Some(best) = lines
-                    .iter()
-                    .filter(|l| l.engine == "strahl")
-                    .max_by(|x, y| x.mrays_per_s.total_cmp(&y.mrays_per_s))
-                {
-                    println!(
-                        "best strahl on {name}: {} {} ({:.2} Mrays/s)\n",
-                        best.accel, best.mode, best.mrays_per_s
-                    );
-                }
-            }
-            let best = |engine: &str| {
-                lines
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, l)| l.engine == engine)
-                    .max_by(|x, y| x.1.mrays_per_s.total_cmp(&y.1.mrays_per_s))
-            };
-            if let (Some((si, sl)), Some((ei, el))) = (best("strahl"), best("embree")) {
-                let agree = crate::io::compare::compare_answers(&results[si].0, &results[ei].0)
-                    .map(|c| c.share())
-                    .unwrap_or(f64::NAN);
-                summary.row(vec![
-                    name.to_string(),
-                    set.len().to_string(),
-                    format!("{} {}", sl.accel, sl.mode),
-                    format!("{:.2}", sl.mrays_per_s),
-                    el.mode.clone(),
-                    format!("{:.2}", el.mrays_per_s),
-                    format!("{:.2}", sl.mrays_per_s / el.mrays_per_s),
-                    format!("{:.4}%", agree * 100.0),
-                ]);
-                if a.json {
-                    println!(
-                        "{}",
-                        serde_json::json!({"mesh": spec.name, "set": name, "summary": true,
-                            "strahl_best": format!("{} {}", sl.accel, sl.mode), "strahl_mrays_per_s": sl.mrays_per_s,
-                            "embree_best": el.mode, "embree_mrays_per_s": el.mrays_per_s,
-                            "ratio": sl.mrays_per_s / el.mrays_per_s, "agreement": agree, "threads": threads})
-                    );
-                }
-            }
+        };
+        let mut summaries = Vec::new();
+        for g in &groups {
+            summaries.push(bench_group(&a, &spec, g, &sets, threads, &emit)?);
         }
         if vs_embree && !a.json {
-            println!(
-                "strahl against embree ({threads} threads):\n{}",
-                summary.markdown()
-            );
+            for (g, summary) in groups.iter().zip(&summaries) {
+                println!(
+                    "strahl {} against embree {} ({threads} threads, {} interleaved passes; ratio: strahl / embree Mrays/s, median [quartiles] of the per-pass ratio):\n{}",
+                    g.tri.name(),
+                    g.embree_flags,
+                    a.passes,
+                    summary.markdown()
+                );
+            }
         }
         Ok(0)
     })?
+}
+
+/// Time one group's contenders on every selected set, print each set's
+/// table, and return the summary against Embree (empty without it).
+fn bench_group(
+    a: &BenchArgs,
+    spec: &crate::measure::mesh::MeshSpec,
+    g: &Group,
+    sets: &crate::io::raysets::StandardSets,
+    threads: usize,
+    emit: &dyn Fn(&dyn erased::Json),
+) -> Result<Table> {
+    let mut contenders = Vec::new();
+    for (e, label) in g.engines.iter().zip(&g.labels) {
+        for mode in bench::STRAHL_MODES {
+            if a.mode.is_empty() || a.mode.iter().any(|m| m.name() == *mode) {
+                let mut c = bench::Contender::strahl(e, mode)?;
+                if !label.is_empty() {
+                    c.mode = format!("{mode} [{label}]");
+                }
+                contenders.push(c);
+            }
+        }
+    }
+    #[cfg(embree)]
+    if let Some(scene) = &g.embree {
+        contenders.extend(bench::vs_embree::contenders(scene));
+    }
+    let mut summary = Table::new(&[
+        "set",
+        "rays",
+        "strahl best",
+        "Mrays/s",
+        "embree best",
+        "Mrays/s",
+        "ratio",
+        "single / single",
+        "agree",
+    ]);
+    for (name, set) in sets.iter() {
+        if !a.set.is_empty() && !a.set.iter().any(|s| s == name) {
+            continue;
+        }
+        let cs: Vec<&bench::Contender> = contenders
+            .iter()
+            .filter(|c| !(c.accel == "brute" && spec.mesh.len() * set.len() > 20_000_000_000))
+            .collect();
+        let results = bench::run_interleaved_refs(&cs, name, set, a.passes);
+        let mut table = Table::new(&[
+            "engine", "accel", "triangle", "mode", "Mrays/s", "median s", "min s", "max s",
+        ]);
+        let mut lines = Vec::new();
+        for (c, (_, secs)) in cs.iter().zip(&results) {
+            let tl = c.line(&spec.name, name, threads, set.len(), secs);
+            emit(&tl);
+            table.row(vec![
+                c.engine.clone(),
+                c.accel.clone(),
+                c.triangle.clone(),
+                c.mode.clone(),
+                format!("{:.2}", tl.mrays_per_s),
+                format!("{:.4}", tl.seconds.median),
+                format!("{:.4}", tl.seconds.min),
+                format!("{:.4}", tl.seconds.max),
+            ]);
+            lines.push(tl);
+        }
+        if !a.json {
+            println!(
+                "{name}: {} {} rays, strahl {}\n{}",
+                set.len(),
+                set.kind.name(),
+                g.tri.name(),
+                table.markdown()
+            );
+            if let Some(best) = lines
+                .iter()
+                .filter(|l| l.engine == "strahl")
+                .max_by(|x, y| x.mrays_per_s.total_cmp(&y.mrays_per_s))
+            {
+                println!(
+                    "best strahl on {name}: {} {} ({:.2} Mrays/s)\n",
+                    best.accel, best.mode, best.mrays_per_s
+                );
+            }
+        }
+        let best = |engine: &str, single: bool| {
+            lines
+                .iter()
+                .enumerate()
+                .filter(|(_, l)| l.engine == engine && (!single || l.mode == "single"))
+                .max_by(|x, y| x.1.mrays_per_s.total_cmp(&y.1.mrays_per_s))
+        };
+        // The per-pass ratio: pass i of the two contenders ran in the same round.
+        let ratio = |si: usize, ei: usize| {
+            let r: Vec<f64> = results[ei]
+                .1
+                .iter()
+                .zip(&results[si].1)
+                .map(|(e, s)| e / s)
+                .collect();
+            Band::of(&r)
+        };
+        if let (Some((si, sl)), Some((ei, el))) = (best("strahl", false), best("embree", false)) {
+            let agree = crate::io::compare::compare_answers(&results[si].0, &results[ei].0)
+                .map(|c| c.share())
+                .unwrap_or(f64::NAN);
+            let band = ratio(si, ei);
+            let single = match (best("strahl", true), best("embree", true)) {
+                (Some((s1, _)), Some((e1, _))) => Some(ratio(s1, e1)),
+                _ => None,
+            };
+            summary.row(vec![
+                name.to_string(),
+                set.len().to_string(),
+                format!("{} {}", sl.accel, sl.mode),
+                format!("{:.2}", sl.mrays_per_s),
+                el.mode.clone(),
+                format!("{:.2}", el.mrays_per_s),
+                band.cell(),
+                single.map(|b| b.cell()).unwrap_or_else(|| "-".into()),
+                format!("{:.4}%", agree * 100.0),
+            ]);
+            if a.json {
+                println!(
+                    "{}",
+                    serde_json::json!({"mesh": spec.name, "set": name, "summary": true,
+                        "triangle": g.tri.name(), "embree_flags": g.embree_flags,
+                        "strahl_best": format!("{} {}", sl.accel, sl.mode), "strahl_mrays_per_s": sl.mrays_per_s,
+                        "embree_best": el.mode, "embree_mrays_per_s": el.mrays_per_s,
+                        "ratio": band.median, "ratio_q1": band.q1, "ratio_q3": band.q3,
+                        "single_ratio": single.map(|b| b.median),
+                        "passes": a.passes, "agreement": agree, "threads": threads})
+                );
+            }
+        }
+    }
+    Ok(summary)
 }
 
 /// Apply `--variant` settings to an engine.

@@ -63,5 +63,5 @@ pub mod sys;
 mod query;
 mod scene;
 
-pub use query::{CHUNK, EmbreeMode};
+pub use query::{CHUNK, EmbreeBatch, EmbreeMode};
 pub use scene::{EmbreeOptions, EmbreeScene, Quality};

@@ -3,11 +3,14 @@
 //! The two queries differ only in the structures handed to Embree, the call
 //! and how an answer is read back; a [`Query`] (implemented by [`Closest`] and
 //! [`Occluded`]) names those, and a [`Packet`] does the same for one SoA
-//! packet type. Each mode is then written once, generic over the query:
-//! [`EmbreeScene::single`], [`EmbreeScene::packets`] (8 and 16 lanes) and
-//! [`EmbreeScene::stream`], dispatched by [`EmbreeScene::run`]. The calls,
-//! structures and strides are exactly those of one hand-written body per
-//! query, so the answers (and what Embree is asked to do) are unchanged.
+//! packet type. A ray set is first converted into Embree's own layout for
+//! its mode ([`EmbreeScene::prepare`], an [`EmbreeBatch`]: one `RTCRayHit`
+//! or `RTCRay` per ray for single rays and streams, `RTCRayHit8/16` or
+//! `RTCRay8/16` packets with their valid masks), then traced
+//! ([`EmbreeBatch::trace`]: Embree's calls and nothing else), then read
+//! back. A benchmark times only the trace, as it times strahl's kernels on
+//! rays already in strahl's layout; [`EmbreeBatch::reset`] restores the
+//! rays Embree overwrote between passes, untimed.
 
 use super::EmbreeScene;
 use super::sys::*;
@@ -42,7 +45,9 @@ crate::named_enum!(EmbreeMode, "embree mode", [
 impl EmbreeMode {}
 
 impl EmbreeScene {
-    /// The closest hit of every ray, written to `out[i]` for `rays[i]`.
+    /// The closest hit of every ray, written to `out[i]` for `rays[i]`:
+    /// [`EmbreeScene::prepare`], one [`EmbreeBatch::trace`] and the answers
+    /// read back.
     ///
     /// Chunks of [`CHUNK`] rays run in parallel on rayon's pool, each in
     /// `mode`. `coherent` sets the context flag (`COHERENT`/`INCOHERENT`) of
@@ -52,7 +57,9 @@ impl EmbreeScene {
     /// If `out.len() != rays.len()`.
     pub fn intersect(&self, rays: &[Ray], mode: EmbreeMode, coherent: bool, out: &mut [Hit]) {
         assert_eq!(rays.len(), out.len(), "embree: one hit per ray");
-        self.run::<Closest>(rays, mode, coherent, out);
+        let mut b = Prepared::<Closest>::new(rays, mode, coherent);
+        b.trace(self);
+        b.answers(out);
     }
 
     /// Whether each ray hits anything in its interval, written to `out[i]`.
@@ -62,97 +69,270 @@ impl EmbreeScene {
     /// If `out.len() != rays.len()`.
     pub fn occluded(&self, rays: &[Ray], mode: EmbreeMode, coherent: bool, out: &mut [bool]) {
         assert_eq!(rays.len(), out.len(), "embree: one answer per ray");
-        self.run::<Occluded>(rays, mode, coherent, out);
+        let mut b = Prepared::<Occluded>::new(rays, mode, coherent);
+        b.trace(self);
+        b.answers(out);
     }
 
-    /// Query `Q` for every ray: chunks of [`CHUNK`] rays in parallel, each
-    /// handed to Embree in `mode` (with per-task packet or stream buffers).
-    fn run<Q: Query>(&self, rays: &[Ray], mode: EmbreeMode, coherent: bool, out: &mut [Q::Out]) {
-        let chunks = rays.par_chunks(CHUNK).zip(out.par_chunks_mut(CHUNK));
-        match mode {
-            EmbreeMode::Single => chunks.for_each(|(r, o)| self.single::<Q>(r, coherent, o)),
-            EmbreeMode::Packet8 => chunks.for_each_init(Box::<Q::P8>::default, |p, (r, o)| {
-                self.packets(&mut **p, r, coherent, o)
-            }),
-            EmbreeMode::Packet16 => chunks.for_each_init(Box::<Q::P16>::default, |p, (r, o)| {
-                self.packets(&mut **p, r, coherent, o)
-            }),
-            EmbreeMode::Stream => chunks.for_each_init(
-                || Vec::with_capacity(CHUNK),
-                |s, (r, o)| self.stream::<Q>(s, r, coherent, o),
-            ),
+    /// `rays` in Embree's own layout for `mode` (`RTCRayHit` or `RTCRay` for
+    /// single rays and streams, `RTCRayHit8/16` or `RTCRay8/16` packets with
+    /// their valid masks), for the closest hit or (`occlusion`) any hit:
+    /// the conversion a benchmark keeps out of its timed region, as
+    /// strahl's own rays are already in its layout. Trace it with
+    /// [`EmbreeBatch::trace`] after each [`EmbreeBatch::reset`].
+    pub fn prepare(
+        &self,
+        rays: &[Ray],
+        mode: EmbreeMode,
+        coherent: bool,
+        occlusion: bool,
+    ) -> EmbreeBatch {
+        EmbreeBatch(if occlusion {
+            Batch::Occl(Prepared::new(rays, mode, coherent))
+        } else {
+            Batch::Hits(Prepared::new(rays, mode, coherent))
+        })
+    }
+}
+
+/// A ray set converted into Embree's layout for one mode and one query
+/// ([`EmbreeScene::prepare`]): a pristine copy and the working copy Embree
+/// writes its answers into.
+pub struct EmbreeBatch(Batch);
+
+enum Batch {
+    Hits(Prepared<Closest>),
+    Occl(Prepared<Occluded>),
+}
+
+impl EmbreeBatch {
+    /// Restore the rays Embree overwrote (`tfar`, the hit records) from the
+    /// pristine copy: a parallel memory copy, outside the timed region.
+    pub fn reset(&mut self) {
+        match &mut self.0 {
+            Batch::Hits(b) => b.reset(),
+            Batch::Occl(b) => b.reset(),
         }
     }
 
-    /// [`EmbreeMode::Single`]: `rtcIntersect1` / `rtcOccluded1` per ray.
-    fn single<Q: Query>(&self, rays: &[Ray], coherent: bool, out: &mut [Q::Out]) {
-        let mut ctx = context(coherent);
-        for (r, o) in rays.iter().zip(out) {
-            *o = if traceable(r) {
-                let mut one = Q::one(rtc_ray(r));
-                // SAFETY: the scene is committed; `ctx` and `one` are live,
-                // and `one` is 16-byte aligned (`RTCRay`/`RTCHit` are align(16)).
-                unsafe { (Q::TRACE1)(self.scene, &mut ctx, &mut one) };
-                Q::answer(&one)
-            } else {
-                Q::Out::MISS
-            };
+    /// Trace every ray once in `scene` (the timed part: Embree's calls and
+    /// nothing else).
+    pub fn trace(&mut self, scene: &EmbreeScene) {
+        match &mut self.0 {
+            Batch::Hits(b) => b.trace(scene),
+            Batch::Occl(b) => b.trace(scene),
         }
     }
 
-    /// [`EmbreeMode::Packet8`] and [`EmbreeMode::Packet16`]: SoA packets of
-    /// `P::N` consecutive rays, untraceable lanes masked out.
-    fn packets<P: Packet>(&self, p: &mut P, rays: &[Ray], coherent: bool, out: &mut [P::Out]) {
-        let mut ctx = context(coherent);
-        for (rays, out) in rays.chunks(P::N).zip(out.chunks_mut(P::N)) {
-            // Tail lanes (past `rays.len()`) and invalid rays stay 0: masked.
-            let mut valid = ValidMask([0; 16]);
-            for (i, r) in rays.iter().enumerate() {
-                if traceable(r) {
-                    p.set(i, &rtc_ray(r));
-                    valid.0[i] = -1;
+    /// The closest hits of the last trace, or `None` for an occlusion batch.
+    pub fn hits(&self, out: &mut [Hit]) -> Option<()> {
+        match &self.0 {
+            Batch::Hits(b) => {
+                b.answers(out);
+                Some(())
+            }
+            Batch::Occl(_) => None,
+        }
+    }
+
+    /// The occlusion answers of the last trace, or `None` for a closest-hit batch.
+    pub fn occluded(&self, out: &mut [bool]) -> Option<()> {
+        match &self.0 {
+            Batch::Occl(b) => {
+                b.answers(out);
+                Some(())
+            }
+            Batch::Hits(_) => None,
+        }
+    }
+}
+
+/// One query's rays in the layout of one mode.
+struct Prepared<Q: Query> {
+    mode: EmbreeMode,
+    coherent: bool,
+    layout: Layout<Q>,
+}
+
+/// The three layouts: one structure per ray (single and stream modes, with
+/// which rays are handed to Embree at all), or SoA packets with valid masks.
+enum Layout<Q: Query> {
+    Ones {
+        pristine: Vec<Q::One>,
+        work: Vec<Q::One>,
+        live: Vec<bool>,
+    },
+    P8 {
+        pristine: Vec<Q::P8>,
+        work: Vec<Q::P8>,
+        valid: Vec<ValidMask>,
+    },
+    P16 {
+        pristine: Vec<Q::P16>,
+        work: Vec<Q::P16>,
+        valid: Vec<ValidMask>,
+    },
+}
+
+/// Packets of `P::N` consecutive rays, untraceable and tail lanes masked out.
+fn pack<P: Packet + Default + Copy>(rays: &[Ray]) -> (Vec<P>, Vec<ValidMask>) {
+    let mut ps = Vec::with_capacity(rays.len().div_ceil(P::N));
+    let mut vs = Vec::with_capacity(ps.capacity());
+    for chunk in rays.chunks(P::N) {
+        let mut p = P::default();
+        let mut valid = ValidMask([0; 16]);
+        for (i, r) in chunk.iter().enumerate() {
+            if traceable(r) {
+                p.set(i, &rtc_ray(r));
+                valid.0[i] = -1;
+            }
+        }
+        ps.push(p);
+        vs.push(valid);
+    }
+    (ps, vs)
+}
+
+/// Copy `from` into `to` in parallel.
+fn restore<T: Copy + Send + Sync>(from: &[T], to: &mut [T]) {
+    to.par_chunks_mut(CHUNK)
+        .zip(from.par_chunks(CHUNK))
+        .for_each(|(t, f)| t.copy_from_slice(f));
+}
+
+impl<Q: Query> Prepared<Q> {
+    fn new(rays: &[Ray], mode: EmbreeMode, coherent: bool) -> Self {
+        let layout = match mode {
+            EmbreeMode::Single | EmbreeMode::Stream => {
+                let live: Vec<bool> = rays.iter().map(traceable).collect();
+                let pristine: Vec<Q::One> = rays
+                    .iter()
+                    .zip(&live)
+                    .map(|(r, &l)| Q::one(if l { rtc_ray(r) } else { INACTIVE }))
+                    .collect();
+                Layout::Ones {
+                    work: pristine.clone(),
+                    pristine,
+                    live,
                 }
             }
-            if valid.0.iter().any(|&v| v != 0) {
-                // SAFETY: the scene is committed; `valid` has 16 >= N lanes,
-                // 64-byte aligned, and `p` has the packet type's alignment
-                // (32 for 8 lanes, 64 for 16: it lives in a Box of its type).
-                unsafe { (P::TRACE)(valid.0.as_ptr(), self.scene, &mut ctx, p) };
+            EmbreeMode::Packet8 => {
+                let (pristine, valid) = pack::<Q::P8>(rays);
+                Layout::P8 {
+                    work: pristine.clone(),
+                    pristine,
+                    valid,
+                }
             }
-            for (i, o) in out.iter_mut().enumerate() {
-                *o = if valid.0[i] != 0 {
-                    p.answer(i)
-                } else {
-                    P::Out::MISS
-                };
+            EmbreeMode::Packet16 => {
+                let (pristine, valid) = pack::<Q::P16>(rays);
+                Layout::P16 {
+                    work: pristine.clone(),
+                    pristine,
+                    valid,
+                }
             }
+        };
+        Prepared {
+            mode,
+            coherent,
+            layout,
         }
     }
 
-    /// [`EmbreeMode::Stream`]: `rtcIntersect1M` / `rtcOccluded1M` over the
-    /// chunk, untraceable rays made inactive.
-    fn stream<Q: Query>(
-        &self,
-        buf: &mut Vec<Q::One>,
-        rays: &[Ray],
-        coherent: bool,
-        out: &mut [Q::Out],
-    ) {
-        let mut ctx = context(coherent);
-        buf.clear();
-        buf.extend(
-            rays.iter()
-                .map(|r| Q::one(if traceable(r) { rtc_ray(r) } else { INACTIVE })),
-        );
-        let (ptr, m, stride) = (buf.as_mut_ptr(), buf.len() as u32, size_of::<Q::One>());
-        // SAFETY: the scene is committed; `buf` holds `m` (<= CHUNK)
-        // contiguous, 16-byte aligned structures at `stride`.
-        unsafe { (Q::TRACE1M)(self.scene, &mut ctx, ptr, m, stride) };
-        for ((one, r), o) in buf.iter().zip(rays).zip(out) {
-            *o = if traceable(r) {
-                Q::answer(one)
+    fn reset(&mut self) {
+        match &mut self.layout {
+            Layout::Ones { pristine, work, .. } => restore(pristine, work),
+            Layout::P8 { pristine, work, .. } => restore(pristine, work),
+            Layout::P16 { pristine, work, .. } => restore(pristine, work),
+        }
+    }
+
+    /// Chunks of [`CHUNK`] rays in parallel, each in the batch's mode.
+    fn trace(&mut self, scene: &EmbreeScene) {
+        let (mode, coherent, s) = (self.mode, self.coherent, scene.scene);
+        let s = SceneRef(s);
+        match &mut self.layout {
+            Layout::Ones { work, live, .. } => {
+                work.par_chunks_mut(CHUNK)
+                    .zip(live.par_chunks(CHUNK))
+                    .for_each(|(w, l)| {
+                        let s = &s;
+                        let mut ctx = context(coherent);
+                        if mode == EmbreeMode::Stream {
+                            let (ptr, m, stride) =
+                                (w.as_mut_ptr(), w.len() as u32, size_of::<Q::One>());
+                            // SAFETY: the scene is committed; `w` holds `m`
+                            // (<= CHUNK) contiguous, 16-byte aligned structures
+                            // at `stride`; untraceable rays are `INACTIVE`.
+                            unsafe { (Q::TRACE1M)(s.0, &mut ctx, ptr, m, stride) };
+                        } else {
+                            for (one, &live) in w.iter_mut().zip(l) {
+                                if live {
+                                    // SAFETY: the scene is committed; `ctx` and
+                                    // `one` are live, `one` is 16-byte aligned.
+                                    unsafe { (Q::TRACE1)(s.0, &mut ctx, one) };
+                                }
+                            }
+                        }
+                    })
+            }
+            Layout::P8 { work, valid, .. } => trace_packets(&s, work, valid, coherent),
+            Layout::P16 { work, valid, .. } => trace_packets(&s, work, valid, coherent),
+        }
+    }
+
+    fn answers(&self, out: &mut [Q::Out]) {
+        match &self.layout {
+            Layout::Ones { work, live, .. } => {
+                assert_eq!(work.len(), out.len(), "embree: one answer per ray");
+                for ((o, one), &l) in out.iter_mut().zip(work).zip(live) {
+                    *o = if l { Q::answer(one) } else { Q::Out::MISS };
+                }
+            }
+            Layout::P8 { work, valid, .. } => packet_answers(work, valid, out),
+            Layout::P16 { work, valid, .. } => packet_answers(work, valid, out),
+        }
+    }
+}
+
+/// The scene handle, shared by the parallel tasks (Embree's queries on a
+/// committed scene are thread-safe).
+struct SceneRef(RTCScene);
+// SAFETY: a committed Embree scene may be queried from any thread.
+unsafe impl Sync for SceneRef {}
+
+/// `rtcIntersectN` / `rtcOccludedN` on every packet with a valid lane.
+fn trace_packets<P: Packet>(s: &SceneRef, work: &mut [P], valid: &[ValidMask], coherent: bool) {
+    let per = (CHUNK / P::N).max(1);
+    work.par_chunks_mut(per)
+        .zip(valid.par_chunks(per))
+        .for_each(|(ps, vs)| {
+            let mut ctx = context(coherent);
+            for (p, v) in ps.iter_mut().zip(vs) {
+                if v.0.iter().any(|&x| x != 0) {
+                    // SAFETY: the scene is committed; `v` has 16 >= N lanes,
+                    // 64-byte aligned, and `p` has its type's alignment (it
+                    // lives in a Vec of its type).
+                    unsafe { (P::TRACE)(v.0.as_ptr(), s.0, &mut ctx, p) };
+                }
+            }
+        });
+}
+
+/// The answers of packets, lane by lane, for `out.len()` rays.
+fn packet_answers<P: Packet>(work: &[P], valid: &[ValidMask], out: &mut [P::Out]) {
+    assert_eq!(
+        work.len(),
+        out.len().div_ceil(P::N),
+        "embree: one answer per ray"
+    );
+    for ((o, p), v) in out.chunks_mut(P::N).zip(work).zip(valid) {
+        for (i, o) in o.iter_mut().enumerate() {
+            *o = if v.0[i] != 0 {
+                p.answer(i)
             } else {
-                Q::Out::MISS
+                P::Out::MISS
             };
         }
     }
@@ -191,11 +371,11 @@ trait Query {
     /// The answer for one ray.
     type Out: Miss;
     /// The one-ray structure of `rtc*1` and of the stream calls.
-    type One: Copy + Send;
+    type One: Copy + Send + Sync;
     /// The packet of 8 lanes.
-    type P8: Packet<Out = Self::Out> + Default;
+    type P8: Packet<Out = Self::Out> + Default + Copy;
     /// The packet of 16 lanes.
-    type P16: Packet<Out = Self::Out> + Default;
+    type P16: Packet<Out = Self::Out> + Default + Copy;
     /// `rtcIntersect1` / `rtcOccluded1`.
     const TRACE1: Trace1<Self::One>;
     /// `rtcIntersect1M` / `rtcOccluded1M`.
@@ -330,7 +510,7 @@ fn to_hit(geom_id: u32, t: f32, prim: u32, u: f32, v: f32) -> Hit {
 
 /// An SoA packet of `N` lanes for one query (`RTCRay8`/`RTCRay16` for
 /// occlusion, `RTCRayHit8`/`RTCRayHit16` for the closest hit).
-trait Packet: Send {
+trait Packet: Send + Sync {
     /// The lanes.
     const N: usize;
     /// The answer for one lane.

@@ -10,7 +10,7 @@
 
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
-use crate::io::rays::{RayKind, RaySet, write_rays};
+use crate::io::rays::{RayKind, RaySet, read_rays, write_rays};
 use crate::math::{Hit, Ray};
 use crate::trace::Intersector;
 use glam::{DVec3, Vec3};
@@ -392,6 +392,40 @@ pub fn write_standard_sets(dir: &Path, name: &str, sets: &StandardSets) -> Resul
     Ok(())
 }
 
+/// Read `DIR/NAME.primary.rays`, `.shadow.rays`, `.diffuse.rays` and
+/// `.random.rays` (the files [`write_standard_sets`] writes, or another
+/// program's in the protocol's format). Each file must exist and hold the
+/// query its set calls for (shadow rays are occlusion rays, the others
+/// closest-hit rays); the error names the file.
+pub fn read_standard_sets(dir: &Path, name: &str) -> Result<StandardSets> {
+    let read = |set_name: &str, kind: RayKind| -> Result<RaySet> {
+        let path = dir.join(format!("{name}.{set_name}.rays"));
+        if !path.is_file() {
+            return Err(Error::invalid(format!(
+                "{}: no such ray file (the {set_name} set of '{name}'; `strahl rays MESH -o {}` writes all four)",
+                path.display(),
+                dir.display()
+            )));
+        }
+        let set = read_rays(&path)?;
+        if set.kind != kind {
+            return Err(Error::invalid(format!(
+                "{}: holds {} rays, but the {set_name} set is made of {} rays",
+                path.display(),
+                set.kind.name(),
+                kind.name()
+            )));
+        }
+        Ok(set)
+    };
+    Ok(StandardSets {
+        primary: read("primary", RayKind::Closest)?,
+        shadow: read("shadow", RayKind::Occlusion)?,
+        diffuse: read("diffuse", RayKind::Closest)?,
+        random: read("random", RayKind::Closest)?,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -466,5 +500,30 @@ mod tests {
                 assert!((d.length() - 1.0).abs() < 1e-6);
             }
         }
+    }
+
+    #[test]
+    fn standard_sets_round_trip_and_name_bad_files() {
+        let dir = std::env::temp_dir().join(format!("strahl-sets-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mesh = quad();
+        let view = View::default();
+        let bvh = crate::trace::brute::Brute::<crate::geometry::Watertight>::new(&mesh);
+        let sets = standard_sets(&mesh, &view, &bvh, 8, 8);
+        write_standard_sets(&dir, "quad", &sets).unwrap();
+        assert_eq!(read_standard_sets(&dir, "quad").unwrap(), sets);
+        let e = read_standard_sets(&dir, "other").unwrap_err().to_string();
+        assert!(
+            e.contains("other.primary.rays") && e.contains("no such ray file"),
+            "{e}"
+        );
+        // a closest-hit file where the shadow set belongs
+        std::fs::copy(dir.join("quad.primary.rays"), dir.join("quad.shadow.rays")).unwrap();
+        let e = read_standard_sets(&dir, "quad").unwrap_err().to_string();
+        assert!(
+            e.contains("quad.shadow.rays") && e.contains("occlusion"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -120,9 +120,99 @@ pub struct Contender<'a> {
     pub triangle: String,
     /// The query mode (and a variant's label).
     pub mode: String,
-    /// Trace a set into an answer buffer of its kind.
-    #[allow(clippy::type_complexity)]
-    pub run: Box<dyn Fn(&str, &RaySet, &mut Answer) + Sync + 'a>,
+    /// What traces the rays.
+    pub side: Side<'a>,
+}
+
+/// The engine behind a [`Contender`].
+pub enum Side<'a> {
+    /// strahl's engine in one of its modes.
+    Strahl {
+        /// The engine.
+        engine: &'a Engine<'a>,
+        /// The mode.
+        mode: Mode,
+    },
+    /// Embree's scene in one of its modes.
+    #[cfg(embree)]
+    Embree {
+        /// The scene.
+        scene: &'a crate::embree::EmbreeScene,
+        /// The mode.
+        mode: crate::embree::EmbreeMode,
+    },
+}
+
+/// A contender's rays for one set, in the engine's own layout: what
+/// [`run_interleaved_refs`] makes before the timed region, so that the timed
+/// region holds the engine's work only. strahl traces its own rays where
+/// they are; Embree's are converted into its structures (an
+/// [`EmbreeBatch`](crate::embree::EmbreeBatch)) and restored between passes,
+/// untimed.
+pub enum Prepared<'s> {
+    /// strahl: the set and its answer buffer.
+    Strahl {
+        /// The engine.
+        engine: &'s Engine<'s>,
+        /// The mode.
+        mode: Mode,
+        /// The rays.
+        set: &'s RaySet,
+        /// The answers of the last pass.
+        answer: Answer,
+    },
+    /// Embree: the set in Embree's layout.
+    #[cfg(embree)]
+    Embree {
+        /// The scene.
+        scene: &'s crate::embree::EmbreeScene,
+        /// The rays in Embree's layout (and its answers after a pass).
+        batch: crate::embree::EmbreeBatch,
+        /// The set's kind and size, for the answer buffer.
+        empty: Answer,
+    },
+}
+
+impl Prepared<'_> {
+    /// Untimed, before each pass: restore what the last pass overwrote.
+    pub fn reset(&mut self) {
+        match self {
+            Prepared::Strahl { .. } => {}
+            #[cfg(embree)]
+            Prepared::Embree { batch, .. } => batch.reset(),
+        }
+    }
+
+    /// The timed work: trace every ray of the set once.
+    pub fn trace(&mut self) {
+        match self {
+            Prepared::Strahl {
+                engine,
+                mode,
+                set,
+                answer,
+            } => engine.trace_into(set, answer, *mode),
+            #[cfg(embree)]
+            Prepared::Embree { scene, batch, .. } => batch.trace(scene),
+        }
+    }
+
+    /// The answers of the last pass, in the protocol's form.
+    pub fn answer(&self) -> Answer {
+        match self {
+            Prepared::Strahl { answer, .. } => answer.clone(),
+            #[cfg(embree)]
+            Prepared::Embree { batch, empty, .. } => {
+                let mut a = empty.clone();
+                match &mut a {
+                    Answer::Hits(h) => batch.hits(h),
+                    Answer::Occl(o) => batch.occluded(o),
+                }
+                .expect("the batch was made for the set's kind");
+                a
+            }
+        }
+    }
 }
 
 impl<'a> Contender<'a> {
@@ -139,13 +229,42 @@ impl<'a> Contender<'a> {
             accel: e.accel.name().into(),
             triangle: e.tri().name().into(),
             mode: mode.into(),
-            run: Box::new(move |_, set, ans| e.trace_into(set, ans, m)),
+            side: Side::Strahl { engine: e, mode: m },
         })
     }
 
     /// `engine accel mode`.
     pub fn label(&self) -> String {
         format!("{} {} {}", self.engine, self.accel, self.mode)
+    }
+
+    /// The set `set_name` in this contender's layout (untimed).
+    pub fn prepare<'s>(&'s self, set_name: &str, set: &'s RaySet) -> Prepared<'s> {
+        match &self.side {
+            Side::Strahl { engine, mode } => Prepared::Strahl {
+                engine,
+                mode: *mode,
+                set,
+                answer: Answer::empty_for(set),
+            },
+            #[cfg(embree)]
+            Side::Embree { scene, mode } => {
+                let empty = Answer::empty_for(set);
+                let occl = matches!(empty, Answer::Occl(_));
+                Prepared::Embree {
+                    scene,
+                    batch: scene.prepare(&set.rays, *mode, coherent(set_name), occl),
+                    empty,
+                }
+            }
+        }
+    }
+
+    /// Trace `set` once (untimed use: answers for a comparison).
+    pub fn run_once(&self, set_name: &str, set: &RaySet) -> Answer {
+        let mut p = self.prepare(set_name, set);
+        p.trace();
+        p.answer()
     }
 
     /// The line of one timed set: the pass times `secs` of `rays` rays.
@@ -174,29 +293,30 @@ impl<'a> Contender<'a> {
     }
 }
 
-/// Time every contender on `set`: one warm-up pass each, then `passes`
-/// rounds in which each contender runs once, interleaved, so that drift on a
-/// shared machine hits all of them alike. Returns each one's last answer and
-/// pass times.
+/// Time every contender on `set`: each converts the set into its own layout
+/// first (untimed: [`Contender::prepare`]), runs one warm-up pass, then
+/// `passes` rounds in which each contender runs once, interleaved, so that
+/// drift on a shared machine hits all of them alike; only the trace itself
+/// is timed ([`Prepared::trace`]; Embree's rays are restored between passes
+/// outside it). Returns each one's last answer and pass times.
 pub fn run_interleaved_refs(
     cs: &[&Contender],
     set_name: &str,
     set: &RaySet,
     passes: usize,
 ) -> Vec<(Answer, Vec<f64>)> {
-    let mut out: Vec<(Answer, Vec<f64>)> = cs
-        .iter()
-        .map(|_| (Answer::empty_for(set), Vec::new()))
-        .collect();
-    for (c, (ans, _)) in cs.iter().zip(&mut out) {
-        (c.run)(set_name, set, ans);
+    let mut prepared: Vec<Prepared> = cs.iter().map(|c| c.prepare(set_name, set)).collect();
+    for p in &mut prepared {
+        p.trace();
     }
+    let mut secs: Vec<Vec<f64>> = cs.iter().map(|_| Vec::new()).collect();
     for _ in 0..passes.max(1) {
-        for (c, (ans, secs)) in cs.iter().zip(&mut out) {
-            secs.push(time(|| (c.run)(set_name, set, ans)).1);
+        for (p, s) in prepared.iter_mut().zip(&mut secs) {
+            p.reset();
+            s.push(time(|| p.trace()).1);
         }
     }
-    out
+    prepared.iter().map(|p| p.answer()).zip(secs).collect()
 }
 
 /// Whether a standard set is coherent (for Embree's stream flag).
@@ -207,9 +327,8 @@ pub fn coherent(set_name: &str) -> bool {
 #[cfg(embree)]
 pub mod vs_embree {
     //! Embree's side of `strahl bench --vs embree`.
-    use super::Contender;
+    use super::{Contender, Side};
     use crate::embree::{EmbreeMode, EmbreeScene};
-    use crate::io::rays::Answer;
 
     /// One contender per Embree mode.
     pub fn contenders(scene: &EmbreeScene) -> Vec<Contender<'_>> {
@@ -224,10 +343,7 @@ pub mod vs_embree {
                     "default".into()
                 },
                 mode: m.name().into(),
-                run: Box::new(move |name, set, ans| match ans {
-                    Answer::Hits(h) => scene.intersect(&set.rays, m, super::coherent(name), h),
-                    Answer::Occl(o) => scene.occluded(&set.rays, m, super::coherent(name), o),
-                }),
+                side: Side::Embree { scene, mode: m },
             })
             .collect()
     }

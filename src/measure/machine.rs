@@ -42,6 +42,34 @@ pub fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// The one-minute load average, from /proc/loadavg where there is one.
+pub fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// Wait until the one-minute load average is below `below`, polling every
+/// 2 s, for at most `max_secs` seconds (as a user checks that a machine is
+/// quiet before measuring). Returns the load seen last and the seconds
+/// waited; the load is `None` where the system does not report one.
+pub fn wait_idle(below: f64, max_secs: f64) -> (Option<f64>, f64) {
+    let start = std::time::Instant::now();
+    loop {
+        let load = load_average();
+        let waited = start.elapsed().as_secs_f64();
+        match load {
+            Some(l) if l >= below && waited + 2.0 <= max_secs => {
+                std::thread::sleep(std::time::Duration::from_secs(2))
+            }
+            _ => return (load, waited),
+        }
+    }
+}
+
 /// A thread count as the command line gives it: `n`, or one per core for 0.
 pub fn threads_or_all(n: usize) -> usize {
     if n == 0 { default_threads() } else { n }

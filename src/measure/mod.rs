@@ -16,5 +16,5 @@ pub mod plot;
 pub mod stats;
 pub mod tradeoff;
 
-pub use machine::{cpu_model, isa};
-pub use stats::{Stats, Table, time};
+pub use machine::{cpu_model, isa, load_average, wait_idle};
+pub use stats::{Band, Stats, Table, quantile, time};

@@ -94,3 +94,64 @@ impl Table {
         s
     }
 }
+
+/// The `p`-quantile (`0 <= p <= 1`) of a non-empty series, linearly
+/// interpolated between the order statistics.
+pub fn quantile(xs: &[f64], p: f64) -> f64 {
+    assert!(!xs.is_empty(), "quantile of an empty series");
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let x = p.clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let (i, f) = (x.floor() as usize, x.fract());
+    v[i] + (v[(i + 1).min(v.len() - 1)] - v[i]) * f
+}
+
+/// The median and the interquartile band (first and third quartile) of a
+/// series: how a per-pass ratio is reported.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Band {
+    /// The median.
+    pub median: f64,
+    /// The first quartile.
+    pub q1: f64,
+    /// The third quartile.
+    pub q3: f64,
+}
+
+impl Band {
+    /// The band of a non-empty series.
+    pub fn of(xs: &[f64]) -> Band {
+        Band {
+            median: quantile(xs, 0.5),
+            q1: quantile(xs, 0.25),
+            q3: quantile(xs, 0.75),
+        }
+    }
+
+    /// `median [q1, q3]` with two decimals.
+    pub fn cell(&self) -> String {
+        format!("{:.2} [{:.2}, {:.2}]", self.median, self.q1, self.q3)
+    }
+}
+
+#[cfg(test)]
+mod band_tests {
+    use super::*;
+
+    #[test]
+    fn quartiles_interpolate() {
+        let b = Band::of(&[4.0, 1.0, 3.0, 2.0, 5.0]);
+        assert_eq!(
+            b,
+            Band {
+                median: 3.0,
+                q1: 2.0,
+                q3: 4.0
+            }
+        );
+        let b = Band::of(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!((b.median, b.q1, b.q3), (2.5, 1.75, 3.25));
+        assert_eq!(quantile(&[7.0], 0.9), 7.0);
+        assert_eq!(b.cell(), "2.50 [1.75, 3.25]");
+    }
+}
