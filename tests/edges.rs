@@ -22,7 +22,9 @@
 //! 4. self-intersection of secondary rays far from the origin (the
 //!    renderer's `offset_ray_origin`, on triangle meshes and in a render);
 //! 5. NaN, infinite and zero-direction rays: misses, and what they cost;
-//! 6. degenerate geometry: bounded builds, correct queries.
+//! 6. degenerate geometry: bounded builds, correct queries;
+//! 7. needles and fans: the watertight test's `t` on slivers against an
+//!    f64 reference, within its stated bound.
 
 mod common;
 
@@ -46,6 +48,7 @@ use strahl::geometry::aabox::AaBox;
 use strahl::geometry::plane::Plane;
 use strahl::geometry::procedural;
 use strahl::geometry::sphere::{Sphere, pack8};
+use strahl::geometry::triangle::BlockHits;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
 use strahl::math::packet::Packet8;
 use strahl::math::rng::SplitMix64;
@@ -69,6 +72,7 @@ fn all_rows() -> Vec<Row> {
         render_far,
         invalid_rays,
         degenerate,
+        needles_and_fans,
     ] {
         rows.extend_from_slice(case());
     }
@@ -1120,13 +1124,13 @@ impl<T: TriangleTest> TriangleTest for Counted<T> {
     fn block_triangle(b: &Self::Block, i: usize) -> [Vec3; 3] {
         T::block_triangle(b, i)
     }
-    fn intersect_block(
+    fn intersect_block<const EARLY_EXIT: bool>(
         r: &T::Ray1,
         b: &Self::Block,
         tmax: f32,
-    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
+    ) -> BlockHits {
         count(4);
-        T::intersect_block(r, b, tmax)
+        T::intersect_block::<EARLY_EXIT>(r, b, tmax)
     }
     fn intersect8(
         p: &Packet8,
@@ -1319,9 +1323,9 @@ fn invalid_rays() -> &'static [Row] {
                 let (tf, tw) = (Fast::setup(r), Watertight::setup(r));
                 let s = [
                     Fast::intersect(&tf, tri, r.tmax).is_some()
-                        || Fast::intersect_block(&tf, &blk_f, r.tmax).0 != 0
+                        || Fast::intersect_block::<true>(&tf, &blk_f, r.tmax).mask != 0
                         || Watertight::intersect(&tw, tri, r.tmax).is_some()
-                        || Watertight::intersect_block(&tw, &blk_w, r.tmax).0 != 0,
+                        || Watertight::intersect_block::<true>(&tw, &blk_w, r.tmax).mask != 0,
                     sphere.intersect(r, r.tmax).is_some() || wide[0] >> l & 1 == 1,
                     plane.intersect(r, r.tmax).is_some() || wide[1] >> l & 1 == 1,
                     bx.intersect(r, r.tmax).is_some() || wide[2] >> l & 1 == 1,
@@ -1893,4 +1897,263 @@ fn degenerate_grids_are_held_to_their_work() {
             g.name
         );
     }
+}
+
+// ------------------------------------------- 7. needles and fans: t accuracy
+
+/// The unit roundoff of f32 and `γ_k = k u / (1 - k u)` (Higham).
+const U: f64 = f32::EPSILON as f64 / 2.0;
+fn gamma(k: f64) -> f64 {
+    k * U / (1.0 - k * U)
+}
+
+/// A cone of `n` slivers: apex at `apex`, base circle of `radius` around
+/// `base` in the plane `y = base.y`. For a small radius every triangle is a
+/// needle, all sharing the apex (a finely tessellated cone or a fan).
+fn cone(n: usize, apex: Vec3, base: Vec3, radius: f32) -> TriangleMesh {
+    let mut v = vec![apex];
+    for i in 0..n {
+        let a = std::f64::consts::TAU * i as f64 / n as f64;
+        v.push(
+            base + Vec3::new(
+                (radius as f64 * a.cos()) as f32,
+                0.0,
+                (radius as f64 * a.sin()) as f32,
+            ),
+        );
+    }
+    let f = (0..n as u32)
+        .map(|i| [0, 1 + i, 1 + (i + 1) % n as u32])
+        .collect();
+    TriangleMesh::new(v, f)
+}
+
+/// A planar fan of `n` slivers around `centre` in a tilted plane.
+fn flat_fan(n: usize, centre: Vec3, radius: f32) -> TriangleMesh {
+    let (e1, e2) = (
+        Vec3::new(1.0, 0.3, 0.1).normalize(),
+        Vec3::new(-0.2, 0.4, 1.0).normalize(),
+    );
+    let mut v = vec![centre];
+    for i in 0..n {
+        let a = std::f32::consts::TAU * i as f32 / n as f32;
+        v.push(centre + radius * (a.cos() * e1 + a.sin() * e2));
+    }
+    let f = (0..n as u32)
+        .map(|i| [0, 1 + i, 1 + (i + 1) % n as u32])
+        .collect();
+    TriangleMesh::new(v, f)
+}
+
+/// `n` free needles: length 1 to 10, width from 1e-3 down to 1e-6 of the
+/// length, in random directions around `centre`.
+fn needles(n: usize, centre: Vec3, rng: &mut SplitMix64) -> TriangleMesh {
+    let mut v = Vec::new();
+    let mut f = Vec::new();
+    for i in 0..n {
+        let dir = |rng: &mut SplitMix64| {
+            Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            )
+            .normalize()
+        };
+        let p0 = centre + 5.0 * dir(rng);
+        let along = dir(rng);
+        let len = rng.range(1.0, 10.0);
+        let side = along.cross(dir(rng)).normalize();
+        let w = len * 10f32.powf(-3.0 - 3.0 * (i % 4) as f32 / 3.0);
+        let k = v.len() as u32;
+        v.extend([p0, p0 + len * along, p0 + len * along + w * side]);
+        f.push([k, k + 1, k + 2]);
+    }
+    TriangleMesh::new(v, f)
+}
+
+/// Rays at random points inside random triangles of `mesh`, from 0.5 to 20
+/// away, at angles to the plane whose cosine is at least 0.05.
+fn rays_at_slivers(mesh: &TriangleMesh, n: usize, rng: &mut SplitMix64) -> Vec<Ray> {
+    let mut rays = Vec::with_capacity(n);
+    while rays.len() < n {
+        let i = (rng.next_u64() % mesh.len() as u64) as usize;
+        let p = mesh.triangle(i).map(|q| q.as_dvec3());
+        let nrm = (p[1] - p[0]).cross(p[2] - p[0]);
+        if nrm.length() == 0.0 {
+            continue;
+        }
+        let nrm = nrm.normalize();
+        let (a, b) = (rng.range(0.1, 0.8) as f64, rng.range(0.1, 0.8) as f64);
+        let (a, b) = if a + b > 0.9 {
+            (0.9 - a, 0.9 - b)
+        } else {
+            (a, b)
+        };
+        let target = p[0] + a * (p[1] - p[0]) + b * (p[2] - p[0]);
+        let d = DVec3::new(
+            rng.range(-1.0, 1.0) as f64,
+            rng.range(-1.0, 1.0) as f64,
+            rng.range(-1.0, 1.0) as f64,
+        );
+        if d.length() < 0.1 {
+            continue;
+        }
+        let d = d.normalize();
+        if d.dot(nrm).abs() < 0.05 {
+            continue;
+        }
+        let dist = rng.range(0.5, 20.0) as f64;
+        let o = target - d * dist;
+        let scale = 10f64.powf(rng.range(-1.0, 1.0) as f64);
+        rays.push(Ray::new(
+            o.as_vec3(),
+            (d * scale).as_vec3(),
+            0.0,
+            f32::INFINITY,
+        ));
+    }
+    rays
+}
+
+/// The plane's `t` in f64 for the f32 ray and corners, and the cosine of
+/// the ray's angle to the plane's normal.
+fn plane_t_ref(r: &Ray, p: [Vec3; 3]) -> (f64, f64) {
+    let p = p.map(|q| q.as_dvec3());
+    let (o, d) = (r.org.as_dvec3(), r.dir.as_dvec3());
+    let n = (p[1] - p[0]).cross(p[2] - p[0]);
+    (
+        n.dot(p[0] - o) / n.dot(d),
+        n.dot(d) / (n.length() * d.length()),
+    )
+}
+
+/// The 2013 paper's `t` (sheared barycentrics, no FMA), for the figure of
+/// what the plane equation replaced.
+fn wbw_t(r: &Ray, p: [Vec3; 3]) -> f32 {
+    let d = r.dir;
+    let a = d.abs();
+    let kz = if a.x >= a.y && a.x >= a.z {
+        0
+    } else if a.y >= a.z {
+        1
+    } else {
+        2
+    };
+    let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+    if d[kz] < 0.0 {
+        std::mem::swap(&mut kx, &mut ky);
+    }
+    let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+    let q = p.map(|q| q - r.org);
+    let xy = |q: Vec3| (q[kx] - sx * q[kz], q[ky] - sy * q[kz], sz * q[kz]);
+    let ((ax, ay, az), (bx, by, bz), (cx, cy, cz)) = (xy(q[0]), xy(q[1]), xy(q[2]));
+    let (u, v, w) = (cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax);
+    (u * az + v * bz + w * cz) / (u + v + w)
+}
+
+#[derive(Default)]
+struct TAcc {
+    rays: usize,
+    hits: usize,
+    /// Hits whose triangle or `t` differs between the wide BVH (single
+    /// rays, packets) and brute force.
+    mismatch: usize,
+    max_rel: f64,
+    max_ratio: f64,
+    old_max_rel: f64,
+    old_over: usize,
+}
+
+/// `t` of every hit against the f64 plane and the bound
+/// `|Δt|/t ≤ (γ6 |p0 - o| / (t |d|) + γ6) / |cos θ| + u`.
+fn t_accuracy(mesh: &TriangleMesh, rays: &[Ray], acc: &mut TAcc) {
+    let bvh = Bvh4::<Watertight>::build(mesh, &BuildOptions::default()).unwrap();
+    let brute = Brute::<Watertight>::new(mesh);
+    for chunk in rays.chunks(8) {
+        let mut packet = [Hit::MISS; 8];
+        Intersector::trace8::<false>(&bvh, &Packet8::new(chunk), &mut packet);
+        for (r, hp) in chunk.iter().zip(packet) {
+            acc.rays += 1;
+            let h = bvh.first_hit(r);
+            let hb = brute.first_hit(r);
+            if h.prim != hb.prim
+                || h.t.to_bits() != hb.t.to_bits()
+                || h.prim != hp.prim
+                || h.t.to_bits() != hp.t.to_bits()
+            {
+                acc.mismatch += 1;
+            }
+            if !h.is_hit() {
+                continue;
+            }
+            acc.hits += 1;
+            let tri = mesh.triangle(h.prim as usize);
+            let (t_ref, cos) = plane_t_ref(r, tri);
+            let rel = (h.t as f64 - t_ref).abs() / t_ref.abs();
+            let a = (tri[0].as_dvec3() - r.org.as_dvec3()).length();
+            let bound = (gamma(6.0) * a / (t_ref.abs() * r.dir.as_dvec3().length()) + gamma(6.0))
+                / cos.abs()
+                + U;
+            acc.max_rel = acc.max_rel.max(rel);
+            acc.max_ratio = acc.max_ratio.max(rel / bound);
+            let old = (wbw_t(r, tri) as f64 - t_ref).abs() / t_ref.abs();
+            acc.old_max_rel = acc.old_max_rel.max(old);
+            acc.old_over += (old > bound) as usize;
+        }
+    }
+}
+
+fn needles_and_fans() -> &'static [Row] {
+    once!({
+        let mut rng = SplitMix64::new(77);
+        let cases: Vec<(String, TriangleMesh)> = vec![
+            (
+                "cone of 4096 needles (length 2, base radius 0.01, aspect ~1.3e5)".into(),
+                cone(
+                    4096,
+                    Vec3::new(1.5, 2.0, -0.5),
+                    Vec3::new(1.5, 0.0, -0.5),
+                    0.01,
+                ),
+            ),
+            (
+                "flat fan of 8192 slivers (radius 3, tilted, off the origin)".into(),
+                flat_fan(8192, Vec3::new(5.0, -3.0, 2.0), 3.0),
+            ),
+            (
+                "2000 free needles, width 1e-3 to 1e-6 of their length".into(),
+                needles(2000, Vec3::new(-4.0, 1.0, 3.0), &mut rng),
+            ),
+        ];
+        cases
+            .iter()
+            .map(|(name, mesh)| {
+                let rays = rays_at_slivers(mesh, 4000, &mut rng);
+                let mut acc = TAcc::default();
+                t_accuracy(mesh, &rays, &mut acc);
+                Row::new(
+                    format!("7. {name} ({} rays, {} hits)", acc.rays, acc.hits),
+                    format!(
+                        "max |Δt|/t = {:.2} ε, at most {:.2} of the bound; the 2013 barycentric t: max {:.2} ε, {} hits beyond the bound; {} answers differ between bvh4 single, packet and brute force",
+                        acc.max_rel / EPS,
+                        acc.max_ratio,
+                        acc.old_max_rel / EPS,
+                        acc.old_over,
+                        acc.mismatch
+                    ),
+                    "|Δt|/t ≤ (γ6 |p0 − o| / (t |d|) + γ6) / |cos θ| + u for every hit; modes agree bit for bit",
+                    acc.hits * 2 > acc.rays && acc.max_ratio <= 1.0 && acc.mismatch == 0,
+                )
+            })
+            .collect()
+    })
+}
+
+#[test]
+fn watertight_t_on_needles_and_fans() {
+    let rows = needles_and_fans();
+    for r in rows {
+        eprintln!("{}: {}", r.case, r.figure);
+    }
+    assert_rows(rows);
 }

@@ -86,6 +86,10 @@ pub trait Structure {
     fn set_single_below(&mut self, _n: u32) {}
     /// The packet kernel's whole-packet interval early-out (wide BVHs only).
     fn set_packet_interval(&mut self, _on: bool) {}
+    /// The single-ray kernel's variant (wide BVHs only): whether it was set.
+    fn set_kernel1(&mut self, _k: crate::accel::bvh::Kernel1) -> bool {
+        false
+    }
 }
 
 impl<T: TriangleTest, const N: usize> Structure for Bvh<T, N>
@@ -101,6 +105,10 @@ where
     }
     fn set_packet_interval(&mut self, on: bool) {
         self.packet_interval = on;
+    }
+    fn set_kernel1(&mut self, k: crate::accel::bvh::Kernel1) -> bool {
+        self.kernel1 = k;
+        true
     }
 }
 
@@ -399,6 +407,16 @@ impl<'m> Engine<'m> {
             AnyBuilt::Fast(b) => b.knobs().map(|k| k.set_packet_interval(on)),
             AnyBuilt::Watertight(b) => b.knobs().map(|k| k.set_packet_interval(on)),
         };
+    }
+
+    /// Set the wide BVH's single-ray kernel variant (also the packet
+    /// kernel's single-ray fallback); `false` for another structure.
+    pub fn set_kernel1(&mut self, k: crate::accel::bvh::Kernel1) -> bool {
+        match &mut self.built {
+            AnyBuilt::Fast(b) => b.knobs().map(|s| s.set_kernel1(k)),
+            AnyBuilt::Watertight(b) => b.knobs().map(|s| s.set_kernel1(k)),
+        }
+        .unwrap_or(false)
     }
 
     /// The engine as a plain closest-hit function (to make ray sets).

@@ -65,7 +65,8 @@ pub struct BenchArgs {
     #[arg(long)]
     pub no_packet_interval: bool,
     /// Also time a variant of the first accelerator, interleaved with the others (repeatable):
-    /// comma-separated settings interval=on|off, single-below=N, stream=auto|sorted|packets|single.
+    /// comma-separated settings interval=on|off, single-below=N, stream=auto|sorted|packets|single,
+    /// kernel=best|legacy-nodes|fma-nodes|insertion-order|no-prefetch|no-leaf-exit.
     #[arg(long)]
     pub variant: Vec<String>,
     /// One JSON object per line instead of tables.
@@ -539,7 +540,12 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
         let bad = || {
             Error::invalid(format!(
-                "--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single)"
+                "--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single, kernel={})",
+                crate::accel::bvh::Kernel1::ALL
+                    .iter()
+                    .map(|k| k.name())
+                    .collect::<Vec<_>>()
+                    .join("|")
             ))
         };
         let (k, v) = kv.split_once('=').ok_or_else(bad)?;
@@ -547,6 +553,14 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
             ("interval", "on") => e.set_packet_interval(true),
             ("interval", "off") => e.set_packet_interval(false),
             ("single-below", n) => e.set_single_below(n.parse().map_err(|_| bad())?),
+            ("kernel", k) => {
+                let k = crate::accel::bvh::Kernel1::parse(k).ok_or_else(bad)?;
+                if !e.set_kernel1(k) {
+                    return Err(Error::invalid(format!(
+                        "--variant {spec}: kernel= applies to the wide BVHs (bvh4, bvh8) only"
+                    )));
+                }
+            }
             ("stream", p) => {
                 e.stream_policy = StreamPolicy::parse(&p.to_ascii_lowercase()).ok_or_else(bad)?
             }

@@ -22,6 +22,7 @@ pub(super) fn collapse<T: TriangleTest, const N: usize>(
         blocks: Vec::with_capacity(b2.prim_ids.len() / 3 + 1),
         single_below: super::SINGLE_BELOW,
         packet_interval: true,
+        kernel1: super::Kernel1::Best,
     };
     if b2.prim_ids.is_empty() {
         return out;

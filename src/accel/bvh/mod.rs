@@ -11,6 +11,7 @@ mod packet;
 mod traverse;
 
 pub use packet::SINGLE_BELOW;
+pub use traverse::Kernel1;
 
 pub use node::{Bvh4Node, BvhNode, NodeRef};
 
@@ -45,6 +46,8 @@ pub struct Bvh<T: TriangleTest, const N: usize> {
     /// The packet kernel's whole-packet interval early-out (on by default;
     /// measured in the README).
     pub packet_interval: bool,
+    /// The single-ray kernel's variant ([`Kernel1::Best`] unless measuring).
+    pub kernel1: Kernel1,
 }
 
 impl<T: TriangleTest, const N: usize> Bvh<T, N> {

@@ -2,12 +2,35 @@
 //! any-hit (`const ANY_HIT`), and for every width `N` (the node test uses
 //! the vector type [`Width`] picks for `N`).
 //!
-//! Kept apart, as in Embree's `bvh_traverser1`: the node test (N slab tests
-//! at once, near planes chosen by the ray's octant, the far
-//! distance widened by Ize's factor), the child order and stack (closest-hit:
-//! nearest child next, the others pushed far to near with their entry
-//! distance, popped entries behind the closest hit skipped; any-hit: no
-//! ordering), and the leaf test (the triangle test's block form).
+//! Kept apart, as in Embree's `bvh_traverser1`: the node test, the child
+//! order and stack, and the leaf test (the triangle test's block form).
+//!
+//! - **Node test.** The robust form of Embree: `(bound - org) * rdir` with
+//!   Ize's conservative factor folded into the far planes' inverse
+//!   direction at setup (two operations per plane, where the first kernel
+//!   took three), for both triangle tests. Embree's fused form for its
+//!   default scenes, `bound * rdir - org * rdir` (one FMA per plane,
+//!   `org * rdir` precomputed), is the variant `fma-nodes`: its rounding is
+//!   not conservative, so a hit on a box face can be culled by one kernel
+//!   and found by another (a ray in the plane of an axis-aligned quad grid,
+//!   tests/edges.rs section 2, got different answers from the stream and
+//!   the single-ray kernels with it, once with the inverse direction
+//!   clamped to ±1e18 as Embree's `rcp_safe` does); modes must agree bit
+//!   for bit, so it stays a measured variant (figure in the README's
+//!   kernel table).
+//! - **Order.** Closest-hit: the children hit are sorted by entry distance
+//!   with a sorting network over keys `(monotone bits of tnear & !7) |
+//!   slot` (no data-dependent branch; ties by slot), the nearest visited
+//!   next, the others pushed far to near; popped entries behind the closest
+//!   hit are skipped. Any-hit: no ordering.
+//! - **Prefetch** of the children hit (the node's two cache lines, or a
+//!   leaf's first block), as Embree does.
+//! - **Leaf.** The triangle test's block form with its early exit
+//!   ([`TriangleTest::intersect_block`]).
+//!
+//! [`Kernel1`] names the earlier form of each step, so that each can be
+//! measured on its own against the kernel as it is (`strahl bench
+//! --variant kernel=NAME`); the figures are in the README's kernel table.
 
 use super::{Bvh, NodeRef, STACK};
 use crate::geometry::TriangleTest;
@@ -17,10 +40,53 @@ use crate::math::{Hit, Ray, TravRay};
 use crate::trace::Intersector;
 use std::mem::MaybeUninit;
 
+/// The single-ray kernel as it is (`best`), or with one of its steps in
+/// its earlier form, to measure that step: `legacy-nodes` (the node test
+/// with Ize's factor as a third multiply per far plane), `fma-nodes`
+/// (Embree's fused, non-conservative node test), `insertion-order` (the
+/// children sorted by insertion into a local array), `no-prefetch`,
+/// `no-leaf-exit` (every block test runs to its end).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel1 {
+    /// Every step in its current form.
+    #[default]
+    Best,
+    /// The node test of the first kernel.
+    LegacyNodes,
+    /// Embree's fused node test (not conservative).
+    FmaNodes,
+    /// Insertion-sort child order.
+    InsertionOrder,
+    /// No prefetch of the children hit.
+    NoPrefetch,
+    /// No early exit in the leaf test.
+    NoLeafExit,
+}
+
+crate::named_enum!(Kernel1, "single-ray kernel variant", [
+    Best => "best",
+    LegacyNodes => "legacy-nodes",
+    FmaNodes => "fma-nodes",
+    InsertionOrder => "insertion-order",
+    NoPrefetch => "no-prefetch",
+    NoLeafExit => "no-leaf-exit",
+]);
+
+const BEST: u8 = 0;
+const LEGACY_NODES: u8 = 1;
+const INSERTION_ORDER: u8 = 2;
+const NO_PREFETCH: u8 = 3;
+const NO_LEAF_EXIT: u8 = 4;
+const FMA_NODES: u8 = 5;
+
 /// The node test's per-ray constants.
 pub(crate) struct NodeRay<V: Lanes> {
     org: [V; 3],
     inv: [V; 3],
+    /// `inv * IZE_FAR`: the conservative far planes' inverse direction.
+    inv_far: [V; 3],
+    /// `org * inv`, for the fused form.
+    org_inv: [V; 3],
     /// Row of `Bvh4Node::b` holding the near / far plane of each axis.
     near: [usize; 3],
     far: [usize; 3],
@@ -28,12 +94,16 @@ pub(crate) struct NodeRay<V: Lanes> {
 }
 
 impl<V: Lanes> NodeRay<V> {
-    #[inline]
+    #[inline(always)]
     fn new(r: &TravRay) -> Self {
         let near = [0, 1, 2].map(|a| a + 3 * r.octant[a]);
+        let inv = [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z];
+        let org = [r.org.x, r.org.y, r.org.z];
         NodeRay {
-            org: [r.org.x, r.org.y, r.org.z].map(V::splat),
-            inv: [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z].map(V::splat),
+            org: org.map(V::splat),
+            inv: inv.map(V::splat),
+            inv_far: inv.map(|i| V::splat(i * IZE_FAR)),
+            org_inv: [0, 1, 2].map(|a| V::splat(org[a] * inv[a])),
             near,
             far: [0, 1, 2].map(|a| a + 3 * (1 - r.octant[a])),
             tmin: V::splat(r.tmin),
@@ -41,23 +111,103 @@ impl<V: Lanes> NodeRay<V> {
     }
 
     /// Entry distances of the children and the bitmask of those hit in
-    /// `[tmin, tmax]`. `(plane - org) * inv` (not an FMA with `org * inv`,
-    /// which gives `inf - inf` for parallel rays); a NaN from `0 * inf` (the
-    /// origin on a plane of a parallel ray) is dropped by `max`/`min`'s
-    /// operand order, so the ray counts as inside that slab.
+    /// `[tmin, tmax]`. A NaN from `0 * inf` (the origin on a plane of a
+    /// parallel ray; in the fused form also `inf - inf`) is dropped by
+    /// `max`/`min`'s operand order, so the ray counts as inside that slab.
     #[inline(always)]
-    fn test<const N: usize>(&self, b: &[[f32; N]; 6], tmax: f32) -> (u32, V) {
+    fn test<const N: usize, const K: u8>(&self, b: &[[f32; N]; 6], tmax: f32) -> (u32, V) {
         let mut tn = self.tmin;
         let mut tf = V::splat(tmax);
         for a in 0..3 {
-            let n = (V::load(&b[self.near[a]]) - self.org[a]) * self.inv[a];
-            let f = (V::load(&b[self.far[a]]) - self.org[a]) * self.inv[a] * V::splat(IZE_FAR);
+            let (bn, bf) = (V::load(&b[self.near[a]]), V::load(&b[self.far[a]]));
+            let (n, f) = if K == LEGACY_NODES {
+                (
+                    (bn - self.org[a]) * self.inv[a],
+                    (bf - self.org[a]) * self.inv[a] * V::splat(IZE_FAR),
+                )
+            } else if K == FMA_NODES {
+                (
+                    bn.fmsub(self.inv[a], self.org_inv[a]),
+                    bf.fmsub(self.inv[a], self.org_inv[a]),
+                )
+            } else {
+                (
+                    (bn - self.org[a]) * self.inv[a],
+                    (bf - self.org[a]) * self.inv_far[a],
+                )
+            };
             // maxps/minps return the second operand when either is NaN.
             tn = n.fast_max(tn);
             tf = f.fast_min(tf);
         }
         (tn.le_bits(tf), tn)
     }
+}
+
+/// An order key: the entry distance's bits made monotone as unsigned
+/// integers (negative distances flipped), the low 3 bits replaced by the
+/// slot, so that keys sort by distance, then slot.
+#[inline(always)]
+fn order_key(t: f32, slot: usize) -> u32 {
+    let b = t.to_bits();
+    let m = if b >> 31 != 0 { !b } else { b | 0x8000_0000 };
+    (m & !7) | slot as u32
+}
+
+/// Compare-exchange: `k[i] <= k[j]` afterwards.
+#[inline(always)]
+fn cx(k: &mut [u32], i: usize, j: usize) {
+    let (a, b) = (k[i], k[j]);
+    k[i] = a.min(b);
+    k[j] = a.max(b);
+}
+
+/// Sort 4 or 8 keys with an optimal sorting network (5 and 19
+/// compare-exchanges; branch-free).
+#[inline(always)]
+fn sort_keys<const N: usize>(k: &mut [u32; N]) {
+    const NET4: [(usize, usize); 5] = [(0, 1), (2, 3), (0, 2), (1, 3), (1, 2)];
+    const NET8: [(usize, usize); 19] = [
+        (0, 2),
+        (1, 3),
+        (4, 6),
+        (5, 7),
+        (0, 4),
+        (1, 5),
+        (2, 6),
+        (3, 7),
+        (0, 1),
+        (2, 3),
+        (4, 5),
+        (6, 7),
+        (2, 4),
+        (3, 5),
+        (1, 4),
+        (3, 6),
+        (1, 2),
+        (3, 4),
+        (5, 6),
+    ];
+    let net: &[(usize, usize)] = if N == 4 { &NET4 } else { &NET8 };
+    for &(i, j) in net {
+        cx(k, i, j);
+    }
+}
+
+/// Prefetch the cache lines at `p` (`lines` of 64 bytes) into all levels.
+#[inline(always)]
+fn prefetch<T>(p: *const T, lines: usize) {
+    #[cfg(target_arch = "x86_64")]
+    for l in 0..lines {
+        // SAFETY: a prefetch never faults; `p` points into a live pool.
+        unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                (p as *const i8).wrapping_add(64 * l),
+            )
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (p, lines);
 }
 
 impl<T: TriangleTest, const N: usize> Intersector for Bvh<T, N>
@@ -88,8 +238,9 @@ where
     W<N>: Width,
 {
     /// The single-ray kernel from node `start`, keeping the closest hit in
-    /// `best` (which may hold a hit already: its `t` bounds the search).
-    /// Packet kernels call it for their last few active lanes.
+    /// `best` (which may hold a hit already: its `t` bounds the search), in
+    /// the tree's [`Kernel1`] variant. Packet kernels call it for their last
+    /// few active lanes.
     #[inline(always)]
     pub(crate) fn traverse1<const ANY_HIT: bool>(
         &self,
@@ -97,19 +248,44 @@ where
         r: &T::Ray1,
         best: &mut Hit,
     ) {
+        match self.kernel1 {
+            Kernel1::Best => self.walk1::<ANY_HIT, BEST>(start, r, best),
+            Kernel1::LegacyNodes => self.walk1::<ANY_HIT, LEGACY_NODES>(start, r, best),
+            Kernel1::FmaNodes => self.walk1::<ANY_HIT, FMA_NODES>(start, r, best),
+            Kernel1::InsertionOrder => self.walk1::<ANY_HIT, INSERTION_ORDER>(start, r, best),
+            Kernel1::NoPrefetch => self.walk1::<ANY_HIT, NO_PREFETCH>(start, r, best),
+            Kernel1::NoLeafExit => self.walk1::<ANY_HIT, NO_LEAF_EXIT>(start, r, best),
+        }
+    }
+
+    #[inline(always)]
+    fn walk1<const ANY_HIT: bool, const K: u8>(&self, start: NodeRef, r: &T::Ray1, best: &mut Hit) {
         let nr = NodeRay::<<W<N> as Width>::V>::new(r);
         let mut tmax = if best.is_hit() { best.t } else { r.tmax };
         // Not initialised: a 1.5 KB fill per ray is measurable.
         let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; STACK];
         let mut sp = 0usize;
         let mut cur = start;
+        let node_lines = std::mem::size_of::<super::BvhNode<N>>().div_ceil(64);
         loop {
             // -- descend inner nodes
             while cur.is_inner() {
                 let node = &self.nodes[cur.index()];
-                let (mut mask, tn) = nr.test(&node.b, tmax);
+                let (mut mask, tn) = nr.test::<N, K>(&node.b, tmax);
                 if mask == 0 {
                     break;
+                }
+                if K != NO_PREFETCH {
+                    let mut m = mask;
+                    while m != 0 {
+                        let c = node.child[m.trailing_zeros() as usize];
+                        m &= m - 1;
+                        if c.is_inner() {
+                            prefetch(self.nodes.as_ptr().wrapping_add(c.index()), node_lines);
+                        } else {
+                            prefetch(self.blocks.as_ptr().wrapping_add(c.first_block()), 1);
+                        }
+                    }
                 }
                 let mut tn_a = [0f32; 8];
                 tn.store(&mut tn_a);
@@ -131,47 +307,74 @@ where
                     }
                     continue;
                 }
-                // closest-hit: order the 2..N hit children by entry distance
-                let mut hit = [(NodeRef::EMPTY, f32::INFINITY); N];
-                let mut k = 0;
-                hit[k] = (node.child[c0], tn[c0]);
-                k += 1;
-                while mask != 0 {
-                    let c = mask.trailing_zeros() as usize;
-                    mask &= mask - 1;
-                    // insertion sort, nearest first
-                    let mut j = k;
-                    while j > 0 && hit[j - 1].1 > tn[c] {
-                        hit[j] = hit[j - 1];
-                        j -= 1;
-                    }
-                    hit[j] = (node.child[c], tn[c]);
+                if K == INSERTION_ORDER {
+                    // closest-hit: order the 2..N hit children by entry distance
+                    let mut hit = [(NodeRef::EMPTY, f32::INFINITY); N];
+                    let mut k = 0;
+                    hit[k] = (node.child[c0], tn[c0]);
                     k += 1;
+                    while mask != 0 {
+                        let c = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        // insertion sort, nearest first
+                        let mut j = k;
+                        while j > 0 && hit[j - 1].1 > tn[c] {
+                            hit[j] = hit[j - 1];
+                            j -= 1;
+                        }
+                        hit[j] = (node.child[c], tn[c]);
+                        k += 1;
+                    }
+                    for j in (1..k).rev() {
+                        stack[sp].write(hit[j]);
+                        sp += 1;
+                    }
+                    cur = hit[0].0;
+                    continue;
                 }
+                // closest-hit: a sorting network over the keys of the hit children
+                let all = mask | 1 << c0;
+                let mut keys = [u32::MAX; N];
+                for (c, k) in keys.iter_mut().enumerate() {
+                    if all >> c & 1 != 0 {
+                        *k = order_key(tn[c], c);
+                    }
+                }
+                sort_keys(&mut keys);
+                let k = all.count_ones() as usize;
                 for j in (1..k).rev() {
-                    stack[sp].write(hit[j]);
+                    let c = (keys[j] & 7) as usize;
+                    stack[sp].write((node.child[c], tn[c]));
                     sp += 1;
                 }
-                cur = hit[0].0;
+                cur = node.child[(keys[0] & 7) as usize];
             }
             // -- leaf
             if cur.is_leaf() {
                 let first = cur.first_block();
                 for blk in &self.blocks[first..first + cur.leaf_blocks()] {
                     if ANY_HIT {
-                        let (mask, t, u, v) = T::intersect_block(r, blk, tmax);
-                        if mask != 0 {
-                            let i = mask.trailing_zeros() as usize;
+                        let h = if K == NO_LEAF_EXIT {
+                            T::intersect_block::<false>(r, blk, tmax)
+                        } else {
+                            T::intersect_block::<true>(r, blk, tmax)
+                        };
+                        if h.mask != 0 {
+                            let i = h.mask.trailing_zeros() as usize;
+                            let (u, v) = h.uv(i);
                             *best = Hit {
-                                t: t[i],
+                                t: h.t[i],
                                 prim: T::block_ids(blk)[i],
-                                u: u[i],
-                                v: v[i],
+                                u,
+                                v,
                             };
                             return;
                         }
-                    } else if let Some((t, prim, u, v)) = T::closest_in_block(r, blk, tmax)
-                        && best.closer(t, prim)
+                    } else if let Some((t, prim, u, v)) = if K == NO_LEAF_EXIT {
+                        T::closest_in_block::<false>(r, blk, tmax)
+                    } else {
+                        T::closest_in_block::<true>(r, blk, tmax)
+                    } && best.closer(t, prim)
                     {
                         *best = Hit { t, prim, u, v };
                         tmax = t;
@@ -192,5 +395,48 @@ where
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 0-1 principle: a comparator network sorts every input iff it
+    /// sorts every 0-1 input.
+    #[test]
+    fn networks_sort() {
+        for bits in 0u32..(1 << 8) {
+            let mut k8: [u32; 8] = std::array::from_fn(|i| bits >> i & 1);
+            sort_keys(&mut k8);
+            assert!(k8.windows(2).all(|w| w[0] <= w[1]), "{bits:08b}");
+            if bits < 16 {
+                let mut k4: [u32; 4] = std::array::from_fn(|i| bits >> i & 1);
+                sort_keys(&mut k4);
+                assert!(k4.windows(2).all(|w| w[0] <= w[1]), "{bits:04b}");
+            }
+        }
+    }
+
+    #[test]
+    fn keys_order_by_distance_then_slot() {
+        let ts = [
+            -3.0f32,
+            -0.5,
+            -0.0,
+            0.0,
+            1e-30,
+            0.25,
+            7.5,
+            1e30,
+            f32::INFINITY,
+        ];
+        for w in ts.windows(2) {
+            // distinct beyond the low 3 bits, in order
+            if w[0] != w[1] {
+                assert!(order_key(w[0], 7) < order_key(w[1], 0), "{w:?}");
+            }
+        }
+        assert!(order_key(1.0, 2) < order_key(1.0, 3));
     }
 }

@@ -1,9 +1,23 @@
-//! Möller–Trumbore (1997), the fast test: the edges precomputed in the leaf
-//! blocks; not watertight (a ray through a shared edge can slip between the
-//! two triangles' rounded edge functions).
+//! Möller–Trumbore (1997), the fast test, in the form of Embree's
+//! `MoellerTrumboreIntersector`: the first corner, both edges and the
+//! geometric normal `n = e1 × e2` precomputed in the leaf blocks; not
+//! watertight (a ray through a shared edge can slip between the two
+//! triangles' rounded edge functions).
+//!
+//! With `c = p0 - o` and `r = c × d`: `den = n · d`, `U = e2 · r`,
+//! `V = -(e1 · r)`, `T = n · c`; the ray hits when `U`, `V` and `den - U - V`
+//! have the sign of `den` (tested without a division; a non-finite `den`,
+//! from an infinite direction, is a miss), and then `t = T /
+//! den`, `u = U / den`, `v = V / den`. One cross product per triangle where
+//! the textbook form has two (the stored normal pays for it), an early exit
+//! when no lane passes the edge tests, one division for `t` and the
+//! barycentrics' divisions deferred to the hit that is kept. The arithmetic
+//! is written once ([`edges`], generic over [`Real`]) for the scalar test,
+//! the 4-lane block and the 8-lane packet, so all three agree bit for bit.
 
-use super::{TriangleTest, ids_of, lane, pad_mask, soa};
+use super::{BlockHits, TriangleTest, ids_of, lane, pad_mask, soa};
 use crate::math::packet::Packet8;
+use crate::math::simd::{Real, cross3, dot3};
 use crate::math::{Ray, TravRay};
 use glam::Vec3;
 use wide::{f32x4, f32x8};
@@ -12,7 +26,8 @@ use wide::{f32x4, f32x8};
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Fast;
 
-/// Four triangles for [`Fast`]: the first vertex and the two edges.
+/// Four triangles for [`Fast`]: the first vertex, the two edges and the
+/// geometric normal.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 pub struct FastBlock {
@@ -22,8 +37,36 @@ pub struct FastBlock {
     pub e1: [f32x4; 3],
     /// The second edges `p2 - p0`.
     pub e2: [f32x4; 3],
+    /// The geometric normals `e1 × e2` (unnormalised, as [`cross3`] rounds it).
+    pub n: [f32x4; 3],
     /// The triangle numbers; [`super::NO_PRIM`] for a padding lane.
     pub ids: [u32; 4],
+}
+
+/// The edge part of the test: `(c, den, U, V)`.
+#[inline(always)]
+fn edges<R: Real>(
+    o: [R; 3],
+    d: [R; 3],
+    v0: [R; 3],
+    e1: [R; 3],
+    e2: [R; 3],
+    n: [R; 3],
+) -> ([R; 3], R, R, R) {
+    let c = [v0[0] - o[0], v0[1] - o[1], v0[2] - o[2]];
+    let r = cross3(c, d);
+    let den = dot3(n, d);
+    let u = dot3(e2, r);
+    let v = -dot3(e1, r);
+    (c, den, u, v)
+}
+
+/// The corners' edges and normal, as the blocks store them.
+#[inline(always)]
+fn frame(p: [Vec3; 3]) -> ([f32; 3], [f32; 3], [f32; 3]) {
+    let e1 = (p[1] - p[0]).to_array();
+    let e2 = (p[2] - p[0]).to_array();
+    (e1, e2, cross3(e1, e2))
 }
 
 impl TriangleTest for Fast {
@@ -38,28 +81,39 @@ impl TriangleTest for Fast {
 
     #[inline]
     fn intersect(r: &FastRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
-        let e1 = p[1] - p[0];
-        let e2 = p[2] - p[0];
-        let pv = r.dir.cross(e2);
-        let det = e1.dot(pv);
-        if det == 0.0 || !det.is_finite() {
+        let (e1, e2, n) = frame(p);
+        let (c, den, u, v) = edges(
+            r.org.to_array(),
+            r.dir.to_array(),
+            p[0].to_array(),
+            e1,
+            e2,
+            n,
+        );
+        let s = u + v;
+        let inside = den.is_finite()
+            && ((den > 0.0 && u >= 0.0 && v >= 0.0 && s <= den)
+                || (den < 0.0 && u <= 0.0 && v <= 0.0 && s >= den));
+        if !inside {
             return None;
         }
-        let inv = 1.0 / det;
-        let tv = r.org - p[0];
-        let u = tv.dot(pv) * inv;
-        let qv = tv.cross(e1);
-        let v = r.dir.dot(qv) * inv;
-        let t = e2.dot(qv) * inv;
-        (u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t >= r.tmin && t <= tmax).then_some((t, u, v))
+        let t = dot3(n, c) / den;
+        (t >= r.tmin && t <= tmax).then(|| (t, u / den, v / den))
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> FastBlock {
+        let f = |i: usize| tris.get(i).map(|(p, _)| frame(*p));
+        let col = |k: usize, a: usize| {
+            f32x4::new(std::array::from_fn(|i| {
+                f(i).map(|fr| [fr.0, fr.1, fr.2][k][a]).unwrap_or(0.0)
+            }))
+        };
         FastBlock {
             ids: ids_of(tris),
             v0: soa(tris, |t| t[0], Vec3::ZERO),
-            e1: soa(tris, |t| t[1] - t[0], Vec3::ZERO),
-            e2: soa(tris, |t| t[2] - t[0], Vec3::ZERO),
+            e1: [0, 1, 2].map(|a| col(0, a)),
+            e2: [0, 1, 2].map(|a| col(1, a)),
+            n: [0, 1, 2].map(|a| col(2, a)),
         }
     }
 
@@ -74,40 +128,27 @@ impl TriangleTest for Fast {
     }
 
     #[inline(always)]
-    fn intersect_block(
-        r: &FastRay,
-        b: &FastBlock,
-        tmax: f32,
-    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
-        let [dx, dy, dz] = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
-        let [e1x, e1y, e1z] = b.e1;
-        let [e2x, e2y, e2z] = b.e2;
-        // pvec = d x e2
-        let px = dy * e2z - dz * e2y;
-        let py = dz * e2x - dx * e2z;
-        let pz = dx * e2y - dy * e2x;
-        let det = e1x * px + e1y * py + e1z * pz;
-        let inv = f32x4::ONE / det;
-        let tx = f32x4::splat(r.org.x) - b.v0[0];
-        let ty = f32x4::splat(r.org.y) - b.v0[1];
-        let tz = f32x4::splat(r.org.z) - b.v0[2];
-        let u = (tx * px + ty * py + tz * pz) * inv;
-        // qvec = tvec x e1
-        let qx = ty * e1z - tz * e1y;
-        let qy = tz * e1x - tx * e1z;
-        let qz = tx * e1y - ty * e1x;
-        let v = (dx * qx + dy * qy + dz * qz) * inv;
-        let t = (e2x * qx + e2y * qy + e2z * qz) * inv;
-        // Comparisons with NaN are false, so a zero-area lane (det = 0, u and v
-        // NaN or inf) fails here; the explicit det test covers 0 * inf cases.
-        let ok = !det.simd_eq(f32x4::ZERO)
-            & u.simd_ge(f32x4::ZERO)
-            & v.simd_ge(f32x4::ZERO)
-            & (u + v).simd_le(f32x4::ONE)
-            & t.simd_ge(f32x4::splat(r.tmin))
-            & t.simd_le(f32x4::splat(tmax));
-        let mask = ok.to_bitmask() & pad_mask(&b.ids);
-        (mask, t.to_array(), u.to_array(), v.to_array())
+    fn intersect_block<const EARLY_EXIT: bool>(r: &FastRay, b: &FastBlock, tmax: f32) -> BlockHits {
+        let o = [r.org.x, r.org.y, r.org.z].map(f32x4::splat);
+        let d = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
+        let (c, den, u, v) = edges(o, d, b.v0, b.e1, b.e2, b.n);
+        let zero = f32x4::ZERO;
+        let s = u + v;
+        let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & s.simd_le(den);
+        let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & s.simd_ge(den);
+        let inside = ((pos | neg) & den.is_finite()).to_bitmask() & pad_mask(&b.ids);
+        if EARLY_EXIT && inside == 0 {
+            return BlockHits::NONE;
+        }
+        let t = dot3(b.n, c) / den;
+        let ok = t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax));
+        BlockHits {
+            mask: ok.to_bitmask() & inside,
+            t: t.to_array(),
+            nu: u.to_array(),
+            nv: v.to_array(),
+            den: den.to_array(),
+        }
     }
 
     #[inline(always)]
@@ -119,31 +160,18 @@ impl TriangleTest for Fast {
         active: u32,
     ) -> (u32, f32x8, f32x8, f32x8) {
         let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
-        let [e1x, e1y, e1z] = s(&b.e1);
-        let [e2x, e2y, e2z] = s(&b.e2);
-        let [v0x, v0y, v0z] = s(&b.v0);
-        let [dx, dy, dz] = p.dir;
-        let px = dy * e2z - dz * e2y;
-        let py = dz * e2x - dx * e2z;
-        let pz = dx * e2y - dy * e2x;
-        let det = e1x * px + e1y * py + e1z * pz;
-        let inv = f32x8::ONE / det;
-        let tx = p.org[0] - v0x;
-        let ty = p.org[1] - v0y;
-        let tz = p.org[2] - v0z;
-        let u = (tx * px + ty * py + tz * pz) * inv;
-        let qx = ty * e1z - tz * e1y;
-        let qy = tz * e1x - tx * e1z;
-        let qz = tx * e1y - ty * e1x;
-        let v = (dx * qx + dy * qy + dz * qz) * inv;
-        let t = (e2x * qx + e2y * qy + e2z * qz) * inv;
-        let ok = !det.simd_eq(f32x8::ZERO)
-            & u.simd_ge(f32x8::ZERO)
-            & v.simd_ge(f32x8::ZERO)
-            & (u + v).simd_le(f32x8::ONE)
-            & t.simd_ge(p.tmin)
-            & t.simd_le(tmax);
-        (ok.to_bitmask() & active, t, u, v)
+        let (c, den, u, v) = edges(p.org, p.dir, s(&b.v0), s(&b.e1), s(&b.e2), s(&b.n));
+        let zero = f32x8::ZERO;
+        let sum = u + v;
+        let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & sum.simd_le(den);
+        let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & sum.simd_ge(den);
+        let inside = ((pos | neg) & den.is_finite()).to_bitmask() & active;
+        if inside == 0 {
+            return (0, zero, zero, zero);
+        }
+        let t = dot3(s(&b.n), c) / den;
+        let ok = t.simd_ge(p.tmin) & t.simd_le(tmax);
+        (ok.to_bitmask() & inside, t, u / den, v / den)
     }
 }
 

@@ -18,6 +18,11 @@
 //! beyond noise (the compiler had already dropped the unused shear from
 //! the fast kernels once inlined); the point is the layout.
 //!
+//! Both are written once over [`crate::math::simd::Real`] for the scalar,
+//! block and packet forms (bit-identical answers, fused multiply-adds
+//! included), exit early when no lane of a block passes the edge tests and
+//! divide for the barycentrics of the kept hit only ([`BlockHits`]).
+//!
 //! Both return `t, u, v` as the protocol defines them: the hit point is
 //! `(1-u-v) p0 + u p1 + v p2`, and a hit counts when `tmin <= t <= tmax`.
 //! Both sides of a triangle are hit; a zero-area triangle is never hit and
@@ -32,10 +37,55 @@ use glam::Vec3;
 use wide::{f32x4, f32x8};
 
 pub use fast::{Fast, FastBlock, FastRay};
-pub use watertight::{ExactBlock, Watertight, WatertightRay};
+pub use watertight::{ExactBlock, Watertight, WatertightRay, unit_normal};
 
 /// The id of a padding lane in a block.
 pub const NO_PRIM: u32 = u32::MAX;
+
+/// What a ray hits in a leaf block: the lanes hit in `[tmin, tmax]`, their
+/// `t`, and the numerators and denominator of their barycentrics, divided
+/// only for the hit a kernel keeps ([`BlockHits::uv`]).
+#[derive(Clone, Copy, Debug)]
+pub struct BlockHits {
+    /// Bit `i` set: lane `i` is hit.
+    pub mask: u32,
+    /// `t` per lane (meaningful where `mask` is set).
+    pub t: [f32; 4],
+    /// The numerator of `u` per lane.
+    pub nu: [f32; 4],
+    /// The numerator of `v` per lane.
+    pub nv: [f32; 4],
+    /// The common denominator per lane.
+    pub den: [f32; 4],
+}
+
+impl BlockHits {
+    /// No lane hit.
+    pub const NONE: BlockHits = BlockHits {
+        mask: 0,
+        t: [0.0; 4],
+        nu: [0.0; 4],
+        nv: [0.0; 4],
+        den: [1.0; 4],
+    };
+
+    /// The barycentrics `(u, v)` of lane `i`: one division each, with the
+    /// same IEEE result as the scalar and packet forms of the test.
+    #[inline(always)]
+    pub fn uv(&self, i: usize) -> (f32, f32) {
+        (self.nu[i] / self.den[i], self.nv[i] / self.den[i])
+    }
+
+    /// Record lane `i` as hit at `t` with barycentrics `u`, `v` (already divided).
+    #[inline]
+    pub fn set(&mut self, i: usize, t: f32, u: f32, v: f32) {
+        self.mask |= 1 << i;
+        self.t[i] = t;
+        self.nu[i] = u;
+        self.nv[i] = v;
+        self.den[i] = 1.0;
+    }
+}
 
 /// A triangle test: a scalar form, and a block form over 4 triangles stored
 /// in SoA in a BVH leaf.
@@ -64,13 +114,15 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
     /// The corners of lane `i` of a block.
     fn block_triangle(b: &Self::Block, i: usize) -> [Vec3; 3];
 
-    /// Intersect the 4 triangles of a block: a bitmask of the lanes hit with
-    /// `r.tmin <= t <= tmax`, and per lane `t, u, v`.
-    fn intersect_block(
+    /// Intersect the 4 triangles of a block: the lanes hit with
+    /// `r.tmin <= t <= tmax`, their `t` and their barycentrics' parts.
+    /// `EARLY_EXIT`: return as soon as no lane passes the edge tests (the
+    /// answer is the same; `false` only to measure the exit).
+    fn intersect_block<const EARLY_EXIT: bool>(
         r: &Self::Ray1,
         b: &Self::Block,
         tmax: f32,
-    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]);
+    ) -> BlockHits;
 
     /// Intersect triangle `i` of a block with the rays of a packet: the
     /// bitmask of the lanes of `active` hit with `tmin <= t <= tmax`, and per
@@ -86,22 +138,28 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
 
     /// The closest hit in a block, if any (ties go to the lower triangle number).
     #[inline(always)]
-    fn closest_in_block(
+    fn closest_in_block<const EARLY_EXIT: bool>(
         r: &Self::Ray1,
         b: &Self::Block,
         tmax: f32,
     ) -> Option<(f32, u32, f32, f32)> {
-        let (mut mask, t, u, v) = Self::intersect_block(r, b, tmax);
-        let mut best: Option<(f32, u32, f32, f32)> = None;
+        let h = Self::intersect_block::<EARLY_EXIT>(r, b, tmax);
+        let mut mask = h.mask;
+        if mask == 0 {
+            return None;
+        }
+        let ids = Self::block_ids(b);
+        let mut best = mask.trailing_zeros() as usize;
+        mask &= mask - 1;
         while mask != 0 {
             let i = mask.trailing_zeros() as usize;
             mask &= mask - 1;
-            let id = Self::block_ids(b)[i];
-            if best.is_none_or(|b| t[i] < b.0 || (t[i] == b.0 && id < b.1)) {
-                best = Some((t[i], id, u[i], v[i]));
+            if h.t[i] < h.t[best] || (h.t[i] == h.t[best] && ids[i] < ids[best]) {
+                best = i;
             }
         }
-        best
+        let (u, v) = h.uv(best);
+        Some((h.t[best], ids[best], u, v))
     }
 }
 
@@ -159,13 +217,9 @@ mod tests {
         let (rf, rw) = (Fast::setup(&ray), Watertight::setup(&ray));
         let fb = Fast::make_block(&[(p, 7)]);
         let wb = Watertight::make_block(&[(p, 7)]);
-        let blk = |m: u32, t: [f32; 4], u: [f32; 4], v: [f32; 4]| {
-            (m & 1 != 0).then_some((t[0], u[0], v[0]))
-        };
-        let (m, t, u, v) = Fast::intersect_block(&rf, &fb, ray.tmax);
-        let f4 = blk(m, t, u, v);
-        let (m, t, u, v) = Watertight::intersect_block(&rw, &wb, ray.tmax);
-        let w4 = blk(m, t, u, v);
+        let blk = |h: BlockHits| (h.mask & 1 != 0).then(|| (h.t[0], h.uv(0).0, h.uv(0).1));
+        let f4 = blk(Fast::intersect_block::<true>(&rf, &fb, ray.tmax));
+        let w4 = blk(Watertight::intersect_block::<true>(&rw, &wb, ray.tmax));
         [
             Fast::intersect(&rf, p, ray.tmax),
             Watertight::intersect(&rw, p, ray.tmax),
@@ -356,11 +410,23 @@ mod tests {
             0.0,
             f32::INFINITY,
         );
-        let (m, ..) =
-            Fast::intersect_block(&Fast::setup(&ray), &Fast::make_block(&[]), f32::INFINITY);
-        assert_eq!(m, 0);
-        let rw = Watertight::setup(&ray);
-        let (m, ..) = Watertight::intersect_block(&rw, &Watertight::make_block(&[]), f32::INFINITY);
-        assert_eq!(m, 0);
+        for exit in [false, true] {
+            let rf = Fast::setup(&ray);
+            let fb = Fast::make_block(&[]);
+            let h = if exit {
+                Fast::intersect_block::<true>(&rf, &fb, f32::INFINITY)
+            } else {
+                Fast::intersect_block::<false>(&rf, &fb, f32::INFINITY)
+            };
+            assert_eq!(h.mask, 0);
+            let rw = Watertight::setup(&ray);
+            let wb = Watertight::make_block(&[]);
+            let h = if exit {
+                Watertight::intersect_block::<true>(&rw, &wb, f32::INFINITY)
+            } else {
+                Watertight::intersect_block::<false>(&rw, &wb, f32::INFINITY)
+            };
+            assert_eq!(h.mask, 0);
+        }
     }
 }

@@ -1,11 +1,17 @@
 //! The watertight test of Woop, Benthin and Wald (2013): the ray sheared to
 //! run along +z, 2D edge functions exact in sign (recomputed in f64 when one
-//! is exactly zero); leaf blocks keep the exact vertices.
+//! is exactly zero); leaf blocks keep the exact vertices and the unit
+//! normal, from which `t` comes (the plane equation: accurate on needles,
+//! where the paper's barycentric `t` is not). Early exit when no lane
+//! passes the edge tests; the barycentrics' divisions deferred to the hit
+//! that is kept. The arithmetic is written once (generic over [`Real`]) for
+//! the scalar test, the 4-lane block and the 8-lane packet.
 
-use super::{TriangleTest, ids_of, lane, pad_mask, soa};
+use super::{BlockHits, TriangleTest, ids_of, lane, pad_mask, soa};
 use crate::math::packet::Packet8;
+use crate::math::simd::{Real, dot3};
 use crate::math::{Ray, TravRay};
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use wide::{f32x4, f32x8};
 
 /// The watertight test of Woop, Benthin and Wald (2013).
@@ -13,7 +19,8 @@ use wide::{f32x4, f32x8};
 pub struct Watertight;
 
 /// Four triangles for [`Watertight`]: the exact vertices (edges derived from
-/// rounded vertices would break the shared-edge guarantee).
+/// rounded vertices would break the shared-edge guarantee) and the unit
+/// geometric normal, computed in f64 and rounded once (for `t`).
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 pub struct ExactBlock {
@@ -23,36 +30,84 @@ pub struct ExactBlock {
     pub p1: [f32x4; 3],
     /// The third corners `p2`.
     pub p2: [f32x4; 3],
+    /// The unit normals `(p1 - p0) × (p2 - p0)`, from f64 ([`unit_normal`]).
+    pub n: [f32x4; 3],
     /// The triangle numbers; [`super::NO_PRIM`] for a padding lane.
     pub ids: [u32; 4],
 }
 
-/// The scalar watertight test, on corners already translated to the ray origin.
+/// The unit normal `(p1 - p0) × (p2 - p0) / |...|`, computed in f64 (the
+/// differences of f32 corners are exact there) and rounded to f32 once, so
+/// that it is accurate to an f32 rounding per component even for a needle
+/// of a triangle, whose f32 cross product of two nearly parallel edges
+/// would lose most of its digits. Zero for a zero-area triangle.
+pub fn unit_normal(p: [Vec3; 3]) -> Vec3 {
+    let (a, b, c) = (p[0].as_dvec3(), p[1].as_dvec3(), p[2].as_dvec3());
+    let n: DVec3 = (b - a).cross(c - a);
+    let l = n.length();
+    if l > 0.0 && l.is_finite() {
+        (n / l).as_vec3()
+    } else {
+        Vec3::ZERO
+    }
+}
+
+/// The sheared 2D corners and the edge functions `(U, V, W)` of the
+/// corners relative to the ray origin (`rel[i][axis]`, original axes),
+/// for any [`Real`]: the shear as a fused multiply-add per coordinate (one
+/// value per corner, the same in every triangle that shares it, so shared
+/// edges keep their exact sign symmetry), the edge functions without
+/// fusion (a fused `a b - c d` is not antisymmetric under swapping the
+/// corners, which watertightness needs).
+#[inline(always)]
+fn edge_functions<R: Real>(
+    rel: [[R; 3]; 3],
+    perm: impl Fn(&[R; 3], usize) -> R,
+    shear: [R; 2],
+) -> [R; 3] {
+    let [sx, sy] = shear;
+    let xy = |q: &[R; 3]| {
+        let z = perm(q, 2);
+        ((-sx).fmadd(z, perm(q, 0)), (-sy).fmadd(z, perm(q, 1)))
+    };
+    let (ax, ay) = xy(&rel[0]);
+    let (bx, by) = xy(&rel[1]);
+    let (cx, cy) = xy(&rel[2]);
+    [cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax]
+}
+
+/// `t` from the plane: `(n · (p0 - o)) / (n · d)`, with the accurate unit
+/// normal. Its relative error is bounded by a few roundings over the
+/// cosine of the ray's angle to the plane, whatever the triangle's shape
+/// (tests/edges.rs states and checks the bound on needles and fans), where
+/// the sheared-barycentric `t` of the 2013 paper loses digits in
+/// proportion to how thin the triangle is.
+#[inline(always)]
+fn plane_t<R: Real>(n: [R; 3], rel0: [R; 3], d: [R; 3]) -> (R, R) {
+    let den = dot3(n, d);
+    (dot3(n, rel0) / den, den)
+}
+
+/// The scalar watertight test.
 #[inline]
-fn watertight_rel(
-    r: &WatertightRay,
-    a: Vec3,
-    b: Vec3,
-    c: Vec3,
-    tmax: f32,
-) -> Option<(f32, f32, f32)> {
-    let [kx, ky, kz] = r.k;
-    let s = r.shear;
-    let ax = a[kx] - s.x * a[kz];
-    let ay = a[ky] - s.y * a[kz];
-    let bx = b[kx] - s.x * b[kz];
-    let by = b[ky] - s.y * b[kz];
-    let cx = c[kx] - s.x * c[kz];
-    let cy = c[ky] - s.y * c[kz];
-    let mut uu = cx * by - cy * bx;
-    let mut vv = ax * cy - ay * cx;
-    let mut ww = bx * ay - by * ax;
+fn watertight_scalar(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
+    let o = r.org;
+    let rel = [p[0] - o, p[1] - o, p[2] - o].map(|v| v.to_array());
+    let k = r.k;
+    let [mut uu, mut vv, mut ww] = edge_functions(rel, |q, i| q[k[i]], [r.shear.x, r.shear.y]);
     if uu == 0.0 || vv == 0.0 || ww == 0.0 {
         // An edge function is exactly zero in f32: decide it in f64, where the
         // products of f32 values are exact.
-        let (ax, ay, bx, by, cx, cy) = (
-            ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64,
-        );
+        let xy = |q: &[f32; 3]| {
+            let z = q[k[2]];
+            (
+                (-r.shear.x).fmadd(z, q[k[0]]) as f64,
+                (-r.shear.y).fmadd(z, q[k[1]]) as f64,
+            )
+        };
+        let (ax, ay) = xy(&rel[0]);
+        let (bx, by) = xy(&rel[1]);
+        let (cx, cy) = xy(&rel[2]);
         uu = (cx * by - cy * bx) as f32;
         vv = (ax * cy - ay * cx) as f32;
         ww = (bx * ay - by * ax) as f32;
@@ -64,13 +119,8 @@ fn watertight_rel(
     if det == 0.0 || !det.is_finite() {
         return None;
     }
-    let az = s.z * a[kz];
-    let bz = s.z * b[kz];
-    let cz = s.z * c[kz];
-    let tt = uu * az + vv * bz + ww * cz;
-    let rcp = 1.0 / det;
-    let t = tt * rcp;
-    (t >= r.tmin && t <= tmax).then_some((t, vv * rcp, ww * rcp))
+    let (t, den) = plane_t(unit_normal(p).to_array(), rel[0], r.dir.to_array());
+    (den != 0.0 && den.is_finite() && t >= r.tmin && t <= tmax).then(|| (t, vv / det, ww / det))
 }
 
 impl TriangleTest for Watertight {
@@ -85,7 +135,7 @@ impl TriangleTest for Watertight {
 
     #[inline]
     fn intersect(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
-        watertight_rel(r, p[0] - r.org, p[1] - r.org, p[2] - r.org, tmax)
+        watertight_scalar(r, p, tmax)
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> ExactBlock {
@@ -94,6 +144,7 @@ impl TriangleTest for Watertight {
             p0: soa(tris, |t| t[0], Vec3::ZERO),
             p1: soa(tris, |t| t[1], Vec3::ZERO),
             p2: soa(tris, |t| t[2], Vec3::ZERO),
+            n: soa(tris, |t| unit_normal(*t), Vec3::ZERO),
         }
     }
 
@@ -107,29 +158,17 @@ impl TriangleTest for Watertight {
     }
 
     #[inline(always)]
-    fn intersect_block(
+    fn intersect_block<const EARLY_EXIT: bool>(
         r: &WatertightRay,
         b: &ExactBlock,
         tmax: f32,
-    ) -> (u32, [f32; 4], [f32; 4], [f32; 4]) {
-        let [kx, ky, kz] = r.k;
+    ) -> BlockHits {
+        let k = r.k;
         let o = [r.org.x, r.org.y, r.org.z].map(f32x4::splat);
-        let sx = f32x4::splat(r.shear.x);
-        let sy = f32x4::splat(r.shear.y);
-        let sz = f32x4::splat(r.shear.z);
-        let rel = |p: &[f32x4; 3]| (p[kx] - o[kx], p[ky] - o[ky], p[kz] - o[kz]);
-        let (a_x, a_y, a_z) = rel(&b.p0);
-        let (b_x, b_y, b_z) = rel(&b.p1);
-        let (c_x, c_y, c_z) = rel(&b.p2);
-        let ax = a_x - sx * a_z;
-        let ay = a_y - sy * a_z;
-        let bx = b_x - sx * b_z;
-        let by = b_y - sy * b_z;
-        let cx = c_x - sx * c_z;
-        let cy = c_y - sy * c_z;
-        let uu = cx * by - cy * bx;
-        let vv = ax * cy - ay * cx;
-        let ww = bx * ay - by * ax;
+        let rel = |p: &[f32x4; 3]| [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+        let rel = [rel(&b.p0), rel(&b.p1), rel(&b.p2)];
+        let shear = [f32x4::splat(r.shear.x), f32x4::splat(r.shear.y)];
+        let [uu, vv, ww] = edge_functions(rel, |q, i| q[k[i]], shear);
         let zero = f32x4::ZERO;
         let pad = pad_mask(&b.ids);
         let exact_zero =
@@ -137,16 +176,22 @@ impl TriangleTest for Watertight {
         let neg = uu.simd_lt(zero) | vv.simd_lt(zero) | ww.simd_lt(zero);
         let pos = uu.simd_gt(zero) | vv.simd_gt(zero) | ww.simd_gt(zero);
         let det = uu + vv + ww;
-        let t = (uu * (sz * a_z) + vv * (sz * b_z) + ww * (sz * c_z)) / det;
-        let rcp = f32x4::ONE / det;
-        let u = vv * rcp;
-        let v = ww * rcp;
-        let ok = !(neg & pos)
-            & !det.simd_eq(zero)
-            & t.simd_ge(f32x4::splat(r.tmin))
-            & t.simd_le(f32x4::splat(tmax));
-        let mut mask = ok.to_bitmask() & pad & !exact_zero;
-        let (mut t, mut u, mut v) = (t.to_array(), u.to_array(), v.to_array());
+        let inside =
+            (!(neg & pos) & !det.simd_eq(zero) & det.is_finite()).to_bitmask() & pad & !exact_zero;
+        if EARLY_EXIT && inside | exact_zero == 0 {
+            return BlockHits::NONE;
+        }
+        let d = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
+        let (t, den) = plane_t(b.n, rel[0], d);
+        let ok =
+            !den.simd_eq(zero) & t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax));
+        let mut h = BlockHits {
+            mask: ok.to_bitmask() & inside,
+            t: t.to_array(),
+            nu: vv.to_array(),
+            nv: ww.to_array(),
+            den: det.to_array(),
+        };
         // Lanes with an edge function exactly zero go through the scalar test,
         // which decides them in f64 (rare: rays through edges and vertices).
         let mut rest = exact_zero;
@@ -155,13 +200,10 @@ impl TriangleTest for Watertight {
             rest &= rest - 1;
             let p = Self::block_triangle(b, i);
             if let Some((ti, ui, vi)) = Self::intersect(r, p, tmax) {
-                mask |= 1 << i;
-                t[i] = ti;
-                u[i] = ui;
-                v[i] = vi;
+                h.set(i, ti, ui, vi);
             }
         }
-        (mask, t, u, v)
+        h
     }
 
     #[inline(always)]
@@ -173,38 +215,31 @@ impl TriangleTest for Watertight {
         active: u32,
     ) -> (u32, f32x8, f32x8, f32x8) {
         let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
-        let rel = |q: [f32x8; 3]| [0, 1, 2].map(|k| p.permute(k, q[0], q[1], q[2]) - p.org_k[k]);
-        let [a_x, a_y, a_z] = rel(s(&b.p0));
-        let [b_x, b_y, b_z] = rel(s(&b.p1));
-        let [c_x, c_y, c_z] = rel(s(&b.p2));
-        let [sx, sy, sz] = p.shear;
-        let ax = a_x - sx * a_z;
-        let ay = a_y - sy * a_z;
-        let bx = b_x - sx * b_z;
-        let by = b_y - sy * b_z;
-        let cx = c_x - sx * c_z;
-        let cy = c_y - sy * c_z;
-        let uu = cx * by - cy * bx;
-        let vv = ax * cy - ay * cx;
-        let ww = bx * ay - by * ax;
+        let rel = |q: [f32x8; 3]| [0, 1, 2].map(|a| q[a] - p.org[a]);
+        let rel = [rel(s(&b.p0)), rel(s(&b.p1)), rel(s(&b.p2))];
+        let [sx, sy, _] = p.shear;
+        let [uu, vv, ww] = edge_functions(rel, |q, k| p.permute(k, q[0], q[1], q[2]), [sx, sy]);
         let zero = f32x8::ZERO;
         let exact_zero =
             (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & active;
         let neg = uu.simd_lt(zero) | vv.simd_lt(zero) | ww.simd_lt(zero);
         let pos = uu.simd_gt(zero) | vv.simd_gt(zero) | ww.simd_gt(zero);
         let det = uu + vv + ww;
-        let t = (uu * (sz * a_z) + vv * (sz * b_z) + ww * (sz * c_z)) / det;
-        let rcp = f32x8::ONE / det;
-        let u = vv * rcp;
-        let v = ww * rcp;
-        let ok = !(neg & pos) & !det.simd_eq(zero) & t.simd_ge(p.tmin) & t.simd_le(tmax);
-        let mut mask = ok.to_bitmask() & active & !exact_zero;
+        let inside = (!(neg & pos) & !det.simd_eq(zero) & det.is_finite()).to_bitmask()
+            & active
+            & !exact_zero;
+        if inside | exact_zero == 0 {
+            return (0, zero, zero, zero);
+        }
+        let (t, den) = plane_t(s(&b.n), rel[0], p.dir);
+        let ok = !den.simd_eq(zero) & den.is_finite() & t.simd_ge(p.tmin) & t.simd_le(tmax);
+        let mut mask = ok.to_bitmask() & inside;
+        let (mut t, mut u, mut v) = (t, vv / det, ww / det);
         if exact_zero == 0 {
             return (mask, t, u, v);
         }
         // As in the block form: lanes with an edge function exactly zero are
         // decided by the scalar test (in f64).
-        let (mut t, mut u, mut v) = (t, u, v);
         let tri = Self::block_triangle(b, i);
         let mut rest = exact_zero;
         while rest != 0 {
