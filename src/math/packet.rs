@@ -169,10 +169,11 @@ impl Packet8 {
         let k_is1 = [kx1, ky1, m1];
         let perm =
             |k: usize, x: f32x8, y: f32x8, z: f32x8| k_is0[k].select(x, k_is1[k].select(y, z));
+        let inv_kz = m0.select(inv[0], m1.select(inv[1], inv[2]));
         let shear = [
-            perm(0, dx, dy, dz) / d_kz,
-            perm(1, dx, dy, dz) / d_kz,
-            one / d_kz,
+            perm(0, dx, dy, dz) * inv_kz,
+            perm(1, dx, dy, dz) * inv_kz,
+            inv_kz,
         ];
         let org_k = [
             perm(0, ox, oy, oz),

@@ -261,8 +261,9 @@ impl TriangleTest for Watertight {
 /// The watertight test's per-ray setup (Woop, Benthin, Wald 2013): the
 /// traversal's, plus the permutation of the axes that makes `kz` the axis
 /// of the largest direction component (`kx`, `ky` swapped when it is
-/// negative, to keep the winding) and the shear `(d[kx]/d[kz],
-/// d[ky]/d[kz], 1/d[kz])`.
+/// negative, to keep the winding) and the shear `(d[kx] / d[kz],
+/// d[ky] / d[kz], 1 / d[kz])`, computed as products with the traversal's
+/// `1 / d[kz]` (three divisions per ray in all, not six).
 #[derive(Clone, Copy, Debug)]
 pub struct WatertightRay {
     /// The traversal's setup.
@@ -291,10 +292,13 @@ impl WatertightRay {
         if d[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
         }
+        let trav = TravRay::new(ray);
+        // 1 / d[kz] is the traversal's inverse direction: no new division.
+        let sz = trav.inv_dir[kz];
         WatertightRay {
-            trav: TravRay::new(ray),
+            trav,
             k: [kx, ky, kz],
-            shear: Vec3::new(d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]),
+            shear: Vec3::new(d[kx] * sz, d[ky] * sz, sz),
         }
     }
 }
