@@ -12,6 +12,7 @@ pub mod bench;
 pub mod compare;
 pub mod converge;
 pub mod imgdiff;
+pub mod merge;
 pub mod perf;
 pub mod rays;
 pub mod render;
@@ -21,6 +22,7 @@ pub use bench::BenchArgs;
 pub use compare::CompareArgs;
 pub use converge::ConvergeArgs;
 pub use imgdiff::ImgdiffArgs;
+pub use merge::MergeArgs;
 pub use perf::PerfArgs;
 pub use rays::RaysArgs;
 pub use render::RenderArgs;
@@ -69,6 +71,10 @@ pub enum Command {
     /// Render a scene file (TOML, see scenes/) to a PNG and/or PFM image with the wavefront
     /// Whitted ray tracer: shadows (transparent ones through glass), mirrors, refraction.
     Render(render::RenderArgs),
+    /// Merge the part files of a sharded render (`strahl render --shard K/N -o part-K.strahl`)
+    /// into its image: checks that they are one render's, every shard once, and writes the
+    /// image the render in one process makes, bit for bit.
+    Merge(MergeArgs),
     /// Error against run time: a high-sample reference (rendered or read), then per sampler
     /// a series of renders of growing cost, each timed and measured (RMSE, relative MSE)
     /// against it; writes CSV, JSON, a log-log plot of RMSE against time with the fitted
@@ -77,6 +83,11 @@ pub enum Command {
     /// Compare two images of one size (PNG, PPM/PGM, PFM, EXR): RMSE, the largest
     /// difference, the share of pixels that differ.
     Imgdiff(ImgdiffArgs),
+}
+
+/// Parse `--shard K/N` for clap.
+pub fn parse_shard(s: &str) -> std::result::Result<crate::io::part::Shard, String> {
+    crate::io::part::Shard::parse(s).map_err(|e| e.to_string())
 }
 
 /// Run a parsed command; the exit code on success.
@@ -88,6 +99,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Compare(a) => compare::run(a),
         Command::Perf(a) => perf::run(a),
         Command::Render(a) => render::run(a),
+        Command::Merge(a) => merge::run(a),
         Command::Converge(a) => converge::run(a),
         Command::Imgdiff(a) => imgdiff::run(a),
     }

@@ -3,10 +3,11 @@
 //! the images atomically, print the summary).
 
 use crate::error::{Error, Result};
+use crate::io::part::Shard;
 use crate::render::film::ImageFormat;
 use crate::render::filter::{Filter, FilterKind};
 use crate::render::sampling::{Interpolation, SamplerKind};
-use crate::render::{RenderOptions, render};
+use crate::render::{RenderOptions, render, render_shard, shard};
 use crate::scene::settings::TILE;
 use crate::scene::{self, Scene};
 use crate::trace::driver::{default_threads, time, with_threads};
@@ -20,9 +21,14 @@ pub struct RenderArgs {
     /// Scene file (TOML; see scenes/*.toml), or builtin:card / builtin:whitted (compiled in).
     #[arg(default_value = "builtin:card")]
     pub scene: PathBuf,
-    /// Output image: .png (8-bit, as the scene's [film] says) or .pfm (linear radiance, HDR).
+    /// Output image: .png (8-bit, as the scene's [film] says) or .pfm (linear radiance, HDR);
+    /// with --shard a part file, .strahl.
     #[arg(short, long, default_value = "strahl.png")]
     pub out: PathBuf,
+    /// Render only the tiles whose index is K mod N and write their sums as a part file
+    /// (-o part-K.strahl) for `strahl merge`.
+    #[arg(long, value_name = "K/N", value_parser = super::parse_shard)]
+    pub shard: Option<Shard>,
     /// Also write the linear radiance to this HDR file (.pfm).
     #[arg(long)]
     pub hdr: Option<PathBuf>,
@@ -84,6 +90,7 @@ impl Default for RenderArgs {
         RenderArgs {
             scene: PathBuf::from("builtin:card"),
             out: PathBuf::from("strahl.png"),
+            shard: None,
             hdr: None,
             width: None,
             height: None,
@@ -150,6 +157,10 @@ pub fn options(scene: &Scene, a: &RenderArgs) -> Result<RenderOptions> {
 /// (hidden when stderr is not a terminal), write the image(s), print a
 /// summary. Nothing is written when anything fails.
 pub fn run(a: RenderArgs) -> Result<i32> {
+    let is_part = a.out.extension().is_some_and(|e| e == "strahl");
+    if a.shard.is_some() || is_part {
+        return run_shard(a);
+    }
     // Check the outputs before the work: a bad extension or a missing
     // directory should not cost a render.
     let mut outputs = vec![(a.out.clone(), ImageFormat::of(&a.out)?)];
@@ -163,16 +174,7 @@ pub fn run(a: RenderArgs) -> Result<i32> {
         outputs.push((h.clone(), ImageFormat::Pfm));
     }
     for (p, _) in &outputs {
-        if let Some(dir) = p.parent()
-            && !dir.as_os_str().is_empty()
-            && !dir.is_dir()
-        {
-            return Err(Error::invalid(format!(
-                "{}: the directory {} does not exist",
-                p.display(),
-                dir.display()
-            )));
-        }
+        check_dir(p)?;
     }
     let (scene, load_secs) = time(|| scene::load(&a.scene));
     let scene = scene?;
@@ -180,19 +182,8 @@ pub fn run(a: RenderArgs) -> Result<i32> {
     for n in &scene.notes {
         eprintln!("note: {n}");
     }
-    let threads = if a.threads == 0 {
-        default_threads()
-    } else {
-        a.threads
-    };
-    let bar =
-        indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, eta {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let threads = threads(a.threads);
+    let bar = progress_bar();
     let out = with_threads(threads, || {
         render(&scene, &opts, &|n| bar.set_length(n), &|k| bar.inc(k))
     })??;
@@ -203,9 +194,101 @@ pub fn run(a: RenderArgs) -> Result<i32> {
             ImageFormat::Pfm => out.film.write_pfm(p)?,
         }
     }
-    let s = &out.stats;
-    let r = &s.rays;
     let names: Vec<String> = outputs.iter().map(|o| o.0.display().to_string()).collect();
+    summary(&names.join(", "), &scene, &opts, &out.stats, load_secs);
+    Ok(0)
+}
+
+/// The output's directory must exist.
+pub(super) fn check_dir(p: &std::path::Path) -> Result<()> {
+    if let Some(dir) = p.parent()
+        && !dir.as_os_str().is_empty()
+        && !dir.is_dir()
+    {
+        return Err(Error::invalid(format!(
+            "{}: the directory {} does not exist",
+            p.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+fn threads(n: usize) -> usize {
+    if n == 0 { default_threads() } else { n }
+}
+
+fn progress_bar() -> indicatif::ProgressBar {
+    let bar =
+        indicatif::ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} tiles, eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// `strahl render --shard K/N -o PART.strahl`: the shard's tiles, written
+/// as a part file for `strahl merge` (a `.strahl` output without --shard is
+/// shard 0/1, the whole image's sums).
+fn run_shard(a: RenderArgs) -> Result<i32> {
+    let shard = a.shard.unwrap_or(Shard::ALL);
+    if a.out.extension().is_none_or(|e| e != "strahl") {
+        return Err(Error::invalid(format!(
+            "-o {}: a shard's output is a part file, .strahl (the image comes from `strahl merge`)",
+            a.out.display()
+        )));
+    }
+    if let Some(h) = &a.hdr {
+        return Err(Error::invalid(format!(
+            "--hdr {}: a shard writes a part file only; give --hdr to `strahl merge`",
+            h.display()
+        )));
+    }
+    check_dir(&a.out)?;
+    let (loaded, load_secs) = time(|| scene::load_hashed(&a.scene));
+    let (scene, hash) = loaded?;
+    let opts = options(&scene, &a)?;
+    for n in &scene.notes {
+        eprintln!("note: {n}");
+    }
+    let bar = progress_bar();
+    let out = with_threads(threads(a.threads), || {
+        render_shard(&scene, &opts, shard, &|n| bar.set_length(n), &|k| {
+            bar.inc(k)
+        })
+    })??;
+    bar.finish_and_clear();
+    let header = shard::header(&a.scene, hash, &scene.film, &opts, shard);
+    let (written, write_secs) = time(|| shard::write(&a.out, &header, &out.tiles));
+    written?;
+    summary(
+        &format!(
+            "{} (shard {shard}: {} of {} tiles)",
+            a.out.display(),
+            out.tiles.len(),
+            out.tile_count
+        ),
+        &scene,
+        &opts,
+        &out.stats,
+        load_secs,
+    );
+    println!("part: written in {write_secs:.3} s");
+    Ok(0)
+}
+
+/// Print what a render did.
+fn summary(
+    names: &str,
+    scene: &Scene,
+    opts: &RenderOptions,
+    s: &crate::render::RenderStats,
+    load_secs: f64,
+) {
+    let r = &s.rays;
     let sampling = if opts.sampler == SamplerKind::Adaptive {
         let a = &opts.adaptive;
         format!(
@@ -228,7 +311,7 @@ pub fn run(a: RenderArgs) -> Result<i32> {
     };
     println!(
         "{}: {} x {}, {}, depth {}, {} primitives, {} threads",
-        names.join(", "),
+        names,
         opts.width,
         opts.height,
         sampling,
@@ -256,5 +339,4 @@ pub fn run(a: RenderArgs) -> Result<i32> {
         },
         s.mrays_per_s()
     );
-    Ok(0)
 }

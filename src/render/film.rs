@@ -3,11 +3,20 @@
 //! RGB, the linear radiance itself). The files are read and written by
 //! [`crate::io::image`] (atomically: never half-written); the film maps
 //! radiance to bytes as the scene's `[film]` says.
+//!
+//! Before it is an image, a render is a set of [`TileSums`]: per tile, the
+//! unnormalised weighted sums of radiance and the sums of filter weights
+//! over every pixel its samples touch (a splatting filter reaches past the
+//! tile's border). [`Sums::assemble`] adds them up in tile order and
+//! [`Sums::resolve`] divides: a render in one process and the merge of its
+//! shards (`strahl merge`) both go through these two calls, so their
+//! images are the same bit for bit.
 
 use crate::error::Result;
 use crate::io::image;
+use crate::render::filter::Filter;
 use crate::scene::{Encoding, FilmSettings};
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use std::path::Path;
 
 pub use crate::io::image::ImageFormat;
@@ -114,6 +123,128 @@ impl From<image::RgbF32> for Film {
             width: img.width,
             height: img.height,
             pixels: img.pixels,
+        }
+    }
+}
+
+/// One tile's contributions: the weighted sums of radiance and of filter
+/// weights over the pixels its samples touch (a rectangle of the image:
+/// the tile, padded by the filter's reach where it splats, clipped).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TileSums {
+    /// The tile's index, row by row from the top left.
+    pub tile: u32,
+    /// The left column of the rectangle.
+    pub x0: u32,
+    /// The top row of the rectangle.
+    pub y0: u32,
+    /// Width of the rectangle.
+    pub w: u32,
+    /// Height of the rectangle.
+    pub h: u32,
+    /// `w * h` sums of weighted radiance, row by row.
+    pub sum: Vec<Vec3>,
+    /// `w * h` sums of weights.
+    pub wsum: Vec<f32>,
+}
+
+impl TileSums {
+    /// Zero sums over the rectangle `x0, y0, w, h`.
+    pub fn new(tile: u32, x0: u32, y0: u32, w: u32, h: u32) -> Self {
+        let n = w as usize * h as usize;
+        TileSums {
+            tile,
+            x0,
+            y0,
+            w,
+            h,
+            sum: vec![Vec3::ZERO; n],
+            wsum: vec![0.0; n],
+        }
+    }
+
+    /// Add the sample `l` at film position `p` to every pixel of the
+    /// rectangle within the filter's radius.
+    #[inline]
+    pub fn splat(&mut self, f: &Filter, p: Vec2, l: Vec3) {
+        let r = f.radius;
+        let (xa, xb) = (
+            (p.x - 0.5 - r).ceil() as i64,
+            (p.x - 0.5 + r).floor() as i64,
+        );
+        let (ya, yb) = (
+            (p.y - 0.5 - r).ceil() as i64,
+            (p.y - 0.5 + r).floor() as i64,
+        );
+        let (x0, y0) = (self.x0 as i64, self.y0 as i64);
+        for y in ya.max(y0)..=yb.min(y0 + self.h as i64 - 1) {
+            let wy = f.eval1(y as f32 + 0.5 - p.y);
+            if wy <= 0.0 {
+                continue;
+            }
+            let row = (y - y0) as usize * self.w as usize;
+            for x in xa.max(x0)..=xb.min(x0 + self.w as i64 - 1) {
+                let w = wy * f.eval1(x as f32 + 0.5 - p.x);
+                if w > 0.0 {
+                    let k = row + (x - x0) as usize;
+                    self.sum[k] += l * w;
+                    self.wsum[k] += w;
+                }
+            }
+        }
+    }
+}
+
+/// A whole image's unnormalised sums (see [`TileSums`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sums {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Weighted radiance per pixel.
+    pub sum: Vec<Vec3>,
+    /// Filter weight per pixel.
+    pub wsum: Vec<f32>,
+}
+
+impl Sums {
+    /// The sums of `tiles`, added in the order given (the callers give
+    /// them in tile order), each rectangle within `width x height`.
+    pub fn assemble(width: u32, height: u32, tiles: &[TileSums]) -> Sums {
+        let n = width as usize * height as usize;
+        let mut s = Sums {
+            width,
+            height,
+            sum: vec![Vec3::ZERO; n],
+            wsum: vec![0.0; n],
+        };
+        for t in tiles {
+            debug_assert!(t.x0 + t.w <= width && t.y0 + t.h <= height);
+            for y in 0..t.h as usize {
+                let src = y * t.w as usize;
+                let dst = (t.y0 as usize + y) * width as usize + t.x0 as usize;
+                for x in 0..t.w as usize {
+                    s.sum[dst + x] += t.sum[src + x];
+                    s.wsum[dst + x] += t.wsum[src + x];
+                }
+            }
+        }
+        s
+    }
+
+    /// The image: each pixel's sum over its weight (black where no sample
+    /// reached it).
+    pub fn resolve(&self) -> Film {
+        Film {
+            width: self.width,
+            height: self.height,
+            pixels: self
+                .sum
+                .iter()
+                .zip(&self.wsum)
+                .map(|(s, w)| if *w > 0.0 { *s / *w } else { Vec3::ZERO })
+                .collect(),
         }
     }
 }

@@ -24,7 +24,11 @@
 //!   refraction directions, light samples.
 //! - [`offset`]: where secondary rays start (Wächter and Binder 2019).
 //! - [`film`]: the image, mapped to 8-bit PNG (sRGB or the card's linear
-//!   mapping) or kept as linear PFM (the files: [`crate::io::image`]).
+//!   mapping) or kept as linear PFM (the files: [`crate::io::image`]); the
+//!   tiles' unnormalised sums it is assembled from.
+//! - [`shard`]: a share of the tiles (`--shard K/N`) written as a part
+//!   file, and the merge of the parts into the image a render in one
+//!   process makes, bit for bit.
 //!
 //! The settings a render reads (sampler, filter, adaptive sampling) are
 //! the scene's ([`crate::scene::settings`]); [`sampling`] and [`filter`]
@@ -39,14 +43,18 @@ pub mod motion;
 pub mod offset;
 pub mod sampling;
 pub mod shading;
+pub mod shard;
 pub mod surface;
 pub mod tracer;
 
 use crate::error::{Error, Result};
+pub use crate::io::part::Shard;
+use crate::scene::settings::TILE;
 use crate::scene::{self, Scene};
 use crate::trace::driver::time;
 use crate::trace::stream::StreamPolicy;
 pub use film::Film;
+use film::{Sums, TileSums};
 use filter::Filter;
 use integrator::whitted::Whitted;
 pub use integrator::whitted::{OffsetMode, RayCounts};
@@ -112,6 +120,11 @@ impl RenderOptions {
             general_distribution: false,
         }
     }
+}
+
+/// The tiles of a `width x height` image ([`TILE`] x [`TILE`] pixels each).
+pub fn tile_count(width: u32, height: u32) -> u64 {
+    width.div_ceil(TILE) as u64 * height.div_ceil(TILE) as u64
 }
 
 /// What a render measured.
@@ -180,6 +193,9 @@ fn check(_scene: &Scene, opts: &RenderOptions) -> Result<()> {
 
 /// [`render`] with accelerators built before (by [`SceneAccel::build`] of
 /// this scene), for rendering a scene several times; `build_secs` is 0.
+/// The image is [`render_shard_with`] of every tile, assembled in tile
+/// order and resolved: the same calls as `strahl merge` makes of the
+/// shards' parts ([`shard::merge`]).
 pub fn render_with(
     scene: &Scene,
     accel: &SceneAccel,
@@ -187,7 +203,57 @@ pub fn render_with(
     tiles: &dyn Fn(u64),
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<RenderOutput> {
+    let part = render_shard_with(scene, accel, opts, Shard::ALL, tiles, progress)?;
+    Ok(RenderOutput {
+        film: Sums::assemble(opts.width, opts.height, &part.tiles).resolve(),
+        stats: part.stats,
+    })
+}
+
+/// A shard's share of a render: its tiles' sums, in tile order.
+#[derive(Clone, Debug)]
+pub struct PartialOutput {
+    /// The sums of the shard's tiles (those whose index is `k` mod `n`).
+    pub tiles: Vec<TileSums>,
+    /// The image's tile count.
+    pub tile_count: u64,
+    /// What the render measured.
+    pub stats: RenderStats,
+}
+
+/// [`render_shard_with`], building the accelerators first.
+pub fn render_shard(
+    scene: &Scene,
+    opts: &RenderOptions,
+    shard: Shard,
+    tiles: &dyn Fn(u64),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<PartialOutput> {
     check(scene, opts)?;
+    let (accel, build_secs) = time(|| SceneAccel::build(scene));
+    let mut out = render_shard_with(scene, &accel?, opts, shard, tiles, progress)?;
+    out.stats.build_secs = build_secs;
+    Ok(out)
+}
+
+/// The tiles of `shard` (those whose index is `k` mod `n`, `n` at most the
+/// tile count), rendered; `tiles` is told their number first.
+pub fn render_shard_with(
+    scene: &Scene,
+    accel: &SceneAccel,
+    opts: &RenderOptions,
+    shard: Shard,
+    tiles: &dyn Fn(u64),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<PartialOutput> {
+    check(scene, opts)?;
+    let tile_count = tile_count(opts.width, opts.height);
+    if shard.n as u64 > tile_count {
+        return Err(Error::invalid(format!(
+            "--shard {shard}: {} shards of a {} x {} image of {tile_count} tiles ({TILE} x {TILE}) leave some empty: at most {tile_count}",
+            shard.n, opts.width, opts.height
+        )));
+    }
     let f = &scene.features;
     let layers = if opts.general_layers {
         [true; 4]
@@ -220,7 +286,7 @@ pub fn render_with(
     let sampler = sampling::Sampler::new(opts.sampler, opts.spp, opts.seed)?;
     let adaptive = (opts.sampler == SamplerKind::Adaptive).then_some(opts.adaptive);
     let threads = rayon::current_num_threads();
-    let ((film, rays), render_secs) = time(|| {
+    let ((parts, rays), render_secs) = time(|| {
         with_tracer(layers, accel, scene, |tracer| {
             let w = Whitted {
                 scene,
@@ -238,21 +304,23 @@ pub fn render_with(
                 motion: accel.motion.as_ref(),
                 shutter: scene.camera.shutter,
             };
-            tiles(w.tile_count());
+            tiles((0..tile_count).filter(|&i| shard.owns(i)).count() as u64);
+            let p = progress;
             match (transparent, textures, dist) {
-                (false, false, false) => w.render::<false, false, false>(progress),
-                (false, true, false) => w.render::<false, true, false>(progress),
-                (true, false, false) => w.render::<true, false, false>(progress),
-                (true, true, false) => w.render::<true, true, false>(progress),
-                (false, false, true) => w.render::<false, false, true>(progress),
-                (false, true, true) => w.render::<false, true, true>(progress),
-                (true, false, true) => w.render::<true, false, true>(progress),
-                (true, true, true) => w.render::<true, true, true>(progress),
+                (false, false, false) => w.render_tiles::<false, false, false>(shard, p),
+                (false, true, false) => w.render_tiles::<false, true, false>(shard, p),
+                (true, false, false) => w.render_tiles::<true, false, false>(shard, p),
+                (true, true, false) => w.render_tiles::<true, true, false>(shard, p),
+                (false, false, true) => w.render_tiles::<false, false, true>(shard, p),
+                (false, true, true) => w.render_tiles::<false, true, true>(shard, p),
+                (true, false, true) => w.render_tiles::<true, false, true>(shard, p),
+                (true, true, true) => w.render_tiles::<true, true, true>(shard, p),
             }
         })
     });
-    Ok(RenderOutput {
-        film,
+    Ok(PartialOutput {
+        tiles: parts,
+        tile_count,
         stats: RenderStats {
             rays,
             build_secs: 0.0,

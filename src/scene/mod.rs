@@ -36,7 +36,7 @@ use std::path::PathBuf;
 
 pub use features::SceneFeatures;
 pub use limits::{MAX_DEPTH, MAX_PIXELS, MAX_SIDE, MAX_SPP, check_limits};
-pub use load::{BUILTIN, load, parse};
+pub use load::{BUILTIN, load, load_hashed, parse};
 pub use settings::{Encoding, FilmSettings, Settings};
 
 /// The shape of a thin lens's aperture.

@@ -7,7 +7,9 @@
 //! the shared wavefront loop ([`super::wavefront`]): mirror and refraction
 //! rays, point and directional lights, transparent shadows. With a
 //! splatting filter each sample is added to the pixels within the filter's
-//! reach (a band's block, summed in band order).
+//! reach: the tile's own block, padded by the reach. The tiles' sums are
+//! added into the image in tile order ([`Sums`]), whichever thread (or
+//! shard, `strahl render --shard`) rendered them.
 //!
 //! The same integrator runs the distribution path
 //! ([`super::distribution`]: lens, time, area lights, glossy reflection,
@@ -18,8 +20,9 @@
 //! refraction code; one without textures has no texture lookup.
 
 use super::wavefront::PathState;
+use crate::io::part::Shard;
 use crate::render::camera::Camera;
-use crate::render::film::Film;
+use crate::render::film::{Film, Sums, TileSums};
 use crate::render::filter::Filter;
 use crate::render::motion::MotionLayer;
 use crate::render::sampling::{AdaptiveOptions, Sampler, dim};
@@ -35,60 +38,6 @@ pub use super::wavefront::{
     MAX_CROSSINGS, MAX_PRIMARY, MAX_WAVE, MIN_WEIGHT, OffsetMode, RayCounts, Worker,
 };
 pub use crate::scene::settings::TILE;
-
-/// A padded block of the image: weighted sums of splatted samples.
-pub struct Splat {
-    /// Image coordinates of element 0.
-    x0: i64,
-    y0: i64,
-    w: usize,
-    h: usize,
-    sum: Vec<Vec3>,
-    wsum: Vec<f32>,
-}
-
-impl Splat {
-    fn new(x0: i64, y0: i64, w: usize, h: usize) -> Self {
-        Splat {
-            x0,
-            y0,
-            w,
-            h,
-            sum: vec![Vec3::ZERO; w * h],
-            wsum: vec![0.0; w * h],
-        }
-    }
-
-    /// Add the sample `l` at film position `p` to every pixel within the
-    /// filter's radius.
-    #[inline]
-    fn add(&mut self, f: &Filter, p: Vec2, l: Vec3) {
-        let r = f.radius;
-        let (xa, xb) = (
-            (p.x - 0.5 - r).ceil() as i64,
-            (p.x - 0.5 + r).floor() as i64,
-        );
-        let (ya, yb) = (
-            (p.y - 0.5 - r).ceil() as i64,
-            (p.y - 0.5 + r).floor() as i64,
-        );
-        for y in ya.max(self.y0)..=yb.min(self.y0 + self.h as i64 - 1) {
-            let wy = f.eval1(y as f32 + 0.5 - p.y);
-            if wy <= 0.0 {
-                continue;
-            }
-            let row = (y - self.y0) as usize * self.w;
-            for x in xa.max(self.x0)..=xb.min(self.x0 + self.w as i64 - 1) {
-                let w = wy * f.eval1(x as f32 + 0.5 - p.x);
-                if w > 0.0 {
-                    let k = row + (x - self.x0) as usize;
-                    self.sum[k] += l * w;
-                    self.wsum[k] += w;
-                }
-            }
-        }
-    }
-}
 
 /// A rectangle of the image.
 #[derive(Clone, Copy, Debug)]
@@ -136,118 +85,101 @@ pub struct Whitted<'a> {
 }
 
 impl Whitted<'_> {
-    /// Render the image; `progress` is called with 1 after every tile.
-    /// `DIST`: every sample draws its lens position, time, light positions
-    /// and glossy directions (distribution ray tracing); without it the
-    /// pinhole, the shutter's opening and the lights' centres are used and
-    /// no random number is drawn.
+    /// Render the image; `progress` is called with 1 after every tile:
+    /// [`Whitted::render_tiles`] of every tile, assembled in tile order and
+    /// resolved ([`Sums`]).
     pub fn render<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
         &self,
         progress: &(dyn Fn(u64) + Sync),
     ) -> (Film, RayCounts) {
+        let (tiles, counts) =
+            self.render_tiles::<TRANSPARENT, TEXTURES, DIST>(Shard::ALL, progress);
+        (
+            Sums::assemble(self.width, self.height, &tiles).resolve(),
+            counts,
+        )
+    }
+
+    /// Render the tiles of `shard` (those whose index is `k` mod `n`), in
+    /// tile order: each tile's sums over the pixels its samples touch.
+    /// `DIST`: every sample draws its lens position, time, light positions
+    /// and glossy directions (distribution ray tracing); without it the
+    /// pinhole, the shutter's opening and the lights' centres are used and
+    /// no random number is drawn. A tile's sums depend on the tile alone,
+    /// not on the thread that renders it, nor on the shard.
+    pub fn render_tiles<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
+        &self,
+        shard: Shard,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> (Vec<TileSums>, RayCounts) {
         let (w, h) = (self.width, self.height);
-        let mut film = Film::new(w, h);
         let workers: Vec<Mutex<Worker>> = (0..rayon::current_num_threads())
             .map(|_| Mutex::new(Worker::default()))
             .collect();
-        let band_len = w as usize * TILE as usize;
         let splat = self.adaptive.is_none() && !self.filter.is_pixel_box();
-        if !splat {
-            let scale = if self.adaptive.is_some() {
-                1.0
-            } else {
-                1.0 / self.spp as f32
-            };
-            film.pixels
-                .par_chunks_mut(band_len)
-                .enumerate()
-                .for_each(|(b, band)| {
+        let reach = self.filter.reach();
+        // Without splatting a pixel's weight is its sample count (the
+        // adaptive sampler's pixel is its mean already: weight 1).
+        let weight = if self.adaptive.is_some() {
+            1.0
+        } else {
+            self.spp as f32
+        };
+        let across = w.div_ceil(TILE);
+        let ids: Vec<u32> = (0..self.tile_count())
+            .filter(|&i| shard.owns(i))
+            .map(|i| i as u32)
+            .collect();
+        let tiles: Vec<TileSums> =
+            ids.par_iter()
+                .map(|&id| {
                     let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
                     let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
                     let wk = &mut *guard;
-                    let y0 = b as u32 * TILE;
-                    let th = TILE.min(h - y0);
-                    for x0 in (0..w).step_by(TILE as usize) {
-                        let tile = Tile {
-                            x0,
-                            y0,
-                            w: TILE.min(w - x0),
-                            h: th,
-                        };
+                    let (x0, y0) = ((id % across) * TILE, (id / across) * TILE);
+                    let tile = Tile {
+                        x0,
+                        y0,
+                        w: TILE.min(w - x0),
+                        h: TILE.min(h - y0),
+                    };
+                    let sums = if splat {
+                        let (bx, by) = (x0.saturating_sub(reach), y0.saturating_sub(reach));
+                        let mut block = TileSums::new(
+                            id,
+                            bx,
+                            by,
+                            (x0 + tile.w + reach).min(w) - bx,
+                            (y0 + tile.h + reach).min(h) - by,
+                        );
+                        self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, Some(&mut block));
+                        block
+                    } else {
                         match self.adaptive {
                             Some(a) => self
                                 .render_tile_adaptive::<TRANSPARENT, TEXTURES, DIST>(tile, &a, wk),
                             None => self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, None),
                         }
-                        for py in 0..tile.h as usize {
-                            for px in 0..tile.w as usize {
-                                band[py * w as usize + x0 as usize + px] =
-                                    wk.accum[py * tile.w as usize + px] * scale;
-                            }
-                        }
-                        progress(1);
-                    }
-                });
-        } else {
-            // Splatting filters: each band of tiles fills a block padded by
-            // the filter's reach; the blocks are summed in band order, so
-            // the image does not depend on the thread count.
-            let reach = self.filter.reach() as i64;
-            let bands = h.div_ceil(TILE) as usize;
-            let blocks: Vec<Splat> = (0..bands)
-                .into_par_iter()
-                .map(|b| {
-                    let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
-                    let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
-                    let wk = &mut *guard;
-                    let y0 = b as u32 * TILE;
-                    let th = TILE.min(h - y0);
-                    let mut block = Splat::new(
-                        -reach,
-                        y0 as i64 - reach,
-                        w as usize + 2 * reach as usize,
-                        th as usize + 2 * reach as usize,
-                    );
-                    for x0 in (0..w).step_by(TILE as usize) {
-                        let tile = Tile {
+                        let n = (tile.w * tile.h) as usize;
+                        TileSums {
+                            tile: id,
                             x0,
                             y0,
-                            w: TILE.min(w - x0),
-                            h: th,
-                        };
-                        self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, Some(&mut block));
-                        progress(1);
-                    }
-                    block
+                            w: tile.w,
+                            h: tile.h,
+                            sum: wk.accum[..n].to_vec(),
+                            wsum: vec![weight; n],
+                        }
+                    };
+                    progress(1);
+                    sums
                 })
                 .collect();
-            let mut all = Splat::new(0, 0, w as usize, h as usize);
-            for bl in &blocks {
-                for y in 0..bl.h {
-                    let iy = bl.y0 + y as i64;
-                    if iy < 0 || iy >= h as i64 {
-                        continue;
-                    }
-                    for x in 0..bl.w {
-                        let ix = bl.x0 + x as i64;
-                        if ix < 0 || ix >= w as i64 {
-                            continue;
-                        }
-                        let k = iy as usize * w as usize + ix as usize;
-                        all.sum[k] += bl.sum[y * bl.w + x];
-                        all.wsum[k] += bl.wsum[y * bl.w + x];
-                    }
-                }
-            }
-            for (p, (s, ws)) in film.pixels.iter_mut().zip(all.sum.iter().zip(&all.wsum)) {
-                *p = if *ws > 0.0 { *s / *ws } else { Vec3::ZERO };
-            }
-        }
         let mut counts = RayCounts::default();
         for wk in workers {
             counts.add(&wk.into_inner().unwrap_or_else(|e| e.into_inner()).counts);
         }
-        (film, counts)
+        (tiles, counts)
     }
 
     /// The tiles of the image, for progress counts.
@@ -261,7 +193,7 @@ impl Whitted<'_> {
         &self,
         tile: Tile,
         wk: &mut Worker,
-        mut block: Option<&mut Splat>,
+        mut block: Option<&mut TileSums>,
     ) {
         let npx = (tile.w * tile.h) as usize;
         wk.accum.clear();
@@ -311,7 +243,7 @@ impl Whitted<'_> {
             self.waves::<TRANSPARENT, TEXTURES, DIST>(wk);
             if let Some(b) = block.as_deref_mut() {
                 for (p, l) in wk.sample_pos.iter().zip(&wk.accum) {
-                    b.add(&self.filter, *p, *l);
+                    b.splat(&self.filter, *p, *l);
                 }
             }
             s0 = s1;

@@ -22,6 +22,7 @@ use super::settings::{AdaptiveOptions, Encoding, FilmSettings, Filter, SamplerKi
 use super::{Background, CameraDesc, LensShape, Scene, SceneFeatures};
 use crate::error::{Error, Result};
 use crate::geometry::TriangleMesh;
+use crate::io::part::fnv1a64;
 use glam::Vec3;
 use std::collections::BTreeMap;
 use std::ops::Range;
@@ -37,6 +38,13 @@ pub const BUILTIN: &[(&str, &str)] = &[
 /// Load and check a scene file, or a built-in scene (`builtin:NAME`, one of
 /// [`BUILTIN`]).
 pub fn load(path: &Path) -> Result<Scene> {
+    load_hashed(path).map(|s| s.0)
+}
+
+/// [`load`], and the FNV-1a 64 hash of the scene file's bytes (of the
+/// built-in scene's text), which names the scene in the part files of a
+/// sharded render.
+pub fn load_hashed(path: &Path) -> Result<(Scene, u64)> {
     if let Some(name) = path.to_str().and_then(|s| s.strip_prefix("builtin:")) {
         let text = BUILTIN
             .iter()
@@ -50,15 +58,16 @@ pub fn load(path: &Path) -> Result<Scene> {
                 ))
             })?;
         // Relative paths in a built-in scene resolve from the crate's scenes/.
-        return parse(
+        let scene = parse(
             text,
             &Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("scenes")
                 .join(format!("{name}.toml")),
-        );
+        )?;
+        return Ok((scene, fnv1a64(text.as_bytes())));
     }
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    parse(&text, path)
+    Ok((parse(&text, path)?, fnv1a64(text.as_bytes())))
 }
 
 /// Parse and check the text of a scene file; `path` names it in errors, and
