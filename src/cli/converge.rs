@@ -3,10 +3,12 @@
 
 use super::named;
 use crate::Result;
+use crate::io::part::Shard;
 use crate::measure::converge::{
     self, ConvergeOptions, DEFAULT_REFERENCE_SPP, DEFAULT_SAMPLERS, DEFAULT_SPP, DEFAULT_THRESHOLDS,
 };
 use crate::render::sampling::SamplerKind;
+use crate::trace::driver::time;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -14,11 +16,23 @@ use std::path::PathBuf;
 #[derive(Args, Debug, Clone)]
 pub struct ConvergeArgs {
     /// Scene file (TOML), or builtin:card / builtin:whitted.
-    pub scene: PathBuf,
+    #[arg(required_unless_present = "merge")]
+    pub scene: Option<PathBuf>,
     /// Output directory (made if missing): converge.csv, converge.json,
-    /// converge.png, equal_time.png, and reference.pfm when rendered here.
-    #[arg(short, long)]
-    pub out: PathBuf,
+    /// converge.png, equal_time.png, and reference.pfm when rendered here;
+    /// with --shard K/N the shard's part, converge-part-K-of-N.strahl.
+    #[arg(short, long, required_unless_present = "merge")]
+    pub out: Option<PathBuf>,
+    /// Run only the renders whose index is K mod N (0 is the reference, then
+    /// the series in the CSV's order) and write them as a part file into
+    /// the output directory, for --merge.
+    #[arg(long, value_name = "K/N", value_parser = super::parse_shard, conflicts_with = "merge")]
+    pub shard: Option<Shard>,
+    /// Merge the parts in DIR (converge-part-*.strahl, every shard once)
+    /// into the files one run writes, in DIR; the study's options are the
+    /// parts'.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out"])]
+    pub merge: Option<PathBuf>,
     /// Samplers to compare, comma-separated: grid, random, poisson, jitter,
     /// adaptive, hammersley.
     #[arg(long, default_value = DEFAULT_SAMPLERS)]
@@ -66,8 +80,8 @@ impl ConvergeArgs {
     /// The study's options.
     pub fn options(self) -> ConvergeOptions {
         ConvergeOptions {
-            scene: self.scene,
-            out: self.out,
+            scene: self.scene.unwrap_or_default(),
+            out: self.out.unwrap_or_default(),
             samplers: self.samplers,
             reference: self.reference,
             reference_spp: self.reference_spp,
@@ -85,5 +99,15 @@ impl ConvergeArgs {
 
 /// Run `strahl converge`.
 pub fn run(a: ConvergeArgs) -> Result<i32> {
-    converge::run(a.options())
+    if let Some(dir) = &a.merge {
+        return converge::run_merge(dir);
+    }
+    match a.shard {
+        Some(s) => {
+            let (path, secs) = time(|| converge::converge_shard(&a.clone().options(), s));
+            println!("wrote {} (shard {s}) in {:.3} s", path?.display(), secs);
+            Ok(0)
+        }
+        None => converge::run(a.options()),
+    }
 }

@@ -27,13 +27,14 @@
 
 use crate::error::{Error, Result};
 use crate::io::image::{self, Image, read_image, write_pfm_bytes};
+use crate::io::part::{Part, Shard, check_set, read_part, write_part};
 use crate::measure::Table;
 use crate::measure::machine::threads_or_all;
 use crate::measure::plot::{self, Panel, Series, csv_field, short};
 use crate::render::film::Film;
 use crate::render::sampling::SamplerKind;
 use crate::render::{RayCounts, RenderOptions, render_with, tracer::SceneAccel};
-use crate::scene::{self, Scene};
+use crate::scene::{self, Encoding, FilmSettings, Scene};
 use crate::trace::driver::with_threads;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -603,9 +604,33 @@ fn grid_png(
     plot::rgb_png(cw, ch, buf)
 }
 
-/// Run the convergence study and write its files; see the module docs.
-pub fn converge(a: &ConvergeOptions) -> Result<Report> {
-    // Everything that can be checked is checked before the first render.
+/// One render of the study: the reference (job 0, rendered or read) or a
+/// render of the series.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Job {
+    Reference,
+    Series {
+        sampler: SamplerKind,
+        spp: u32,
+        threshold: Option<f32>,
+    },
+}
+
+/// A job's result: the film, the fastest of the repeats, the rays.
+struct Done {
+    film: Film,
+    secs: f64,
+    rays: RayCounts,
+}
+
+/// What the options say, checked before the first render: the samplers,
+/// the series and the jobs in their fixed order.
+struct Study {
+    samplers: Vec<SamplerKind>,
+    jobs: Vec<Job>,
+}
+
+fn study(a: &ConvergeOptions) -> Result<Study> {
     let samplers = parse_samplers(&a.samplers)?;
     let mut spps: Vec<u32> = parse_list(&a.spp_series, "--spp-series")?;
     spps.sort_unstable();
@@ -640,8 +665,41 @@ pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     {
         return Err(Error::invalid(format!("--budget {b}: seconds > 0")));
     }
-    plot::check_dir(&a.out)?;
-    let scene = scene::load(&a.scene)?;
+    let mut jobs = vec![Job::Reference];
+    for &k in &samplers {
+        if k == SamplerKind::Adaptive {
+            jobs.extend(thresholds.iter().map(|&t| Job::Series {
+                sampler: k,
+                spp: 1,
+                threshold: Some(t),
+            }));
+        } else {
+            jobs.extend(spps.iter().map(|&n| Job::Series {
+                sampler: k,
+                spp: n,
+                threshold: None,
+            }));
+        }
+    }
+    Ok(Study { samplers, jobs })
+}
+
+/// What the report needs besides the renders (a shard's part carries it to
+/// the merge).
+struct Meta {
+    scene: String,
+    scene_hash: u64,
+    width: u32,
+    height: u32,
+    threads: usize,
+    notes: Vec<String>,
+    film: FilmSettings,
+}
+
+/// Load the scene, read the reference if given, and run the jobs that
+/// `shard` owns (the whole study: [`Shard::ALL`]).
+fn run_jobs(a: &ConvergeOptions, st: &Study, shard: Shard) -> Result<(Meta, Vec<(usize, Done)>)> {
+    let (scene, scene_hash) = scene::load_hashed(&a.scene)?;
     let given = match &a.reference {
         Some(p) => Some(read_float_image(p)?),
         None => None,
@@ -649,7 +707,15 @@ pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     let (width, height) = size(&scene, a.width, given.as_ref())?;
     let threads = threads_or_all(a.threads);
     let mut notes = scene.notes.clone();
-    let most = *spps.last().expect("non-empty");
+    let most = st
+        .jobs
+        .iter()
+        .filter_map(|j| match j {
+            Job::Series { spp, .. } => Some(*spp),
+            Job::Reference => None,
+        })
+        .max()
+        .unwrap_or(1);
     if a.reference.is_none() && (a.reference_spp as u64) < 4 * most as u64 {
         notes.push(format!(
             "the reference has {} spp, under 4 times the series' {most}: its noise inflates their RMSE and flattens the slopes",
@@ -659,93 +725,132 @@ pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     let mut base = RenderOptions::of(&scene);
     base.width = width;
     base.height = height;
-    let pixels = (width as u64 * height as u64) as f64;
-    let (reference, refinfo, rows, films) = with_threads(threads, || -> Result<_> {
+    let mut given = given;
+    let done = with_threads(threads, || -> Result<_> {
         let accel = SceneAccel::build(&scene)?;
-        let (reference, refinfo) = match given {
-            Some(f) => (
-                f,
-                ReferenceInfo {
-                    file: a.reference.clone(),
-                    sampler: None,
-                    spp: None,
-                    seed: None,
-                    render_secs: None,
-                },
-            ),
-            None => {
-                let mut o = base;
-                o.sampler = a.reference_sampler;
-                o.spp = a.reference_spp;
-                o.seed = reference_seed(a.seed);
-                let (f, secs, _) = render_one(&scene, &accel, &o, 1)?;
-                (
-                    f,
-                    ReferenceInfo {
-                        file: None,
-                        sampler: Some(a.reference_sampler.name().into()),
-                        spp: Some(a.reference_spp),
-                        seed: Some(o.seed),
-                        render_secs: Some(secs),
-                    },
-                )
+        let mut done = Vec::new();
+        for (i, job) in st.jobs.iter().enumerate() {
+            if !shard.owns(i as u64) {
+                continue;
             }
-        };
-        let mut rows = Vec::new();
-        let mut films = Vec::new();
-        for &k in &samplers {
-            let points: Vec<(u32, Option<f32>)> = if k == SamplerKind::Adaptive {
-                thresholds.iter().map(|&t| (1, Some(t))).collect()
-            } else {
-                spps.iter().map(|&n| (n, None)).collect()
-            };
-            for (spp, threshold) in points {
-                let mut o = base;
-                o.sampler = k;
-                o.spp = spp;
-                o.seed = a.seed;
-                if let Some(t) = threshold {
-                    o.adaptive.threshold = t;
-                }
-                let (film, secs, rays) = render_one(&scene, &accel, &o, a.repeats)?;
-                let (rmse, rel_mse) = errors(&film, &reference)?;
-                rows.push(Row {
-                    sampler: k.name().into(),
+            let d = match *job {
+                Job::Reference => match given.take() {
+                    Some(f) => Done {
+                        film: f,
+                        secs: 0.0,
+                        rays: RayCounts::default(),
+                    },
+                    None => {
+                        let mut o = base;
+                        o.sampler = a.reference_sampler;
+                        o.spp = a.reference_spp;
+                        o.seed = reference_seed(a.seed);
+                        let (film, secs, rays) = render_one(&scene, &accel, &o, 1)?;
+                        Done { film, secs, rays }
+                    }
+                },
+                Job::Series {
+                    sampler,
                     spp,
                     threshold,
-                    render_secs: secs,
-                    rays: rays.total(),
-                    primary_rays: rays.primary,
-                    rays_per_pixel: rays.total() as f64 / pixels,
-                    primary_per_pixel: rays.primary as f64 / pixels,
-                    rmse,
-                    rel_mse,
-                });
-                films.push(film);
-            }
+                } => {
+                    let mut o = base;
+                    o.sampler = sampler;
+                    o.spp = spp;
+                    o.seed = a.seed;
+                    if let Some(t) = threshold {
+                        o.adaptive.threshold = t;
+                    }
+                    let (film, secs, rays) = render_one(&scene, &accel, &o, a.repeats)?;
+                    Done { film, secs, rays }
+                }
+            };
+            done.push((i, d));
         }
-        Ok((reference, refinfo, rows, films))
+        Ok(done)
     })??;
-    let mut rep = Report {
+    let meta = Meta {
         scene: a.scene.display().to_string(),
+        scene_hash,
         width,
         height,
         threads,
+        notes,
+        film: scene.film,
+    };
+    Ok((meta, done))
+}
+
+/// The report and its files from every job's result (in job order),
+/// written into `a.out`, each atomically.
+fn finish(a: &ConvergeOptions, st: &Study, meta: Meta, done: Vec<Done>) -> Result<Report> {
+    let pixels = (meta.width as u64 * meta.height as u64) as f64;
+    let mut done = done.into_iter();
+    let reference = done.next().expect("the reference is job 0");
+    let refinfo = match &a.reference {
+        Some(f) => ReferenceInfo {
+            file: Some(f.clone()),
+            sampler: None,
+            spp: None,
+            seed: None,
+            render_secs: None,
+        },
+        None => ReferenceInfo {
+            file: None,
+            sampler: Some(a.reference_sampler.name().into()),
+            spp: Some(a.reference_spp),
+            seed: Some(reference_seed(a.seed)),
+            render_secs: Some(reference.secs),
+        },
+    };
+    let reference = reference.film;
+    let mut rows = Vec::new();
+    let mut films = Vec::new();
+    for (job, d) in st.jobs[1..].iter().zip(done) {
+        let Job::Series {
+            sampler,
+            spp,
+            threshold,
+        } = *job
+        else {
+            unreachable!("only job 0 is the reference")
+        };
+        let (rmse, rel_mse) = errors(&d.film, &reference)?;
+        rows.push(Row {
+            sampler: sampler.name().into(),
+            spp,
+            threshold,
+            render_secs: d.secs,
+            rays: d.rays.total(),
+            primary_rays: d.rays.primary,
+            rays_per_pixel: d.rays.total() as f64 / pixels,
+            primary_per_pixel: d.rays.primary as f64 / pixels,
+            rmse,
+            rel_mse,
+        });
+        films.push(d.film);
+    }
+    let samplers = &st.samplers;
+    let mut rep = Report {
+        scene: meta.scene,
+        width: meta.width,
+        height: meta.height,
+        threads: meta.threads,
         seed: a.seed,
         reference: refinfo,
-        fits: fits(&rows, &samplers),
+        fits: fits(&rows, samplers),
         adaptive_vs_jitter: savings(&rows),
-        equal_time: equal_time(&rows, &samplers, a.budget),
+        equal_time: equal_time(&rows, samplers, a.budget),
         rows,
-        notes,
+        notes: meta.notes,
         files: Vec::new(),
     };
     let mut files: Vec<(String, Vec<u8>)> = vec![
         ("converge.csv".into(), csv(&rep.rows).into_bytes()),
-        ("converge.png".into(), error_plot(&rep, &samplers)?),
+        ("converge.png".into(), error_plot(&rep, samplers)?),
         (
             "equal_time.png".into(),
-            grid_png(&rep, &films, &reference, &scene.film)?,
+            grid_png(&rep, &films, &reference, &meta.film)?,
         ),
     ];
     if rep.reference.file.is_none() {
@@ -771,9 +876,289 @@ pub fn converge(a: &ConvergeOptions) -> Result<Report> {
     Ok(rep)
 }
 
+/// Run the convergence study and write its files; see the module docs.
+pub fn converge(a: &ConvergeOptions) -> Result<Report> {
+    // Everything that can be checked is checked before the first render.
+    let st = study(a)?;
+    plot::check_dir(&a.out)?;
+    let (meta, done) = run_jobs(a, &st, Shard::ALL)?;
+    finish(a, &st, meta, done.into_iter().map(|d| d.1).collect())
+}
+
+// ------------------------------------------------------------- shards
+
+/// The part kind of a convergence study's shard.
+pub const PART_KIND: &str = "converge";
+
+/// The file a shard writes into the output directory.
+pub fn part_name(shard: Shard) -> String {
+    format!("converge-part-{}-of-{}.strahl", shard.k, shard.n)
+}
+
+fn part_header(
+    a: &ConvergeOptions,
+    meta: &Meta,
+    jobs: usize,
+    shard: Shard,
+) -> Vec<(String, String)> {
+    let line = |k: &str, v: String| (k.to_string(), v.replace('\n', " "));
+    let mut h = vec![
+        line("kind", PART_KIND.into()),
+        line("strahl", env!("CARGO_PKG_VERSION").into()),
+        line("scene", meta.scene.clone()),
+        line("scene-hash", format!("{:016x}", meta.scene_hash)),
+        line("samplers", a.samplers.clone()),
+        line("spp-series", a.spp_series.clone()),
+        line("thresholds", a.thresholds.clone()),
+        line(
+            "reference",
+            a.reference
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+        ),
+        line("reference-spp", a.reference_spp.to_string()),
+        line("reference-sampler", a.reference_sampler.name().into()),
+        line("width", meta.width.to_string()),
+        line("height", meta.height.to_string()),
+        line("threads", meta.threads.to_string()),
+        line("seed", a.seed.to_string()),
+        line("repeats", a.repeats.to_string()),
+        line(
+            "budget",
+            a.budget.map(|b| b.to_string()).unwrap_or_default(),
+        ),
+        line(
+            "encoding",
+            match meta.film.encoding {
+                Encoding::Srgb => "srgb".into(),
+                Encoding::Linear => "linear".into(),
+            },
+        ),
+        line("exposure", meta.film.exposure.to_string()),
+        line("film-offset", meta.film.offset.to_string()),
+        line("wrap", meta.film.wrap.to_string()),
+        line("jobs", jobs.to_string()),
+        line("notes", meta.notes.len().to_string()),
+    ];
+    for (i, n) in meta.notes.iter().enumerate() {
+        h.push(line(&format!("note-{i}"), n.clone()));
+    }
+    h.push(line("shard", shard.to_string()));
+    h
+}
+
+fn part_body(done: &[(usize, Done)]) -> Vec<u8> {
+    let mut out = Vec::new();
+    for (i, d) in done {
+        out.extend_from_slice(&(*i as u32).to_le_bytes());
+        out.extend_from_slice(&d.secs.to_bits().to_le_bytes());
+        let r = &d.rays;
+        for v in [r.primary, r.shadow, r.reflection, r.refraction, r.dropped] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&d.film.width.to_le_bytes());
+        out.extend_from_slice(&d.film.height.to_le_bytes());
+        for p in &d.film.pixels {
+            for v in [p.x, p.y, p.z] {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    out
+}
+
+/// `strahl converge --shard K/N`: the study's renders whose index is `K`
+/// mod `N` (job 0 is the reference, then the series in the order of the
+/// CSV), written as `converge-part-K-of-N.strahl` in the output directory
+/// for [`converge_merge`]. Returns the part's path.
+pub fn converge_shard(a: &ConvergeOptions, shard: Shard) -> Result<PathBuf> {
+    let st = study(a)?;
+    if shard.n as usize > st.jobs.len() {
+        return Err(Error::invalid(format!(
+            "--shard {shard}: the study has {} renders (the reference and the series): at most {} shards",
+            st.jobs.len(),
+            st.jobs.len()
+        )));
+    }
+    plot::check_dir(&a.out)?;
+    let (meta, done) = run_jobs(a, &st, shard)?;
+    let header = part_header(a, &meta, st.jobs.len(), shard);
+    std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
+    let path = a.out.join(part_name(shard));
+    write_part(&path, &header, &part_body(&done))?;
+    Ok(path)
+}
+
+/// The options a part's header records.
+fn options_of(p: &Part, dir: &Path) -> Result<ConvergeOptions> {
+    let opt = |k: &str| -> Result<Option<String>> {
+        let v = p.get(k)?;
+        Ok((!v.is_empty()).then(|| v.to_string()))
+    };
+    Ok(ConvergeOptions {
+        scene: PathBuf::from(p.get("scene")?),
+        out: dir.to_path_buf(),
+        samplers: p.get("samplers")?.into(),
+        reference: opt("reference")?.map(PathBuf::from),
+        reference_spp: p.parse("reference-spp")?,
+        reference_sampler: p.parse("reference-sampler")?,
+        spp_series: p.get("spp-series")?.into(),
+        thresholds: p.get("thresholds")?.into(),
+        width: Some(p.parse("width")?),
+        threads: p.parse("threads")?,
+        seed: p.parse("seed")?,
+        repeats: p.parse("repeats")?,
+        budget: match opt("budget")? {
+            Some(b) => Some(b.parse().map_err(|_| {
+                Error::format(&p.path, format!("the header's budget '{b}' is no number"))
+            })?),
+            None => None,
+        },
+    })
+}
+
+/// `strahl converge --merge DIR`: the parts of a sharded study in `DIR`
+/// (`converge-part-*.strahl`), checked to be one study's, every shard once,
+/// into the CSV, JSON, plot and grid one run writes (each render's time is
+/// its own, measured where it ran).
+pub fn converge_merge(dir: &Path) -> Result<Report> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut paths: Vec<PathBuf> = Vec::new();
+    for e in rd {
+        let e = e.map_err(|e| Error::io(dir, e))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("converge-part-") && name.ends_with(".strahl") {
+            paths.push(e.path());
+        }
+    }
+    paths.sort();
+    if paths.is_empty() {
+        return Err(Error::invalid(format!(
+            "{}: no converge-part-*.strahl files (strahl converge --shard K/N -o {} writes them)",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    let parts: Vec<Part> = paths.iter().map(|p| read_part(p)).collect::<Result<_>>()?;
+    let ordered = check_set(&parts, PART_KIND, &["scene"])?;
+    let first = ordered[0];
+    let a = options_of(first, dir)?;
+    let st =
+        study(&a).map_err(|e| Error::format(&first.path, format!("the header's options: {e}")))?;
+    let jobs: usize = first.parse("jobs")?;
+    if jobs != st.jobs.len() {
+        return Err(Error::format(
+            &first.path,
+            format!(
+                "{jobs} jobs in the header, its options make {}",
+                st.jobs.len()
+            ),
+        ));
+    }
+    let (width, height): (u32, u32) = (first.parse("width")?, first.parse("height")?);
+    scene::check_limits(width as u64, height as u64, 1, 0)
+        .map_err(|e| Error::format(&first.path, format!("the header's size: {e}")))?;
+    let film = FilmSettings {
+        encoding: match first.get("encoding")? {
+            "srgb" => Encoding::Srgb,
+            "linear" => Encoding::Linear,
+            e => {
+                return Err(Error::format(
+                    &first.path,
+                    format!("the header's encoding '{e}' is neither srgb nor linear"),
+                ));
+            }
+        },
+        exposure: first.parse("exposure")?,
+        offset: first.parse("film-offset")?,
+        wrap: first.parse("wrap")?,
+    };
+    let nnotes: usize = first.parse("notes")?;
+    let notes = (0..nnotes.min(first.header.len()))
+        .map(|i| first.get(&format!("note-{i}")).map(str::to_string))
+        .collect::<Result<Vec<_>>>()?;
+    let scene_hash = u64::from_str_radix(first.get("scene-hash")?, 16)
+        .map_err(|_| Error::format(&first.path, "the header's scene-hash is no hex number"))?;
+    let mut done: Vec<Option<Done>> = (0..jobs).map(|_| None).collect();
+    for p in &ordered {
+        let shard = p.shard()?;
+        let mut b = p.body();
+        for i in (0..jobs).filter(|&i| shard.owns(i as u64)) {
+            let at = b.offset();
+            let got = b.u32("a job index")? as usize;
+            if got != i {
+                return Err(Error::format(
+                    &p.path,
+                    format!("job {got} at byte {at}, where shard {shard}'s next job is {i}"),
+                ));
+            }
+            let secs = b.f64("the job's seconds")?;
+            let mut c = [0u64; 5];
+            for v in &mut c {
+                *v = b.u64("the job's ray counts")?;
+            }
+            let at = b.offset();
+            let (w, h) = (b.u32("the film's width")?, b.u32("the film's height")?);
+            if (w, h) != (width, height) {
+                return Err(Error::format(
+                    &p.path,
+                    format!(
+                        "job {i}'s film at byte {at} is {w} x {h}, the study's {width} x {height}"
+                    ),
+                ));
+            }
+            let v = b.f32s(w as usize * h as usize * 3, "the job's film")?;
+            done[i] = Some(Done {
+                film: Film {
+                    width: w,
+                    height: h,
+                    pixels: v
+                        .chunks_exact(3)
+                        .map(|c| glam::Vec3::new(c[0], c[1], c[2]))
+                        .collect(),
+                },
+                secs,
+                rays: RayCounts {
+                    primary: c[0],
+                    shadow: c[1],
+                    reflection: c[2],
+                    refraction: c[3],
+                    dropped: c[4],
+                },
+            });
+        }
+        if !b.done() {
+            return Err(b.error("bytes after the shard's last job"));
+        }
+    }
+    let meta = Meta {
+        scene: a.scene.display().to_string(),
+        scene_hash,
+        width,
+        height,
+        threads: a.threads,
+        notes,
+        film,
+    };
+    let done = done
+        .into_iter()
+        .map(|d| d.expect("every shard checked"))
+        .collect();
+    finish(&a, &st, meta, done)
+}
+
 /// `strahl converge`: run, print the series, the slopes and the savings.
 pub fn run(a: ConvergeOptions) -> Result<i32> {
-    let rep = converge(&a)?;
+    print_report(&converge(&a)?)
+}
+
+/// `strahl converge --merge DIR`: merge, then print as [`run`] does.
+pub fn run_merge(dir: &Path) -> Result<i32> {
+    print_report(&converge_merge(dir)?)
+}
+
+fn print_report(rep: &Report) -> Result<i32> {
     for n in &rep.notes {
         eprintln!("note: {n}");
     }
