@@ -9,7 +9,8 @@
 //! Loaders by extension: `.obj`, `.gz` [`load_obj`]; `.rays` [`read_rays`];
 //! `.hits`, `.occl` [`read_answer`]; `.view` [`read_view`]; `.toml`
 //! [`strahl::scene::load`]; `.pfm`, `.exr`, `.png` [`read_image`] (what
-//! `strahl imgdiff` and `strahl converge --reference` read).
+//! `strahl imgdiff` and `strahl converge --reference` read); `.strahl`
+//! (part files of sharded renders) `strahl::render::shard::merge`.
 
 mod common;
 
@@ -150,6 +151,10 @@ fn load(path: &Path) -> Result<String, strahl::Error> {
         "toml" => strahl::scene::load(path).map(|s| format!("{} primitives", s.primitive_count())),
         // Images as `strahl imgdiff` and `strahl converge --reference` read them.
         "pfm" | "exr" | "png" => read_image(path).map(|i| format!("{:?} image", i.size())),
+        // Part files as `strahl merge` reads them (one part alone: a render
+        // of one shard, or a set with shards missing).
+        "strahl" => strahl::render::shard::merge(&[path.to_path_buf()])
+            .map(|m| format!("{} x {} merged", m.film.width, m.film.height)),
         _ => panic!("{}: no loader for `.{ext}`", path.display()),
     }
 }

@@ -160,6 +160,17 @@ fn geometry(p: &Part) -> Result<Geometry> {
         .map_err(|e| Error::format(&p.path, format!("the header's filter: {e}")))?;
     let sampler: SamplerKind = p.parse("sampler")?;
     let _: Interpolation = p.parse("adaptive-interpolation")?;
+    // What the merge does not use is still checked to be there and valid:
+    // a part without it was not written by `strahl render --shard`.
+    let _: u32 = p.parse("spp")?;
+    let _: u32 = p.parse("max-depth")?;
+    let _: u64 = p.parse("seed")?;
+    let _: u32 = p.parse("adaptive-start")?;
+    let _: u32 = p.parse("adaptive-finer")?;
+    let _: f32 = p.parse("adaptive-threshold")?;
+    p.get("scene-hash")?;
+    p.get("strahl")?;
+    p.get("offset")?;
     let precision = p.get("precision")?;
     if precision != "f32" {
         return Err(Error::format(
