@@ -66,7 +66,7 @@ pub struct BenchArgs {
     pub no_packet_interval: bool,
     /// Also time a variant of the first accelerator, interleaved with the others (repeatable):
     /// comma-separated settings interval=on|off, single-below=N, stream=auto|sorted|packets|single,
-    /// kernel=best|legacy-nodes|fma-nodes|insertion-order|no-prefetch|no-leaf-exit.
+    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit.
     #[arg(long)]
     pub variant: Vec<String>,
     /// One JSON object per line instead of tables.

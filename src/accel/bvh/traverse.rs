@@ -18,15 +18,33 @@
 //!   clamped to ±1e18 as Embree's `rcp_safe` does); modes must agree bit
 //!   for bit, so it stays a measured variant (figure in the README's
 //!   kernel table).
-//! - **Order.** Closest-hit: the children hit are sorted by entry distance
-//!   with a sorting network over keys `(monotone bits of tnear & !7) |
-//!   slot` (no data-dependent branch; ties by slot), the nearest visited
-//!   next, the others pushed far to near; popped entries behind the closest
-//!   hit are skipped. Any-hit: no ordering.
-//! - **Prefetch** of the children hit (the node's two cache lines, or a
-//!   leaf's first block), as Embree does.
-//! - **Leaf.** The triangle test's block form with its early exit
-//!   ([`TriangleTest::intersect_block`]).
+//! - **Order.** Closest-hit: the children hit are sorted nearest first by
+//!   insertion into a local array, the nearest visited next, the others
+//!   pushed far to near; popped entries behind the closest hit are
+//!   skipped. Any-hit: no ordering.
+//! - **Prefetch** of the children hit (the node's cache lines, or a leaf's
+//!   first block), as Embree does.
+//! - **Leaf.** The triangle test's block form, run to its end.
+//!
+//! Measured (bunny, 512 x 512 sets, 2 threads, 15 interleaved passes;
+//! Mrays/s of the variant over the kernel as it is, fast / watertight test;
+//! `best` against itself gives 0.994-1.013, the noise; load average 1.7):
+//! - the folded far factor pays: `legacy-nodes` 0.951-0.990 / 0.969-0.991;
+//! - Embree's fused node test would gain 1-4 % (`fma-nodes` 1.010-1.043 /
+//!   1.022-1.040) but is not conservative (see above): a variant;
+//! - **dead end**: a branch-free sorting network over keys `(monotone bits
+//!   of tnear & !7) | slot` (Embree's AVX-512 order) loses to the insertion
+//!   sort on the closest-hit sets: `network-order` 0.960 / 0.979-0.993
+//!   (shadow rays, which are not ordered: 0.998); kept as a variant;
+//! - prefetch pays on random rays (`no-prefetch` 0.931 / 0.965) and costs
+//!   1-3 % on coherent ones (1.002-1.013 / 1.016-1.028); kept for the
+//!   incoherent sets, which are furthest behind Embree;
+//! - **dead end**: the leaf's early exit when no lane of a block passes the
+//!   edge tests loses 5-6 % on shadow and diffuse rays (`leaf-exit`
+//!   0.941-0.948 / 0.944-0.951; the branch mispredicts where blocks are
+//!   often partly hit) and gains at most 1.4 % elsewhere; the blocks run to
+//!   their end (the barycentrics' divisions stay deferred), the exit is a
+//!   variant.
 //!
 //! [`Kernel1`] names the earlier form of each step, so that each can be
 //! measured on its own against the kernel as it is (`strahl bench
@@ -41,11 +59,12 @@ use crate::trace::Intersector;
 use std::mem::MaybeUninit;
 
 /// The single-ray kernel as it is (`best`), or with one of its steps in
-/// its earlier form, to measure that step: `legacy-nodes` (the node test
-/// with Ize's factor as a third multiply per far plane), `fma-nodes`
-/// (Embree's fused, non-conservative node test), `insertion-order` (the
-/// children sorted by insertion into a local array), `no-prefetch`,
-/// `no-leaf-exit` (every block test runs to its end).
+/// another form, to measure that step: `legacy-nodes` (the node test with
+/// Ize's factor as a third multiply per far plane), `fma-nodes` (Embree's
+/// fused, non-conservative node test), `network-order` (the children
+/// sorted by a sorting network instead of by insertion), `no-prefetch`,
+/// `leaf-exit` (the block test returns as soon as no lane passes the edge
+/// tests).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Kernel1 {
     /// Every step in its current form.
@@ -55,28 +74,28 @@ pub enum Kernel1 {
     LegacyNodes,
     /// Embree's fused node test (not conservative).
     FmaNodes,
-    /// Insertion-sort child order.
-    InsertionOrder,
+    /// Sorting-network child order.
+    NetworkOrder,
     /// No prefetch of the children hit.
     NoPrefetch,
-    /// No early exit in the leaf test.
-    NoLeafExit,
+    /// Early exit in the leaf test.
+    LeafExit,
 }
 
 crate::named_enum!(Kernel1, "single-ray kernel variant", [
     Best => "best",
     LegacyNodes => "legacy-nodes",
     FmaNodes => "fma-nodes",
-    InsertionOrder => "insertion-order",
+    NetworkOrder => "network-order",
     NoPrefetch => "no-prefetch",
-    NoLeafExit => "no-leaf-exit",
+    LeafExit => "leaf-exit",
 ]);
 
 const BEST: u8 = 0;
 const LEGACY_NODES: u8 = 1;
-const INSERTION_ORDER: u8 = 2;
+const NETWORK_ORDER: u8 = 2;
 const NO_PREFETCH: u8 = 3;
-const NO_LEAF_EXIT: u8 = 4;
+const LEAF_EXIT: u8 = 4;
 const FMA_NODES: u8 = 5;
 
 /// The node test's per-ray constants.
@@ -252,9 +271,9 @@ where
             Kernel1::Best => self.walk1::<ANY_HIT, BEST>(start, r, best),
             Kernel1::LegacyNodes => self.walk1::<ANY_HIT, LEGACY_NODES>(start, r, best),
             Kernel1::FmaNodes => self.walk1::<ANY_HIT, FMA_NODES>(start, r, best),
-            Kernel1::InsertionOrder => self.walk1::<ANY_HIT, INSERTION_ORDER>(start, r, best),
+            Kernel1::NetworkOrder => self.walk1::<ANY_HIT, NETWORK_ORDER>(start, r, best),
             Kernel1::NoPrefetch => self.walk1::<ANY_HIT, NO_PREFETCH>(start, r, best),
-            Kernel1::NoLeafExit => self.walk1::<ANY_HIT, NO_LEAF_EXIT>(start, r, best),
+            Kernel1::LeafExit => self.walk1::<ANY_HIT, LEAF_EXIT>(start, r, best),
         }
     }
 
@@ -307,7 +326,7 @@ where
                     }
                     continue;
                 }
-                if K == INSERTION_ORDER {
+                if K != NETWORK_ORDER {
                     // closest-hit: order the 2..N hit children by entry distance
                     let mut hit = [(NodeRef::EMPTY, f32::INFINITY); N];
                     let mut k = 0;
@@ -354,10 +373,10 @@ where
                 let first = cur.first_block();
                 for blk in &self.blocks[first..first + cur.leaf_blocks()] {
                     if ANY_HIT {
-                        let h = if K == NO_LEAF_EXIT {
-                            T::intersect_block::<false>(r, blk, tmax)
-                        } else {
+                        let h = if K == LEAF_EXIT {
                             T::intersect_block::<true>(r, blk, tmax)
+                        } else {
+                            T::intersect_block::<false>(r, blk, tmax)
                         };
                         if h.mask != 0 {
                             let i = h.mask.trailing_zeros() as usize;
@@ -370,10 +389,10 @@ where
                             };
                             return;
                         }
-                    } else if let Some((t, prim, u, v)) = if K == NO_LEAF_EXIT {
-                        T::closest_in_block::<false>(r, blk, tmax)
-                    } else {
+                    } else if let Some((t, prim, u, v)) = if K == LEAF_EXIT {
                         T::closest_in_block::<true>(r, blk, tmax)
+                    } else {
+                        T::closest_in_block::<false>(r, blk, tmax)
                     } && best.closer(t, prim)
                     {
                         *best = Hit { t, prim, u, v };

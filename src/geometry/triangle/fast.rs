@@ -8,10 +8,11 @@
 //! `V = -(e1 · r)`, `T = n · c`; the ray hits when `U`, `V` and `den - U - V`
 //! have the sign of `den` (tested without a division; a non-finite `den`,
 //! from an infinite direction, is a miss), and then `t = T /
-//! den`, `u = U / den`, `v = V / den`. One cross product per triangle where
+//! den`, `u = U / den`, `v = V / den` (as products with `1 / den`). One cross product per triangle where
 //! the textbook form has two (the stored normal pays for it), an early exit
-//! when no lane passes the edge tests, one division for `t` and the
-//! barycentrics' divisions deferred to the hit that is kept. The arithmetic
+//! when no lane passes the edge tests (measured: it does not pay in the
+//! single-ray kernel, which runs the blocks to their end), and one
+//! division, `1 / den`, for `t`, `u` and `v`. The arithmetic
 //! is written once ([`edges`], generic over [`Real`]) for the scalar test,
 //! the 4-lane block and the 8-lane packet, so all three agree bit for bit.
 
@@ -97,8 +98,9 @@ impl TriangleTest for Fast {
         if !inside {
             return None;
         }
-        let t = dot3(n, c) / den;
-        (t >= r.tmin && t <= tmax).then(|| (t, u / den, v / den))
+        let rcp = 1.0 / den;
+        let t = dot3(n, c) * rcp;
+        (t >= r.tmin && t <= tmax).then(|| (t, u * rcp, v * rcp))
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> FastBlock {
@@ -140,7 +142,7 @@ impl TriangleTest for Fast {
         if EARLY_EXIT && inside == 0 {
             return BlockHits::NONE;
         }
-        let t = dot3(b.n, c) / den;
+        let t = dot3(b.n, c) * (f32x4::ONE / den);
         let ok = t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax));
         BlockHits {
             mask: ok.to_bitmask() & inside,
@@ -166,12 +168,10 @@ impl TriangleTest for Fast {
         let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & sum.simd_le(den);
         let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & sum.simd_ge(den);
         let inside = ((pos | neg) & den.is_finite()).to_bitmask() & active;
-        if inside == 0 {
-            return (0, zero, zero, zero);
-        }
-        let t = dot3(s(&b.n), c) / den;
+        let rcp = f32x8::ONE / den;
+        let t = dot3(s(&b.n), c) * rcp;
         let ok = t.simd_ge(p.tmin) & t.simd_le(tmax);
-        (ok.to_bitmask() & inside, t, u / den, v / den)
+        (ok.to_bitmask() & inside, t, u * rcp, v * rcp)
     }
 }
 

@@ -120,7 +120,8 @@ fn watertight_scalar(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32,
         return None;
     }
     let (t, den) = plane_t(unit_normal(p).to_array(), rel[0], r.dir.to_array());
-    (den != 0.0 && den.is_finite() && t >= r.tmin && t <= tmax).then(|| (t, vv / det, ww / det))
+    let rcp = 1.0 / det;
+    (den != 0.0 && den.is_finite() && t >= r.tmin && t <= tmax).then(|| (t, vv * rcp, ww * rcp))
 }
 
 impl TriangleTest for Watertight {
@@ -228,13 +229,15 @@ impl TriangleTest for Watertight {
         let inside = (!(neg & pos) & !det.simd_eq(zero) & det.is_finite()).to_bitmask()
             & active
             & !exact_zero;
-        if inside | exact_zero == 0 {
-            return (0, zero, zero, zero);
-        }
         let (t, den) = plane_t(s(&b.n), rel[0], p.dir);
         let ok = !den.simd_eq(zero) & den.is_finite() & t.simd_ge(p.tmin) & t.simd_le(tmax);
         let mut mask = ok.to_bitmask() & inside;
-        let (mut t, mut u, mut v) = (t, vv / det, ww / det);
+        if mask | exact_zero == 0 {
+            // the barycentrics' divisions only for a packet that hits
+            return (0, t, zero, zero);
+        }
+        let rcp = f32x8::ONE / det;
+        let (mut t, mut u, mut v) = (t, vv * rcp, ww * rcp);
         if exact_zero == 0 {
             return (mask, t, u, v);
         }
