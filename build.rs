@@ -10,11 +10,18 @@
 //!   uses this to compile and lint the build that has no Embree).
 //! - `--features embree`: require Embree; the build fails with a message
 //!   saying how to install it when the library is not found.
+//!
+//! It also records the commit the binary is built from as `STRAHL_COMMIT`
+//! (`git rev-parse --short HEAD`, `+dirty` when tracked files differ from
+//! it; absent without git), so that a binary names its own build wherever it
+//! runs (`strahl perf`'s A/B runs compare two binaries in one directory).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
+    commit();
     println!("cargo:rerun-if-env-changed=STRAHL_EMBREE");
     println!("cargo:rerun-if-env-changed=EMBREE_DIR");
     println!("cargo:rerun-if-env-changed=LIBRARY_PATH");
@@ -55,4 +62,50 @@ fn find_embree() -> Option<PathBuf> {
     }
     dirs.into_iter()
         .find(|d| d.join("libembree3.so").exists() || d.join("libembree3.so.3").exists())
+}
+
+/// `git ARGS` in the crate's directory: its trimmed output, if it succeeded.
+fn git(args: &[&str]) -> Option<String> {
+    let dir = std::env::var_os("CARGO_MANIFEST_DIR")?;
+    let o = Command::new("git")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .ok()?;
+    o.status
+        .success()
+        .then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+/// Set `STRAHL_COMMIT` and rerun when HEAD, its branch or the sources move.
+fn commit() {
+    let Some(head) = git(&["rev-parse", "--short", "HEAD"]).filter(|s| !s.is_empty()) else {
+        return;
+    };
+    let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+        .is_some_and(|s| !s.is_empty());
+    println!(
+        "cargo:rustc-env=STRAHL_COMMIT={head}{}",
+        if dirty { "+dirty" } else { "" }
+    );
+    // HEAD itself, the branch it names (loose or packed), and the sources
+    // (a change there may make the tree dirty).
+    let mut watch: Vec<PathBuf> = Vec::new();
+    if let Some(d) = git(&["rev-parse", "--absolute-git-dir"]) {
+        watch.push(Path::new(&d).join("HEAD"));
+        watch.push(Path::new(&d).join("index"));
+    }
+    if let (Some(common), Some(r)) = (
+        git(&["rev-parse", "--path-format=absolute", "--git-common-dir"]),
+        git(&["symbolic-ref", "-q", "HEAD"]),
+    ) {
+        watch.push(Path::new(&common).join(&r));
+        watch.push(Path::new(&common).join("packed-refs"));
+    }
+    for p in ["src", "Cargo.toml", "Cargo.lock"] {
+        watch.push(PathBuf::from(p));
+    }
+    for p in watch.iter().filter(|p| p.exists()) {
+        println!("cargo:rerun-if-changed={}", p.display());
+    }
 }

@@ -66,6 +66,9 @@ pub enum Command {
     /// perf/results/; --against a saved run exits with status 1 on a regression beyond the
     /// noise band. See perf/README.md.
     Perf(PerfArgs),
+    /// The worker of `strahl perf`'s A/B runs (JSON lines on stdin/stdout; not for people).
+    #[command(name = "perf-worker", hide = true)]
+    PerfWorker(perf::WorkerArgs),
     /// Render a scene file (TOML, see scenes/) to a PNG and/or PFM image with the wavefront
     /// Whitted ray tracer: shadows (transparent ones through glass), mirrors, refraction.
     Render(render::RenderArgs),
@@ -87,6 +90,7 @@ pub fn run(cli: Cli) -> Result<i32> {
         Command::Trace(a) => trace::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Perf(a) => perf::run(a),
+        Command::PerfWorker(a) => perf::run_worker(a),
         Command::Render(a) => render::run(a),
         Command::Converge(a) => converge::run(a),
         Command::Imgdiff(a) => imgdiff::run(a),

@@ -2,7 +2,9 @@
 //! suite itself is [`crate::measure::perf`].
 
 use crate::Result;
-use crate::measure::perf::{self, DEFAULT_OUT, DEFAULT_SUITE, PerfOptions, QUICK_SUITE};
+use crate::measure::perf::{
+    self, Baseline, DEFAULT_LAST, DEFAULT_OUT, DEFAULT_SUITE, PerfOptions, QUICK_SUITE,
+};
 use clap::Args;
 use std::path::PathBuf;
 
@@ -32,6 +34,24 @@ pub struct PerfArgs {
     /// Skip the growth ladder (run the cases only).
     #[arg(long)]
     pub no_growth: bool,
+    /// A/B run: time every case with the strahl binary OLD and with this one, interleaved
+    /// pass by pass, each in its own warm process; judge the per-pass ratio new/old of
+    /// absolute Mrays/s (exit status 1 on a regression beyond its band). Writes OUT/AB.md
+    /// and OUT/ab.jsonl. OLD must have `strahl perf-worker` (see perf/README.md).
+    #[arg(long, value_name = "OLD", conflicts_with_all = ["against", "from", "save", "baseline_rev", "history"])]
+    pub baseline_bin: Option<PathBuf>,
+    /// A/B run against the git revision REV: built with cargo build --release and this
+    /// build's features in a scratch worktree under target/perf-ab/ (removed afterwards).
+    #[arg(long, value_name = "REV", conflicts_with_all = ["against", "from", "save", "history"])]
+    pub baseline_rev: Option<String>,
+    /// Do not run: read every saved run in DIR (one per commit, as --save writes them), and
+    /// write OUT/history.png (Mrays/s against commit, a panel per case, the noise band
+    /// shaded) and OUT/HISTORY.md (the last --last runs, each verdict against the one before).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["against", "from", "save"])]
+    pub history: Option<PathBuf>,
+    /// Rows of the history table (the latest runs).
+    #[arg(long, default_value_t = DEFAULT_LAST, requires = "history")]
+    pub last: usize,
 }
 
 impl PerfArgs {
@@ -48,8 +68,30 @@ impl PerfArgs {
             from: self.from.clone(),
             out: self.out.clone(),
             growth: !self.no_growth,
+            baseline: match (&self.baseline_bin, &self.baseline_rev) {
+                (Some(b), _) => Some(Baseline::Bin(b.clone())),
+                (None, Some(r)) => Some(Baseline::Rev(r.clone())),
+                (None, None) => None,
+            },
+            new_bin: None,
+            history: self.history.clone(),
+            last: self.last,
         }
     }
+}
+
+/// `strahl perf-worker` (hidden): the worker side of an A/B run, driven by
+/// `strahl perf --baseline-bin/--baseline-rev` over stdin and stdout (the
+/// protocol: [`crate::measure::perf::worker`]).
+#[derive(Args, Debug, Clone)]
+pub struct WorkerArgs {}
+
+/// Serve the A/B protocol on stdin and stdout.
+pub fn run_worker(_: WorkerArgs) -> Result<i32> {
+    let stdin = std::io::stdin();
+    let stdout = std::io::stdout();
+    perf::worker::serve(&mut stdin.lock(), &mut stdout.lock())?;
+    Ok(0)
 }
 
 /// Run `strahl perf`; 1 when a case regressed.

@@ -47,8 +47,29 @@ pub fn threads_or_all(n: usize) -> usize {
     if n == 0 { default_threads() } else { n }
 }
 
-/// `git rev-parse --short HEAD`, or "unknown".
+/// The commit this binary was built from (`STRAHL_COMMIT`, set by build.rs:
+/// `git rev-parse --short HEAD`, with `+dirty` when tracked files differed
+/// from it), else [`cwd_commit`].
 pub fn commit() -> String {
+    match option_env!("STRAHL_COMMIT") {
+        Some(c) if !c.is_empty() => c.to_string(),
+        _ => cwd_commit(),
+    }
+}
+
+/// What the build was compiled with, in words: `embree` where Embree is
+/// linked (the reference), else `no-embree`; `debug` is added to a build
+/// with debug assertions.
+pub fn features() -> String {
+    let mut v = vec![if cfg!(embree) { "embree" } else { "no-embree" }];
+    if cfg!(debug_assertions) {
+        v.push("debug");
+    }
+    v.join("+")
+}
+
+/// `git rev-parse --short HEAD` in the current directory, or "unknown".
+pub fn cwd_commit() -> String {
     std::process::Command::new("git")
         .args(["rev-parse", "--short", "HEAD"])
         .output()

@@ -54,6 +54,10 @@ pub struct Series {
     pub color: Option<usize>,
     /// How the points are marked.
     pub marker: Marker,
+    /// A band per point, `(low, high)` in data units, shaded under the
+    /// series (a filled area between neighbours and a bar at each point);
+    /// empty: none.
+    pub band: Vec<(f64, f64)>,
 }
 
 /// One chart.
@@ -288,7 +292,16 @@ pub fn chart_png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Resu
         let rows = panels.len().div_ceil(cols).max(1);
         let areas = root.split_evenly((rows, cols));
         for (p, area) in panels.iter().zip(&areas) {
-            let pts = || p.series.iter().flat_map(|s| s.points.iter().copied());
+            let pts = || {
+                p.series.iter().flat_map(|s| {
+                    s.points.iter().copied().chain(
+                        s.points
+                            .iter()
+                            .zip(&s.band)
+                            .flat_map(|(&(x, _), &(lo, hi))| [(x, lo), (x, hi)]),
+                    )
+                })
+            };
             let ok = |x: f64, y: f64| (!p.log_x || x > 0.0) && (!p.log_y || y > 0.0);
             let (x0, mut x1) = range(
                 pts()
@@ -372,6 +385,31 @@ pub fn chart_png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Resu
                     .collect();
                 // In x order: lines join neighbours, labels alternate between them.
                 v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                if !s.band.is_empty() {
+                    let mut b: Vec<(f64, f64, f64)> = s
+                        .points
+                        .iter()
+                        .zip(&s.band)
+                        .filter(|((x, _), (lo, hi))| {
+                            ok(*x, *lo) && ok(*x, *hi) && x.is_finite() && lo.is_finite() && hi.is_finite()
+                        })
+                        .map(|(&(x, _), &(lo, hi))| (tf(x, lx), tf(lo, ly), tf(hi, ly)))
+                        .collect();
+                    b.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    let mut poly: Vec<(f64, f64)> = b.iter().map(|&(x, _, hi)| (x, hi)).collect();
+                    poly.extend(b.iter().rev().map(|&(x, lo, _)| (x, lo)));
+                    if b.len() > 1 {
+                        chart
+                            .draw_series([Polygon::new(poly, color.mix(0.18).filled())])
+                            .map_err(|e| fail(e.to_string()))?;
+                    }
+                    let bar = ShapeStyle::from(&color.mix(0.5)).stroke_width(2);
+                    for &(x, lo, hi) in &b {
+                        chart
+                            .draw_series(LineSeries::new([(x, lo), (x, hi)], bar))
+                            .map_err(|e| fail(e.to_string()))?;
+                    }
+                }
                 if s.line {
                     let style = ShapeStyle::from(&color).stroke_width(2);
                     let drawn = chart

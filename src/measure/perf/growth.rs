@@ -321,6 +321,7 @@ pub fn plot_growth(path: &Path, growth: &[Measure]) -> Result<bool> {
                         color: labels.iter().position(|l| l == label),
                         marker: Marker::ALL
                             [families.iter().position(|f| f == family).unwrap_or(0) % 4],
+                        band: Vec::new(),
                     }
                 })
                 .collect(),

@@ -77,12 +77,16 @@
 //! missing file is skipped with the reason printed) are described in
 //! `perf/README.md`.
 
+pub mod ab;
+pub mod baseline;
 pub mod growth;
+pub mod history;
 pub mod report;
 pub mod results;
 pub mod run;
 pub mod suite;
 pub mod verdict;
+pub mod worker;
 
 pub use growth::{fits, plot_growth, slope};
 pub use report::{
@@ -95,11 +99,16 @@ pub use results::{
 };
 pub use run::{RunOptions, reference_description, run_suite};
 pub use suite::{Case, Growth, Settings, Suite};
-pub use verdict::{Status, Verdict, compare, judge, machine_note, noise_band};
+pub use ab::{AbCase, AbRun, ab_header, ab_markdown, ab_table, judge_ab, run_ab, save_ab};
+pub use baseline::{build_rev, resolve_rev};
+pub use history::{history_table, load_history, plot_history, write_history};
+pub use verdict::{
+    Judged, Status, Verdict, compare, judge, judged_on, machine_note, noise_band, reference_note,
+};
 
-use crate::Result;
+use crate::{Error, Result};
 use results::check_name;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// The suite `strahl perf` runs with no `--suite`.
 pub const DEFAULT_SUITE: &str = "perf/suite.toml";
@@ -111,6 +120,17 @@ pub const DEFAULT_OUT: &str = "perf";
 pub const LATEST: &str = "latest";
 /// The smallest noise band, as a fraction, when the suite sets none.
 pub const DEFAULT_MIN_BAND: f64 = 0.02;
+/// Rows of the history table with no `--last`.
+pub const DEFAULT_LAST: usize = 10;
+
+/// The old build of an A/B run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Baseline {
+    /// A strahl binary.
+    Bin(PathBuf),
+    /// A git revision, built into a scratch worktree ([`build_rev`]).
+    Rev(String),
+}
 
 /// What `strahl perf` runs, saves and compares (the command line builds it).
 #[derive(Clone, Debug)]
@@ -128,6 +148,14 @@ pub struct PerfOptions {
     pub out: PathBuf,
     /// Run the growth ladder.
     pub growth: bool,
+    /// An A/B run against this build instead of a timed suite with references.
+    pub baseline: Option<Baseline>,
+    /// The new side of an A/B run (`None`: this process's executable).
+    pub new_bin: Option<PathBuf>,
+    /// Draw the history of the saved runs in this folder instead of running.
+    pub history: Option<PathBuf>,
+    /// Rows (latest runs) of the history table.
+    pub last: usize,
 }
 
 impl PerfOptions {
@@ -140,12 +168,76 @@ impl PerfOptions {
             from: None,
             out: out.into(),
             growth: true,
+            baseline: None,
+            new_bin: None,
+            history: None,
+            last: DEFAULT_LAST,
         }
     }
 }
 
+/// `strahl perf --history DIR`: the plot and table of the saved runs.
+fn run_history(dir: &Path, a: &PerfOptions) -> Result<i32> {
+    let f = write_history(dir, &a.out, a.last)?;
+    println!(
+        "history: {}, plot: {}{}",
+        f.table.display(),
+        f.plot.display(),
+        if f.labelled {
+            ""
+        } else {
+            " (no font found: unlabelled)"
+        }
+    );
+    Ok(0)
+}
+
+/// `strahl perf --baseline-bin OLD` / `--baseline-rev REV`: the A/B run;
+/// exit status 1 on a regression.
+fn run_ab_cmd(b: &Baseline, a: &PerfOptions) -> Result<i32> {
+    let suite = Suite::load(&a.suite)?;
+    let old = match b {
+        Baseline::Bin(p) => p.clone(),
+        Baseline::Rev(r) => build_rev(Path::new("."), r, true)?,
+    };
+    let new = match &a.new_bin {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| Error::invalid(format!("cannot find this strahl binary: {e}")))?,
+    };
+    let r = run_ab(&suite, &old, &new, true)?;
+    println!("{}", ab_header(&r));
+    println!("{}", ab_table(&r).markdown());
+    let bad = r.regressions();
+    let status = if bad.is_empty() {
+        println!(
+            "no regression beyond the noise band ({} cases)",
+            r.cases.len()
+        );
+        0
+    } else {
+        println!("REGRESSION in {} case(s): {}", bad.len(), bad.join(", "));
+        1
+    };
+    std::fs::create_dir_all(&a.out).map_err(|e| Error::io(&a.out, e))?;
+    let jl = a.out.join("ab.jsonl");
+    save_ab(&jl, &r)?;
+    let md = a.out.join("AB.md");
+    let text = ab_markdown(&r);
+    crate::io::atomic::write_file_atomic(&md, |w| w.write_all(text.as_bytes()))?;
+    println!("results: {}
+report: {}", jl.display(), md.display());
+    Ok(status)
+}
+
 /// Run `strahl perf`; the exit status (1 when a case regressed).
 pub fn run(a: PerfOptions) -> Result<i32> {
+    if let Some(dir) = &a.history {
+        return run_history(dir, &a);
+    }
+    if let Some(b) = &a.baseline {
+        return run_ab_cmd(b, &a);
+    }
     let out = Output::new(&a.out);
     if let Some(n) = &a.save {
         check_name(n)?;
@@ -185,7 +277,17 @@ pub fn run(a: PerfOptions) -> Result<i32> {
     }
     let verdicts = baseline
         .as_ref()
-        .map(|(n, b)| (n.as_str(), compare(&results, b), machine_note(b, &results)));
+        .map(|(n, b)| {
+            let note: Vec<String> = [machine_note(b, &results), reference_note(b, &results)]
+                .into_iter()
+                .flatten()
+                .collect();
+            (
+                n.as_str(),
+                compare(&results, b),
+                (!note.is_empty()).then(|| note.join("\n\n")),
+            )
+        });
     let mut status = 0;
     if let Some((name, vs, note)) = &verdicts {
         println!("\nagainst {name}:");

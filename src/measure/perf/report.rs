@@ -2,7 +2,7 @@
 
 use super::growth::plot_growth;
 use super::results::{Figure, Output, Results};
-use super::verdict::{Status, Verdict};
+use super::verdict::{Judged, Status, Verdict};
 use crate::io::atomic::write_file_atomic;
 use crate::measure::Table;
 use crate::{Error, Result};
@@ -192,30 +192,37 @@ pub fn skipped_table(r: &Results) -> Table {
     t
 }
 
-/// The verdicts of a comparison.
+/// The verdicts of a comparison: what was judged (the ratio to Embree, or
+/// absolute Mrays/s where strahl's own code was the reference), both
+/// figures, the change and its band, and the reference's own change.
 pub fn verdict_table(vs: &[Verdict]) -> Table {
     let mut t = Table::new(&[
         "case",
-        "baseline ratio",
-        "ratio",
+        "judged",
+        "baseline",
+        "current",
         "change",
         "band",
+        "reference change",
         "verdict",
         "note",
     ]);
-    let f = |x: &Option<Figure>| {
-        x.map(|f| format!("{:.3}", f.median))
+    let f = |x: &Option<Figure>, p: usize| {
+        x.map(|f| format!("{:.p$}", f.median))
             .unwrap_or_else(|| "-".into())
     };
     for v in vs {
+        let p = if v.judged == Judged::Ratio { 3 } else { 2 };
         t.row(vec![
             v.case.clone(),
-            f(&v.baseline),
-            f(&v.current),
+            v.judged.as_str().into(),
+            f(&v.baseline, p),
+            f(&v.current, p),
             v.change.map(pct).unwrap_or_else(|| "-".into()),
             v.band
                 .map(|b| format!("±{:.1}%", b * 100.0))
                 .unwrap_or_else(|| "-".into()),
+            v.reference_change.map(pct).unwrap_or_else(|| "-".into()),
             v.status.as_str().into(),
             v.note.clone(),
         ]);

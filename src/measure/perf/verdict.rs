@@ -1,11 +1,50 @@
 //! Verdicts: a run against a baseline, case by case, by the noise band
 //! rule of the [module docs](super).
+//!
+//! What is judged depends on the reference ([`judged_on`]): where both runs
+//! were timed against Embree (not code under test), the ratio to it; where
+//! either was timed against strahl's own bvh2 kernel, that reference is part
+//! of the code a change may touch, so the case's **absolute** Mrays/s are
+//! judged, with the spread of both runs, and only on the same machine
+//! (another CPU or core count: *not comparable*). Either way the
+//! reference's own change is kept beside the verdict, so a moved yardstick
+//! shows.
 
-use super::results::{Figure, Results};
-use serde::Serialize;
+use super::results::{Figure, Measure, Results};
+use serde::{Deserialize, Serialize};
+
+/// What a comparison judges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Judged {
+    /// The per-pass ratio to an Embree reference timed in the same run.
+    Ratio,
+    /// The case's absolute Mrays/s (strahl's own code was the reference).
+    Absolute,
+}
+
+impl Judged {
+    /// Its words in tables.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Judged::Ratio => "ratio to embree",
+            Judged::Absolute => "Mrays/s",
+        }
+    }
+}
+
+/// What a case of `current` is judged on against `baseline`: the ratio only
+/// where both were timed against Embree.
+pub fn judged_on(baseline: &Measure, current: &Measure) -> Judged {
+    if baseline.reference.engine == "embree" && current.reference.engine == "embree" {
+        Judged::Ratio
+    } else {
+        Judged::Absolute
+    }
+}
 
 /// The verdict on one case.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
     /// Within the noise band.
@@ -23,6 +62,9 @@ pub enum Status {
     /// Measured differently (mesh, set, structure, mode, threads, rays or
     /// reference differ): not judged.
     Changed,
+    /// Absolute Mrays/s of two machines (another CPU or core count): not judged.
+    #[serde(rename = "not comparable")]
+    NotComparable,
 }
 
 impl Status {
@@ -36,6 +78,7 @@ impl Status {
             Status::Missing => "missing",
             Status::Skipped => "skipped",
             Status::Changed => "changed",
+            Status::NotComparable => "not comparable",
         }
     }
 }
@@ -47,10 +90,14 @@ pub struct Verdict {
     pub case: String,
     /// The verdict.
     pub status: Status,
-    /// The baseline's ratio.
+    /// What was judged: the ratio to Embree, or absolute Mrays/s.
+    pub judged: Judged,
+    /// The baseline's figure (ratio or Mrays/s, as `judged` says).
     pub baseline: Option<Figure>,
-    /// The current ratio.
+    /// The current figure (ratio or Mrays/s, as `judged` says).
     pub current: Option<Figure>,
+    /// The reference's own change of Mrays/s, `current / baseline - 1`.
+    pub reference_change: Option<f64>,
     /// `current.median / baseline.median - 1`.
     pub change: Option<f64>,
     /// The noise band the change was judged against.
@@ -84,24 +131,44 @@ pub fn judge(baseline: &Figure, current: &Figure, min_band: f64) -> (Status, f64
     (status, change, band)
 }
 
+/// Whether two runs ran on the same kind of machine (CPU model and cores).
+pub fn same_machine(a: &Results, b: &Results) -> bool {
+    a.machine.cpu == b.machine.cpu && a.machine.cores == b.machine.cores
+}
+
 /// Compare the cases of `current` with those of `baseline`, by case name,
 /// with the current run's smallest band.
 pub fn compare(current: &Results, baseline: &Results) -> Vec<Verdict> {
     let min_band = current.machine.min_band;
+    let same = same_machine(current, baseline);
     let mut v = Vec::new();
+    let judged0 = if current.machine.embree && baseline.machine.embree {
+        Judged::Ratio
+    } else {
+        Judged::Absolute
+    };
+    let fig = |m: &Measure, j: Judged| match j {
+        Judged::Ratio => m.ratio,
+        Judged::Absolute => m.mrays_per_s,
+    };
     for c in &current.cases {
         let Some(b) = baseline.cases.iter().find(|b| b.case == c.case) else {
             v.push(Verdict {
                 case: c.case.clone(),
                 status: Status::New,
+                judged: judged0,
                 baseline: None,
-                current: Some(c.ratio),
+                current: Some(fig(c, judged0)),
+                reference_change: None,
                 change: None,
                 band: None,
                 note: "not in the baseline".into(),
             });
             continue;
         };
+        let judged = judged_on(b, c);
+        let reference_change = (b.reference.mrays_per_s.median > 0.0)
+            .then(|| c.reference.mrays_per_s.median / b.reference.mrays_per_s.median - 1.0);
         let diffs: Vec<String> = [
             ("mesh", &b.mesh, &c.mesh),
             ("set", &b.set, &c.set),
@@ -124,28 +191,35 @@ pub fn compare(current: &Results, baseline: &Results) -> Vec<Verdict> {
             .map(|(k, x, y)| format!("{k} {x} -> {y}")),
         )
         .collect();
-        if !diffs.is_empty() {
-            v.push(Verdict {
-                case: c.case.clone(),
-                status: Status::Changed,
-                baseline: Some(b.ratio),
-                current: Some(c.ratio),
-                change: None,
-                band: None,
-                note: diffs.join(", "),
-            });
-            continue;
-        }
-        let (status, change, band) = judge(&b.ratio, &c.ratio, min_band);
-        v.push(Verdict {
+        let mut verdict = Verdict {
             case: c.case.clone(),
-            status,
-            baseline: Some(b.ratio),
-            current: Some(c.ratio),
-            change: Some(change),
-            band: Some(band),
+            status: Status::Changed,
+            judged,
+            baseline: Some(fig(b, judged)),
+            current: Some(fig(c, judged)),
+            reference_change,
+            change: None,
+            band: None,
             note: String::new(),
-        });
+        };
+        if !diffs.is_empty() {
+            verdict.note = diffs.join(", ");
+        } else if judged == Judged::Absolute && !same {
+            verdict.status = Status::NotComparable;
+            verdict.note = format!(
+                "absolute Mrays/s of two machines ('{}', {} cores vs '{}', {} cores)",
+                baseline.machine.cpu,
+                baseline.machine.cores,
+                current.machine.cpu,
+                current.machine.cores
+            );
+        } else {
+            let (status, change, band) = judge(&fig(b, judged), &fig(c, judged), min_band);
+            verdict.status = status;
+            verdict.change = Some(change);
+            verdict.band = Some(band);
+        }
+        v.push(verdict);
     }
     for b in &baseline.cases {
         if current.cases.iter().any(|c| c.case == b.case) {
@@ -159,8 +233,10 @@ pub fn compare(current: &Results, baseline: &Results) -> Vec<Verdict> {
             } else {
                 Status::Missing
             },
-            baseline: Some(b.ratio),
+            judged: judged0,
+            baseline: Some(fig(b, judged0)),
             current: None,
+            reference_change: None,
             change: None,
             band: None,
             note: skipped
@@ -169,6 +245,23 @@ pub fn compare(current: &Results, baseline: &Results) -> Vec<Verdict> {
         });
     }
     v
+}
+
+/// The header note of a comparison whose reference is strahl's own code.
+pub fn reference_note(baseline: &Results, current: &Results) -> Option<String> {
+    if baseline.machine.embree && current.machine.embree {
+        return None;
+    }
+    let mut s = String::from(
+        "note: the reference is strahl's own code (bvh2 single-ray kernel), part of the code under test: \
+         cases are judged on absolute Mrays/s with the spread of both runs (same machine only), \
+         and the reference's own change is shown beside each case. For verdicts no shared code can move, \
+         run an A/B comparison: --baseline-bin OLD or --baseline-rev REV.",
+    );
+    if !same_machine(baseline, current) {
+        s.push_str(" The two runs come from different machines: not comparable.");
+    }
+    Some(s)
 }
 
 /// A note when two runs come from different machines or builds.
