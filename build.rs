@@ -82,8 +82,8 @@ fn commit() {
     let Some(head) = git(&["rev-parse", "--short", "HEAD"]).filter(|s| !s.is_empty()) else {
         return;
     };
-    let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
-        .is_some_and(|s| !s.is_empty());
+    let dirty =
+        git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
     println!(
         "cargo:rustc-env=STRAHL_COMMIT={head}{}",
         if dirty { "+dirty" } else { "" }

@@ -176,11 +176,16 @@ fn quick_suite_writes_results_report_and_plot() {
 
     // A synthetic 30% drop of one case fails the command and names it. The
     // figures are set, not measured, so the band is known (2%).
+    // Both the ratio and the absolute Mrays/s drop: the verdict reads the
+    // ratio with Embree as the reference, the Mrays/s without.
     let m = r.cases[0].ratio.median;
+    let a = r.cases[0].mrays_per_s.median;
     let mut tight: Results = r.clone();
     tight.cases[0].ratio = fig(m, 0.995 * m, 1.005 * m);
+    tight.cases[0].mrays_per_s = fig(a, 0.995 * a, 1.005 * a);
     let mut slow: Results = r.clone();
     slow.cases[0].ratio = fig(0.7 * m, 0.7 * 0.995 * m, 0.7 * 1.005 * m);
+    slow.cases[0].mrays_per_s = fig(0.7 * a, 0.7 * 0.995 * a, 0.7 * 1.005 * a);
     let name = slow.cases[0].case.clone();
     perf::save_results(&o.result("tight"), &tight).unwrap();
     perf::save_results(&o.result("slow"), &slow).unwrap();
@@ -196,6 +201,7 @@ fn quick_suite_writes_results_report_and_plot() {
     // A drop inside the band passes.
     let mut near = tight.clone();
     near.cases[0].ratio = fig(0.99 * m, 0.99 * 0.995 * m, 0.99 * 1.005 * m);
+    near.cases[0].mrays_per_s = fig(0.99 * a, 0.99 * 0.995 * a, 0.99 * 1.005 * a);
     perf::save_results(&o.result("near"), &near).unwrap();
     let mut args = PerfOptions::new(&dir);
     args.from = Some("near".into());
@@ -337,4 +343,196 @@ fn missing_meshes_are_skipped_and_results_round_trip() {
     .unwrap_err()
     .to_string();
     assert!(e.starts_with("x.jsonl:"), "{e}");
+}
+
+/// A tiny run (one case, two passes), as a template for synthetic runs.
+fn tiny_run() -> Results {
+    let text = "[settings]\npasses = 2\nres = 16\nthreads = 1\n\
+        [[case]]\nname = \"tiny\"\nmesh = \"builtin:icosphere:1\"\nset = \"primary\"\n";
+    let suite = perf::Suite::parse(text, Path::new("inline.toml")).unwrap();
+    perf::run_suite(&suite, &perf::RunOptions::default()).unwrap()
+}
+
+/// `r` as a run timed against strahl's own bvh2 kernel, with the case at
+/// `case` Mrays/s and the reference at `reference` Mrays/s (tight figures).
+fn own_reference(r: &Results, case: f64, reference: f64) -> Results {
+    let mut r = r.clone();
+    r.machine.embree = false;
+    r.machine.reference = "strahl bvh2 single (same triangle test)".into();
+    let c = &mut r.cases[0];
+    c.reference.engine = "strahl".into();
+    c.reference.accel = "bvh2".into();
+    c.reference.mode = "single".into();
+    c.mrays_per_s = fig(case, 0.99 * case, 1.01 * case);
+    c.reference.mrays_per_s = fig(reference, 0.99 * reference, 1.01 * reference);
+    let ratio = case / reference;
+    c.ratio = fig(ratio, 0.99 * ratio, 1.01 * ratio);
+    r
+}
+
+#[test]
+fn a_moved_yardstick_does_not_move_the_verdict() {
+    let r = tiny_run();
+    // Unchanged case, reference slowed by half: the ratio doubles, but the
+    // case is judged on its Mrays/s: same, with the reference's change shown.
+    let before = own_reference(&r, 3.0, 6.0);
+    let after = own_reference(&r, 3.0, 3.0);
+    let v = &perf::compare(&after, &before)[0];
+    assert_eq!(v.judged, perf::Judged::Absolute);
+    assert_eq!(v.status, Status::Same, "{v:?}");
+    assert!((v.reference_change.unwrap() + 0.5).abs() < 1e-12, "{v:?}");
+    let table = perf::verdict_table(&[v.clone()]).markdown();
+    assert!(
+        table.contains("-50.0%") && table.contains("Mrays/s"),
+        "{table}"
+    );
+    let note = perf::reference_note(&before, &after).unwrap();
+    assert!(
+        note.contains("strahl's own code") && note.contains("--baseline-bin"),
+        "{note}"
+    );
+    // The case slowed as much as its reference: the ratio is unchanged, the
+    // Mrays/s say regression.
+    let slowed = own_reference(&r, 2.1, 4.2);
+    let v = &perf::compare(&slowed, &before)[0];
+    assert_eq!(v.status, Status::Regression, "{v:?}");
+    // Absolute figures of another CPU are not comparable.
+    let mut elsewhere = after.clone();
+    elsewhere.machine.cpu = "another CPU".into();
+    assert_eq!(
+        perf::compare(&elsewhere, &before)[0].status,
+        Status::NotComparable
+    );
+    assert!(
+        perf::reference_note(&before, &elsewhere)
+            .unwrap()
+            .contains("not comparable")
+    );
+    // With Embree on both sides the ratio is judged, as before.
+    let mut eb = r.clone();
+    eb.machine.embree = true;
+    eb.cases[0].reference.engine = "embree".into();
+    let v = &perf::compare(&eb, &eb)[0];
+    assert_eq!((v.judged, v.status), (perf::Judged::Ratio, Status::Same));
+    assert!(perf::reference_note(&eb, &eb).is_none());
+}
+
+#[test]
+fn ab_judges_new_over_old_per_pass() {
+    // A case slowed by 30% while its (former) reference slowed equally: the
+    // A/B verdict reads only new/old of the case itself, pass by pass.
+    let old = [10.0, 10.4, 9.7, 10.1, 9.9];
+    let drift = [1.0, 0.8, 1.1, 0.9, 1.0]; // the machine's load, the same for both sides of a pass
+    let ratios: Vec<f64> = old
+        .iter()
+        .zip(drift)
+        .map(|(o, d)| (0.7 * o * d) / (o * d))
+        .collect();
+    let (s, change, band) = perf::judge_ab(&ratios, 0.02);
+    assert_eq!(s, Status::Regression);
+    assert!((change + 0.3).abs() < 1e-9 && band == 0.02);
+    // Unchanged under the same drift: same.
+    let same: Vec<f64> = [1.01, 0.99, 1.0, 1.005, 0.995].to_vec();
+    assert_eq!(perf::judge_ab(&same, 0.02).0, Status::Same);
+    // A noisy series widens the band: a 10% drop inside a ±40% band is same.
+    let noisy = [0.9, 0.6, 1.2, 0.9, 1.0];
+    assert_eq!(perf::judge_ab(&noisy, 0.02).0, Status::Same);
+}
+
+#[test]
+fn ab_runs_the_binary_against_itself() {
+    let dir = scratch("ab");
+    let suite = dir.join("tiny.toml");
+    std::fs::write(
+        &suite,
+        "[settings]\npasses = 5\nres = 32\nthreads = 1\nmin_band = 0.3\n\
+         [[case]]\nname = \"ico-primary\"\nmesh = \"builtin:icosphere:2\"\nset = \"primary\"\n\
+         [[case]]\nname = \"ico-shadow-packet\"\nmesh = \"builtin:icosphere:2\"\nset = \"shadow\"\nmode = \"packet\"\n\
+         [[case]]\nname = \"gone\"\nmesh = \"no/such/mesh.obj\"\nset = \"primary\"\n",
+    )
+    .unwrap();
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_strahl"));
+    let mut a = PerfOptions::new(&dir);
+    a.suite = suite.clone();
+    a.baseline = Some(perf::Baseline::Bin(bin.clone()));
+    a.new_bin = Some(bin.clone());
+    // Against itself: every verdict same (the test's band is wide: a tiny
+    // case on a shared machine), bands reported.
+    assert_eq!(perf::run(a.clone()).unwrap(), 0);
+    let text = std::fs::read_to_string(dir.join("ab.jsonl")).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines[0]["kind"], "ab");
+    assert_eq!(lines[0]["old"], lines[0]["new"], "one build on both sides");
+    assert_eq!(lines[0]["old"]["protocol"], 1);
+    assert_eq!(lines.len(), 4);
+    for l in &lines[1..3] {
+        assert_eq!(l["kind"], "abcase");
+        assert_eq!(l["status"], "same", "{l}");
+        assert!(l["band"].as_f64().unwrap() >= 0.3, "{l}");
+        assert_eq!(l["pass_ratios"].as_array().unwrap().len(), 5);
+        assert!(l["old"]["median"].as_f64().unwrap() > 0.0, "{l}");
+        assert_eq!(l["note"], "", "same rays, same answers: {l}");
+    }
+    assert_eq!(lines[3]["status"], "skipped");
+    let md = std::fs::read_to_string(dir.join("AB.md")).unwrap();
+    assert!(
+        md.contains("No regression") && md.contains("ico-shadow-packet") && md.contains("±"),
+        "{md}"
+    );
+    // A binary that does not speak the protocol is named as such.
+    if Path::new("/bin/echo").exists() {
+        let mut b = a.clone();
+        b.baseline = Some(perf::Baseline::Bin("/bin/echo".into()));
+        let e = perf::run(b).unwrap_err().to_string();
+        assert!(e.contains("does not speak the A/B protocol"), "{e}");
+    }
+    // An unknown revision is an error before anything is built.
+    let e = perf::resolve_rev(
+        Path::new(env!("CARGO_MANIFEST_DIR")),
+        "no-such-rev-of-strahl",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("unknown revision"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn history_plots_and_tables_saved_runs() {
+    let dir = scratch("history");
+    let runs = dir.join("runs");
+    std::fs::create_dir_all(&runs).unwrap();
+    let r = tiny_run();
+    // Five runs of commits unknown to git (ordered by date), the fourth slower.
+    for (i, speed) in [3.0, 3.02, 2.98, 2.0, 2.01].iter().enumerate() {
+        let mut x = own_reference(&r, *speed, 6.0);
+        x.machine.commit = format!("c0ffee{i}");
+        x.machine.date = format!("2026-01-0{}T00:00:00Z", i + 1);
+        perf::save_results(&runs.join(format!("c0ffee{i}.jsonl")), &x).unwrap();
+    }
+    std::fs::write(runs.join("ab.jsonl"), "{\"kind\":\"ab\"}\n").unwrap();
+    let mut a = PerfOptions::new(dir.join("out"));
+    a.history = Some(runs.clone());
+    a.last = 4;
+    assert_eq!(perf::run(a).unwrap(), 0);
+    let png = std::fs::read(dir.join("out/history.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let md = std::fs::read_to_string(dir.join("out/HISTORY.md")).unwrap();
+    assert!(!md.contains("| c0ffee0 "), "only the last 4 rows: {md}");
+    for want in [
+        "c0ffee1",
+        "c0ffee4",
+        "REGRESSION -32.9%",
+        "same",
+        "history.png",
+    ] {
+        assert!(md.contains(want), "{want}: {md}");
+    }
+    let pts = perf::load_history(&runs).unwrap();
+    assert_eq!(pts.len(), 5, "the A/B file is not a saved run");
+    assert_eq!(pts[3].commit(), "c0ffee3");
+    let _ = std::fs::remove_dir_all(&dir);
 }

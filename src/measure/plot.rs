@@ -391,7 +391,11 @@ pub fn chart_png(panels: &[Panel], cols: usize, width: u32, height: u32) -> Resu
                         .iter()
                         .zip(&s.band)
                         .filter(|((x, _), (lo, hi))| {
-                            ok(*x, *lo) && ok(*x, *hi) && x.is_finite() && lo.is_finite() && hi.is_finite()
+                            ok(*x, *lo)
+                                && ok(*x, *hi)
+                                && x.is_finite()
+                                && lo.is_finite()
+                                && hi.is_finite()
                         })
                         .map(|(&(x, _), &(lo, hi))| (tf(x, lx), tf(lo, ly), tf(hi, ly)))
                         .collect();

@@ -45,11 +45,20 @@ pub fn resolve_rev(dir: &Path, rev: &str) -> Result<String> {
     })?;
     git(
         dir,
-        &["rev-parse", "--verify", "--quiet", &format!("{rev}^{{commit}}")],
+        &[
+            "rev-parse",
+            "--verify",
+            "--quiet",
+            &format!("{rev}^{{commit}}"),
+        ],
     )
     .ok()
     .filter(|s| !s.is_empty())
-    .ok_or_else(|| Error::invalid(format!("unknown revision '{rev}' (git rev-parse found no commit of that name)")))
+    .ok_or_else(|| {
+        Error::invalid(format!(
+            "unknown revision '{rev}' (git rev-parse found no commit of that name)"
+        ))
+    })
 }
 
 /// Removes a scratch worktree when dropped.
@@ -72,9 +81,7 @@ impl Drop for Scratch {
 /// docs](self); the path of its binary. `progress`: cargo's output on stderr.
 pub fn build_rev(dir: &Path, rev: &str, progress: bool) -> Result<PathBuf> {
     let sha = resolve_rev(dir, rev)?;
-    let top = PathBuf::from(
-        git(dir, &["rev-parse", "--show-toplevel"]).map_err(Error::invalid)?,
-    );
+    let top = PathBuf::from(git(dir, &["rev-parse", "--show-toplevel"]).map_err(Error::invalid)?);
     let root = top.join("target").join("perf-ab");
     let short = &sha[..12.min(sha.len())];
     let bin = root
@@ -82,7 +89,10 @@ pub fn build_rev(dir: &Path, rev: &str, progress: bool) -> Result<PathBuf> {
         .join(format!("strahl-{short}-{}", features()));
     if bin.is_file() {
         if progress {
-            eprintln!("perf: baseline {rev} = {short}: {} (built before)", bin.display());
+            eprintln!(
+                "perf: baseline {rev} = {short}: {} (built before)",
+                bin.display()
+            );
         }
         return Ok(bin);
     }
@@ -127,7 +137,11 @@ pub fn build_rev(dir: &Path, rev: &str, progress: bool) -> Result<PathBuf> {
         return Err(Error::invalid(format!(
             "building {rev} ({short}) failed: `cargo build --release` in {} exited with {status}{}",
             wt.display(),
-            if progress { " (its output is above)" } else { "" }
+            if progress {
+                " (its output is above)"
+            } else {
+                ""
+            }
         )));
     }
     let built = target.join("release").join("strahl");

@@ -164,7 +164,11 @@ pub fn plot_history(path: &Path, pts: &[Point]) -> Result<bool> {
     if panels.is_empty() {
         return Err(Error::invalid("the history has no cases to plot"));
     }
-    let cols = if panels.len() > 4 { 3 } else { 2.min(panels.len()) };
+    let cols = if panels.len() > 4 {
+        3
+    } else {
+        2.min(panels.len())
+    };
     let rows = panels.len().div_ceil(cols) as u32;
     let png = plot::chart_png(&panels, cols, 560 * cols as u32, 380 * rows.max(1))?;
     write_file_atomic(path, |w| w.write_all(&png))?;
@@ -188,9 +192,7 @@ pub fn history_table(pts: &[Point], last: usize) -> Table {
                 row.push("-".into());
                 continue;
             };
-            let v = vs
-                .as_ref()
-                .and_then(|vs| vs.iter().find(|v| &v.case == n));
+            let v = vs.as_ref().and_then(|vs| vs.iter().find(|v| &v.case == n));
             let verdict = match v {
                 None => String::new(),
                 Some(v) => match (v.status, v.change) {

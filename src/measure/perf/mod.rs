@@ -88,7 +88,10 @@ pub mod suite;
 pub mod verdict;
 pub mod worker;
 
+pub use ab::{AbCase, AbRun, ab_header, ab_markdown, ab_table, judge_ab, run_ab, save_ab};
+pub use baseline::{build_rev, resolve_rev};
 pub use growth::{fits, plot_growth, slope};
+pub use history::{history_table, load_history, plot_history, write_history};
 pub use report::{
     Against, ReportFiles, cases_table, fits_table, growth_build_table, growth_trace_table,
     skipped_table, text_report, verdict_table, write_report,
@@ -99,9 +102,6 @@ pub use results::{
 };
 pub use run::{RunOptions, reference_description, run_suite};
 pub use suite::{Case, Growth, Settings, Suite};
-pub use ab::{AbCase, AbRun, ab_header, ab_markdown, ab_table, judge_ab, run_ab, save_ab};
-pub use baseline::{build_rev, resolve_rev};
-pub use history::{history_table, load_history, plot_history, write_history};
 pub use verdict::{
     Judged, Status, Verdict, compare, judge, judged_on, machine_note, noise_band, reference_note,
 };
@@ -225,8 +225,12 @@ fn run_ab_cmd(b: &Baseline, a: &PerfOptions) -> Result<i32> {
     let md = a.out.join("AB.md");
     let text = ab_markdown(&r);
     crate::io::atomic::write_file_atomic(&md, |w| w.write_all(text.as_bytes()))?;
-    println!("results: {}
-report: {}", jl.display(), md.display());
+    println!(
+        "results: {}
+report: {}",
+        jl.display(),
+        md.display()
+    );
     Ok(status)
 }
 
@@ -275,19 +279,17 @@ pub fn run(a: PerfOptions) -> Result<i32> {
         save_results(&p, &results)?;
         println!("saved: {}", p.display());
     }
-    let verdicts = baseline
-        .as_ref()
-        .map(|(n, b)| {
-            let note: Vec<String> = [machine_note(b, &results), reference_note(b, &results)]
-                .into_iter()
-                .flatten()
-                .collect();
-            (
-                n.as_str(),
-                compare(&results, b),
-                (!note.is_empty()).then(|| note.join("\n\n")),
-            )
-        });
+    let verdicts = baseline.as_ref().map(|(n, b)| {
+        let note: Vec<String> = [machine_note(b, &results), reference_note(b, &results)]
+            .into_iter()
+            .flatten()
+            .collect();
+        (
+            n.as_str(),
+            compare(&results, b),
+            (!note.is_empty()).then(|| note.join("\n\n")),
+        )
+    });
     let mut status = 0;
     if let Some((name, vs, note)) = &verdicts {
         println!("\nagainst {name}:");

@@ -269,9 +269,8 @@ fn serve_case(input: &mut impl BufRead, output: &mut impl Write) -> Result<()> {
     let opts = BuildOptions::default();
     // The sets are made with bvh4 + watertight, as `strahl perf` and
     // `strahl rays` make them.
-    let maker = pool.install(|| {
-        Engine::build(&mesh.mesh, AccelKind::Bvh4, TriKind::Watertight, &opts)
-    })?;
+    let maker =
+        pool.install(|| Engine::build(&mesh.mesh, AccelKind::Bvh4, TriKind::Watertight, &opts))?;
     let sets = pool.install(|| bench::make_sets(&maker, &mesh.view, spec.res));
     let set = sets
         .get(&spec.set)
