@@ -381,7 +381,7 @@ fn a_moved_yardstick_does_not_move_the_verdict() {
     assert_eq!(v.judged, perf::Judged::Absolute);
     assert_eq!(v.status, Status::Same, "{v:?}");
     assert!((v.reference_change.unwrap() + 0.5).abs() < 1e-12, "{v:?}");
-    let table = perf::verdict_table(&[v.clone()]).markdown();
+    let table = perf::verdict_table(std::slice::from_ref(v)).markdown();
     assert!(
         table.contains("-50.0%") && table.contains("Mrays/s"),
         "{table}"

@@ -45,10 +45,32 @@
 //! ```
 //!
 //! and the verdict is *regression* when `change < -band`, *faster* when
-//! `change > band`, and *same* otherwise ([`judge`]). A case whose mesh, set,
+//! `change > band`, and *same* otherwise ([`judge`]). Where the reference
+//! is strahl's own bvh2 kernel (either run made without Embree), that
+//! reference is code under test, so the figures judged are the case's
+//! absolute Mrays/s instead of its ratio, only between runs of one CPU model
+//! and core count (else *not comparable*), with the reference's own change
+//! shown beside each verdict ([`verdict`]). A case whose mesh, set,
 //! accelerator, triangle test, mode, threads, ray count or reference engine
 //! differ from the baseline's is *changed* and not judged; cases only in one
 //! of the two runs are *new* or *missing*. Only regressions fail the command.
+//!
+//! # A/B runs
+//!
+//! `--baseline-bin OLD` / `--baseline-rev REV` ([`ab`]): each case runs in
+//! two worker processes, one per build (`strahl perf-worker`, the protocol
+//! of [`worker`]), kept warm for the case; the parent interleaves their
+//! passes and judges the per-pass ratio new/old of absolute Mrays/s
+//! ([`judge_ab`]), so no shared code is the yardstick and machine drift hits
+//! both sides of a pair. [`baseline`] builds a revision in a scratch
+//! worktree. A binary without the worker (built before it) is refused with
+//! that reason.
+//!
+//! # History
+//!
+//! `--history DIR` ([`history`]): the saved runs of a folder in commit order,
+//! as a plot of Mrays/s per case and a table of each run's verdicts against
+//! the one before.
 //!
 //! # Growth
 //!
@@ -67,7 +89,8 @@
 //! [`suite`] reads the suite file, [`run`](mod@run) runs its cases, [`growth`] the
 //! ladder and its fits and plot, [`results`] holds the JSON lines,
 //! [`verdict`] judges a run against a baseline, [`report`] prints the tables
-//! and writes `REPORT.md`.
+//! and writes `REPORT.md`; [`worker`], [`ab`] and [`baseline`] make A/B runs,
+//! [`history`] draws the saved runs of a folder.
 //!
 //! # Files
 //!
