@@ -430,13 +430,24 @@ fn ab_judges_new_over_old_per_pass() {
         .collect();
     let (s, change, band) = perf::judge_ab(&ratios, 0.02);
     assert_eq!(s, Status::Regression);
-    assert!((change + 0.3).abs() < 1e-9 && band == 0.02);
+    assert!(
+        (change + 0.3).abs() < 1e-9 && (band.0 + 0.3).abs() < 1e-9 && (band.1 + 0.3).abs() < 1e-9
+    );
     // Unchanged under the same drift: same.
     let same: Vec<f64> = [1.01, 0.99, 1.0, 1.005, 0.995].to_vec();
     assert_eq!(perf::judge_ab(&same, 0.02).0, Status::Same);
-    // A noisy series widens the band: a 10% drop inside a ±40% band is same.
+    // A noisy series widens the band: a 10% drop whose band reaches 0 is same.
     let noisy = [0.9, 0.6, 1.2, 0.9, 1.0];
     assert_eq!(perf::judge_ab(&noisy, 0.02).0, Status::Same);
+    // A rise is faster only when the whole band clears the smallest band.
+    assert_eq!(
+        perf::judge_ab(&[1.3, 1.25, 1.35, 1.3], 0.02).0,
+        Status::Faster
+    );
+    assert_eq!(
+        perf::judge_ab(&[1.3, 1.01, 1.35, 1.0], 0.02).0,
+        Status::Same
+    );
 }
 
 #[test]
@@ -456,8 +467,8 @@ fn ab_runs_the_binary_against_itself() {
     a.suite = suite.clone();
     a.baseline = Some(perf::Baseline::Bin(bin.clone()));
     a.new_bin = Some(bin.clone());
-    // Against itself: every verdict same (the test's band is wide: a tiny
-    // case on a shared machine), bands reported.
+    // Against itself: every verdict same (the test's smallest band is wide:
+    // a tiny case on a shared machine), bands reported.
     assert_eq!(perf::run(a.clone()).unwrap(), 0);
     let text = std::fs::read_to_string(dir.join("ab.jsonl")).unwrap();
     let lines: Vec<serde_json::Value> = text
@@ -471,7 +482,12 @@ fn ab_runs_the_binary_against_itself() {
     for l in &lines[1..3] {
         assert_eq!(l["kind"], "abcase");
         assert_eq!(l["status"], "same", "{l}");
-        assert!(l["band"].as_f64().unwrap() >= 0.3, "{l}");
+        let (lo, hi, ch) = (
+            l["band"][0].as_f64().unwrap(),
+            l["band"][1].as_f64().unwrap(),
+            l["change"].as_f64().unwrap(),
+        );
+        assert!(lo <= ch && ch <= hi, "the band holds the median: {l}");
         assert_eq!(l["pass_ratios"].as_array().unwrap().len(), 5);
         assert!(l["old"]["median"].as_f64().unwrap() > 0.0, "{l}");
         assert_eq!(l["note"], "", "same rays, same answers: {l}");
@@ -479,7 +495,7 @@ fn ab_runs_the_binary_against_itself() {
     assert_eq!(lines[3]["status"], "skipped");
     let md = std::fs::read_to_string(dir.join("AB.md")).unwrap();
     assert!(
-        md.contains("No regression") && md.contains("ico-shadow-packet") && md.contains("±"),
+        md.contains("No regression") && md.contains("ico-shadow-packet") && md.contains(" .. "),
         "{md}"
     );
     // A binary that does not speak the protocol is named as such.

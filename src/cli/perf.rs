@@ -44,6 +44,13 @@ pub struct PerfArgs {
     /// build's features in a scratch worktree under target/perf-ab/ (removed afterwards).
     #[arg(long, value_name = "REV", conflicts_with_all = ["against", "from", "save", "history"])]
     pub baseline_rev: Option<String>,
+    /// The new side of an A/B run: this strahl binary instead of the running one.
+    #[arg(long, value_name = "NEW")]
+    pub new_bin: Option<PathBuf>,
+    /// The clock of an A/B run: cpu (the workers' CPU time, which leaves out the time other
+    /// processes ran on a busy machine; where the system reports it, else wall) or wall.
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "wall"])]
+    pub ab_clock: String,
     /// Do not run: read every saved run in DIR (one per commit, as --save writes them), and
     /// write OUT/history.png (Mrays/s against commit, a panel per case, the noise band
     /// shaded) and OUT/HISTORY.md (the last --last runs, each verdict against the one before).
@@ -73,7 +80,8 @@ impl PerfArgs {
                 (None, Some(r)) => Some(Baseline::Rev(r.clone())),
                 (None, None) => None,
             },
-            new_bin: None,
+            new_bin: self.new_bin.clone(),
+            clock: perf::Clock::parse(&self.ab_clock).unwrap_or(perf::Clock::Cpu),
             history: self.history.clone(),
             last: self.last,
         }

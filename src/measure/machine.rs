@@ -68,6 +68,20 @@ pub fn features() -> String {
     v.join("+")
 }
 
+/// Seconds on a CPU of all threads of this process so far, where the system
+/// says (Linux: the first field of `/proc/self/task/*/schedstat`, in ns);
+/// `None` elsewhere. Unlike wall time, it does not count the time the
+/// process waited while other processes ran.
+pub fn process_cpu_secs() -> Option<f64> {
+    let mut ns: u64 = 0;
+    for e in std::fs::read_dir("/proc/self/task").ok()? {
+        let p = e.ok()?.path().join("schedstat");
+        let s = std::fs::read_to_string(p).ok()?;
+        ns += s.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 * 1e-9)
+}
+
 /// `git rev-parse --short HEAD` in the current directory, or "unknown".
 pub fn cwd_commit() -> String {
     std::process::Command::new("git")

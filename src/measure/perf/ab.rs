@@ -10,12 +10,18 @@
 //! stretch of a shared machine slows both passes of a round, and no code
 //! shared by the two builds is the yardstick.
 //!
-//! The verdict ([`judge_ab`]): `change = median(r) - 1`, `band =
-//! max(spread(r), min_band)` with the spread of [`Figure::spread`] (twice the
-//! interquartile range over the median from 4 rounds on, else the range);
-//! *regression* when `change < -band`, *faster* when `change > band`, *same*
-//! otherwise. A case whose two builds made different rays is *changed* and
-//! not judged.
+//! The verdict ([`judge_ab`]) reads the median and the interquartile band of
+//! the ratios: `change = median(r) - 1`, `band = [q1(r) - 1, q3(r) - 1]`
+//! (with fewer than 4 rounds, `[min(r) - 1, max(r) - 1]`); *regression* when
+//! the whole band lies below `-min_band` (three rounds in four, at least,
+//! slower by more than `min_band`), *faster* when it lies above `min_band`,
+//! *same* otherwise. A case whose two builds made different rays is
+//! *changed* and not judged.
+//!
+//! (Measured on the shared 2-core machine, with a slowdown planted in
+//! `TravRay::new`: the band rule of saved runs, `|change| > 2 IQR / median`,
+//! called a single-ray case slowed by 26% (its band -31% .. -19%) "same" under
+//! that machine's load; the whole band below zero is the evidence.)
 
 use super::results::Figure;
 use super::suite::Suite;
@@ -36,6 +42,36 @@ pub const WORKER_SUBCOMMAND: &str = "perf-worker";
 /// several times per pass to last this long, so that a pass is not lost in
 /// the scheduler's noise.
 pub const MIN_PASS_SECS: f64 = 0.02;
+
+/// The clock an A/B run judges by.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// Mrays per second on a CPU: the worker's threads' CPU time during the
+    /// pass, which leaves out the time other processes ran instead of it (a
+    /// busy shared machine); where the system reports it, else wall.
+    Cpu,
+    /// Mrays per second of wall-clock time.
+    Wall,
+}
+
+impl Clock {
+    /// Its name (`cpu`, `wall`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Clock::Cpu => "cpu",
+            Clock::Wall => "wall",
+        }
+    }
+    /// The clock of a name.
+    pub fn parse(s: &str) -> Option<Clock> {
+        match s {
+            "cpu" => Some(Clock::Cpu),
+            "wall" => Some(Clock::Wall),
+            _ => None,
+        }
+    }
+}
 
 /// One case of an A/B run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -58,20 +94,25 @@ pub struct AbCase {
     pub triangles: usize,
     /// Rays (0 when skipped).
     pub rays: usize,
-    /// The old build's Mrays/s over the rounds.
+    /// The clock the case was judged by.
+    pub clock: Clock,
+    /// The old build's Mrays/s over the rounds (by `clock`).
     pub old: Option<Figure>,
-    /// The new build's Mrays/s over the rounds.
+    /// The new build's Mrays/s over the rounds (by `clock`).
     pub new: Option<Figure>,
-    /// `new / old` Mrays/s per round.
+    /// The old build's wall-clock Mrays/s.
+    pub old_wall: Option<Figure>,
+    /// The new build's wall-clock Mrays/s.
+    pub new_wall: Option<Figure>,
+    /// `new / old` Mrays/s (by `clock`) per round.
     pub pass_ratios: Vec<f64>,
     /// The figure of `pass_ratios`.
     pub ratio: Option<Figure>,
     /// `median(pass_ratios) - 1`.
     pub change: Option<f64>,
-    /// The interquartile range of the change: `(q1 - 1, q3 - 1)` of the ratios.
-    pub quartiles: Option<(f64, f64)>,
-    /// The noise band the change was judged against.
-    pub band: Option<f64>,
+    /// The band of the change: `(q1 - 1, q3 - 1)` of the ratios (below 4
+    /// rounds, `(min - 1, max - 1)`); judged against `±min_band`.
+    pub band: Option<(f64, f64)>,
     /// The verdict (same, faster, regression; changed or skipped).
     pub status: Status,
     /// Why a case was not judged, or that the answers differ.
@@ -95,6 +136,8 @@ pub struct AbRun {
     pub date: String,
     /// Rounds per case.
     pub passes: usize,
+    /// The clock asked for.
+    pub clock: Clock,
     /// The smallest noise band.
     pub min_band: f64,
     /// The cases, in suite order.
@@ -125,14 +168,20 @@ pub fn quartiles(xs: &[f64]) -> (f64, f64) {
 }
 
 /// Judge the per-round ratios `new / old` of an A/B run: `(status, change,
-/// band)`, by the rule of the [module docs](self).
-pub fn judge_ab(pass_ratios: &[f64], min_band: f64) -> (Status, f64, f64) {
+/// band)`, the band being `(low, high)` of the change, by the rule of the
+/// [module docs](self).
+pub fn judge_ab(pass_ratios: &[f64], min_band: f64) -> (Status, f64, (f64, f64)) {
     let f = Figure::of(pass_ratios);
     let change = f.median - 1.0;
-    let band = f.spread().max(min_band);
-    let status = if change < -band {
+    let (lo, hi) = if pass_ratios.len() >= 4 {
+        quartiles(pass_ratios)
+    } else {
+        (f.min, f.max)
+    };
+    let band = (lo - 1.0, hi - 1.0);
+    let status = if band.1 < -min_band {
         Status::Regression
-    } else if change > band {
+    } else if band.0 > min_band {
         Status::Faster
     } else {
         Status::Same
@@ -252,11 +301,20 @@ impl Worker {
         }
     }
 
-    /// One timed pass: its Mrays/s.
-    fn pass(&mut self) -> Result<f64> {
+    /// One timed pass: its wall-clock and (where reported) CPU Mrays/s.
+    fn pass(&mut self) -> Result<(f64, Option<f64>)> {
         self.send(&Request::Pass)?;
         match self.recv()? {
-            Reply::Pass { mrays_per_s, .. } => Ok(mrays_per_s),
+            Reply::Pass {
+                mrays_per_s,
+                secs,
+                cpu_secs,
+            } => Ok((
+                mrays_per_s,
+                cpu_secs
+                    .filter(|&c| c > 0.0)
+                    .map(|c| mrays_per_s * secs / c),
+            )),
             other => Err(Error::invalid(format!(
                 "the worker {} answered a pass with {other:?}",
                 self.bin.display()
@@ -287,8 +345,15 @@ impl Drop for Worker {
 }
 
 /// Run every case of `suite` with the binaries `old` and `new` (their
-/// working directory is this process's: relative mesh paths resolve alike).
-pub fn run_ab(suite: &Suite, old: &Path, new: &Path, progress: bool) -> Result<AbRun> {
+/// working directory is this process's: relative mesh paths resolve alike),
+/// judged by `clock`.
+pub fn run_ab(
+    suite: &Suite,
+    old: &Path,
+    new: &Path,
+    clock: Clock,
+    progress: bool,
+) -> Result<AbRun> {
     let st = &suite.settings;
     let mut builds: Option<(Build, Build)> = None;
     let mut cases = Vec::new();
@@ -316,12 +381,14 @@ pub fn run_ab(suite: &Suite, old: &Path, new: &Path, progress: bool) -> Result<A
             threads: spec.threads,
             triangles: 0,
             rays: 0,
+            clock,
             old: None,
             new: None,
+            old_wall: None,
+            new_wall: None,
             pass_ratios: Vec::new(),
             ratio: None,
             change: None,
-            quartiles: None,
             band: None,
             status: Status::Skipped,
             note: String::new(),
@@ -360,36 +427,52 @@ pub fn run_ab(suite: &Suite, old: &Path, new: &Path, progress: bool) -> Result<A
         if ro.answers_digest != rn.answers_digest {
             out.note = "the two builds' answers differ".into();
         }
-        let (mut mo, mut mn) = (Vec::new(), Vec::new());
+        let (mut po, mut pn) = (Vec::new(), Vec::new());
         for i in 0..st.passes.max(1) {
             if i % 2 == 0 {
-                mo.push(wo.pass()?);
-                mn.push(wn.pass()?);
+                po.push(wo.pass()?);
+                pn.push(wn.pass()?);
             } else {
-                mn.push(wn.pass()?);
-                mo.push(wo.pass()?);
+                pn.push(wn.pass()?);
+                po.push(wo.pass()?);
             }
         }
         drop((wo, wn));
+        let wall = |p: &[(f64, Option<f64>)]| p.iter().map(|x| x.0).collect::<Vec<f64>>();
+        let cpu = |p: &[(f64, Option<f64>)]| p.iter().map(|x| x.1).collect::<Option<Vec<f64>>>();
+        let (mo, mn) = match (clock, cpu(&po), cpu(&pn)) {
+            (Clock::Cpu, Some(a), Some(b)) => (a, b),
+            (Clock::Cpu, _, _) => {
+                out.clock = Clock::Wall;
+                if !out.note.is_empty() {
+                    out.note.push_str("; ");
+                }
+                out.note
+                    .push_str("no CPU time reported: judged on wall time");
+                (wall(&po), wall(&pn))
+            }
+            (Clock::Wall, _, _) => (wall(&po), wall(&pn)),
+        };
+        out.old_wall = Some(Figure::of(&wall(&po)));
+        out.new_wall = Some(Figure::of(&wall(&pn)));
         let ratios: Vec<f64> = mn.iter().zip(&mo).map(|(n, o)| n / o.max(1e-12)).collect();
         let (status, change, band) = judge_ab(&ratios, st.min_band);
-        let (q1, q3) = quartiles(&ratios);
         out.old = Some(Figure::of(&mo));
         out.new = Some(Figure::of(&mn));
         out.ratio = Some(Figure::of(&ratios));
         out.change = Some(change);
-        out.quartiles = Some((q1 - 1.0, q3 - 1.0));
         out.band = Some(band);
         out.status = status;
         out.pass_ratios = ratios;
         if progress {
             eprintln!(
-                "perf: A/B case {}: old {:.2}, new {:.2} Mrays/s, change {:+.1}% (band ±{:.1}%): {}",
+                "perf: A/B case {}: old {:.2}, new {:.2} Mrays/s, change {:+.1}% (band {:+.1}% .. {:+.1}%): {}",
                 c.name,
                 out.old.unwrap().median,
                 out.new.unwrap().median,
                 change * 100.0,
-                band * 100.0,
+                band.0 * 100.0,
+                band.1 * 100.0,
                 status.as_str()
             );
         }
@@ -407,6 +490,7 @@ pub fn run_ab(suite: &Suite, old: &Path, new: &Path, progress: bool) -> Result<A
         suite: suite.path.display().to_string(),
         date: utc_now(),
         passes: st.passes.max(1),
+        clock,
         min_band: st.min_band,
         cases,
     })
@@ -424,11 +508,11 @@ pub fn ab_table(r: &AbRun) -> Table {
         "accel",
         "mode",
         "thr",
+        "clock",
         "old Mrays/s",
         "new Mrays/s",
         "change (median new/old)",
-        "IQR of change",
-        "band",
+        "band (IQR of change)",
         "verdict",
         "note",
     ]);
@@ -443,14 +527,12 @@ pub fn ab_table(r: &AbRun) -> Table {
             c.accel.clone(),
             c.mode.clone(),
             c.threads.to_string(),
+            c.clock.as_str().into(),
             mr(&c.old),
             mr(&c.new),
             c.change.map(pct).unwrap_or_else(|| "-".into()),
-            c.quartiles
-                .map(|(a, b)| format!("{} .. {}", pct(a), pct(b)))
-                .unwrap_or_else(|| "-".into()),
             c.band
-                .map(|b| format!("±{:.1}%", b * 100.0))
+                .map(|(a, b)| format!("{} .. {}", pct(a), pct(b)))
                 .unwrap_or_else(|| "-".into()),
             c.status.as_str().into(),
             c.note.clone(),
@@ -469,10 +551,12 @@ pub fn ab_header(r: &AbRun) -> String {
         r.new_bin
     );
     s.push_str(&format!(
-        "suite {}, on {}, {} interleaved rounds per case (each build in its own warm process), smallest band {:.1}%\n",
+        "suite {}, on {}, {} interleaved rounds per case (each build in its own warm process), clock {}; \
+         verdict: the band (IQR of new/old - 1) wholly below -{:.1}% is a regression, above +{4:.1}% faster\n",
         r.suite,
         r.new.cpu,
         r.passes,
+        clock_words(r.clock),
         r.min_band * 100.0
     ));
     if r.old.cpu != r.new.cpu {
@@ -482,6 +566,15 @@ pub fn ab_header(r: &AbRun) -> String {
         ));
     }
     s
+}
+
+fn clock_words(c: Clock) -> &'static str {
+    match c {
+        Clock::Cpu => {
+            "cpu (Mrays per second on a CPU: the workers' CPU time, not the time other processes ran)"
+        }
+        Clock::Wall => "wall (Mrays per second of wall-clock time)",
+    }
 }
 
 /// The A/B report as Markdown (`AB.md`).
@@ -496,10 +589,11 @@ pub fn ab_markdown(r: &AbRun) -> String {
         r.new_bin
     ));
     s.push_str(&format!(
-        "- suite: `{}`, run at {} on {}\n- {} interleaved rounds per case; change = median of new/old Mrays/s per round - 1; band = max(2 IQR / median of the ratios (range below 4 rounds), {:.1}%)\n\n",
+        "- suite: `{}`, run at {} on {}\n- clock: {}\n- {} interleaved rounds per case; change = median of new/old Mrays/s per round - 1; band = the interquartile range of new/old - 1 (the range below 4 rounds); regression when the band lies wholly below -{:.1}%, faster when wholly above\n\n",
         r.suite,
         r.date,
         r.new.cpu,
+        clock_words(r.clock),
         r.passes,
         r.min_band * 100.0
     ));
@@ -548,7 +642,12 @@ mod tests {
     fn ab_judge_reads_the_pass_ratios() {
         let (s, c, b) = judge_ab(&[0.70, 0.71, 0.69, 0.70, 0.72], 0.02);
         assert_eq!(s, Status::Regression);
-        assert!((c + 0.30).abs() < 1e-12 && b >= 0.02);
+        assert!((c + 0.30).abs() < 1e-12 && b.0 <= c && c <= b.1);
+        // One slow round in five does not hide a 25% drop.
+        assert_eq!(
+            judge_ab(&[0.75, 0.74, 1.2, 0.76, 0.75], 0.02).0,
+            Status::Regression
+        );
         assert_eq!(judge_ab(&[1.0, 1.01, 0.99], 0.02).0, Status::Same);
         assert_eq!(judge_ab(&[1.3, 1.31, 1.29], 0.02).0, Status::Faster);
         assert_eq!(quartiles(&[1.0, 2.0, 3.0, 4.0, 5.0]), (2.0, 4.0));

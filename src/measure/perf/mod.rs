@@ -111,7 +111,7 @@ pub mod suite;
 pub mod verdict;
 pub mod worker;
 
-pub use ab::{AbCase, AbRun, ab_header, ab_markdown, ab_table, judge_ab, run_ab, save_ab};
+pub use ab::{AbCase, AbRun, Clock, ab_header, ab_markdown, ab_table, judge_ab, run_ab, save_ab};
 pub use baseline::{build_rev, resolve_rev};
 pub use growth::{fits, plot_growth, slope};
 pub use history::{history_table, load_history, plot_history, write_history};
@@ -175,6 +175,8 @@ pub struct PerfOptions {
     pub baseline: Option<Baseline>,
     /// The new side of an A/B run (`None`: this process's executable).
     pub new_bin: Option<PathBuf>,
+    /// The clock an A/B run judges by.
+    pub clock: Clock,
     /// Draw the history of the saved runs in this folder instead of running.
     pub history: Option<PathBuf>,
     /// Rows (latest runs) of the history table.
@@ -193,6 +195,7 @@ impl PerfOptions {
             growth: true,
             baseline: None,
             new_bin: None,
+            clock: Clock::Cpu,
             history: None,
             last: DEFAULT_LAST,
         }
@@ -228,7 +231,7 @@ fn run_ab_cmd(b: &Baseline, a: &PerfOptions) -> Result<i32> {
         None => std::env::current_exe()
             .map_err(|e| Error::invalid(format!("cannot find this strahl binary: {e}")))?,
     };
-    let r = run_ab(&suite, &old, &new, true)?;
+    let r = run_ab(&suite, &old, &new, a.clock, true)?;
     println!("{}", ab_header(&r));
     println!("{}", ab_table(&r).markdown());
     let bad = r.regressions();

@@ -13,7 +13,9 @@
 //!         (after building the structure, making the sets and one untimed warm-up pass,
 //!          whose time sets how often a timed pass traces the set to last `min_secs`;
 //!          or {"kind":"skip","reason":..} for a mesh file that is not there)
-//! parent: {"kind":"pass"}        worker: {"kind":"pass","secs":..,"mrays_per_s":..}
+//! parent: {"kind":"pass"}        worker: {"kind":"pass","secs":..,"mrays_per_s":..,"cpu_secs":..}
+//!         (cpu_secs: the worker's threads' time on a CPU during the pass, where the
+//!          system reports it; optional)
 //! parent: {"kind":"quit"} or end of input: the worker exits with status 0
 //! ```
 //!
@@ -28,7 +30,7 @@ use crate::accel::BuildOptions;
 use crate::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use crate::io::rays::{Answer, RaySet};
 use crate::measure::bench::{self, Contender};
-use crate::measure::machine::{commit, cpu_model, features, isa};
+use crate::measure::machine::{commit, cpu_model, features, isa, process_cpu_secs};
 use crate::measure::mesh::{Loaded, load_if_present};
 use crate::measure::time;
 use crate::names::Named;
@@ -138,10 +140,14 @@ pub enum Reply {
     },
     /// One timed pass.
     Pass {
-        /// Its seconds.
+        /// Its seconds (wall clock).
         secs: f64,
-        /// Its Mrays/s.
+        /// Its Mrays/s (wall clock).
         mrays_per_s: f64,
+        /// Seconds on a CPU of all the worker's threads during the pass
+        /// ([`process_cpu_secs`]), where the system says.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cpu_secs: Option<f64>,
     },
     /// The worker failed and exits.
     Error {
@@ -302,6 +308,7 @@ fn serve_case(input: &mut impl BufRead, output: &mut impl Write) -> Result<()> {
     loop {
         match receive(input)? {
             Some(Request::Pass) => {
+                let cpu0 = process_cpu_secs();
                 let secs = pool.install(|| {
                     time(|| {
                         for _ in 0..repeats {
@@ -310,11 +317,16 @@ fn serve_case(input: &mut impl BufRead, output: &mut impl Write) -> Result<()> {
                     })
                     .1
                 });
+                let cpu_secs = process_cpu_secs()
+                    .zip(cpu0)
+                    .map(|(b, a)| b - a)
+                    .filter(|&d| d > 0.0);
                 send(
                     output,
                     &Reply::Pass {
                         secs,
                         mrays_per_s: (set.len() * repeats) as f64 / secs.max(1e-12) / 1e6,
+                        cpu_secs,
                     },
                 )?;
             }
