@@ -10,6 +10,12 @@
 //! stretch of a shared machine slows both passes of a round, and no code
 //! shared by the two builds is the yardstick.
 //!
+//! The Mrays/s are by [`Clock::Cpu`] unless asked otherwise: the workers'
+//! CPU time during the pass, which leaves out the time other processes ran
+//! in their place (on the shared 2-core machine, the wall-clock ratio of a
+//! binary against itself ranged from 0.4 to 2.4 per round); where a worker
+//! reports none, wall time, noted.
+//!
 //! The verdict ([`judge_ab`]) reads the median and the interquartile band of
 //! the ratios: `change = median(r) - 1`, `band = [q1(r) - 1, q3(r) - 1]`
 //! (with fewer than 4 rounds, `[min(r) - 1, max(r) - 1]`); *regression* when
