@@ -212,14 +212,17 @@ fn send(out: &mut impl Write, r: &Reply) -> Result<()> {
     out.flush().map_err(fail)
 }
 
-/// Read one request; `None` at the end of input.
+/// Read one request (blank lines are skipped); `None` at the end of input.
 fn receive(input: &mut impl BufRead) -> Result<Option<Request>> {
     let mut line = String::new();
-    let n = input
-        .read_line(&mut line)
-        .map_err(|e| Error::invalid(format!("perf-worker: cannot read: {e}")))?;
-    if n == 0 {
-        return Ok(None);
+    while line.trim().is_empty() {
+        line.clear();
+        let n = input
+            .read_line(&mut line)
+            .map_err(|e| Error::invalid(format!("perf-worker: cannot read: {e}")))?;
+        if n == 0 {
+            return Ok(None);
+        }
     }
     serde_json::from_str(line.trim())
         .map(Some)
@@ -337,5 +340,64 @@ fn serve_case(input: &mut impl BufRead, output: &mut impl Write) -> Result<()> {
                 )));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn replies(input: &str) -> (Result<()>, Vec<Reply>) {
+        let mut out = Vec::new();
+        let r = serve(&mut input.as_bytes(), &mut out);
+        let v = String::from_utf8(out)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        (r, v)
+    }
+
+    #[test]
+    fn serves_hello_case_and_passes() {
+        let case = r#"{"kind":"case","mesh":"builtin:icosphere:1","set":"shadow","accel":"bvh2","triangle":"fast","mode":"packet","threads":1,"res":8}"#;
+        let (r, v) = replies(&format!(
+            "{case}\n\n{{\"kind\":\"pass\"}}\n{{\"kind\":\"pass\"}}\n"
+        ));
+        assert!(r.is_ok(), "{r:?}");
+        assert!(matches!(&v[0], Reply::Hello(b) if b.protocol == PROTOCOL));
+        let Reply::Ready(ready) = &v[1] else {
+            panic!("{v:?}")
+        };
+        assert_eq!(ready.repeats, 1);
+        assert_eq!(v.len(), 4);
+        assert!(
+            v[2..]
+                .iter()
+                .all(|p| matches!(p, Reply::Pass { secs, .. } if *secs > 0.0))
+        );
+        // The same rays whatever the structure and test: the digest is the set's.
+        let other = case.replace("bvh2", "bvh4").replace("fast", "watertight");
+        let (_, w) = replies(&format!("{other}\n"));
+        let Reply::Ready(r2) = &w[1] else {
+            panic!("{w:?}")
+        };
+        assert_eq!(r2.rays_digest, ready.rays_digest);
+        // Errors are answered, then returned.
+        let (r, v) = replies("{\"kind\":\"pass\"}\n");
+        assert!(r.is_err());
+        assert!(
+            matches!(v.last(), Some(Reply::Error { message }) if message.contains("case first"))
+        );
+        let (r, v) = replies(&format!("{}\n", case.replace("bvh2", "bvh9")));
+        assert!(
+            r.is_err()
+                && matches!(v.last(), Some(Reply::Error { message }) if message.contains("bvh9"))
+        );
+        let (r, v) = replies(&format!(
+            "{}\n",
+            case.replace("builtin:icosphere:1", "no/such.obj")
+        ));
+        assert!(r.is_ok() && matches!(&v[1], Reply::Skip { .. }), "{v:?}");
     }
 }
