@@ -75,8 +75,43 @@ pub fn threads_or_all(n: usize) -> usize {
     if n == 0 { default_threads() } else { n }
 }
 
-/// `git rev-parse --short HEAD`, or "unknown".
+/// The commit this binary was built from (`STRAHL_COMMIT`, set by build.rs:
+/// `git rev-parse --short HEAD`, with `+dirty` when tracked files differed
+/// from it), else [`cwd_commit`].
 pub fn commit() -> String {
+    match option_env!("STRAHL_COMMIT") {
+        Some(c) if !c.is_empty() => c.to_string(),
+        _ => cwd_commit(),
+    }
+}
+
+/// What the build was compiled with, in words: `embree` where Embree is
+/// linked (the reference), else `no-embree`; `debug` is added to a build
+/// with debug assertions.
+pub fn features() -> String {
+    let mut v = vec![if cfg!(embree) { "embree" } else { "no-embree" }];
+    if cfg!(debug_assertions) {
+        v.push("debug");
+    }
+    v.join("+")
+}
+
+/// Seconds on a CPU of all threads of this process so far, where the system
+/// says (Linux: the first field of `/proc/self/task/*/schedstat`, in ns);
+/// `None` elsewhere. Unlike wall time, it does not count the time the
+/// process waited while other processes ran.
+pub fn process_cpu_secs() -> Option<f64> {
+    let mut ns: u64 = 0;
+    for e in std::fs::read_dir("/proc/self/task").ok()? {
+        let p = e.ok()?.path().join("schedstat");
+        let s = std::fs::read_to_string(p).ok()?;
+        ns += s.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 * 1e-9)
+}
+
+/// `git rev-parse --short HEAD` in the current directory, or "unknown".
+pub fn cwd_commit() -> String {
     std::process::Command::new("git")
         .args(["rev-parse", "--short", "HEAD"])
         .output()
