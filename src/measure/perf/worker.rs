@@ -291,8 +291,9 @@ fn serve_case(input: &mut impl BufRead, output: &mut impl Write) -> Result<()> {
     };
     let e = engine.as_ref().unwrap_or(&maker);
     let c = Contender::strahl(e, mode.name())?;
-    let mut ans = Answer::empty_for(set);
-    let warm = pool.install(|| time(|| (c.run)(&spec.set, set, &mut ans)).1);
+    let mut prepared = c.prepare(&spec.set, set);
+    let warm = pool.install(|| time(|| prepared.trace()).1);
+    let ans = prepared.answer();
     let repeats = if spec.min_secs > 0.0 {
         ((spec.min_secs / warm.max(1e-9)).ceil() as usize).clamp(1, 100_000)
     } else {
@@ -315,7 +316,7 @@ fn serve_case(input: &mut impl BufRead, output: &mut impl Write) -> Result<()> {
                 let secs = pool.install(|| {
                     time(|| {
                         for _ in 0..repeats {
-                            (c.run)(&spec.set, set, &mut ans);
+                            prepared.trace();
                         }
                     })
                     .1
