@@ -33,13 +33,13 @@ fn json_lines(out: &str) -> Vec<Value> {
         .collect()
 }
 
-/// (set, engine, triangle, mode) -> rays, and set -> agreement of the summary.
-fn table(
-    lines: &[Value],
-) -> (
-    Vec<(String, String, String, String, u64)>,
-    Vec<(String, String, f64)>,
-) {
+/// A timed row: (set, engine, triangle, mode, rays).
+type Row = (String, String, String, String, u64);
+/// A summary row: (set, strahl's triangle test, agreement with Embree).
+type Agreement = (String, String, f64);
+
+/// The timed rows and the summaries' agreement.
+fn table(lines: &[Value]) -> (Vec<Row>, Vec<Agreement>) {
     let mut rows = Vec::new();
     let mut agree = Vec::new();
     for l in lines {

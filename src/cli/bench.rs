@@ -128,6 +128,7 @@ struct Group<'m> {
     #[cfg(embree)]
     embree: Option<crate::embree::EmbreeScene>,
     #[cfg(not(embree))]
+    #[allow(dead_code)]
     embree: Option<std::convert::Infallible>,
     /// The Embree flag of the pair (`robust` or `default`).
     embree_flags: &'static str,
@@ -249,6 +250,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             "engine", "accel", "triangle", "builder", "build ms", "Mtris/s", "nodes", "node B",
             "leaf B", "B/tri", "SAH",
         ]);
+        #[cfg_attr(not(embree), allow(unused_mut))]
         let mut build_ratios = Table::new(&[
             "pair",
             "strahl",

@@ -240,6 +240,8 @@ impl<'a> Contender<'a> {
 
     /// The set `set_name` in this contender's layout (untimed).
     pub fn prepare<'s>(&'s self, set_name: &str, set: &'s RaySet) -> Prepared<'s> {
+        #[cfg(not(embree))]
+        let _ = set_name;
         match &self.side {
             Side::Strahl { engine, mode } => Prepared::Strahl {
                 engine,

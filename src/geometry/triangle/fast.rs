@@ -100,7 +100,7 @@ impl TriangleTest for Fast {
         }
         let rcp = 1.0 / den;
         let t = dot3(n, c) * rcp;
-        (t >= r.tmin && t <= tmax).then(|| (t, u * rcp, v * rcp))
+        (t >= r.tmin && t <= tmax).then_some((t, u * rcp, v * rcp))
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> FastBlock {

@@ -121,7 +121,7 @@ fn watertight_scalar(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32,
     }
     let (t, den) = plane_t(unit_normal(p).to_array(), rel[0], r.dir.to_array());
     let rcp = 1.0 / det;
-    (den != 0.0 && den.is_finite() && t >= r.tmin && t <= tmax).then(|| (t, vv * rcp, ww * rcp))
+    (den != 0.0 && den.is_finite() && t >= r.tmin && t <= tmax).then_some((t, vv * rcp, ww * rcp))
 }
 
 impl TriangleTest for Watertight {
