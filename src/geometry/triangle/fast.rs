@@ -7,12 +7,15 @@
 //! With `c = p0 - o` and `r = c × d`: `den = n · d`, `U = e2 · r`,
 //! `V = -(e1 · r)`, `T = n · c`; the ray hits when `U`, `V` and `den - U - V`
 //! have the sign of `den` (tested without a division; a non-finite `den`,
-//! from an infinite direction, is a miss), and then `t = T /
-//! den`, `u = U / den`, `v = V / den` (as products with `1 / den`). One cross product per triangle where
+//! from an infinite direction, is a miss, and so is a `t` that overflows,
+//! from a tiny one), and then `t = T /
+//! den`, `u = U / den`, `v = V / den`. One cross product per triangle where
 //! the textbook form has two (the stored normal pays for it), an early exit
 //! when no lane passes the edge tests (measured: it does not pay in the
-//! single-ray kernel, which runs the blocks to their end), and one
-//! division, `1 / den`, for `t`, `u` and `v`. The arithmetic
+//! single-ray kernel, which runs the blocks to their end), one division
+//! for `t` and the barycentrics' divisions only for a hit. (Not a product
+//! with `1 / den`: a subnormal `den`, from a tiny direction, overflows the
+//! reciprocal; tests/kdtree_grid.rs's tiny-direction ray caught it.) The arithmetic
 //! is written once ([`edges`], generic over [`Real`]) for the scalar test,
 //! the 4-lane block and the 8-lane packet, so all three agree bit for bit.
 
@@ -98,9 +101,8 @@ impl TriangleTest for Fast {
         if !inside {
             return None;
         }
-        let rcp = 1.0 / den;
-        let t = dot3(n, c) * rcp;
-        (t >= r.tmin && t <= tmax).then_some((t, u * rcp, v * rcp))
+        let t = dot3(n, c) / den;
+        (t >= r.tmin && t <= tmax && t.is_finite()).then(|| (t, u / den, v / den))
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> FastBlock {
@@ -142,8 +144,8 @@ impl TriangleTest for Fast {
         if EARLY_EXIT && inside == 0 {
             return BlockHits::NONE;
         }
-        let t = dot3(b.n, c) * (f32x4::ONE / den);
-        let ok = t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax));
+        let t = dot3(b.n, c) / den;
+        let ok = t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax)) & t.is_finite();
         BlockHits {
             mask: ok.to_bitmask() & inside,
             t: t.to_array(),
@@ -168,10 +170,14 @@ impl TriangleTest for Fast {
         let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & sum.simd_le(den);
         let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & sum.simd_ge(den);
         let inside = ((pos | neg) & den.is_finite()).to_bitmask() & active;
-        let rcp = f32x8::ONE / den;
-        let t = dot3(s(&b.n), c) * rcp;
-        let ok = t.simd_ge(p.tmin) & t.simd_le(tmax);
-        (ok.to_bitmask() & inside, t, u * rcp, v * rcp)
+        let t = dot3(s(&b.n), c) / den;
+        let ok = t.simd_ge(p.tmin) & t.simd_le(tmax) & t.is_finite();
+        let mask = ok.to_bitmask() & inside;
+        if mask == 0 {
+            // the barycentrics' divisions only for a packet that hits
+            return (0, t, zero, zero);
+        }
+        (mask, t, u / den, v / den)
     }
 }
 

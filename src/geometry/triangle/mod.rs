@@ -69,13 +69,13 @@ impl BlockHits {
         den: [1.0; 4],
     };
 
-    /// The barycentrics `(u, v)` of lane `i`: the numerators times the
-    /// reciprocal of the denominator (one division), with the same IEEE
-    /// result as the scalar and packet forms of the test.
+    /// The barycentrics `(u, v)` of lane `i`: the numerators over the
+    /// denominator, with the same IEEE result as the scalar and packet
+    /// forms of the test. (Divisions, not a product with `1 / den`: a
+    /// subnormal `den`, from a tiny direction, overflows its reciprocal.)
     #[inline(always)]
     pub fn uv(&self, i: usize) -> (f32, f32) {
-        let r = 1.0 / self.den[i];
-        (self.nu[i] * r, self.nv[i] * r)
+        (self.nu[i] / self.den[i], self.nv[i] / self.den[i])
     }
 
     /// Record lane `i` as hit at `t` with barycentrics `u`, `v` (already divided).

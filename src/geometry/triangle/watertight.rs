@@ -120,8 +120,8 @@ fn watertight_scalar(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32,
         return None;
     }
     let (t, den) = plane_t(unit_normal(p).to_array(), rel[0], r.dir.to_array());
-    let rcp = 1.0 / det;
-    (den != 0.0 && den.is_finite() && t >= r.tmin && t <= tmax).then_some((t, vv * rcp, ww * rcp))
+    (den != 0.0 && den.is_finite() && t.is_finite() && t >= r.tmin && t <= tmax)
+        .then(|| (t, vv / det, ww / det))
 }
 
 impl TriangleTest for Watertight {
@@ -184,8 +184,11 @@ impl TriangleTest for Watertight {
         }
         let d = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
         let (t, den) = plane_t(b.n, rel[0], d);
-        let ok =
-            !den.simd_eq(zero) & t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax));
+        let ok = !den.simd_eq(zero)
+            & den.is_finite()
+            & t.is_finite()
+            & t.simd_ge(f32x4::splat(r.tmin))
+            & t.simd_le(f32x4::splat(tmax));
         let mut h = BlockHits {
             mask: ok.to_bitmask() & inside,
             t: t.to_array(),
@@ -230,14 +233,17 @@ impl TriangleTest for Watertight {
             & active
             & !exact_zero;
         let (t, den) = plane_t(s(&b.n), rel[0], p.dir);
-        let ok = !den.simd_eq(zero) & den.is_finite() & t.simd_ge(p.tmin) & t.simd_le(tmax);
+        let ok = !den.simd_eq(zero)
+            & den.is_finite()
+            & t.is_finite()
+            & t.simd_ge(p.tmin)
+            & t.simd_le(tmax);
         let mut mask = ok.to_bitmask() & inside;
         if mask | exact_zero == 0 {
             // the barycentrics' divisions only for a packet that hits
             return (0, t, zero, zero);
         }
-        let rcp = f32x8::ONE / det;
-        let (mut t, mut u, mut v) = (t, vv * rcp, ww * rcp);
+        let (mut t, mut u, mut v) = (t, vv / det, ww / det);
         if exact_zero == 0 {
             return (mask, t, u, v);
         }
