@@ -1,8 +1,8 @@
 //! `strahl merge`: the part files of a sharded render into its image
 //! ([`crate::render::shard::merge`]).
 
-use super::render::check_dir;
-use crate::error::{Error, Result};
+use super::render::image_outputs;
+use crate::error::Result;
 use crate::render::film::ImageFormat;
 use crate::render::shard;
 use crate::trace::driver::time;
@@ -26,19 +26,7 @@ pub struct MergeArgs {
 /// Run `strahl merge`: check the outputs, read and check the parts, merge,
 /// write the image(s). Nothing is written when anything fails.
 pub fn run(a: MergeArgs) -> Result<i32> {
-    let mut outputs = vec![(a.out.clone(), ImageFormat::of(&a.out)?)];
-    if let Some(h) = &a.hdr {
-        if ImageFormat::of(h)? != ImageFormat::Pfm {
-            return Err(Error::invalid(format!(
-                "--hdr {}: the HDR output is a .pfm file",
-                h.display()
-            )));
-        }
-        outputs.push((h.clone(), ImageFormat::Pfm));
-    }
-    for (p, _) in &outputs {
-        check_dir(p)?;
-    }
+    let outputs = image_outputs(&a.out, a.hdr.as_ref())?;
     let (merged, merge_secs) = time(|| shard::merge(&a.parts));
     let m = merged?;
     let (written, write_secs) = time(|| -> Result<()> {

@@ -163,19 +163,7 @@ pub fn run(a: RenderArgs) -> Result<i32> {
     }
     // Check the outputs before the work: a bad extension or a missing
     // directory should not cost a render.
-    let mut outputs = vec![(a.out.clone(), ImageFormat::of(&a.out)?)];
-    if let Some(h) = &a.hdr {
-        if ImageFormat::of(h)? != ImageFormat::Pfm {
-            return Err(Error::invalid(format!(
-                "--hdr {}: the HDR output is a .pfm file",
-                h.display()
-            )));
-        }
-        outputs.push((h.clone(), ImageFormat::Pfm));
-    }
-    for (p, _) in &outputs {
-        check_dir(p)?;
-    }
+    let outputs = image_outputs(&a.out, a.hdr.as_ref())?;
     let (scene, load_secs) = time(|| scene::load(&a.scene));
     let scene = scene?;
     let opts = options(&scene, &a)?;
@@ -200,6 +188,29 @@ pub fn run(a: RenderArgs) -> Result<i32> {
 }
 
 /// The output's directory must exist.
+/// The image outputs of `-o OUT [--hdr HDR]`, checked before any work: a
+/// known image format for `out`, a `.pfm` for the HDR output, and existing
+/// directories for both.
+pub(super) fn image_outputs(
+    out: &std::path::Path,
+    hdr: Option<&PathBuf>,
+) -> Result<Vec<(PathBuf, ImageFormat)>> {
+    let mut outputs = vec![(out.to_path_buf(), ImageFormat::of(out)?)];
+    if let Some(h) = hdr {
+        if ImageFormat::of(h)? != ImageFormat::Pfm {
+            return Err(Error::invalid(format!(
+                "--hdr {}: the HDR output is a .pfm file",
+                h.display()
+            )));
+        }
+        outputs.push((h.clone(), ImageFormat::Pfm));
+    }
+    for (p, _) in &outputs {
+        check_dir(p)?;
+    }
+    Ok(outputs)
+}
+
 pub(super) fn check_dir(p: &std::path::Path) -> Result<()> {
     if let Some(dir) = p.parent()
         && !dir.as_os_str().is_empty()

@@ -262,13 +262,6 @@ impl<'a> Contender<'a> {
         }
     }
 
-    /// Trace `set` once (untimed use: answers for a comparison).
-    pub fn run_once(&self, set_name: &str, set: &RaySet) -> Answer {
-        let mut p = self.prepare(set_name, set);
-        p.trace();
-        p.answer()
-    }
-
     /// The line of one timed set: the pass times `secs` of `rays` rays.
     pub fn line(
         &self,

@@ -29,14 +29,7 @@ impl Figure {
     pub fn of(xs: &[f64]) -> Figure {
         let s = Stats::of(xs);
         let iqr = (xs.len() >= 4 && s.median > 0.0).then(|| {
-            let mut v = xs.to_vec();
-            v.sort_by(f64::total_cmp);
-            let q = |p: f64| {
-                let x = p * (v.len() - 1) as f64;
-                let (i, f) = (x.floor() as usize, x.fract());
-                v[i] + (v[(i + 1).min(v.len() - 1)] - v[i]) * f
-            };
-            (q(0.75) - q(0.25)) / s.median
+            (crate::measure::quantile(xs, 0.75) - crate::measure::quantile(xs, 0.25)) / s.median
         });
         Figure {
             median: s.median,
