@@ -1111,6 +1111,9 @@ impl<T: TriangleTest> TriangleTest for Counted<T> {
     fn setup(ray: &Ray) -> T::Ray1 {
         T::setup(ray)
     }
+    fn setup_lane(p: &Packet8, l: usize) -> T::Ray1 {
+        T::setup_lane(p, l)
+    }
     fn intersect(r: &T::Ray1, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
         count(1);
         T::intersect(r, p, tmax)

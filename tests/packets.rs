@@ -7,11 +7,12 @@ mod common;
 use common::{SENTINEL, check_lanes, packet_rays, same};
 use glam::Vec3;
 use strahl::accel::bvh::Bvh;
+use strahl::accel::bvh::KernelP;
 use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::accel::{BuildOptions, Bvh4, Bvh8};
 use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
-use strahl::math::packet::Packet8;
+use strahl::math::packet::{Packet8, SoaRays};
 use strahl::math::simd::{W, Width};
 use strahl::math::{Hit, Ray};
 use strahl::measure::bench::make_sets;
@@ -42,8 +43,12 @@ where
 {
     let single: Vec<Hit> = rays.iter().map(|r| bvh.first_hit(r)).collect();
     let occl: Vec<bool> = rays.iter().map(|r| bvh.any_hit(r)).collect();
-    for single_below in [0, 3, 8] {
-        bvh.single_below = single_below;
+    // every packet kernel variant, every fallback threshold
+    for (kp, single_below) in KernelP::ALL
+        .iter()
+        .flat_map(|&kp| [0, 3, 8].map(|s| (kp, s)))
+    {
+        bvh.kernelp = kp;
         // packets of every size 1..=8 at every offset pattern
         for width in 1..=8 {
             for (k, chunk) in rays.chunks(width).enumerate() {
@@ -54,7 +59,11 @@ where
                 let mut o = [sentinel; 8];
                 bvh.trace8::<true>(&p, &mut o, single_below);
                 check_lanes(
-                    &format!("{label} {} width {width} below {single_below}", T::NAME),
+                    &format!(
+                        "{label} {} packet={} width {width} below {single_below}",
+                        T::NAME,
+                        kp.name()
+                    ),
                     chunk,
                     k * width,
                     (&h, &o),
@@ -63,6 +72,25 @@ where
             }
         }
     }
+    bvh.kernelp = KernelP::Best;
+    // the SoA form gives the same packets and answers
+    let soa = SoaRays::new(rays);
+    for (k, chunk) in rays.chunks(8).enumerate() {
+        assert_eq!(
+            format!("{:?}", soa.packet(k)),
+            format!("{:?}", Packet8::new(chunk)),
+            "{label}: SoA packet {k}"
+        );
+    }
+    let mut h = vec![SENTINEL; rays.len()];
+    stream::trace_packets_soa::<_, false, _>(&bvh, &soa, &mut h, |h| *h);
+    assert!(
+        h.iter().zip(&single).all(|(a, b)| same(a, b)),
+        "{label}: SoA packet driver"
+    );
+    let mut o = vec![false; rays.len()];
+    stream::trace_packets_soa::<_, true, _>(&bvh, &soa, &mut o, |h| h.is_hit());
+    assert_eq!(o, occl, "{label}: SoA packet driver, occlusion");
     // streams with each policy, at every length 1..=29 and the whole set
     let mut lens: Vec<usize> = (1..=29).collect();
     lens.push(rays.len());
@@ -101,6 +129,44 @@ fn check(label: &str, mesh: &TriangleMesh, n: usize) {
     let rays = rays_for(mesh, n, 99);
     check_bvh4::<Fast>(label, mesh, &rays);
     check_bvh4::<Watertight>(label, mesh, &rays);
+    // coherent packets: a camera's rays, 8 of one octant and one watertight
+    // axis permutation per packet (the packet kernels' uniform paths), and
+    // rows straddling the axes (mixed octants)
+    let b = mesh.bounds();
+    let (c, d) = (b.center(), b.extent().length());
+    let eye = c + Vec3::new(0.0, 0.0, 1.5) * d;
+    let cam: Vec<Ray> = (0..256)
+        .map(|i| {
+            let (x, y) = ((i % 16) as f32 / 7.5 - 1.0, (i / 16) as f32 / 7.5 - 1.0);
+            let target = c + Vec3::new(x, y, 0.0) * (0.6 * d);
+            Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
+        })
+        .collect();
+    check_bvh4::<Fast>(&format!("{label} camera"), mesh, &cam);
+    check_bvh4::<Watertight>(&format!("{label} camera"), mesh, &cam);
+}
+
+/// Lane `l` of a packet set up from the packet's own setup is the lane's
+/// ray set up afresh, field for field and bit for bit, bad lanes included.
+#[test]
+fn lane_setup_is_the_single_ray_setup() {
+    let mesh = procedural::icosphere(2, 1.0);
+    let rays = rays_for(&mesh, 400, 5);
+    for chunk in rays.chunks(8) {
+        let p = Packet8::new(chunk);
+        for l in 0..chunk.len() {
+            assert_eq!(
+                format!("{:?}", Fast::setup_lane(&p, l)),
+                format!("{:?}", Fast::setup(&chunk[l])),
+                "fast lane {l} of {chunk:?}"
+            );
+            assert_eq!(
+                format!("{:?}", Watertight::setup_lane(&p, l)),
+                format!("{:?}", Watertight::setup(&chunk[l])),
+                "watertight lane {l} of {chunk:?}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -90,6 +90,10 @@ pub trait Structure {
     fn set_kernel1(&mut self, _k: crate::accel::bvh::Kernel1) -> bool {
         false
     }
+    /// The packet kernel's variant (wide BVHs only): whether it was set.
+    fn set_kernelp(&mut self, _k: crate::accel::bvh::KernelP) -> bool {
+        false
+    }
 }
 
 impl<T: TriangleTest, const N: usize> Structure for Bvh<T, N>
@@ -108,6 +112,10 @@ where
     }
     fn set_kernel1(&mut self, k: crate::accel::bvh::Kernel1) -> bool {
         self.kernel1 = k;
+        true
+    }
+    fn set_kernelp(&mut self, k: crate::accel::bvh::KernelP) -> bool {
+        self.kernelp = k;
         true
     }
 }
@@ -268,6 +276,10 @@ pub struct Engine<'m> {
     pub info: BuildInfo,
     /// How the stream mode picks packets or single rays per batch.
     pub stream_policy: StreamPolicy,
+    /// Whether a benchmark's packet mode reads its rays in SoA form, made
+    /// before the timed region (`true`), or transposes them from the ray
+    /// array in it (`false`, to measure the transpose).
+    pub packet_soa: bool,
 }
 
 /// Run `$body` with `$a` bound to the engine's concrete intersector (one
@@ -336,6 +348,7 @@ impl<'m> Engine<'m> {
             built,
             info,
             stream_policy: StreamPolicy::Auto,
+            packet_soa: true,
         };
         let (nodes, node_bytes, leaf_bytes, sah) = crate::dispatch!(e, |a| a.figures());
         e.info.nodes = nodes;
@@ -365,6 +378,29 @@ impl<'m> Engine<'m> {
         match ans {
             Answer::Hits(h) => self.first_hits_mode(&set.rays, h, mode),
             Answer::Occl(o) => self.any_hits_mode(&set.rays, o, mode),
+        }
+    }
+
+    /// [`Engine::trace_into`] in the packet mode, from the set's rays in SoA
+    /// form (`soa`, made from `set` by [`SoaRays::new`]).
+    ///
+    /// [`SoaRays::new`]: crate::math::packet::SoaRays::new
+    pub fn trace_packets_soa(&self, soa: &crate::math::packet::SoaRays, ans: &mut Answer) {
+        match ans {
+            Answer::Hits(h) => {
+                dispatch!(self, |a| stream::trace_packets_soa::<_, false, _>(
+                    a,
+                    soa,
+                    h,
+                    |h| *h
+                ))
+            }
+            Answer::Occl(o) => dispatch!(self, |a| stream::trace_packets_soa::<_, true, _>(
+                a,
+                soa,
+                o,
+                |h| h.is_hit()
+            )),
         }
     }
 
@@ -415,6 +451,16 @@ impl<'m> Engine<'m> {
         match &mut self.built {
             AnyBuilt::Fast(b) => b.knobs().map(|s| s.set_kernel1(k)),
             AnyBuilt::Watertight(b) => b.knobs().map(|s| s.set_kernel1(k)),
+        }
+        .unwrap_or(false)
+    }
+
+    /// Set the wide BVH's packet kernel variant; `false` for another
+    /// structure.
+    pub fn set_kernelp(&mut self, k: crate::accel::bvh::KernelP) -> bool {
+        match &mut self.built {
+            AnyBuilt::Fast(b) => b.knobs().map(|s| s.set_kernelp(k)),
+            AnyBuilt::Watertight(b) => b.knobs().map(|s| s.set_kernelp(k)),
         }
         .unwrap_or(false)
     }

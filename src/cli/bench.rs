@@ -65,10 +65,18 @@ pub struct BenchArgs {
     #[arg(long)]
     pub no_packet_interval: bool,
     /// Also time a variant of the first accelerator, interleaved with the others (repeatable):
-    /// comma-separated settings interval=on|off, single-below=N, stream=auto|sorted|packets|single,
-    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit.
+    /// comma-separated settings interval=on|off, single-below=N, soa=on|off (packet mode: rays
+    /// in SoA form made untimed, or transposed in the timed region), stream=auto|sorted|packets|single,
+    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit,
+    /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask.
     #[arg(long)]
     pub variant: Vec<String>,
+    /// How each pass is timed: `wall` (seconds of wall-clock time, the
+    /// published figures) or `cpu` (the CPU seconds of the process's threads
+    /// during the pass: on a machine busy with other work, variants still
+    /// compare fairly; Mrays/s are then per CPU-second of all threads).
+    #[arg(long, default_value = "wall", value_parser = ["wall", "cpu"])]
+    pub clock: String,
     /// One JSON object per line instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -232,12 +240,17 @@ pub fn run(a: BenchArgs) -> Result<i32> {
         };
         if !a.json {
             println!(
-                "strahl bench: {} ({} triangles, loaded in {:.2} s), {threads} threads, CPU {}, SIMD {}, {load_text}",
+                "strahl bench: {} ({} triangles, loaded in {:.2} s), {threads} threads, CPU {}, SIMD {}, {load_text}{}",
                 spec.name,
                 spec.mesh.len(),
                 spec.load_secs,
                 cpu_model(),
-                isa()
+                isa(),
+                if a.clock == "cpu" {
+                    ", timed by CPU seconds (Mrays per CPU-second of all threads)"
+                } else {
+                    ""
+                }
             );
         } else {
             println!(
@@ -444,7 +457,7 @@ fn bench_group(
             .iter()
             .filter(|c| !(c.accel == "brute" && spec.mesh.len() * set.len() > 20_000_000_000))
             .collect();
-        let results = bench::run_interleaved_refs(&cs, name, set, a.passes);
+        let results = bench::run_interleaved_clock(&cs, name, set, a.passes, a.clock == "cpu");
         let mut table = Table::new(&[
             "engine", "accel", "triangle", "mode", "Mrays/s", "median s", "min s", "max s",
         ]);
@@ -542,8 +555,13 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
         let bad = || {
             Error::invalid(format!(
-                "--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single, kernel={})",
+                "--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, soa=on|off, stream=auto|sorted|packets|single, kernel={}, packet={})",
                 crate::accel::bvh::Kernel1::ALL
+                    .iter()
+                    .map(|k| k.name())
+                    .collect::<Vec<_>>()
+                    .join("|"),
+                crate::accel::bvh::KernelP::ALL
                     .iter()
                     .map(|k| k.name())
                     .collect::<Vec<_>>()
@@ -563,6 +581,16 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
                     )));
                 }
             }
+            ("packet", k) => {
+                let k = crate::accel::bvh::KernelP::parse(k).ok_or_else(bad)?;
+                if !e.set_kernelp(k) {
+                    return Err(Error::invalid(format!(
+                        "--variant {spec}: packet= applies to the wide BVHs (bvh4, bvh8) only"
+                    )));
+                }
+            }
+            ("soa", "on") => e.packet_soa = true,
+            ("soa", "off") => e.packet_soa = false,
             ("stream", p) => {
                 e.stream_policy = StreamPolicy::parse(&p.to_ascii_lowercase()).ok_or_else(bad)?
             }

@@ -92,10 +92,72 @@ pub struct Packet8 {
     pub k_is0: [f32x8; 3],
     /// ... the lanes where it is axis 1 (where neither mask is set, axis 2).
     pub k_is1: [f32x8; 3],
+    /// `[kx, ky, kz]` when every valid lane has the same (a coherent packet:
+    /// the watertight test then permutes the triangle's corners once, as
+    /// scalars, instead of per lane by blends).
+    pub k_uniform: Option<[usize; 3]>,
 }
 
 /// The rows of a packet: ox, oy, oz, dx, dy, dz, tmin, tmax.
 type Rows = [f32x8; 8];
+
+/// A ray set in structure-of-arrays form, the layout the packet kernels
+/// read: the eight columns (ox, oy, oz, dx, dy, dz, tmin, tmax) as vectors
+/// of 8 lanes, 32-byte aligned, the last packet padded with lanes that are
+/// never valid. Made once from a ray set (untimed in a benchmark, as
+/// Embree's rays are converted into its `RTCRayHit8/16` before its timed
+/// region); a packet is then eight aligned loads, not a transpose.
+#[derive(Clone, Debug, Default)]
+pub struct SoaRays {
+    len: usize,
+    cols: Vec<Rows>,
+}
+
+impl SoaRays {
+    /// The rays of `rays` in SoA form.
+    pub fn new(rays: &[Ray]) -> Self {
+        let cols = rays
+            .chunks(LANES)
+            .map(|c| {
+                let row = |i: usize| -> f32x8 {
+                    match c.get(i) {
+                        Some(r) => f32x8::new([
+                            r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
+                        ]),
+                        None => f32x8::new(PAD),
+                    }
+                };
+                f32x8::transpose(std::array::from_fn(row))
+            })
+            .collect();
+        SoaRays {
+            len: rays.len(),
+            cols,
+        }
+    }
+
+    /// The number of rays.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there is no ray.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The number of packets (`len / 8`, rounded up).
+    pub fn packets(&self) -> usize {
+        self.cols.len()
+    }
+
+    /// Packet `k`: rays `8k .. 8k + 8` with their setup (the same packet
+    /// as [`Packet8::new`] of those rays, bit for bit).
+    #[inline]
+    pub fn packet(&self, k: usize) -> Packet8 {
+        Packet8::from_rows(self.cols[k])
+    }
+}
 
 /// A lane that is never valid (empty interval).
 const PAD: [f32; 8] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0];
@@ -180,6 +242,21 @@ impl Packet8 {
             perm(1, ox, oy, oz),
             perm(2, ox, oy, oz),
         ];
+        let valid = ok.to_bitmask();
+        let k_of = |j: usize| {
+            let (b0, b1) = (k_is0[j].to_bitmask() & valid, k_is1[j].to_bitmask() & valid);
+            match (b0, b1) {
+                _ if valid == 0 => None,
+                (b, 0) if b == valid => Some(0),
+                (0, b) if b == valid => Some(1),
+                (0, 0) => Some(2),
+                _ => None,
+            }
+        };
+        let k_uniform = match (k_of(0), k_of(1), k_of(2)) {
+            (Some(x), Some(y), Some(z)) => Some([x, y, z]),
+            _ => None,
+        };
         Packet8 {
             org: [ox, oy, oz],
             dir: [dx, dy, dz],
@@ -191,11 +268,12 @@ impl Packet8 {
             inv,
             tmin,
             tmax,
-            valid: ok.to_bitmask(),
+            valid,
             org_k,
             shear,
             k_is0,
             k_is1,
+            k_uniform,
         }
     }
 
@@ -211,10 +289,43 @@ impl Packet8 {
         )
     }
 
-    /// Lane `l`'s single-ray setup (for single-ray fallbacks).
+    /// Lane `l`'s single-ray setup (for single-ray fallbacks), read from the
+    /// packet's own setup: no division. The inverse directions were computed
+    /// by the same IEEE operations as [`TravRay::new`], so the fields are
+    /// bit-identical to a fresh setup of the lane's ray.
     #[inline]
     pub fn trav(&self, l: usize) -> TravRay {
-        TravRay::new(&self.ray(l))
+        let g = |v: &[f32x8; 3]| {
+            glam::Vec3::new(v[0].as_array()[l], v[1].as_array()[l], v[2].as_array()[l])
+        };
+        let (org, inv_dir) = (g(&self.org), g(&self.inv));
+        TravRay {
+            org,
+            dir: g(&self.dir),
+            inv_dir,
+            org_inv: org * inv_dir,
+            octant: [0, 1, 2].map(|a| (self.neg[a] >> l & 1) as usize),
+            tmin: self.tmin.as_array()[l],
+            tmax: self.tmax.as_array()[l],
+        }
+    }
+
+    /// Lane `l`'s watertight axis permutation `[kx, ky, kz]` and shear
+    /// `(Sx, Sy, Sz)`, as the single-ray setup computes them.
+    #[inline]
+    pub fn shear_lane(&self, l: usize) -> ([usize; 3], glam::Vec3) {
+        let bit = |m: &f32x8| m.as_array()[l].to_bits() != 0;
+        let k = [0, 1, 2].map(|j| {
+            if bit(&self.k_is0[j]) {
+                0
+            } else if bit(&self.k_is1[j]) {
+                1
+            } else {
+                2
+            }
+        });
+        let s = self.shear.map(|v| v.as_array()[l]);
+        (k, glam::Vec3::from_array(s))
     }
 
     /// The octant of lane `l` (bit a set: inverse direction negative on axis a).

@@ -158,6 +158,9 @@ pub enum Prepared<'s> {
         mode: Mode,
         /// The rays.
         set: &'s RaySet,
+        /// The packet mode's rays in SoA form (made untimed, as Embree's
+        /// rays are converted into its packets untimed).
+        soa: Option<crate::math::packet::SoaRays>,
         /// The answers of the last pass.
         answer: Answer,
     },
@@ -190,8 +193,12 @@ impl Prepared<'_> {
                 engine,
                 mode,
                 set,
+                soa,
                 answer,
-            } => engine.trace_into(set, answer, *mode),
+            } => match soa {
+                Some(soa) => engine.trace_packets_soa(soa, answer),
+                None => engine.trace_into(set, answer, *mode),
+            },
             #[cfg(embree)]
             Prepared::Embree { scene, batch, .. } => batch.trace(scene),
         }
@@ -247,6 +254,8 @@ impl<'a> Contender<'a> {
                 engine,
                 mode: *mode,
                 set,
+                soa: (*mode == Mode::Packet && engine.packet_soa)
+                    .then(|| crate::math::packet::SoaRays::new(&set.rays)),
                 answer: Answer::empty_for(set),
             },
             #[cfg(embree)]
@@ -300,6 +309,30 @@ pub fn run_interleaved_refs(
     set: &RaySet,
     passes: usize,
 ) -> Vec<(Answer, Vec<f64>)> {
+    run_interleaved_clock(cs, set_name, set, passes, false)
+}
+
+/// [`run_interleaved_refs`], each pass timed by the CPU seconds of the
+/// process's threads where `cpu` is set and the system reports them
+/// ([`crate::measure::machine::process_cpu_secs`]): on a machine shared
+/// with other work this leaves out the time the other processes ran, so
+/// variants compare fairly while a build runs beside them (the figures are
+/// then CPU-seconds per ray summed over the threads: compare ratios, not
+/// Mrays/s across clocks).
+pub fn run_interleaved_clock(
+    cs: &[&Contender],
+    set_name: &str,
+    set: &RaySet,
+    passes: usize,
+    cpu: bool,
+) -> Vec<(Answer, Vec<f64>)> {
+    let cpu_now = || {
+        if cpu {
+            crate::measure::machine::process_cpu_secs()
+        } else {
+            None
+        }
+    };
     let mut prepared: Vec<Prepared> = cs.iter().map(|c| c.prepare(set_name, set)).collect();
     for p in &mut prepared {
         p.trace();
@@ -308,7 +341,12 @@ pub fn run_interleaved_refs(
     for _ in 0..passes.max(1) {
         for (p, s) in prepared.iter_mut().zip(&mut secs) {
             p.reset();
-            s.push(time(|| p.trace()).1);
+            let c0 = cpu_now();
+            let wall = time(|| p.trace()).1;
+            s.push(match (c0, cpu_now()) {
+                (Some(a), Some(b)) => b - a,
+                _ => wall,
+            });
         }
     }
     prepared.iter().map(|p| p.answer()).zip(secs).collect()

@@ -26,7 +26,7 @@
 //! (a shuffled primary set, secondary rays gathered from many tiles).
 
 use super::Intersector;
-use crate::math::packet::{LANES, Packet8};
+use crate::math::packet::{LANES, Packet8, SoaRays};
 use crate::math::{Aabb, Hit, Ray};
 use bumpalo::Bump;
 use glam::Vec3;
@@ -365,6 +365,31 @@ pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
         .for_each(|(o, r)| {
             for (oc, rc) in o.chunks_mut(LANES).zip(r.chunks(LANES)) {
                 let p = Packet8::new(rc);
+                let mut h = [Hit::MISS; LANES];
+                accel.trace8::<ANY_HIT>(&p, &mut h);
+                for (x, y) in oc.iter_mut().zip(&h) {
+                    *x = conv(y);
+                }
+            }
+        });
+}
+
+/// [`trace_packets`] over a ray set already in SoA form ([`SoaRays`]): the
+/// packets are loads, not transposes. The same answers as
+/// [`trace_packets`] of the same rays, bit for bit.
+pub fn trace_packets_soa<A: Intersector, const ANY_HIT: bool, O: Send>(
+    accel: &A,
+    rays: &SoaRays,
+    out: &mut [O],
+    conv: impl Fn(&Hit) -> O + Sync,
+) {
+    assert_eq!(rays.len(), out.len());
+    let per_task = super::driver::CHUNK / LANES;
+    out.par_chunks_mut(super::driver::CHUNK)
+        .enumerate()
+        .for_each(|(task, o)| {
+            for (j, oc) in o.chunks_mut(LANES).enumerate() {
+                let p = rays.packet(task * per_task + j);
                 let mut h = [Hit::MISS; LANES];
                 accel.trace8::<ANY_HIT>(&p, &mut h);
                 for (x, y) in oc.iter_mut().zip(&h) {

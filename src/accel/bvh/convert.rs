@@ -23,6 +23,7 @@ pub(super) fn collapse<T: TriangleTest, const N: usize>(
         single_below: super::SINGLE_BELOW,
         packet_interval: true,
         kernel1: super::Kernel1::Best,
+        kernelp: super::KernelP::Best,
     };
     if b2.prim_ids.is_empty() {
         return out;

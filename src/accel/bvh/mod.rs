@@ -10,7 +10,7 @@ pub mod node;
 mod packet;
 mod traverse;
 
-pub use packet::SINGLE_BELOW;
+pub use packet::{KernelP, SINGLE_BELOW};
 pub use traverse::Kernel1;
 
 pub use node::{Bvh4Node, BvhNode, NodeRef};
@@ -48,6 +48,8 @@ pub struct Bvh<T: TriangleTest, const N: usize> {
     pub packet_interval: bool,
     /// The single-ray kernel's variant ([`Kernel1::Best`] unless measuring).
     pub kernel1: Kernel1,
+    /// The packet kernel's variant ([`KernelP::Best`] unless measuring).
+    pub kernelp: KernelP,
 }
 
 impl<T: TriangleTest, const N: usize> Bvh<T, N> {

@@ -1,20 +1,75 @@
 //! The 8-wide packet kernel over the wide BVH: one body for closest-hit
-//! and any-hit (`const ANY_HIT`) and every node width `N`.
+//! and any-hit (`const ANY_HIT`), every node width `N`, and the packet
+//! variants ([`KernelP`]).
 //!
-//! - Node test: each of the N child boxes against the 8 rays (`f32x8`), with
-//!   the near planes of the packet's common octant; a child is visited when
-//!   any active ray hits it. Packets whose lanes differ in octant are traced
-//!   once per octant group, the other lanes masked off.
-//! - Order and stack: children visited nearest first by the smallest entry
-//!   distance over the rays that hit them; a popped entry is skipped when no
-//!   active ray's closest hit lies beyond it.
+//! - Node test: each of the N child boxes against the 8 rays (`f32x8`). A
+//!   packet whose lanes share one octant reads the near and far planes of
+//!   that octant; a packet of mixed octants is traced once, each lane
+//!   reading the planes of its own octant by a blend (two per axis), so the
+//!   answer per lane is the one-octant test's. A child is visited when any
+//!   active ray hits it.
+//! - Whole-packet interval early-out (one-octant packets with finite inverse
+//!   directions): interval arithmetic over the packet's origins and inverse
+//!   directions bounds every lane's entry distance from below, for all N
+//!   children at once; its lower bound is also the ordering key.
+//! - Order and stack: children visited nearest first by that key (by the
+//!   smallest entry over the rays that hit them where there is no interval
+//!   bound); a popped entry is skipped when no active ray's closest hit lies
+//!   beyond it.
 //! - Leaf: each triangle of a block against the active rays
-//!   ([`TriangleTest::intersect8`], bit-identical to the single-ray test).
+//!   ([`TriangleTest::intersect8`], bit-identical to the single-ray test);
+//!   the closest hit so far is SoA state (`t`, triangle, `u`, `v` as
+//!   vectors) updated by selects, with the tie rule of [`Hit::closer`].
 //! - Policy: inactive lanes are never written; the any-hit kernel retires a
 //!   lane at its first hit and returns when none is left; when fewer than
 //!   `single_below` lanes remain active, the rest of the subtree is traced
 //!   one ray at a time with the single-ray kernel (Embree's hybrid
-//!   traversal switches the same way).
+//!   traversal switches the same way), set up from the packet's own
+//!   inverse directions (no division).
+//!
+//! - Lane masks: a packet of mixed octants traces each subtree with the
+//!   lanes that hit its box (the mask travels on the stack, as in Embree's
+//!   hybrid kernel), so its lanes part ways and fall back to single rays
+//!   where they diverge; a one-octant packet keeps one mask for the whole
+//!   traversal (cheaper for coherent rays, measured below).
+//!
+//! ## Measured, change by change
+//! `strahl bench bunny --accel bvh8 --mode packet --clock cpu --variant
+//! packet=NAME`: every variant interleaved in one process, 7-9 passes, the
+//! CPU-seconds clock (the machine was shared with two builds, load average
+//! 4-6; variants of identical code differ by up to 4% by code layout, so
+//! that is the noise floor), 2 threads, Intel Xeon with AVX-512 (model
+//! hidden), 2026-12-17. Gain of the default over the variant, watertight /
+//! fast test:
+//! - SoA hit state instead of per-lane stores (`lane-hits`): primary +5% /
+//!   +8%, shadow +4% / -1%.
+//! - The watertight corners permuted once per packet when its lanes share
+//!   one permutation (`blend-permute`): primary +6%, shadow +8%.
+//! - Mixed-octant packets traced once (`octant-split`): diffuse +29% / +30%
+//!   and random +21% / +18% (with the per-subtree masks); primary and shadow
+//!   unchanged (their packets are of one octant).
+//! - Per-subtree lane masks for mixed packets (`global-mask`): diffuse +10%
+//!   / +6%, random +72% / +52%; per-subtree masks for one-octant packets too
+//!   (`subtree-mask`) win another 6-15% on diffuse but lose 1-6% on primary
+//!   and shadow, so they stay a variant.
+//! - The rays of the packet mode in SoA form, made before the timed region
+//!   as Embree's are (`--variant soa=off` transposes them inside it):
+//!   primary +4% / +2%, shadow 0%.
+//! - Kept although they do not measure beyond the noise: the ordering key
+//!   from the interval bound instead of a horizontal minimum per child
+//!   (`hmin-order`: -1% to +2%), the fallback's lane setup from the packet
+//!   (`fresh-setup`: within 3%, either way by run).
+//! - Out-of-line groups (`#[inline(never)]` on the group kernel and the
+//!   fallback): inlined into one function, the watertight packets ran 13%
+//!   slower or faster by which variant the compiler's allocation favoured.
+//! - Dead end, removed: visiting every child the interval bound accepts
+//!   without the per-lane test (a frustum-only traversal): primary +5% /
+//!   0%, shadow -53% / -45% (shadow rays' origins spread, so their
+//!   interval is loose).
+//! - With the per-subtree masks, diffuse packets beat single rays (bunny,
+//!   fast: 6.5 against 5.5 Mrays per CPU-second); random rays still do not
+//!   (4.2 against 5.1), whatever the switch threshold (`single-below` 3, 5,
+//!   8: 4.3, 4.5, 4.6).
 
 use super::{Bvh, NodeRef, STACK};
 use crate::geometry::TriangleTest;
@@ -24,11 +79,102 @@ use crate::math::aabb::IZE_FAR;
 use crate::math::packet::{LANES, Packet8, hmax, hmin, lane_mask};
 use crate::math::simd::{Lanes, W, Width};
 use std::mem::MaybeUninit;
-use wide::f32x8;
+use wide::{f32x8, u32x8};
 
 /// The default switch to single rays: fewer active lanes than this. Measured
 /// on the standard sets (see the README's packet table).
 pub const SINGLE_BELOW: u32 = 3;
+
+/// The packet kernel's variants, to measure each step against its
+/// predecessor in one run (`strahl bench --variant packet=NAME`):
+/// `best`, `hmin-order` (children ordered by the smallest entry distance
+/// over the lanes that hit them, a horizontal minimum per child, even where
+/// the interval bound is at hand), `lane-hits` (the closest hit kept per
+/// lane in the caller's array, stored and reloaded lane by lane),
+/// `octant-split` (a packet of mixed octants traced once per octant),
+/// `fresh-setup` (the single-ray fallback set up from the lane's ray, with
+/// its divisions), `blend-permute` (the watertight test permutes each
+/// lane's corners by blends even where the packet's lanes share one
+/// permutation), `global-mask` (every subtree traced with all the packet's
+/// lanes, not only those that hit its box, in mixed-octant packets too),
+/// `subtree-mask` (each subtree with the lanes that hit its box, in
+/// one-octant packets too).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum KernelP {
+    /// Every step in its current form.
+    #[default]
+    Best,
+    /// Child order by a horizontal minimum per child.
+    HminOrder,
+    /// Per-lane hit updates.
+    LaneHits,
+    /// Mixed-octant packets traced once per octant.
+    OctantSplit,
+    /// Single-ray fallback with a fresh setup.
+    FreshSetup,
+    /// Watertight corners permuted per lane.
+    BlendPermute,
+    /// One lane mask for the whole traversal.
+    GlobalMask,
+    /// A lane mask per subtree in every packet.
+    SubtreeMask,
+}
+
+crate::named_enum!(KernelP, "packet kernel variant", [
+    Best => "best",
+    HminOrder => "hmin-order",
+    LaneHits => "lane-hits",
+    OctantSplit => "octant-split",
+    FreshSetup => "fresh-setup",
+    BlendPermute => "blend-permute",
+    GlobalMask => "global-mask",
+    SubtreeMask => "subtree-mask",
+]);
+
+const BEST: u8 = 0;
+const HMIN_ORDER: u8 = 1;
+const LANE_HITS: u8 = 2;
+const OCTANT_SPLIT: u8 = 3;
+const FRESH_SETUP: u8 = 4;
+const GLOBAL_MASK: u8 = 5;
+const SUBTREE_MASK: u8 = 6;
+
+/// The closest (or, for any-hit, the first) hit of each lane as SoA state.
+struct Best8 {
+    /// The end of each lane's interval: its hit's `t` once it has one.
+    tmax: f32x8,
+    /// The hit's triangle, `NO_PRIM` for none.
+    prim: u32x8,
+    u: f32x8,
+    v: f32x8,
+}
+
+impl Best8 {
+    /// Copy lane `l` into `h` (a lane without a hit is left as it is).
+    #[inline]
+    fn store(&self, l: usize, h: &mut Hit) {
+        let prim = self.prim.as_array()[l];
+        if prim != NO_PRIM {
+            *h = Hit {
+                t: self.tmax.as_array()[l],
+                prim,
+                u: self.u.as_array()[l],
+                v: self.v.as_array()[l],
+            };
+        }
+    }
+
+    /// Read lane `l` back from `h` after a single-ray trace.
+    #[inline]
+    fn load(&mut self, l: usize, h: &Hit) {
+        if h.is_hit() {
+            self.tmax.as_mut_array()[l] = h.t;
+            self.prim.as_mut_array()[l] = h.prim;
+            self.u.as_mut_array()[l] = h.u;
+            self.v.as_mut_array()[l] = h.v;
+        }
+    }
+}
 
 impl<T: TriangleTest, const N: usize> Bvh<T, N>
 where
@@ -50,12 +196,93 @@ where
                 *h = Hit::MISS;
             }
         }
-        for (octant, lanes) in p.octant_groups(p.valid) {
-            self.trace8_octant::<ANY_HIT>(p, octant, lanes, hits, single_below);
+        match self.kernelp {
+            KernelP::Best => self.trace8_k::<ANY_HIT, BEST>(p, hits, single_below),
+            KernelP::HminOrder => self.trace8_k::<ANY_HIT, HMIN_ORDER>(p, hits, single_below),
+            KernelP::LaneHits => self.trace8_k::<ANY_HIT, LANE_HITS>(p, hits, single_below),
+            KernelP::OctantSplit => self.trace8_k::<ANY_HIT, OCTANT_SPLIT>(p, hits, single_below),
+            KernelP::FreshSetup => self.trace8_k::<ANY_HIT, FRESH_SETUP>(p, hits, single_below),
+            KernelP::GlobalMask => self.trace8_k::<ANY_HIT, GLOBAL_MASK>(p, hits, single_below),
+            KernelP::SubtreeMask => self.trace8_k::<ANY_HIT, SUBTREE_MASK>(p, hits, single_below),
+            KernelP::BlendPermute => {
+                let mut q = p.clone();
+                q.k_uniform = None;
+                self.trace8_k::<ANY_HIT, BEST>(&q, hits, single_below)
+            }
         }
     }
 
-    fn trace8_octant<const ANY_HIT: bool>(
+    #[inline(always)]
+    fn trace8_k<const ANY_HIT: bool, const K: u8>(
+        &self,
+        p: &Packet8,
+        hits: &mut [Hit; LANES],
+        single_below: u32,
+    ) {
+        let mut groups = p.octant_groups(p.valid);
+        let Some((octant, lanes)) = groups.next() else {
+            return;
+        };
+        if lanes == p.valid {
+            self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
+        } else if K == OCTANT_SPLIT {
+            self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
+            for (octant, lanes) in groups {
+                self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
+            }
+        } else {
+            self.trace8_group::<ANY_HIT, K, true>(p, 0, p.valid, hits, single_below);
+        }
+    }
+
+    /// The rest of the subtree at `cur` for the lanes of `active`, one ray
+    /// at a time; returns the lanes still active. Out of line: the packet
+    /// loop stays small (inlined, the watertight lane setup cost the
+    /// watertight packets 13% on the bunny's primary set).
+    #[cold]
+    #[inline(never)]
+    fn fallback<const ANY_HIT: bool, const K: u8>(
+        &self,
+        cur: NodeRef,
+        p: &Packet8,
+        mut active: u32,
+        best: &mut Best8,
+        hits: &mut [Hit; LANES],
+    ) -> u32 {
+        let mut m = active;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            let r = if K == FRESH_SETUP {
+                T::setup(&p.ray(l))
+            } else {
+                T::setup_lane(p, l)
+            };
+            if K != LANE_HITS {
+                best.store(l, &mut hits[l]);
+            }
+            self.traverse1::<ANY_HIT>(cur, &r, &mut hits[l]);
+            if hits[l].is_hit() {
+                if K == LANE_HITS {
+                    best.tmax.as_mut_array()[l] = hits[l].t;
+                } else {
+                    best.load(l, &hits[l]);
+                }
+                if ANY_HIT {
+                    active &= !(1 << l);
+                }
+            }
+        }
+        active
+    }
+
+    /// Trace the lanes `lanes` of `p`: all of one octant `octant`, or, with
+    /// `MIXED`, of any octants (`octant` unused). Out of line: one function
+    /// per variant, each compiled on its own (inlined into one `trace8`, the
+    /// variants' register allocation and layout interfered: up to 13% on
+    /// the watertight packets, by which variant the compiler favoured).
+    #[inline(never)]
+    fn trace8_group<const ANY_HIT: bool, const K: u8, const MIXED: bool>(
         &self,
         p: &Packet8,
         octant: u8,
@@ -66,26 +293,38 @@ where
         let oct = [0, 1, 2].map(|a| ((octant >> a) & 1) as usize);
         let near = [0, 1, 2].map(|a| a + 3 * oct[a]);
         let far = [0, 1, 2].map(|a| a + 3 * (1 - oct[a]));
+        // MIXED: per lane, whether the near plane of axis a is the max plane
+        let neg_v = [0, 1, 2].map(|a| lane_mask(p.neg[a]));
         let ize = f32x8::splat(IZE_FAR);
+        // the lanes that may still hit something in the current subtree
         let mut active = lanes;
         let mut active_v = lane_mask(active);
+        // any-hit: the lanes that have their answer
+        let mut done = 0u32;
         let inf = f32x8::splat(f32::INFINITY);
         let ninf = f32x8::splat(f32::NEG_INFINITY);
-        let mut tmax = p.tmax;
+        let mut best = Best8 {
+            tmax: p.tmax,
+            prim: u32x8::splat(NO_PRIM),
+            u: f32x8::ZERO,
+            v: f32x8::ZERO,
+        };
         // -- the packet's interval bounds (origin and inverse direction per
-        // axis, over the active lanes) for the whole-packet early-out below;
-        // off when an inverse direction is infinite (a zero component).
+        // axis, over its lanes) for the whole-packet early-out below; off
+        // when an inverse direction is infinite (a zero component) or the
+        // octants are mixed. Bounds over all lanes hold for any subset.
         let lo = |v: f32x8| hmin(active_v.select(v, inf));
         let hi = |v: f32x8| hmax(active_v.select(v, ninf));
         let o_lo = [0, 1, 2].map(|a| lo(p.org[a]));
         let o_hi = [0, 1, 2].map(|a| hi(p.org[a]));
         let i_lo = [0, 1, 2].map(|a| lo(p.inv[a]));
         let i_hi = [0, 1, 2].map(|a| hi(p.inv[a]));
-        let interval =
-            self.packet_interval && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
+        let interval = !MIXED
+            && self.packet_interval
+            && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
         let tmin_lo = lo(p.tmin);
-        let mut reach = hi(tmax);
-        let mut stack = [const { MaybeUninit::<(NodeRef, f32)>::uninit() }; STACK];
+        let mut reach = hi(best.tmax);
+        let mut stack = [const { MaybeUninit::<(NodeRef, f32, u32)>::uninit() }; STACK];
         let mut sp = 0usize;
         let mut cur = self.root;
         loop {
@@ -93,30 +332,20 @@ where
             while cur.is_inner() {
                 if active.count_ones() < single_below {
                     // -- few lanes left: the rest of this subtree one ray at a time
-                    let mut m = active;
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        self.traverse1::<ANY_HIT>(cur, &T::setup(&p.ray(l)), &mut hits[l]);
-                        if hits[l].is_hit() {
-                            tmax.as_mut_array()[l] = hits[l].t;
-                            if ANY_HIT {
-                                active &= !(1 << l);
-                            }
-                        }
-                    }
-                    active_v = lane_mask(active);
+                    let left = self.fallback::<ANY_HIT, K>(cur, p, active, &mut best, hits);
+                    done |= active & !left;
                     cur = NodeRef::EMPTY;
                     break;
                 }
                 let node = &self.nodes[cur.index()];
-                let mut kids = [(NodeRef::EMPTY, f32::INFINITY); N];
+                let mut kids = [(NodeRef::EMPTY, f32::INFINITY, 0u32); N];
                 let mut k = 0;
                 // -- whole-packet early-out: interval arithmetic over the
                 // packet's origins and inverse directions bounds every lane's
                 // entry distance from below and exit distance from above
                 // (rounding is monotone, so the bounds hold in f32 too).
                 let mut cand = (1u32 << N) - 1;
+                let mut key = [0f32; 8];
                 if interval {
                     type V<const N: usize> = <W<N> as Width>::V;
                     let mut tn4 = V::<N>::splat(tmin_lo);
@@ -141,32 +370,49 @@ where
                     if cand == 0 {
                         break;
                     }
+                    tn4.store(&mut key);
                 }
                 while cand != 0 {
                     let c = cand.trailing_zeros() as usize;
                     cand &= cand - 1;
                     let mut tn = p.tmin;
-                    let mut tf = tmax;
+                    let mut tf = best.tmax;
                     for a in 0..3 {
-                        let n = (f32x8::splat(node.b[near[a]][c]) - p.org[a]) * p.inv[a];
-                        let f = (f32x8::splat(node.b[far[a]][c]) - p.org[a]) * p.inv[a] * ize;
+                        let (bn, bf) = if MIXED {
+                            let (lo, hi) =
+                                (f32x8::splat(node.b[a][c]), f32x8::splat(node.b[a + 3][c]));
+                            (neg_v[a].select(hi, lo), neg_v[a].select(lo, hi))
+                        } else {
+                            (
+                                f32x8::splat(node.b[near[a]][c]),
+                                f32x8::splat(node.b[far[a]][c]),
+                            )
+                        };
+                        let n = (bn - p.org[a]) * p.inv[a];
+                        let f = (bf - p.org[a]) * p.inv[a] * ize;
                         tn = n.fast_max(tn);
                         tf = f.fast_min(tf);
                     }
                     let hm = tn.simd_le(tf) & active_v;
-                    if hm.any() {
+                    let bits = hm.to_bitmask();
+                    if bits != 0 {
                         let d = if ANY_HIT {
-                            0.0
+                            f32::NEG_INFINITY
+                        } else if interval && K != HMIN_ORDER {
+                            key[c]
                         } else {
                             hmin(hm.select(tn, inf))
                         };
+                        // the child's lanes: those that hit its box
+                        let subtree = K == SUBTREE_MASK || (MIXED && K != GLOBAL_MASK);
+                        let bits = if subtree { bits } else { active };
                         // insertion by distance, nearest first
                         let mut j = k;
                         while !ANY_HIT && j > 0 && kids[j - 1].1 > d {
                             kids[j] = kids[j - 1];
                             j -= 1;
                         }
-                        kids[j] = (node.child[c], if ANY_HIT { f32::NEG_INFINITY } else { d });
+                        kids[j] = (node.child[c], d, bits);
                         k += 1;
                     }
                 }
@@ -178,54 +424,100 @@ where
                     sp += 1;
                 }
                 cur = kids[0].0;
+                if active != kids[0].2 {
+                    active = kids[0].2;
+                    active_v = lane_mask(active);
+                }
             }
-            // -- leaf: each triangle against the active rays
+            // -- leaf: each triangle against the subtree's lanes
             if cur.is_leaf() {
                 let first = cur.first_block();
-                for blk in &self.blocks[first..first + cur.leaf_blocks()] {
+                'blocks: for blk in &self.blocks[first..first + cur.leaf_blocks()] {
                     let ids = T::block_ids(blk);
                     for (i, &id) in ids.iter().enumerate() {
                         if id == NO_PRIM {
                             break;
                         }
-                        let (mut m, t, u, v) = T::intersect8(p, blk, i, tmax, active);
-                        while m != 0 {
-                            let l = m.trailing_zeros() as usize;
-                            m &= m - 1;
-                            let (t, u, v) = (t.as_array()[l], u.as_array()[l], v.as_array()[l]);
-                            if ANY_HIT {
-                                hits[l] = Hit { t, prim: id, u, v };
-                                active &= !(1 << l);
-                            } else if hits[l].closer(t, id) {
-                                hits[l] = Hit { t, prim: id, u, v };
-                                tmax.as_mut_array()[l] = t;
+                        let (m, t, u, v) = T::intersect8(p, blk, i, best.tmax, active);
+                        if m == 0 {
+                            continue;
+                        }
+                        if K == LANE_HITS {
+                            let mut m = m;
+                            while m != 0 {
+                                let l = m.trailing_zeros() as usize;
+                                m &= m - 1;
+                                let (t, u, v) = (t.as_array()[l], u.as_array()[l], v.as_array()[l]);
+                                // any-hit: the lane's first hit is its answer
+                                if ANY_HIT || hits[l].closer(t, id) {
+                                    hits[l] = Hit { t, prim: id, u, v };
+                                }
+                                best.tmax.as_mut_array()[l] = hits[l].t;
                             }
+                        } else {
+                            let idv = u32x8::splat(id);
+                            let upd = if ANY_HIT {
+                                lane_mask(m)
+                            } else {
+                                // Hit::closer: a smaller t, or the same t and a
+                                // lower triangle (a lane without a hit holds NO_PRIM)
+                                let tie =
+                                    t.simd_eq(best.tmax) & f32x8::from_bits(idv.simd_lt(best.prim));
+                                lane_mask(m) & (t.simd_lt(best.tmax) | tie)
+                            };
+                            best.tmax = upd.select(t, best.tmax);
+                            best.u = upd.select(u, best.u);
+                            best.v = upd.select(v, best.v);
+                            best.prim = upd.to_bits().select(idv, best.prim);
                         }
-                    }
-                    if ANY_HIT {
-                        if active == 0 {
-                            return;
+                        if ANY_HIT {
+                            done |= m;
+                            active &= !m;
+                            if active == 0 {
+                                break 'blocks;
+                            }
+                            active_v = lane_mask(active);
                         }
-                        active_v = lane_mask(active);
                     }
                 }
             }
-            if ANY_HIT && active == 0 {
-                return;
+            if ANY_HIT && done == lanes {
+                break;
             }
-            // -- pop the next node some active ray may still hit in front of its closest hit
-            reach = hmax(active_v.select(tmax, ninf));
-            loop {
-                if sp == 0 {
-                    return;
-                }
+            // -- pop the next node some of its lanes may still hit in front
+            // of their closest hit
+            let mut next = false;
+            while sp > 0 {
                 sp -= 1;
                 // SAFETY: entries below `sp` were written by the pushes above.
-                let (node, d) = unsafe { stack[sp].assume_init() };
-                if d <= reach {
-                    cur = node;
-                    break;
+                let (node, d, mask) = unsafe { stack[sp].assume_init() };
+                let mask = mask & !done;
+                if mask == 0 {
+                    continue;
                 }
+                let mask_v = lane_mask(mask);
+                if !ANY_HIT {
+                    reach = hmax(mask_v.select(best.tmax, ninf));
+                    if d > reach {
+                        continue;
+                    }
+                }
+                cur = node;
+                active = mask;
+                active_v = mask_v;
+                next = true;
+                break;
+            }
+            if !next {
+                break;
+            }
+        }
+        if K != LANE_HITS {
+            let mut m = lanes;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                best.store(l, &mut hits[l]);
             }
         }
     }

@@ -104,6 +104,11 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
     /// The setup of one ray.
     fn setup(ray: &Ray) -> Self::Ray1;
 
+    /// The setup of lane `l` of a packet, read from the packet's own setup
+    /// (no division): bit-identical to `setup(&p.ray(l))`. The packet
+    /// kernels' single-ray fallbacks start from it.
+    fn setup_lane(p: &Packet8, l: usize) -> Self::Ray1;
+
     /// Intersect one triangle; `Some((t, u, v))` when `r.tmin <= t <= tmax`.
     fn intersect(r: &Self::Ray1, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)>;
 

@@ -135,6 +135,16 @@ impl TriangleTest for Watertight {
     }
 
     #[inline]
+    fn setup_lane(p: &Packet8, l: usize) -> WatertightRay {
+        let (k, shear) = p.shear_lane(l);
+        WatertightRay {
+            trav: p.trav(l),
+            k,
+            shear,
+        }
+    }
+
+    #[inline]
     fn intersect(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
         watertight_scalar(r, p, tmax)
     }
@@ -220,9 +230,22 @@ impl TriangleTest for Watertight {
     ) -> (u32, f32x8, f32x8, f32x8) {
         let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
         let rel = |q: [f32x8; 3]| [0, 1, 2].map(|a| q[a] - p.org[a]);
-        let rel = [rel(s(&b.p0)), rel(s(&b.p1)), rel(s(&b.p2))];
+        let rel0 = rel(s(&b.p0));
         let [sx, sy, _] = p.shear;
-        let [uu, vv, ww] = edge_functions(rel, |q, k| p.permute(k, q[0], q[1], q[2]), [sx, sy]);
+        let [uu, vv, ww] = match p.k_uniform {
+            // one permutation for the packet: the corners permuted as scalars
+            // (the same values as the lanes' blends below, bit for bit)
+            Some(k) => {
+                let sk = |v: &[f32x4; 3]| {
+                    [0, 1, 2].map(|j| f32x8::splat(v[k[j]].as_array()[i]) - p.org_k[j])
+                };
+                edge_functions([sk(&b.p0), sk(&b.p1), sk(&b.p2)], |q, j| q[j], [sx, sy])
+            }
+            None => {
+                let rel = [rel0, rel(s(&b.p1)), rel(s(&b.p2))];
+                edge_functions(rel, |q, k| p.permute(k, q[0], q[1], q[2]), [sx, sy])
+            }
+        };
         let zero = f32x8::ZERO;
         let exact_zero =
             (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & active;
@@ -232,7 +255,11 @@ impl TriangleTest for Watertight {
         let inside = (!(neg & pos) & !det.simd_eq(zero) & det.is_finite()).to_bitmask()
             & active
             & !exact_zero;
-        let (t, den) = plane_t(s(&b.n), rel[0], p.dir);
+        if inside | exact_zero == 0 {
+            // no lane inside or on an edge: no division at all
+            return (0, zero, zero, zero);
+        }
+        let (t, den) = plane_t(s(&b.n), rel0, p.dir);
         let ok = !den.simd_eq(zero)
             & den.is_finite()
             & t.is_finite()
