@@ -72,6 +72,35 @@ where
             }
         }
     }
+    // large packets (the `group` variant): groups of 4 packets, the last
+    // ones partial or empty, of one octant or mixed
+    bvh.kernelp = KernelP::Group;
+    for width in [8, 5] {
+        for (k, chunk) in rays.chunks(4 * width).enumerate() {
+            let ps: [Packet8; 4] = std::array::from_fn(|g| {
+                Packet8::new(
+                    chunk
+                        .get(g * width..chunk.len().min((g + 1) * width))
+                        .unwrap_or(&[]),
+                )
+            });
+            let mut h = [[SENTINEL; 8]; 4];
+            bvh.trace_group::<false, 4>(&ps, &mut h, bvh.single_below);
+            let mut o = [[SENTINEL; 8]; 4];
+            bvh.trace_group::<true, 4>(&ps, &mut o, bvh.single_below);
+            for g in 0..4 {
+                let lo = (g * width).min(chunk.len());
+                let hi = ((g + 1) * width).min(chunk.len());
+                check_lanes(
+                    &format!("{label} {} group width {width} packet {g}", T::NAME),
+                    &chunk[lo..hi],
+                    k * 4 * width + lo,
+                    (&h[g], &o[g]),
+                    (&single, &occl),
+                );
+            }
+        }
+    }
     bvh.kernelp = KernelP::Best;
     // the SoA form gives the same packets and answers
     let soa = SoaRays::new(rays);
@@ -134,12 +163,17 @@ fn check(label: &str, mesh: &TriangleMesh, n: usize) {
     // rows straddling the axes (mixed octants)
     let b = mesh.bounds();
     let (c, d) = (b.center(), b.extent().length());
-    let eye = c + Vec3::new(0.0, 0.0, 1.5) * d;
-    let cam: Vec<Ray> = (0..256)
-        .map(|i| {
-            let (x, y) = ((i % 16) as f32 / 7.5 - 1.0, (i / 16) as f32 / 7.5 - 1.0);
-            let target = c + Vec3::new(x, y, 0.0) * (0.6 * d);
-            Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
+    // the second camera, off a corner, sees the mesh in one octant: its
+    // groups of packets take the large-packet kernel
+    let cam: Vec<Ray> = [Vec3::new(0.0, 0.0, 1.5), Vec3::new(1.2, 1.3, 1.5)]
+        .iter()
+        .flat_map(|&off| {
+            let eye = c + off * d;
+            (0..256).map(move |i| {
+                let (x, y) = ((i % 16) as f32 / 7.5 - 1.0, (i / 16) as f32 / 7.5 - 1.0);
+                let target = c + Vec3::new(x, y, 0.0) * (0.3 * d);
+                Ray::new(eye, (target - eye).normalize(), 0.0, f32::INFINITY)
+            })
         })
         .collect();
     check_bvh4::<Fast>(&format!("{label} camera"), mesh, &cam);

@@ -68,7 +68,7 @@ pub struct BenchArgs {
     /// comma-separated settings interval=on|off, single-below=N, soa=on|off (packet mode: rays
     /// in SoA form made untimed, or transposed in the timed region), stream=auto|sorted|packets|single,
     /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit,
-    /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask.
+    /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask|group.
     #[arg(long)]
     pub variant: Vec<String>,
     /// How each pass is timed: `wall` (seconds of wall-clock time, the

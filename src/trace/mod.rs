@@ -44,4 +44,21 @@ pub trait Intersector: Sync {
             hits[l] = self.trace1::<ANY_HIT>(&p.ray(l));
         }
     }
+
+    /// A group of [`GROUP`] packets traced together (a large packet: the
+    /// packets share one traversal where the structure has such a kernel):
+    /// `hits[g][l]` as [`Intersector::trace8`] gives for packet `g`. The
+    /// default traces the packets one by one.
+    fn trace_group<const ANY_HIT: bool>(
+        &self,
+        ps: &[Packet8; GROUP],
+        hits: &mut [[Hit; LANES]; GROUP],
+    ) {
+        for (p, h) in ps.iter().zip(hits.iter_mut()) {
+            self.trace8::<ANY_HIT>(p, h);
+        }
+    }
 }
+
+/// Packets in a large packet ([`Intersector::trace_group`]): 32 rays.
+pub const GROUP: usize = 4;

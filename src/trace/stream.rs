@@ -360,14 +360,20 @@ pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
     conv: impl Fn(&Hit) -> O + Sync,
 ) {
     assert_eq!(rays.len(), out.len());
+    const G: usize = super::GROUP * LANES;
     out.par_chunks_mut(super::driver::CHUNK)
         .zip(rays.par_chunks(super::driver::CHUNK))
         .for_each(|(o, r)| {
-            for (oc, rc) in o.chunks_mut(LANES).zip(r.chunks(LANES)) {
-                let p = Packet8::new(rc);
-                let mut h = [Hit::MISS; LANES];
-                accel.trace8::<ANY_HIT>(&p, &mut h);
-                for (x, y) in oc.iter_mut().zip(&h) {
+            for (og, rg) in o.chunks_mut(G).zip(r.chunks(G)) {
+                let ps: [Packet8; super::GROUP] = std::array::from_fn(|g| {
+                    Packet8::new(
+                        rg.get(g * LANES..rg.len().min((g + 1) * LANES))
+                            .unwrap_or(&[]),
+                    )
+                });
+                let mut h = [[Hit::MISS; LANES]; super::GROUP];
+                accel.trace_group::<ANY_HIT>(&ps, &mut h);
+                for (x, y) in og.iter_mut().zip(h.iter().flatten()) {
                     *x = conv(y);
                 }
             }
@@ -384,15 +390,23 @@ pub fn trace_packets_soa<A: Intersector, const ANY_HIT: bool, O: Send>(
     conv: impl Fn(&Hit) -> O + Sync,
 ) {
     assert_eq!(rays.len(), out.len());
+    const G: usize = super::GROUP * LANES;
     let per_task = super::driver::CHUNK / LANES;
     out.par_chunks_mut(super::driver::CHUNK)
         .enumerate()
         .for_each(|(task, o)| {
-            for (j, oc) in o.chunks_mut(LANES).enumerate() {
-                let p = rays.packet(task * per_task + j);
-                let mut h = [Hit::MISS; LANES];
-                accel.trace8::<ANY_HIT>(&p, &mut h);
-                for (x, y) in oc.iter_mut().zip(&h) {
+            for (j, og) in o.chunks_mut(G).enumerate() {
+                let k0 = task * per_task + j * super::GROUP;
+                let ps: [Packet8; super::GROUP] = std::array::from_fn(|g| {
+                    if k0 + g < rays.packets() {
+                        rays.packet(k0 + g)
+                    } else {
+                        Packet8::new(&[])
+                    }
+                });
+                let mut h = [[Hit::MISS; LANES]; super::GROUP];
+                accel.trace_group::<ANY_HIT>(&ps, &mut h);
+                for (x, y) in og.iter_mut().zip(h.iter().flatten()) {
                     *x = conv(y);
                 }
             }

@@ -62,6 +62,15 @@
 //! - Out-of-line groups (`#[inline(never)]` on the group kernel and the
 //!   fallback): inlined into one function, the watertight packets ran 13%
 //!   slower or faster by which variant the compiler's allocation favoured.
+//! - Dead end, kept as the variant `group`: large packets, 4 packets of 8
+//!   traced together ([`Bvh::trace_group`]: one interval test per node for
+//!   32 rays, each child tested packet by packet only until one hits it, a
+//!   leaf by the packets that reach its box). Bunny primary +5% / +12%,
+//!   shadow 0% / -4%; dragon primary -12% / -10%, shadow -11% / -11%. The
+//!   protocol's primary rays are in row order, so a group is a 32 x 1 strip
+//!   of pixels; on the dragon its packets part ways within a few levels and
+//!   the leaf tests of every packet that reaches a leaf cost more than the
+//!   node tests saved.
 //! - Dead end, removed: visiting every child the interval bound accepts
 //!   without the per-lane test (a frustum-only traversal): primary +5% /
 //!   0%, shadow -53% / -45% (shadow rays' origins spread, so their
@@ -98,7 +107,9 @@ pub const SINGLE_BELOW: u32 = 3;
 /// permutation), `global-mask` (every subtree traced with all the packet's
 /// lanes, not only those that hit its box, in mixed-octant packets too),
 /// `subtree-mask` (each subtree with the lanes that hit its box, in
-/// one-octant packets too).
+/// one-octant packets too), `group` (the packet mode's groups of
+/// [`crate::trace::GROUP`] packets traced as one large packet,
+/// [`Bvh::trace_group`], instead of packet by packet).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum KernelP {
     /// Every step in its current form.
@@ -118,6 +129,8 @@ pub enum KernelP {
     GlobalMask,
     /// A lane mask per subtree in every packet.
     SubtreeMask,
+    /// Large packets.
+    Group,
 }
 
 crate::named_enum!(KernelP, "packet kernel variant", [
@@ -129,6 +142,7 @@ crate::named_enum!(KernelP, "packet kernel variant", [
     BlendPermute => "blend-permute",
     GlobalMask => "global-mask",
     SubtreeMask => "subtree-mask",
+    Group => "group",
 ]);
 
 const BEST: u8 = 0;
@@ -197,7 +211,7 @@ where
             }
         }
         match self.kernelp {
-            KernelP::Best => self.trace8_k::<ANY_HIT, BEST>(p, hits, single_below),
+            KernelP::Best | KernelP::Group => self.trace8_k::<ANY_HIT, BEST>(p, hits, single_below),
             KernelP::HminOrder => self.trace8_k::<ANY_HIT, HMIN_ORDER>(p, hits, single_below),
             KernelP::LaneHits => self.trace8_k::<ANY_HIT, LANE_HITS>(p, hits, single_below),
             KernelP::OctantSplit => self.trace8_k::<ANY_HIT, OCTANT_SPLIT>(p, hits, single_below),
@@ -232,6 +246,281 @@ where
             }
         } else {
             self.trace8_group::<ANY_HIT, K, true>(p, 0, p.valid, hits, single_below);
+        }
+    }
+
+    /// Trace `G` packets together (a large packet, Wald et al. 2007): one
+    /// traversal, one interval test per node for the whole group, and per
+    /// child the packets tested in order only until one hits it (the first
+    /// packet that does is pushed with the child: the packets before it miss
+    /// the whole subtree); a leaf child's packets are all tested, so that a
+    /// leaf is intersected only by the packets that reach its box. Answers
+    /// are [`Bvh::trace8`]'s, bit for bit. Groups whose packets are not all
+    /// of one octant, or whose interval bound is off, are traced packet by
+    /// packet, as is every group unless the tree's variant is
+    /// [`KernelP::Group`] (measured: it does not pay, see the module doc).
+    pub fn trace_group<const ANY_HIT: bool, const G: usize>(
+        &self,
+        ps: &[Packet8; G],
+        hits: &mut [[Hit; LANES]; G],
+        single_below: u32,
+    ) {
+        let octant = ps[0].octant(ps[0].valid.trailing_zeros().min(7) as usize);
+        let one_octant = ps.iter().all(|p| {
+            p.valid != 0
+                && p.octant_groups(p.valid).next() == Some((octant, p.valid))
+                && (0..3).all(|a| p.inv[a].is_finite().to_bitmask() & p.valid == p.valid)
+        });
+        if self.root.is_empty()
+            || !one_octant
+            || !self.packet_interval
+            || self.kernelp != KernelP::Group
+        {
+            for (p, h) in ps.iter().zip(hits.iter_mut()) {
+                self.trace8::<ANY_HIT>(p, h, single_below);
+            }
+            return;
+        }
+        for (p, h) in ps.iter().zip(hits.iter_mut()) {
+            for (l, h) in h.iter_mut().enumerate() {
+                if p.valid >> l & 1 != 0 {
+                    *h = Hit::MISS;
+                }
+            }
+        }
+        self.trace_group_octant::<ANY_HIT, G>(ps, octant, hits);
+    }
+
+    #[inline(never)]
+    fn trace_group_octant<const ANY_HIT: bool, const G: usize>(
+        &self,
+        ps: &[Packet8; G],
+        octant: u8,
+        hits: &mut [[Hit; LANES]; G],
+    ) {
+        type V<const N: usize> = <W<N> as Width>::V;
+        let oct = [0, 1, 2].map(|a| ((octant >> a) & 1) as usize);
+        let near = [0, 1, 2].map(|a| a + 3 * oct[a]);
+        let far = [0, 1, 2].map(|a| a + 3 * (1 - oct[a]));
+        let ize = f32x8::splat(IZE_FAR);
+        let inf = f32x8::splat(f32::INFINITY);
+        let ninf = f32x8::splat(f32::NEG_INFINITY);
+        let mut active: [u32; G] = std::array::from_fn(|g| ps[g].valid);
+        let mut active_v: [f32x8; G] = std::array::from_fn(|g| lane_mask(active[g]));
+        let mut best: [Best8; G] = std::array::from_fn(|g| Best8 {
+            tmax: ps[g].tmax,
+            prim: u32x8::splat(NO_PRIM),
+            u: f32x8::ZERO,
+            v: f32x8::ZERO,
+        });
+        // -- the group's interval bounds, over every valid lane of every packet
+        let fold = |f: &dyn Fn(&Packet8, f32x8) -> f32, init: f32, pick: fn(f32, f32) -> f32| {
+            ps.iter()
+                .fold(init, |m, p| pick(m, f(p, lane_mask(p.valid))))
+        };
+        let bound = |a: usize, org: bool, low: bool| {
+            let get = |p: &Packet8| if org { p.org[a] } else { p.inv[a] };
+            if low {
+                fold(&|p, v| hmin(v.select(get(p), inf)), f32::INFINITY, f32::min)
+            } else {
+                fold(
+                    &|p, v| hmax(v.select(get(p), ninf)),
+                    f32::NEG_INFINITY,
+                    f32::max,
+                )
+            }
+        };
+        let o_lo = [0, 1, 2].map(|a| bound(a, true, true));
+        let o_hi = [0, 1, 2].map(|a| bound(a, true, false));
+        let i_lo = [0, 1, 2].map(|a| bound(a, false, true));
+        let i_hi = [0, 1, 2].map(|a| bound(a, false, false));
+        let tmin_lo = fold(&|p, v| hmin(v.select(p.tmin, inf)), f32::INFINITY, f32::min);
+        let reach_from = |best: &[Best8; G], active_v: &[f32x8; G], first: usize| {
+            (first..G).fold(f32::NEG_INFINITY, |m, g| {
+                m.max(hmax(active_v[g].select(best[g].tmax, ninf)))
+            })
+        };
+        let mut reach = reach_from(&best, &active_v, 0);
+        // a child's test against packet g: the lanes of g that hit it
+        let test = |p: &Packet8, tmax: f32x8, act: f32x8, node: &super::BvhNode<N>, c: usize| {
+            let mut tn = p.tmin;
+            let mut tf = tmax;
+            for a in 0..3 {
+                let n = (f32x8::splat(node.b[near[a]][c]) - p.org[a]) * p.inv[a];
+                let f = (f32x8::splat(node.b[far[a]][c]) - p.org[a]) * p.inv[a] * ize;
+                tn = n.fast_max(tn);
+                tf = f.fast_min(tf);
+            }
+            (tn.simd_le(tf) & act).to_bitmask()
+        };
+        // stack: node, entry key, the first packet that may hit it and,
+        // for a leaf, the packets that do
+        let mut stack = [const { MaybeUninit::<(NodeRef, f32, u32)>::uninit() }; STACK];
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        let all = (1u32 << G) - 1;
+        let mut pmask = all;
+        loop {
+            while cur.is_inner() {
+                let node = &self.nodes[cur.index()];
+                let first = pmask.trailing_zeros() as usize;
+                let mut tn4 = V::<N>::splat(tmin_lo);
+                let mut tf4 = V::<N>::splat(reach);
+                for a in 0..3 {
+                    let (il, ih) = (V::<N>::splat(i_lo[a]), V::<N>::splat(i_hi[a]));
+                    let (ol, oh) = (V::<N>::splat(o_lo[a]), V::<N>::splat(o_hi[a]));
+                    let n = V::<N>::load(&node.b[near[a]]);
+                    let f = V::<N>::load(&node.b[far[a]]);
+                    let (d0, d1) = (n - oh, n - ol);
+                    let nlo = (d0 * il)
+                        .fast_min(d0 * ih)
+                        .fast_min((d1 * il).fast_min(d1 * ih));
+                    let (e0, e1) = (f - oh, f - ol);
+                    let fhi = (e0 * il)
+                        .fast_max(e0 * ih)
+                        .fast_max((e1 * il).fast_max(e1 * ih));
+                    tn4 = tn4.fast_max(nlo);
+                    tf4 = tf4.fast_min(fhi.fast_max(fhi * V::<N>::splat(IZE_FAR)));
+                }
+                let mut cand = tn4.le_bits(tf4);
+                let mut key = [0f32; 8];
+                tn4.store(&mut key);
+                let mut kids = [(NodeRef::EMPTY, f32::INFINITY, 0u32); N];
+                let mut k = 0;
+                while cand != 0 {
+                    let c = cand.trailing_zeros() as usize;
+                    cand &= cand - 1;
+                    let child = node.child[c];
+                    let mut m = 0u32;
+                    for g in first..G {
+                        if active[g] != 0 && test(&ps[g], best[g].tmax, active_v[g], node, c) != 0 {
+                            m |= 1 << g;
+                            if child.is_inner() {
+                                // the first packet that hits an inner child
+                                // starts its subtree
+                                m |= all & !((1 << g) - 1);
+                                break;
+                            }
+                        }
+                    }
+                    if m == 0 {
+                        continue;
+                    }
+                    let d = if ANY_HIT { f32::NEG_INFINITY } else { key[c] };
+                    let mut j = k;
+                    while !ANY_HIT && j > 0 && kids[j - 1].1 > d {
+                        kids[j] = kids[j - 1];
+                        j -= 1;
+                    }
+                    kids[j] = (child, d, m);
+                    k += 1;
+                }
+                if k == 0 {
+                    break;
+                }
+                for j in (1..k).rev() {
+                    stack[sp].write(kids[j]);
+                    sp += 1;
+                }
+                cur = kids[0].0;
+                pmask = kids[0].2;
+            }
+            if cur.is_leaf() {
+                let first = cur.first_block();
+                let mut pm = pmask;
+                while pm != 0 {
+                    let g = pm.trailing_zeros() as usize;
+                    pm &= pm - 1;
+                    if active[g] == 0 {
+                        continue;
+                    }
+                    let mut done = 0;
+                    self.leaf8::<ANY_HIT>(
+                        &ps[g],
+                        &self.blocks[first..first + cur.leaf_blocks()],
+                        &mut best[g],
+                        &mut active[g],
+                        &mut done,
+                    );
+                    active_v[g] = lane_mask(active[g]);
+                }
+            }
+            if ANY_HIT && active.iter().all(|&a| a == 0) {
+                break;
+            }
+            let mut next = false;
+            while sp > 0 {
+                sp -= 1;
+                // SAFETY: entries below `sp` were written by the pushes above.
+                let (node, d, m) = unsafe { stack[sp].assume_init() };
+                if !ANY_HIT {
+                    reach = reach_from(&best, &active_v, m.trailing_zeros() as usize);
+                    if d > reach {
+                        continue;
+                    }
+                }
+                cur = node;
+                pmask = m;
+                next = true;
+                break;
+            }
+            if !next {
+                break;
+            }
+        }
+        for g in 0..G {
+            let mut m = ps[g].valid;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                best[g].store(l, &mut hits[g][l]);
+            }
+        }
+    }
+
+    /// A leaf's triangles against the lanes `active` of `p`, the closest hits
+    /// (or any-hit: the first) kept in `best`; any-hit lanes that hit leave
+    /// `active` and join `done`.
+    #[inline(always)]
+    fn leaf8<const ANY_HIT: bool>(
+        &self,
+        p: &Packet8,
+        blocks: &[T::Block],
+        best: &mut Best8,
+        active: &mut u32,
+        done: &mut u32,
+    ) {
+        for blk in blocks {
+            let ids = T::block_ids(blk);
+            for (i, &id) in ids.iter().enumerate() {
+                if id == NO_PRIM {
+                    break;
+                }
+                let (m, t, u, v) = T::intersect8(p, blk, i, best.tmax, *active);
+                if m == 0 {
+                    continue;
+                }
+                let idv = u32x8::splat(id);
+                let upd = if ANY_HIT {
+                    lane_mask(m)
+                } else {
+                    // Hit::closer: a smaller t, or the same t and a lower
+                    // triangle (a lane without a hit holds NO_PRIM)
+                    let tie = t.simd_eq(best.tmax) & f32x8::from_bits(idv.simd_lt(best.prim));
+                    lane_mask(m) & (t.simd_lt(best.tmax) | tie)
+                };
+                best.tmax = upd.select(t, best.tmax);
+                best.u = upd.select(u, best.u);
+                best.v = upd.select(v, best.v);
+                best.prim = upd.to_bits().select(idv, best.prim);
+                if ANY_HIT {
+                    *done |= m;
+                    *active &= !m;
+                    if *active == 0 {
+                        return;
+                    }
+                }
+            }
         }
     }
 
@@ -430,7 +719,14 @@ where
                 }
             }
             // -- leaf: each triangle against the subtree's lanes
-            if cur.is_leaf() {
+            if cur.is_leaf() && K != LANE_HITS {
+                let first = cur.first_block();
+                let blocks = &self.blocks[first..first + cur.leaf_blocks()];
+                self.leaf8::<ANY_HIT>(p, blocks, &mut best, &mut active, &mut done);
+                if ANY_HIT {
+                    active_v = lane_mask(active);
+                }
+            } else if cur.is_leaf() {
                 let first = cur.first_block();
                 'blocks: for blk in &self.blocks[first..first + cur.leaf_blocks()] {
                     let ids = T::block_ids(blk);
@@ -442,33 +738,17 @@ where
                         if m == 0 {
                             continue;
                         }
-                        if K == LANE_HITS {
-                            let mut m = m;
-                            while m != 0 {
-                                let l = m.trailing_zeros() as usize;
-                                m &= m - 1;
-                                let (t, u, v) = (t.as_array()[l], u.as_array()[l], v.as_array()[l]);
-                                // any-hit: the lane's first hit is its answer
-                                if ANY_HIT || hits[l].closer(t, id) {
-                                    hits[l] = Hit { t, prim: id, u, v };
-                                }
-                                best.tmax.as_mut_array()[l] = hits[l].t;
+                        // the `lane-hits` variant: per-lane stores
+                        let mut rest = m;
+                        while rest != 0 {
+                            let l = rest.trailing_zeros() as usize;
+                            rest &= rest - 1;
+                            let (t, u, v) = (t.as_array()[l], u.as_array()[l], v.as_array()[l]);
+                            // any-hit: the lane's first hit is its answer
+                            if ANY_HIT || hits[l].closer(t, id) {
+                                hits[l] = Hit { t, prim: id, u, v };
                             }
-                        } else {
-                            let idv = u32x8::splat(id);
-                            let upd = if ANY_HIT {
-                                lane_mask(m)
-                            } else {
-                                // Hit::closer: a smaller t, or the same t and a
-                                // lower triangle (a lane without a hit holds NO_PRIM)
-                                let tie =
-                                    t.simd_eq(best.tmax) & f32x8::from_bits(idv.simd_lt(best.prim));
-                                lane_mask(m) & (t.simd_lt(best.tmax) | tie)
-                            };
-                            best.tmax = upd.select(t, best.tmax);
-                            best.u = upd.select(u, best.u);
-                            best.v = upd.select(v, best.v);
-                            best.prim = upd.to_bits().select(idv, best.prim);
+                            best.tmax.as_mut_array()[l] = hits[l].t;
                         }
                         if ANY_HIT {
                             done |= m;

@@ -250,6 +250,15 @@ where
     fn trace8<const ANY_HIT: bool>(&self, p: &crate::math::packet::Packet8, hits: &mut [Hit; 8]) {
         self.trace8::<ANY_HIT>(p, hits, self.single_below);
     }
+
+    #[inline]
+    fn trace_group<const ANY_HIT: bool>(
+        &self,
+        ps: &[crate::math::packet::Packet8; crate::trace::GROUP],
+        hits: &mut [[Hit; 8]; crate::trace::GROUP],
+    ) {
+        self.trace_group::<ANY_HIT, { crate::trace::GROUP }>(ps, hits, self.single_below);
+    }
 }
 
 impl<T: TriangleTest, const N: usize> Bvh<T, N>
