@@ -72,6 +72,43 @@ pub struct Sampler {
     poisson: Vec<Vec<Vec2>>,
     /// The smallest toroidal distance of two points of a Poisson pattern.
     pub poisson_radius: f32,
+    /// Hammersley: the `spp` points of the set, [`hammersley`]`(i, spp)`,
+    /// computed once instead of per sample (two divisions, three
+    /// conversions and a radical inverse each).
+    hammersley: Vec<Vec2>,
+    /// `x % spp` without a division ([`FastMod`]), for [`permute`].
+    modn: FastMod,
+}
+
+/// `x % d` for 32-bit `x` by multiplications (Lemire, Kaser and Kurz,
+/// "Faster Remainder by Direct Computation", 2019: exact for every `x` and
+/// `d > 0` in 32 bits), a mask for a power of two `d`.
+#[derive(Clone, Copy, Debug)]
+pub struct FastMod {
+    d: u32,
+    m: u64,
+}
+
+impl FastMod {
+    /// The remainder of division by `d` (at least 1).
+    pub fn new(d: u32) -> Self {
+        let d = d.max(1);
+        FastMod {
+            d,
+            m: (u64::MAX / d as u64).wrapping_add(1),
+        }
+    }
+
+    /// `x % d`.
+    #[inline(always)]
+    pub fn rem(&self, x: u32) -> u32 {
+        if self.d.is_power_of_two() {
+            x & (self.d - 1)
+        } else {
+            let low = self.m.wrapping_mul(x as u64);
+            ((low as u128 * self.d as u128) >> 64) as u32
+        }
+    }
 }
 
 impl Sampler {
@@ -95,7 +132,12 @@ impl Sampler {
             ny: spp / nx,
             poisson: Vec::new(),
             poisson_radius: 0.0,
+            hammersley: Vec::new(),
+            modn: FastMod::new(spp),
         };
+        if kind == SamplerKind::Hammersley {
+            s.hammersley = (0..spp).map(|i| hammersley(i, spp)).collect();
+        }
         if kind == SamplerKind::Poisson {
             let bank = POISSON_BANK.min((1 << 16) / spp as usize).max(1);
             let mut r = f32::INFINITY;
@@ -110,29 +152,57 @@ impl Sampler {
     }
 
     /// The 2D sample `s` (of `spp`) of dimension `d` for pixel `(px, py)`,
-    /// in `[0, 1)²`.
+    /// in `[0, 1)²`: [`Sampler::get_keyed`] under [`Sampler::key`].
     #[inline]
     pub fn get(&self, px: u32, py: u32, s: u32, d: u32) -> Vec2 {
-        let n = self.spp;
-        let key = pixel_key(self.seed, px, py, d);
-        // Dimension 0 keeps the pattern's order; the others are permuted
-        // per pixel and dimension.
-        let i = if d == dim::PIXEL {
+        self.get_keyed(self.key(px, py, d), s, d)
+    }
+
+    /// The key of pixel `(px, py)` and dimension `d` ([`pixel_key`] under
+    /// the sampler's seed): the same for every sample of the pixel, so a
+    /// caller drawing several samples of one pixel computes it once.
+    #[inline]
+    pub fn key(&self, px: u32, py: u32, d: u32) -> u64 {
+        pixel_key(self.seed, px, py, d)
+    }
+
+    /// The sample index `s` of dimension `d` permuted per pixel and
+    /// dimension (Kensler 2013); dimension 0 keeps the pattern's order.
+    #[inline(always)]
+    fn index(&self, key: u64, s: u32, d: u32) -> u32 {
+        if d == dim::PIXEL {
             s
         } else {
-            permute(s % n, n, key as u32)
-        };
+            let s = if s < self.spp { s } else { s % self.spp };
+            permute_mod(s, self.spp, key as u32, self.modn)
+        }
+    }
+
+    /// Point `i` of the Hammersley set: the table's, or computed past it.
+    #[inline(always)]
+    fn hammersley_point(&self, i: u32) -> Vec2 {
+        match self.hammersley.get(i as usize) {
+            Some(p) => *p,
+            None => hammersley(i, self.spp),
+        }
+    }
+
+    /// [`Sampler::get`] with the key of the pixel and dimension given
+    /// (`key` is [`Sampler::key`]`(px, py, d)`).
+    #[inline]
+    pub fn get_keyed(&self, key: u64, s: u32, d: u32) -> Vec2 {
         match self.kind {
             SamplerKind::Hammersley => {
-                let p = hammersley(i, n);
                 if d == dim::PIXEL {
-                    p
+                    self.hammersley_point(s)
                 } else {
                     // Cranley–Patterson rotation per pixel and dimension.
+                    let p = self.hammersley_point(self.index(key, s, d));
                     toroidal(p + unit2(key, 0x51ed))
                 }
             }
             SamplerKind::Grid => {
+                let i = self.index(key, s, d);
                 let (cx, cy) = (i % self.nx, i / self.nx);
                 Vec2::new(
                     (cx as f32 + 0.5) / self.nx as f32,
@@ -140,6 +210,7 @@ impl Sampler {
                 )
             }
             SamplerKind::Jitter => {
+                let i = self.index(key, s, d);
                 let (cx, cy) = (i % self.nx, i / self.nx);
                 let u = unit2(key, s as u64 + 1);
                 Vec2::new(
@@ -148,6 +219,7 @@ impl Sampler {
                 )
             }
             SamplerKind::Poisson => {
+                let i = self.index(key, s, d);
                 let bank = &self.poisson;
                 let pat = &bank[(key >> 7) as usize % bank.len()];
                 toroidal(pat[i as usize] + unit2(key, 0x7a11))
@@ -160,14 +232,22 @@ impl Sampler {
     /// pattern is: grid, jitter, Poisson and Hammersley strata in `n`).
     #[inline]
     pub fn get1(&self, px: u32, py: u32, s: u32, d: u32) -> f32 {
+        self.get1_keyed(self.key(px, py, d), s)
+    }
+
+    /// [`Sampler::get1`] with the key of the pixel and dimension given.
+    #[inline]
+    pub fn get1_keyed(&self, key: u64, s: u32) -> f32 {
         let n = self.spp;
-        let key = pixel_key(self.seed, px, py, d);
-        let i = permute(s % n, n, key as u32);
         let u = unit2(key, s as u64 + 1).x;
+        let i = || {
+            let s = if s < n { s } else { s % n };
+            permute_mod(s, n, key as u32, self.modn)
+        };
         match self.kind {
-            SamplerKind::Grid => (i as f32 + 0.5) / n as f32,
+            SamplerKind::Grid => (i() as f32 + 0.5) / n as f32,
             SamplerKind::Random | SamplerKind::Adaptive => u,
-            _ => below_one((i as f32 + u) / n as f32),
+            _ => below_one((i() as f32 + u) / n as f32),
         }
     }
 }
@@ -255,7 +335,13 @@ pub fn unit2(key: u64, ctr: u64) -> Vec2 {
 /// Multi-Jittered Sampling", 2013): cycle-walking a hash on the next power
 /// of two.
 #[inline]
-pub fn permute(mut i: u32, l: u32, p: u32) -> u32 {
+pub fn permute(i: u32, l: u32, p: u32) -> u32 {
+    permute_mod(i, l, p, FastMod::new(l))
+}
+
+/// [`permute`] with the final `% l` by `modl` (a [`FastMod`] of `l`).
+#[inline]
+fn permute_mod(mut i: u32, l: u32, p: u32, modl: FastMod) -> u32 {
     if l <= 1 {
         return 0;
     }
@@ -288,7 +374,7 @@ pub fn permute(mut i: u32, l: u32, p: u32) -> u32 {
             break;
         }
     }
-    (i.wrapping_add(p)) % l
+    modl.rem(i.wrapping_add(p))
 }
 
 /// The distance of `a` and `b` on the unit torus.
@@ -368,6 +454,159 @@ mod tests {
             for i in 0..n {
                 let s = pixel_sample(i, n);
                 assert!(s.x > 0.0 && s.x < 1.0 && s.y >= 0.0 && s.y < 1.0, "{s}");
+            }
+        }
+    }
+
+    /// The sampler as it was before the Hammersley table, the lazy
+    /// permutation and the keyed forms: every value computed from scratch.
+    fn direct(sm: &Sampler, px: u32, py: u32, s: u32, d: u32) -> Vec2 {
+        let n = sm.spp;
+        let key = pixel_key(sm.seed, px, py, d);
+        let i = if d == dim::PIXEL {
+            s
+        } else {
+            permute_ref(s % n, n, key as u32)
+        };
+        match sm.kind {
+            SamplerKind::Hammersley if d == dim::PIXEL => hammersley(i, n),
+            SamplerKind::Hammersley => toroidal(hammersley(i, n) + unit2(key, 0x51ed)),
+            SamplerKind::Grid => Vec2::new(
+                ((i % sm.nx) as f32 + 0.5) / sm.nx as f32,
+                ((i / sm.nx) as f32 + 0.5) / sm.ny as f32,
+            ),
+            SamplerKind::Jitter => {
+                let u = unit2(key, s as u64 + 1);
+                Vec2::new(
+                    below_one(((i % sm.nx) as f32 + u.x) / sm.nx as f32),
+                    below_one(((i / sm.nx) as f32 + u.y) / sm.ny as f32),
+                )
+            }
+            SamplerKind::Poisson => {
+                let pat = &sm.poisson[(key >> 7) as usize % sm.poisson.len()];
+                toroidal(pat[i as usize] + unit2(key, 0x7a11))
+            }
+            SamplerKind::Random | SamplerKind::Adaptive => unit2(key, s as u64 + 1),
+        }
+    }
+
+    fn direct1(sm: &Sampler, px: u32, py: u32, s: u32, d: u32) -> f32 {
+        let n = sm.spp;
+        let key = pixel_key(sm.seed, px, py, d);
+        let i = permute_ref(s % n, n, key as u32);
+        let u = unit2(key, s as u64 + 1).x;
+        match sm.kind {
+            SamplerKind::Grid => (i as f32 + 0.5) / n as f32,
+            SamplerKind::Random | SamplerKind::Adaptive => u,
+            _ => below_one((i as f32 + u) / n as f32),
+        }
+    }
+
+    /// [`permute`] with its final remainder a division.
+    fn permute_ref(i: u32, l: u32, p: u32) -> u32 {
+        if l <= 1 {
+            return 0;
+        }
+        let mut w = l - 1;
+        w |= w >> 1;
+        w |= w >> 2;
+        w |= w >> 4;
+        w |= w >> 8;
+        w |= w >> 16;
+        let mut i = i;
+        loop {
+            i ^= p;
+            i = i.wrapping_mul(0xe170_893d);
+            i ^= p >> 16;
+            i ^= (i & w) >> 4;
+            i ^= p >> 8;
+            i = i.wrapping_mul(0x0929_eb3f);
+            i ^= p >> 23;
+            i ^= (i & w) >> 1;
+            i = i.wrapping_mul(1 | p >> 27);
+            i = i.wrapping_mul(0x6935_fa69);
+            i ^= (i & w) >> 11;
+            i = i.wrapping_mul(0x74dc_b303);
+            i ^= (i & w) >> 2;
+            i = i.wrapping_mul(0x9e50_1cc3);
+            i ^= (i & w) >> 2;
+            i = i.wrapping_mul(0xc860_a3df);
+            i &= w;
+            i ^= i >> 5;
+            if i < l {
+                break;
+            }
+        }
+        (i.wrapping_add(p)) % l
+    }
+
+    #[test]
+    fn fast_remainder_is_the_remainder() {
+        let mut x = 0x1234_5678u32;
+        for d in [
+            1u32,
+            2,
+            3,
+            5,
+            7,
+            12,
+            16,
+            24,
+            100,
+            1000,
+            65535,
+            65536,
+            u32::MAX,
+        ] {
+            let m = FastMod::new(d);
+            for k in [0u32, 1, d - 1, d, d.wrapping_add(1), u32::MAX, u32::MAX - 1] {
+                assert_eq!(m.rem(k), k % d, "{k} % {d}");
+            }
+            for _ in 0..10_000 {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                assert_eq!(m.rem(x), x % d, "{x} % {d}");
+            }
+        }
+    }
+
+    /// The table, the lazy permutation, the fast remainder and the keyed
+    /// forms give every sampler's values bit for bit as computed directly.
+    #[test]
+    fn keyed_samples_equal_the_direct_ones() {
+        let kinds = [
+            SamplerKind::Hammersley,
+            SamplerKind::Grid,
+            SamplerKind::Random,
+            SamplerKind::Poisson,
+            SamplerKind::Jitter,
+            SamplerKind::Adaptive,
+        ];
+        for kind in kinds {
+            for spp in [1u32, 2, 3, 16, 24, 64] {
+                let sm = Sampler::new(kind, spp, 77).unwrap();
+                for (px, py) in [(0, 0), (5, 9), (511, 3)] {
+                    for d in [dim::PIXEL, dim::LENS, dim::TIME, dim::bounce(2, dim::LIGHT)] {
+                        let key = sm.key(px, py, d);
+                        // Past spp too: the index wraps for d > 0.
+                        for s in 0..spp + 2 {
+                            // A Poisson pattern has spp points.
+                            if kind == SamplerKind::Poisson && d == dim::PIXEL && s >= spp {
+                                continue;
+                            }
+                            let want = direct(&sm, px, py, s, d);
+                            let got = sm.get_keyed(key, s, d);
+                            assert_eq!(
+                                got.to_array().map(f32::to_bits),
+                                want.to_array().map(f32::to_bits),
+                                "{kind:?} {spp} {d} {s}"
+                            );
+                            assert_eq!(sm.get(px, py, s, d), got);
+                            let (w1, g1) = (direct1(&sm, px, py, s, d), sm.get1_keyed(key, s));
+                            assert_eq!(g1.to_bits(), w1.to_bits(), "{kind:?} {spp} {d} {s}");
+                            assert_eq!(sm.get1(px, py, s, d).to_bits(), g1.to_bits());
+                        }
+                    }
+                }
             }
         }
     }

@@ -16,6 +16,12 @@ use crate::render::sampling::dim;
 use crate::scene::Light;
 use glam::{Vec2, Vec3};
 
+/// The keys of a pixel's distribution dimensions ([`Whitted::pixel_keys`]).
+pub(super) struct PixelKeys {
+    lens: u64,
+    time: u64,
+}
+
 impl Whitted<'_> {
     /// The time of a sample for the 1D sample `u`.
     #[inline]
@@ -35,11 +41,48 @@ impl Whitted<'_> {
         gy: u32,
         s: u32,
     ) -> (Ray, f32) {
+        self.primary_keyed::<DIST>(x, y, &self.pixel_keys::<DIST>(gx, gy), s)
+    }
+
+    /// The keys of the lens and time dimensions of pixel (or adaptive node)
+    /// `(gx, gy)`, for drawing its samples: computed once per pixel, not
+    /// per sample. Only under `DIST`, and the time's only where something
+    /// moves.
+    #[inline]
+    pub(super) fn pixel_keys<const DIST: bool>(&self, gx: u32, gy: u32) -> PixelKeys {
+        if !DIST {
+            return PixelKeys { lens: 0, time: 0 };
+        }
+        PixelKeys {
+            lens: self.sampler.key(gx, gy, dim::LENS),
+            time: if self.motion.is_some() {
+                self.sampler.key(gx, gy, dim::TIME)
+            } else {
+                0
+            },
+        }
+    }
+
+    /// [`Whitted::primary`] with the pixel's keys given ([`Whitted::pixel_keys`]).
+    /// The time is drawn only where something moves: without a motion layer
+    /// no ray reads it, and it is the shutter's opening.
+    #[inline]
+    pub(super) fn primary_keyed<const DIST: bool>(
+        &self,
+        x: f32,
+        y: f32,
+        keys: &PixelKeys,
+        s: u32,
+    ) -> (Ray, f32) {
         if !DIST {
             return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
         }
-        let lens = self.sampler.get(gx, gy, s, dim::LENS);
-        let time = self.time(self.sampler.get1(gx, gy, s, dim::TIME));
+        let lens = self.sampler.get_keyed(keys.lens, s, dim::LENS);
+        let time = if self.motion.is_some() {
+            self.time(self.sampler.get1_keyed(keys.time, s))
+        } else {
+            self.shutter[0]
+        };
         (self.camera.ray(x, y, lens), time)
     }
 

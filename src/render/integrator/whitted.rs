@@ -210,11 +210,13 @@ impl Whitted<'_> {
                 for px in 0..tile.w {
                     let pixel = py * tile.w + px;
                     let (gx, gy) = (tile.x0 + px, tile.y0 + py);
+                    let key = self.sampler.key(gx, gy, dim::PIXEL);
+                    let keys = self.pixel_keys::<DIST>(gx, gy);
                     for s in s0..s1 {
-                        let o = self.sampler.get(gx, gy, s, dim::PIXEL);
+                        let o = self.sampler.get_keyed(key, s, dim::PIXEL);
                         let x = gx as f32 + o.x;
                         let y = gy as f32 + o.y;
-                        let (ray, time) = self.primary::<DIST>(x, y, gx, gy, s);
+                        let (ray, time) = self.primary_keyed::<DIST>(x, y, &keys, s);
                         let slot = if block.is_some() {
                             wk.sample_pos.push(Vec2::new(x, y));
                             wk.sample_pos.len() as u32 - 1
