@@ -113,23 +113,39 @@ impl Sphere {
         })
     }
 
-    /// The closest hit with `ray.tmin <= t <= tmax`, and the outward normal.
-    #[inline]
-    pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
-        let Roots { perp, a, s, t1, t2 } = self.roots(ray.org, ray.dir)?;
-        let (lo, hi) = if t1 <= t2 { (t1, t2) } else { (t2, t1) };
-        let lo_ok = lo >= ray.tmin && lo <= tmax;
-        let hi_ok = hi >= ray.tmin && hi <= tmax;
-        let (t, half) = if lo_ok {
-            (lo, -s / a)
-        } else if hi_ok {
-            (hi, s / a)
+    /// The root of `r` in `[tmin, tmax]` and whether it is the far one.
+    #[inline(always)]
+    fn pick(r: &Roots, tmin: f32, tmax: f32) -> Option<(f32, bool)> {
+        let (lo, hi) = if r.t1 <= r.t2 {
+            (r.t1, r.t2)
+        } else {
+            (r.t2, r.t1)
+        };
+        let (t, far) = if lo >= tmin && lo <= tmax {
+            (lo, false)
+        } else if hi >= tmin && hi <= tmax {
+            (hi, true)
         } else {
             return None;
         };
-        if !t.is_finite() {
-            return None;
-        }
+        t.is_finite().then_some((t, far))
+    }
+
+    /// The `t` of [`Sphere::intersect`] without the normal: the leaf test
+    /// of a traversal, whose normal is computed once, for the final hit.
+    #[inline]
+    pub fn intersect_t(&self, ray: &Ray, tmax: f32) -> Option<f32> {
+        let r = self.roots(ray.org, ray.dir)?;
+        Self::pick(&r, ray.tmin, tmax).map(|(t, _)| t + 0.0)
+    }
+
+    /// The closest hit with `ray.tmin <= t <= tmax`, and the outward normal.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
+        let r = self.roots(ray.org, ray.dir)?;
+        let (t, far) = Self::pick(&r, ray.tmin, tmax)?;
+        let Roots { perp, a, s, .. } = r;
+        let half = if far { s / a } else { -s / a };
         // The hit point relative to the centre: closest point plus or minus
         // the half chord (the smaller root is the minus side).
         let n = perp + ray.dir.as_dvec3() * half;
@@ -173,6 +189,12 @@ impl Sphere {
             & a.simd_gt(zero)
             & a.simd_lt(f64x8::splat(f64::INFINITY))
             & r2.simd_gt(zero);
+        let valid_bits = valid.to_bitmask();
+        // No lane meets the sphere (most tests, past the bounding box): the
+        // square root and the two divisions of the roots are not needed.
+        if valid_bits == 0 {
+            return (0, f32x8::INFINITY);
+        }
         let s = (a * disc).sqrt();
         let sb = b.simd_lt(zero).select(-s, s);
         let q = -(b + sb);
@@ -185,7 +207,7 @@ impl Sphere {
         let lo_ok = lo.simd_ge(tmin) & lo.simd_le(tmax);
         let hi_ok = hi.simd_ge(tmin) & hi.simd_le(tmax);
         let t = lo_ok.select(lo, hi);
-        let bits = valid.to_bitmask() & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
+        let bits = valid_bits & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
         let ok = lane_mask(bits);
         (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY))
     }

@@ -55,7 +55,7 @@ impl Shape for Sphere {
     }
     #[inline(always)]
     fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
-        self.intersect(ray, tmax).map(|h| h.t)
+        self.intersect_t(ray, tmax)
     }
     #[inline(always)]
     fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8) {
