@@ -77,8 +77,10 @@ impl Sphere {
         Aabb::new(self.center - r, self.center + r)
     }
 
-    #[inline]
-    fn roots(&self, org: Vec3, dir: Vec3) -> Option<Roots> {
+    /// The closest point's offset, `a`, `b`, `c'` and `Δ` of the ray
+    /// line; `None` where the line misses (or the input is degenerate).
+    #[inline(always)]
+    fn chord(&self, org: Vec3, dir: Vec3) -> Option<(DVec3, f64, f64, f64, f64)> {
         let (dx, dy, dz) = (dir.x as f64, dir.y as f64, dir.z as f64);
         let fx = org.x as f64 - self.center.x as f64;
         let fy = org.y as f64 - self.center.y as f64;
@@ -95,9 +97,12 @@ impl Sphere {
         let disc = r2 - (px * px + py * py + pz * pz);
         // Written so that NaN anywhere means "miss".
         let valid = disc >= 0.0 && a > 0.0 && a < f64::INFINITY && r2 > 0.0;
-        if !valid {
-            return None;
-        }
+        valid.then_some((DVec3::new(px, py, pz), a, b, c, disc))
+    }
+
+    #[inline]
+    fn roots(&self, org: Vec3, dir: Vec3) -> Option<Roots> {
+        let (perp, a, b, c, disc) = self.chord(org, dir)?;
         let s = (a * disc).sqrt();
         let sb = if b < 0.0 { -s } else { s };
         let q = -(b + sb);
@@ -105,12 +110,26 @@ impl Sphere {
         // q = 0 only when b = 0 and Δ = 0: a double root at t = q / a = 0.
         let t2 = if q == 0.0 { t1 } else { c / q };
         Some(Roots {
-            perp: DVec3::new(px, py, pz),
+            perp,
             a,
             s,
             t1: t1 as f32,
             t2: t2 as f32,
         })
+    }
+
+    /// The outward normal at the near (or, with `far`, the far) root: the
+    /// closest point plus or minus the half chord, normalised.
+    #[inline(always)]
+    fn normal_of(perp: DVec3, a: f64, s: f64, far: bool, dir: Vec3) -> Vec3 {
+        let half = if far { s / a } else { -s / a };
+        // The hit point relative to the centre: closest point plus or minus
+        // the half chord (the smaller root is the minus side).
+        let n = perp + dir.as_dvec3() * half;
+        match n.try_normalize() {
+            Some(n) => n.as_vec3(),
+            None => -dir.normalize_or(Vec3::Z),
+        }
     }
 
     /// The root of `r` in `[tmin, tmax]` and whether it is the far one.
@@ -131,12 +150,28 @@ impl Sphere {
         t.is_finite().then_some((t, far))
     }
 
-    /// The `t` of [`Sphere::intersect`] without the normal: the leaf test
-    /// of a traversal, whose normal is computed once, for the final hit.
+    /// The `t` of [`Sphere::intersect`] without the normal, and whether it
+    /// is the far root: the leaf test of a traversal, whose normal is
+    /// computed once, for the final hit ([`Sphere::normal_at`]).
     #[inline]
-    pub fn intersect_t(&self, ray: &Ray, tmax: f32) -> Option<f32> {
+    pub fn intersect_t(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)> {
         let r = self.roots(ray.org, ray.dir)?;
-        Self::pick(&r, ray.tmin, tmax).map(|(t, _)| t + 0.0)
+        Self::pick(&r, ray.tmin, tmax).map(|(t, far)| (t + 0.0, far))
+    }
+
+    /// The normal of [`Sphere::intersect`] for the hit of `ray` that
+    /// [`Sphere::intersect_t`] (or [`Sphere::intersect8_side`]) found, told
+    /// by its root (`far`): bit for bit the same, without the roots again.
+    /// Where the line misses (no hit of the ray was found), the direction
+    /// from the centre to the point at `t`.
+    #[inline]
+    pub fn normal_at(&self, ray: &Ray, t: f32, far: bool) -> Vec3 {
+        match self.chord(ray.org, ray.dir) {
+            Some((perp, a, _, _, disc)) => {
+                Self::normal_of(perp, a, (a * disc).sqrt(), far, ray.dir)
+            }
+            None => (ray.at(t) - self.center).normalize_or(Vec3::Z),
+        }
     }
 
     /// The closest hit with `ray.tmin <= t <= tmax`, and the outward normal.
@@ -144,15 +179,7 @@ impl Sphere {
     pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
         let r = self.roots(ray.org, ray.dir)?;
         let (t, far) = Self::pick(&r, ray.tmin, tmax)?;
-        let Roots { perp, a, s, .. } = r;
-        let half = if far { s / a } else { -s / a };
-        // The hit point relative to the centre: closest point plus or minus
-        // the half chord (the smaller root is the minus side).
-        let n = perp + ray.dir.as_dvec3() * half;
-        let normal = match n.try_normalize() {
-            Some(n) => n.as_vec3(),
-            None => -ray.dir.normalize_or(Vec3::Z),
-        };
+        let normal = Self::normal_of(r.perp, r.a, r.s, far, ray.dir);
         Some(SurfaceHit { t: t + 0.0, normal })
     }
 
@@ -167,6 +194,20 @@ impl Sphere {
         tmin: f32x8,
         tmax: f32x8,
     ) -> (u32, f32x8) {
+        let (bits, t, _) = self.intersect8_side(org, dir, tmin, tmax);
+        (bits, t)
+    }
+
+    /// [`Sphere::intersect8`], and the lanes whose hit is the far root (as
+    /// [`Sphere::intersect_t`] says per lane).
+    #[inline]
+    pub fn intersect8_side(
+        &self,
+        org: [f32x8; 3],
+        dir: [f32x8; 3],
+        tmin: f32x8,
+        tmax: f32x8,
+    ) -> (u32, f32x8, u32) {
         let wide = |v: f32x8| f64x8::new(v.to_array().map(|x| x as f64));
         let narrow = |v: f64x8| f32x8::new(v.to_array().map(|x| x as f32));
         let zero = f64x8::ZERO;
@@ -193,7 +234,7 @@ impl Sphere {
         // No lane meets the sphere (most tests, past the bounding box): the
         // square root and the two divisions of the roots are not needed.
         if valid_bits == 0 {
-            return (0, f32x8::INFINITY);
+            return (0, f32x8::INFINITY, 0);
         }
         let s = (a * disc).sqrt();
         let sb = b.simd_lt(zero).select(-s, s);
@@ -209,7 +250,8 @@ impl Sphere {
         let t = lo_ok.select(lo, hi);
         let bits = valid_bits & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
         let ok = lane_mask(bits);
-        (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY))
+        let far = bits & !lo_ok.to_bitmask();
+        (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY), far)
     }
 }
 
@@ -623,6 +665,73 @@ pub(crate) mod tests {
             ),
             0
         );
+    }
+
+    /// The leaf tests' root flag and the normal computed from it for the
+    /// final hit give [`Sphere::intersect`]'s `t` and normal bit for bit,
+    /// scalar and 8 wide, on the mixed rays (inside, on the surface,
+    /// clipped) and the precision cases; both roots occur.
+    #[test]
+    fn root_flag_and_final_normal_match_intersect() {
+        let s = Sphere::new(Vec3::new(0.5, -0.25, 1.0), 1.5);
+        let surface = |rng: &mut SplitMix64| {
+            let v = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            s.center + v.normalize_or(Vec3::X) * s.radius
+        };
+        let inside = |rng: &mut SplitMix64| {
+            s.center
+                + Vec3::new(
+                    rng.range(-0.8, 0.8),
+                    rng.range(-0.8, 0.8),
+                    rng.range(-0.8, 0.8),
+                )
+        };
+        let mut cases = vec![(s, random_rays(2003, 9, surface, inside))];
+        for p in [
+            Sphere::new(Vec3::new(0.25, -0.5, 1.0e6), 1.0),
+            Sphere::new(Vec3::new(0.3, -0.2, 1.0), 1.0e-4),
+        ] {
+            let mut rng = SplitMix64::new(4);
+            cases.push((
+                p,
+                (0..256)
+                    .map(|i| precision_case(&p, &mut rng, i % 2 == 0))
+                    .collect(),
+            ));
+        }
+        let (mut near, mut far) = (0, 0);
+        for (sp, rays) in &cases {
+            for chunk in rays.chunks(8) {
+                let (o, d, t0, t1) = pack8(chunk);
+                let (mask, t8, far8) = sp.intersect8_side(o, d, t0, t1);
+                assert_eq!(far8 & !mask, 0);
+                for (l, r) in chunk.iter().enumerate() {
+                    let want = sp.intersect(r, r.tmax);
+                    let got = sp.intersect_t(r, r.tmax);
+                    assert_eq!(
+                        want.map(|h| h.t.to_bits()),
+                        got.map(|g| g.0.to_bits()),
+                        "{r:?}"
+                    );
+                    let Some((t, flag)) = got else { continue };
+                    assert_eq!(t.to_bits(), t8.to_array()[l].to_bits());
+                    assert_eq!(far8 >> l & 1 != 0, flag, "{r:?}");
+                    let n = sp.normal_at(r, t, flag);
+                    let w = want.unwrap().normal;
+                    assert_eq!(
+                        n.to_array().map(f32::to_bits),
+                        w.to_array().map(f32::to_bits),
+                        "{r:?}"
+                    );
+                    if flag { far += 1 } else { near += 1 }
+                }
+            }
+        }
+        assert!(near > 100 && far > 100, "near {near} far {far}");
     }
 
     #[test]

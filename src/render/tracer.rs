@@ -40,13 +40,15 @@ use wide::f32x8;
 pub trait Shape: Copy + Send + Sync {
     /// The bounding box the BVH is built over.
     fn bounds(&self) -> Aabb;
-    /// The closest hit with `ray.tmin <= t <= tmax`.
-    fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32>;
-    /// Eight rays (SoA): the lanes hit with `tmin <= t <= tmax` and their
-    /// `t`, bit for bit as [`Shape::hit`] per lane.
-    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8);
-    /// The unit outward normal at the hit of `ray` at `t`.
-    fn normal(&self, ray: &Ray, t: f32) -> Vec3;
+    /// The closest hit with `ray.tmin <= t <= tmax`, and a flag that
+    /// [`Shape::normal`] takes back (a sphere's far root).
+    fn hit(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)>;
+    /// Eight rays (SoA): the lanes hit with `tmin <= t <= tmax`, their `t`
+    /// and the lanes whose flag is set, bit for bit as [`Shape::hit`] per lane.
+    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8)
+    -> (u32, f32x8, u32);
+    /// The unit outward normal at the hit of `ray` at `t` with its flag.
+    fn normal(&self, ray: &Ray, t: f32, flag: bool) -> Vec3;
 }
 
 impl Shape for Sphere {
@@ -54,18 +56,23 @@ impl Shape for Sphere {
         Sphere::bounds(self)
     }
     #[inline(always)]
-    fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
+    fn hit(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)> {
         self.intersect_t(ray, tmax)
     }
     #[inline(always)]
-    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8) {
-        self.intersect8(org, dir, tmin, tmax)
+    fn hit8(
+        &self,
+        org: [f32x8; 3],
+        dir: [f32x8; 3],
+        tmin: f32x8,
+        tmax: f32x8,
+    ) -> (u32, f32x8, u32) {
+        self.intersect8_side(org, dir, tmin, tmax)
     }
-    fn normal(&self, ray: &Ray, t: f32) -> Vec3 {
-        // The same root again, with the test's accurate normal.
-        self.intersect(ray, t)
-            .map(|h| h.normal)
-            .unwrap_or_else(|| (ray.at(t) - self.center).normalize_or(Vec3::Z))
+    fn normal(&self, ray: &Ray, t: f32, far: bool) -> Vec3 {
+        // The test's accurate normal at the root it found, without the
+        // roots again.
+        self.normal_at(ray, t, far)
     }
 }
 
@@ -74,14 +81,21 @@ impl Shape for AaBox {
         AaBox::bounds(self)
     }
     #[inline(always)]
-    fn hit(&self, ray: &Ray, tmax: f32) -> Option<f32> {
-        self.intersect(ray, tmax).map(|h| h.t)
+    fn hit(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)> {
+        self.intersect(ray, tmax).map(|h| (h.t, false))
     }
     #[inline(always)]
-    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8) -> (u32, f32x8) {
-        self.intersect8(org, dir, tmin, tmax)
+    fn hit8(
+        &self,
+        org: [f32x8; 3],
+        dir: [f32x8; 3],
+        tmin: f32x8,
+        tmax: f32x8,
+    ) -> (u32, f32x8, u32) {
+        let (bits, t) = self.intersect8(org, dir, tmin, tmax);
+        (bits, t, 0)
     }
-    fn normal(&self, ray: &Ray, t: f32) -> Vec3 {
+    fn normal(&self, ray: &Ray, t: f32, _: bool) -> Vec3 {
         self.intersect(ray, t).map_or(Vec3::Z, |h| h.normal)
     }
 }
@@ -125,7 +139,8 @@ impl<T: Shape> ShapeBvh<T> {
         }
     }
 
-    /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index)`;
+    /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index,
+    /// flag)` (the flag of [`Shape::hit`]);
     /// of hits at the same `t` the lower index, so that the answer does not
     /// depend on the order of the visit (and equals [`ShapeBvh::trace8`]'s).
     /// The binary BVH's single-ray traversal with the primitives' own tests
@@ -136,8 +151,8 @@ impl<T: Shape> ShapeBvh<T> {
         ray: &Ray,
         inv: Vec3,
         tmax: f32,
-    ) -> Option<(f32, u32)> {
-        let mut best = None;
+    ) -> Option<(f32, u32, bool)> {
+        let mut best: Option<(f32, u32, bool)> = None;
         traverse1::<ANY_HIT>(
             &self.nodes,
             ray.org,
@@ -146,10 +161,10 @@ impl<T: Shape> ShapeBvh<T> {
             tmax,
             |first, count, tmax| {
                 for i in first..first + count {
-                    if let Some(t) = self.prims[i as usize].hit(ray, *tmax)
-                        && best.is_none_or(|(bt, bi)| t < bt || i < bi)
+                    if let Some((t, flag)) = self.prims[i as usize].hit(ray, *tmax)
+                        && best.is_none_or(|(bt, bi, _)| t < bt || i < bi)
                     {
-                        best = Some((t, i));
+                        best = Some((t, i, flag));
                         if ANY_HIT {
                             return true;
                         }
@@ -163,8 +178,9 @@ impl<T: Shape> ShapeBvh<T> {
     }
 
     /// The packet form of [`ShapeBvh::trace`]: the lanes of `active`, each
-    /// below its `tmax` lane; `t` and `id` receive each lane's closest hit
-    /// (or, with `ANY_HIT`, a hit), lanes without one are left as they are.
+    /// below its `tmax` lane; `t`, `id` and the bits of `flags` receive each
+    /// lane's closest hit (or, with `ANY_HIT`, a hit) and its flag, lanes
+    /// without one are left as they are.
     /// The binary BVH's packet traversal with the primitives' 8-wide tests
     /// in the leaves, bit for bit as the scalar ones; ties go to the lower
     /// index, so every lane gets the answer of the single-ray traversal.
@@ -176,6 +192,7 @@ impl<T: Shape> ShapeBvh<T> {
         tmax: &mut f32x8,
         t: &mut [f32; LANES],
         id: &mut [u32; LANES],
+        flags: &mut u32,
     ) {
         traverse8::<ANY_HIT, false>(
             &self.nodes,
@@ -184,7 +201,7 @@ impl<T: Shape> ShapeBvh<T> {
             tmax,
             |first, count, active, tmax| {
                 for i in first..first + count {
-                    let (hit, ti) = self.prims[i as usize].hit8(p.org, p.dir, p.tmin, *tmax);
+                    let (hit, ti, fl) = self.prims[i as usize].hit8(p.org, p.dir, p.tmin, *tmax);
                     let mut m = hit & *active;
                     if m == 0 {
                         continue;
@@ -200,6 +217,7 @@ impl<T: Shape> ShapeBvh<T> {
                             won |= 1 << l;
                         }
                     }
+                    *flags = (*flags & !won) | (fl & won);
                     if ANY_HIT {
                         *active &= !won;
                         *tmax = lane_mask(won).select(f32x8::NEG_INFINITY, *tmax);
@@ -412,13 +430,14 @@ fn layer8<T: Shape, const ANY_HIT: bool>(
 ) {
     let mut t = [f32::INFINITY; LANES];
     let mut id = [u32::MAX; LANES];
-    tree.trace8::<ANY_HIT>(p, *active, tmax, &mut t, &mut id);
+    let mut flags = 0;
+    tree.trace8::<ANY_HIT>(p, *active, tmax, &mut t, &mut id, &mut flags);
     for l in 0..LANES {
         if id[l] != u32::MAX {
             hits[l] = Hit {
                 t: t[l],
                 prim: base + id[l],
-                u: 0.0,
+                u: (flags >> l & 1) as f32,
                 v: 0.0,
             };
             if ANY_HIT {
@@ -434,11 +453,11 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
     fn bounded1<const ANY_HIT: bool>(&self, ray: &Ray, inv: Vec3, best: &mut Hit) {
         let a = self.accel;
         let mut tmax = ray.tmax.min(best.t);
-        if S && let Some((t, i)) = a.spheres.trace::<ANY_HIT>(ray, inv, tmax) {
+        if S && let Some((t, i, far)) = a.spheres.trace::<ANY_HIT>(ray, inv, tmax) {
             *best = Hit {
                 t,
                 prim: a.sphere_base + i,
-                u: 0.0,
+                u: far as u32 as f32,
                 v: 0.0,
             };
             if ANY_HIT {
@@ -446,7 +465,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
             }
             tmax = t;
         }
-        if B && let Some((t, i)) = a.boxes.trace::<ANY_HIT>(ray, inv, tmax) {
+        if B && let Some((t, i, _)) = a.boxes.trace::<ANY_HIT>(ray, inv, tmax) {
             *best = Hit {
                 t,
                 prim: a.box_base + i,
@@ -519,7 +538,8 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
         }
         if S && id >= a.sphere_base && id < a.box_base {
             let i = (id - a.sphere_base) as usize;
-            let n = a.spheres.prims[i].normal(ray, h.t);
+            // `u` is the far-root flag of the test that found the hit.
+            let n = a.spheres.prims[i].normal(ray, h.t, h.u != 0.0);
             return Surf {
                 t: h.t,
                 prim: id,
@@ -531,7 +551,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
         }
         if B && id >= a.box_base && id < a.plane_base {
             let i = (id - a.box_base) as usize;
-            let n = a.boxes.prims[i].normal(ray, h.t);
+            let n = a.boxes.prims[i].normal(ray, h.t, false);
             return Surf {
                 t: h.t,
                 prim: id,
@@ -745,7 +765,7 @@ mod tests {
             let tmax = r.tmax.min(best.t);
             let mut found: Option<(f32, u32)> = None;
             for (i, s) in prims.iter().enumerate() {
-                if let Some(t) = s.hit(r, found.map_or(tmax, |f| f.0))
+                if let Some((t, _)) = s.hit(r, found.map_or(tmax, |f| f.0))
                     && found.is_none_or(|f| t < f.0)
                 {
                     found = Some((t, i as u32));
