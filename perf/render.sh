@@ -70,7 +70,7 @@ else
   # Equal error: the cheapest (sampler, spp) at or below card.cpp's RMSE, 2 threads.
   eq_best=""; eq_time=""; eq_err=""
   for sampler in jitter hammersley; do
-    for spp in 8 12 16 20 24 32 48 64; do
+    for spp in 8 12 16 20 24 28 32 40 48 64; do
       img="$out/card-$sampler-$spp.png"
       ts=()
       for _ in $(seq "$rounds"); do
@@ -115,6 +115,15 @@ else
     sspp=$("$strahl" render scenes/whitted-pov.toml --threads "$th" -o "$out/whitted-strahl.png" | sed -n 's/.*: \([0-9.]*\) primary rays per pixel.*/\1/p')
     echo "Whitted, $th thread(s): POV-Ray ${pov} s (${pspp} samples/pixel), strahl ${st} s (${sspp} primary rays/pixel)"
     row "Whitted 1024 x 768, depth 8, +A0.1 +AM2 +R3" "$th / $th" "POV-Ray ${pov} s, ${pspp} samples/px" "strahl ${st} s, ${sspp} rays/px" "${r}x" ">= 10x" "$(le 10 "$r" && echo yes || echo no)"
+    # strahl's threshold refines more than POV-Ray's at 0.1: the same scene
+    # at about POV-Ray's samples per pixel (threshold 0.5), for reference.
+    te=()
+    for _ in $(seq "$rounds"); do
+      te+=("$(wall "$strahl" render scenes/whitted-pov.toml --threads "$th" --adaptive-threshold 0.5 -o "$out/whitted-strahl-05.png")")
+    done
+    st5=$(best "${te[@]}"); r5=$(ratio "$pov" "$st5")
+    sspp5=$("$strahl" render scenes/whitted-pov.toml --threads "$th" --adaptive-threshold 0.5 -o "$out/whitted-strahl-05.png" | sed -n 's/.*: \([0-9.]*\) primary rays per pixel.*/\1/p')
+    row "Whitted, strahl at POV-Ray's samples/px (threshold 0.5)" "$th / $th" "POV-Ray ${pov} s, ${pspp} samples/px" "strahl ${st5} s, ${sspp5} rays/px" "${r5}x" "(reference)" "-"
   done
 fi
 

@@ -72,10 +72,11 @@ pub struct Sampler {
     poisson: Vec<Vec<Vec2>>,
     /// The smallest toroidal distance of two points of a Poisson pattern.
     pub poisson_radius: f32,
-    /// Hammersley: the `spp` points of the set, [`hammersley`]`(i, spp)`,
-    /// computed once instead of per sample (two divisions, three
-    /// conversions and a radical inverse each).
-    hammersley: Vec<Vec2>,
+    /// Hammersley and grid: the `spp` points of the pattern
+    /// ([`hammersley`]`(i, spp)`, the cell centres), computed once instead
+    /// of per sample (two divisions and the conversions each, and the
+    /// radical inverse or the cell's row and column).
+    points: Vec<Vec2>,
     /// `x % spp` without a division ([`FastMod`]), for [`permute`].
     modn: FastMod,
 }
@@ -132,11 +133,13 @@ impl Sampler {
             ny: spp / nx,
             poisson: Vec::new(),
             poisson_radius: 0.0,
-            hammersley: Vec::new(),
+            points: Vec::new(),
             modn: FastMod::new(spp),
         };
-        if kind == SamplerKind::Hammersley {
-            s.hammersley = (0..spp).map(|i| hammersley(i, spp)).collect();
+        match kind {
+            SamplerKind::Hammersley => s.points = (0..spp).map(|i| hammersley(i, spp)).collect(),
+            SamplerKind::Grid => s.points = (0..spp).map(|i| s.grid_point(i)).collect(),
+            _ => {}
         }
         if kind == SamplerKind::Poisson {
             let bank = POISSON_BANK.min((1 << 16) / spp as usize).max(1);
@@ -181,10 +184,20 @@ impl Sampler {
     /// Point `i` of the Hammersley set: the table's, or computed past it.
     #[inline(always)]
     fn hammersley_point(&self, i: u32) -> Vec2 {
-        match self.hammersley.get(i as usize) {
+        match self.points.get(i as usize) {
             Some(p) => *p,
             None => hammersley(i, self.spp),
         }
+    }
+
+    /// The centre of grid cell `i` (row-major, `nx` across).
+    #[inline(always)]
+    fn grid_point(&self, i: u32) -> Vec2 {
+        let (cx, cy) = (i % self.nx, i / self.nx);
+        Vec2::new(
+            (cx as f32 + 0.5) / self.nx as f32,
+            (cy as f32 + 0.5) / self.ny as f32,
+        )
     }
 
     /// [`Sampler::get`] with the key of the pixel and dimension given
@@ -203,11 +216,10 @@ impl Sampler {
             }
             SamplerKind::Grid => {
                 let i = self.index(key, s, d);
-                let (cx, cy) = (i % self.nx, i / self.nx);
-                Vec2::new(
-                    (cx as f32 + 0.5) / self.nx as f32,
-                    (cy as f32 + 0.5) / self.ny as f32,
-                )
+                match self.points.get(i as usize) {
+                    Some(p) => *p,
+                    None => self.grid_point(i),
+                }
             }
             SamplerKind::Jitter => {
                 let i = self.index(key, s, d);
