@@ -35,9 +35,9 @@ table="$out/table.md"
 load0=$(cut -d' ' -f1-3 /proc/loadavg)
 
 now() { date +%s.%N; }
-wall() { local s e; s=$(now); "$@" > /dev/null 2>&1; e=$(now); echo "$e - $s" | bc; }
+wall() { local s e; s=$(now); "$@" > /dev/null 2>&1; e=$(now); printf '%.3f\n' "$(echo "$e - $s" | bc)"; }
 best() { printf '%s\n' "$@" | sort -g | head -1; }
-ratio() { echo "scale=2; $1 / $2" | bc; }
+ratio() { printf '%.2f\n' "$(echo "scale=4; $1 / $2" | bc)"; }
 skip() { echo "render.sh: skipping $1: $2" >&2; echo "| $1 | skipped: $2 | | | | | |" >> "$table"; }
 row() { echo "| $1 | $2 | $3 | $4 | $5 | $6 | $7 |" >> "$table"; }
 rmse() { "$strahl" imgdiff "$1" "$2" | sed -n 's/^RMSE \([0-9.]*\).*/\1/p'; }
@@ -56,7 +56,7 @@ else
   [ -f "$ref" ] || "$strahl" render scenes/card.toml --spp 1024 --sampler jitter --seed 12345 -o "$ref" > /dev/null
   tc=(); t1=(); t2=()
   for _ in $(seq "$rounds"); do
-    s=$(now); "$out/card" > "$out/card.ppm"; e=$(now); tc+=("$(echo "$e - $s" | bc)")
+    s=$(now); "$out/card" > "$out/card.ppm"; e=$(now); tc+=("$(printf '%.3f' "$(echo "$e - $s" | bc)")")
     t1+=("$(wall "$strahl" render scenes/card.toml --threads 1 -o "$out/card-64-1t.png")")
     t2+=("$(wall "$strahl" render scenes/card.toml --threads 2 -o "$out/card-64-2t.png")")
   done
@@ -107,7 +107,7 @@ else
     for _ in $(seq "$rounds"); do
       s=$(now)
       povray +Iperf/whitted.pov +O"$out/whitted-pov.png" +W1024 +H768 +A0.1 +AM2 +R3 +WT"$th" -D +FN > "$out/povray.log" 2>&1
-      e=$(now); tp+=("$(echo "$e - $s" | bc)")
+      e=$(now); tp+=("$(printf '%.3f' "$(echo "$e - $s" | bc)")")
       ts+=("$(wall "$strahl" render scenes/whitted-pov.toml --threads "$th" -o "$out/whitted-strahl.png")")
     done
     pov=$(best "${tp[@]}"); st=$(best "${ts[@]}"); r=$(ratio "$pov" "$st")
