@@ -151,6 +151,9 @@ pub struct Worker {
     pub(super) next_shadow_rays: Vec<Ray>,
     pub(super) next_shadows: Vec<ShadowState>,
     pub(super) accum: Vec<Vec3>,
+    /// Distribution: the light samples of the wavefront's hits, `lights`
+    /// per ray (drawn before shading, in one tight loop).
+    pub(super) light_u: Vec<Vec2>,
     /// Film positions of the pass's samples (filters other than the pixel box).
     pub(super) sample_pos: Vec<Vec2>,
     /// Adaptive sampling: node values and states, cells, node slots.
@@ -246,6 +249,24 @@ impl Whitted<'_> {
             wk.shadow_rays.clear();
             wk.shadows.clear();
             let spawn = depth < self.max_depth;
+            // The light samples first, in a loop of their own: each is a
+            // chain of dependent multiplications (the sampler's
+            // permutation), and independent of the others, so that the
+            // core overlaps them here rather than behind each hit's shading.
+            let nl = sc.lights.len();
+            if DIST {
+                wk.light_u.clear();
+                for i in 0..n {
+                    let lit = wk.surfs[i].is_hit();
+                    for (li, light) in sc.lights.iter().enumerate() {
+                        wk.light_u.push(if lit {
+                            self.light_sample::<DIST>(light, li, depth, &wk.paths[i])
+                        } else {
+                            Vec2::ZERO
+                        });
+                    }
+                }
+            }
             for i in 0..n {
                 let ray = wk.rays[i];
                 let st = wk.paths[i];
@@ -280,7 +301,11 @@ impl Whitted<'_> {
                 // -- local illumination: one shadow ray per light in front
                 if kd != Vec3::ZERO || mat.specular != Vec3::ZERO {
                     for (li, light) in sc.lights.iter().enumerate() {
-                        let u = self.light_sample::<DIST>(light, li, depth, &st);
+                        let u = if DIST {
+                            wk.light_u[i * nl + li]
+                        } else {
+                            Vec2::ZERO
+                        };
                         let Some(ls) = light.sample(p, u) else {
                             continue;
                         };
