@@ -348,3 +348,44 @@ fn bvh2_packets_match_bvh4_single() {
         check_bvh2_packets::<Watertight>(label, &mesh, &rays);
     }
 }
+
+/// The stream's `Auto` policy sends a diffuse set (origins of consecutive
+/// rays close, directions spread) to the packet kernel and a random set
+/// (origins scattered) to single rays: the origin spread measured per batch
+/// lies on either side of the threshold, on a procedural mesh and (where
+/// `../shared` is present) on the bunny.
+#[test]
+fn auto_policy_tells_diffuse_from_random_batches() {
+    let mut meshes = vec![(
+        "terrain".to_string(),
+        procedural::terrain(60, 3),
+        strahl::io::raysets::View::default(),
+    )];
+    if let Some(spec) = common::bunny("packets") {
+        meshes.push(("bunny".into(), spec.mesh.clone(), spec.view));
+    }
+    for (name, mesh, view) in &meshes {
+        let e = Engine::build(
+            mesh,
+            AccelKind::Bvh4,
+            TriKind::Fast,
+            &BuildOptions::default(),
+        )
+        .unwrap();
+        let sets = make_sets(&e, view, 256);
+        for (set, set_name, close) in [
+            (&sets.diffuse, "diffuse", true),
+            (&sets.random, "random", false),
+        ] {
+            for batch in set.rays.chunks(stream::BATCH) {
+                let s = stream::origin_spread(batch);
+                println!("{name} {set_name}: origin spread {s:.3}");
+                assert_eq!(
+                    s < stream::ORIGINS_CLOSE_BELOW,
+                    close,
+                    "{name} {set_name}: origin spread {s}"
+                );
+            }
+        }
+    }
+}

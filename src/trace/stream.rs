@@ -8,8 +8,12 @@
 //! 1. the batch's coherence is measured ([`direction_spread`]: the mean
 //!    extent of the unit directions within runs of 8 rays);
 //! 2. [`StreamPolicy::Auto`]: coherent batches go to the packet kernel in the
-//!    order given, incoherent ones ray by ray (packets do not pay for
-//!    incoherent rays — the lesson that led Embree 4 to drop streams);
+//!    order given, and so do batches whose directions spread but whose
+//!    consecutive origins lie close ([`origin_spread`]: diffuse bounces,
+//!    which the packet kernel's per-subtree lane masks trace faster than
+//!    single rays); the rest ray by ray (packets do not pay for rays
+//!    incoherent in origin and direction — the lesson that led Embree 4 to
+//!    drop streams);
 //! 3. [`StreamPolicy::Sorted`]: a key per ray — the direction octant (3
 //!    bits), a Morton code of the origin quantised to 7 bits per axis in the
 //!    batch's bounds (21 bits) and of the direction quantised to 9 bits per
@@ -153,6 +157,56 @@ pub fn direction_spread(rays: &[Ray]) -> f32 {
     if runs == 0 { 0.0 } else { sum / runs as f32 }
 }
 
+/// Below this [`origin_spread`] a batch whose directions are spread (rays
+/// leaving a surface in all directions, as diffuse bounces of a primary
+/// set) is still traced as packets: its packets start in one subtree and
+/// part ways there, and the packet kernel's per-subtree lane masks make that
+/// pay. Measured (tests/packets.rs, 256 x 256 sets of a terrain and the
+/// bunny): diffuse batches 0.03-0.12, random 0.78-0.81; on the bunny at
+/// 1024 x 1024, as packets instead of single rays, diffuse +21% (fast) /
+/// +23% (watertight), random -13% / -14% (bvh8, 2 threads, CPU-seconds
+/// clock).
+pub const ORIGINS_CLOSE_BELOW: f32 = 0.2;
+
+/// How close the origins of consecutive rays lie: the median extent of
+/// runs of 8 consecutive origins, sampled on every fourth run, over the
+/// extent of all the batch's origins (summed over the axes; non-finite
+/// origins left out). 0 for a common origin, near 1 for origins scattered
+/// through the batch's box. The median, not the mean: a diffuse set's runs
+/// jump where the primary rays behind them left the mesh, and a batch's few
+/// such runs must not decide.
+pub fn origin_spread(rays: &[Ray]) -> f32 {
+    let mut all = Aabb::EMPTY;
+    for r in rays {
+        if r.org.is_finite() {
+            all = all.grow(r.org);
+        }
+    }
+    let e = all.extent();
+    let total = e.x + e.y + e.z;
+    if all.is_empty() || total <= 0.0 || !total.is_finite() {
+        return 0.0;
+    }
+    let mut ext = [0f32; BATCH / LANES / 4];
+    let mut runs = 0;
+    for run in rays.chunks(LANES).step_by(4).take(ext.len()) {
+        let mut b = Aabb::EMPTY;
+        for r in run.iter().filter(|r| r.org.is_finite()) {
+            b = b.grow(r.org);
+        }
+        if !b.is_empty() {
+            let e = b.extent();
+            ext[runs] = (e.x + e.y + e.z) / total;
+            runs += 1;
+        }
+    }
+    if runs == 0 {
+        return 0.0;
+    }
+    let ext = &mut ext[..runs];
+    *ext.select_nth_unstable_by(runs / 2, f32::total_cmp).1
+}
+
 /// Spread the bits of a 7-bit value to every third bit.
 #[inline]
 fn part1by2(x: u32) -> u64 {
@@ -273,7 +327,11 @@ pub fn trace_batch<A: Intersector, const ANY_HIT: bool, O>(
 ) {
     assert!(rays.len() <= BATCH && rays.len() == out.len());
     let policy = match policy {
-        StreamPolicy::Auto if coherent || direction_spread(rays) < COHERENT_BELOW => {
+        StreamPolicy::Auto
+            if coherent
+                || direction_spread(rays) < COHERENT_BELOW
+                || origin_spread(rays) < ORIGINS_CLOSE_BELOW =>
+        {
             StreamPolicy::Packets
         }
         StreamPolicy::Auto => StreamPolicy::Single,
