@@ -66,9 +66,14 @@ pub struct BenchArgs {
     pub no_packet_interval: bool,
     /// Also time a variant of the first accelerator, interleaved with the others (repeatable):
     /// comma-separated settings interval=on|off, single-below=N, stream=auto|sorted|packets|single,
-    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit.
+    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit, and
+    /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree).
     #[arg(long)]
     pub variant: Vec<String>,
+    /// Build every structure (and Embree's scene) this many times, interleaved round by
+    /// round, and report the median build time (and the medians of its parts).
+    #[arg(long, default_value_t = 1)]
+    pub build_passes: usize,
     /// One JSON object per line instead of tables.
     #[arg(long)]
     pub json: bool,
@@ -143,6 +148,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 "unknown set '{s}' (primary, shadow, diffuse, random)"
             )));
         }
+    }
+    if a.build_passes == 0 || a.build_passes > 1000 {
+        return Err(Error::invalid("--build-passes must be in 1..=1000"));
     }
     if a.passes == 0 || a.passes > 1000 {
         return Err(Error::invalid("--passes must be in 1..=1000"));
@@ -272,15 +280,68 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     "default"
                 },
             };
+            let mut eopts = Vec::new();
             for (&k, label) in kinds.iter().zip(&labels) {
-                let mut e = Engine::build(&spec.mesh, k, tri, &opts)?;
+                let o = variant_build_options(&opts, label)?;
+                let mut e = Engine::build(&spec.mesh, k, tri, &o)?;
                 if let Some(n) = a.single_below {
                     e.set_single_below(n);
                 }
                 e.stream_policy = a.stream_policy;
                 e.set_packet_interval(!a.no_packet_interval);
                 apply_variant(&mut e, label)?;
-                let bl = bench::build_line(&spec.name, &e, &opts, threads);
+                g.engines.push(e);
+                eopts.push(o);
+            }
+            #[cfg(embree)]
+            let eo = robust.map(|r| super::embree_options(a.embree_high, r, threads));
+            #[cfg(embree)]
+            let mut embree_secs = Vec::new();
+            #[cfg(embree)]
+            if let Some(eo) = eo {
+                let (scene, secs) =
+                    crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
+                g.embree = Some(scene?);
+                embree_secs.push(secs);
+            }
+            // Further builds, interleaved round by round; the first build's
+            // structures are the ones traced.
+            let mut times: Vec<Vec<(f64, f64)>> = g
+                .engines
+                .iter()
+                .map(|e| vec![(e.info.bvh2_secs, e.info.convert_secs)])
+                .collect();
+            for _ in 1..a.build_passes {
+                for ((&k, o), t) in kinds.iter().zip(&eopts).zip(&mut times) {
+                    let e = Engine::build(&spec.mesh, k, tri, o)?;
+                    t.push((e.info.bvh2_secs, e.info.convert_secs));
+                }
+                #[cfg(embree)]
+                if let Some(eo) = eo {
+                    let (scene, secs) =
+                        crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
+                    drop(scene?);
+                    embree_secs.push(secs);
+                }
+            }
+            for (e, t) in g.engines.iter_mut().zip(&times) {
+                let total: Vec<f64> = t.iter().map(|(b, c)| b + c).collect();
+                let part = |f: &dyn Fn(&(f64, f64)) -> f64| {
+                    crate::measure::Stats::of(&t.iter().map(f).collect::<Vec<_>>()).median
+                };
+                let (b2, conv) = (part(&|x| x.0), part(&|x| x.1));
+                let med = crate::measure::Stats::of(&total).median;
+                // The medians of the parts, scaled to sum to the median build.
+                let k = if b2 + conv > 0.0 {
+                    med / (b2 + conv)
+                } else {
+                    1.0
+                };
+                e.info.bvh2_secs = b2 * k;
+                e.info.convert_secs = conv * k;
+            }
+            for ((e, label), o) in g.engines.iter().zip(&labels).zip(&eopts) {
+                let bl = bench::build_line(&spec.name, e, o, threads);
                 emit(&bl);
                 builds.row(vec![
                     "strahl".into(),
@@ -299,14 +360,10 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     format!("{:.1}", bl.bytes_per_tri),
                     format!("{:.2}", bl.sah_cost),
                 ]);
-                g.engines.push(e);
             }
             #[cfg(embree)]
-            if let Some(robust) = robust {
-                let eo = super::embree_options(a.embree_high, robust, threads);
-                let (scene, secs) =
-                    crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
-                let scene = scene?;
+            if let (Some(eo), Some(scene)) = (eo, &g.embree) {
+                let secs = crate::measure::Stats::of(&embree_secs).median;
                 let bytes = scene.memory_bytes();
                 let bl = bench::BuildLine {
                     mesh: spec.name.clone(),
@@ -347,7 +404,6 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     format!("{:.1}", bl.build_ms),
                     format!("{:.2}", bl.build_ms / s_ms),
                 ]);
-                g.embree = Some(scene);
             }
             groups.push(g);
         }
@@ -538,8 +594,30 @@ fn bench_group(
 }
 
 /// Apply `--variant` settings to an engine.
+/// The build options of a `--variant`: `opts` with its `build=STEP`, if any.
+fn variant_build_options(
+    opts: &crate::accel::BuildOptions,
+    spec: &str,
+) -> Result<crate::accel::BuildOptions> {
+    let mut o = *opts;
+    for kv in spec.split(',') {
+        if let Some(step) = kv.strip_prefix("build=") {
+            o.steps = crate::accel::build::Steps::parse(step).ok_or_else(|| {
+                Error::invalid(format!(
+                    "--variant {spec}: unknown builder step '{step}' (legacy, merged, parallel, in-place, full)"
+                ))
+            })?;
+        }
+    }
+    Ok(o)
+}
+
 fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
+        if kv.starts_with("build=") {
+            // Applied to the build options before the build.
+            continue;
+        }
         let bad = || {
             Error::invalid(format!(
                 "--variant {spec}: cannot read '{kv}' (interval=on|off, single-below=N, stream=auto|sorted|packets|single, kernel={})",

@@ -85,7 +85,14 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
         mesh: mesh.to_string(),
         accel: e.accel.name().into(),
         triangle: e.tri().name().into(),
-        builder: opts.algorithm.name(),
+        builder: match opts.algorithm {
+            crate::accel::Algorithm::Binned(_)
+                if opts.steps != crate::accel::build::Steps::Full =>
+            {
+                format!("{} ({})", opts.algorithm.name(), opts.steps.name())
+            }
+            _ => opts.algorithm.name(),
+        },
         threads,
         triangles: e.mesh.len(),
         build_ms: e.info.build_secs() * 1e3,

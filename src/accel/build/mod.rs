@@ -18,6 +18,7 @@
 //! parallel with `rayon::join`.
 
 mod binned;
+mod refs;
 mod sweep;
 
 use super::bvh2::{Bvh2, Bvh2Node};
@@ -89,7 +90,50 @@ pub struct BuildOptions {
     /// a leaf of `n` costs `C_i ceil(n / block_size)`, in the split costs too,
     /// so the SAH packs leaves to fill blocks (as Embree's builders do).
     pub block_size: usize,
+    /// How much of the fast binned builder runs ([`Steps`]; default all of
+    /// it). Only the binned algorithm has steps; the tree is the same at
+    /// every step.
+    pub steps: Steps,
 }
+
+/// The binned builder's steps, cumulative: each one adds one change to the
+/// one before, so that each change's gain is measured on its own
+/// (`strahl bench MESH --variant build=STEP`). Every step builds the same
+/// tree (the same splits, leaves and primitive sets; the node and primitive
+/// order within it may differ), and the tree is the same on any thread
+/// count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Steps {
+    /// The first builder: 40-byte primitives, per node a bounds pass, one
+    /// binning pass per axis and a partition pass; parallel subtrees
+    /// grafted (copied) into their parents; the collapse to the wide BVH
+    /// sequential.
+    Legacy,
+    /// 32-byte primitive references; one binning pass for all three axes;
+    /// the partition pass computes both children's boxes and centroid
+    /// boxes.
+    Merged,
+    /// And binning and partition in parallel over blocks of
+    /// primitives in nodes of at least [`PARALLEL_BIN_MIN`] primitives.
+    Parallel,
+    /// And parallel subtrees written once into the final node array
+    /// (no grafting copies).
+    InPlace,
+    /// And the collapse to the wide BVH in parallel (all of it).
+    Full,
+}
+
+crate::named_enum!(Steps, "builder step", [
+    Legacy => "legacy",
+    Merged => "merged",
+    Parallel => "parallel",
+    InPlace => "in-place",
+    Full => "full",
+]);
+
+/// Nodes with at least this many primitives bin and partition in parallel
+/// (from [`Steps::Parallel`] on).
+pub const PARALLEL_BIN_MIN: usize = 4 * 1024;
 
 impl Default for BuildOptions {
     fn default() -> Self {
@@ -99,6 +143,7 @@ impl Default for BuildOptions {
             intersect_cost: 1.0,
             max_leaf: 8,
             block_size: 1,
+            steps: Steps::Full,
         }
     }
 }
@@ -176,6 +221,9 @@ pub fn prims_of_mesh(mesh: &TriangleMesh) -> Vec<BuildPrim> {
 /// Build a binary BVH over a triangle mesh.
 pub fn build_mesh(mesh: &TriangleMesh, opts: &BuildOptions) -> crate::Result<Bvh2> {
     opts.check()?;
+    if refs::applies(opts) {
+        return Ok(refs::build(refs::refs_of_mesh(mesh), opts));
+    }
     Ok(build(prims_of_mesh(mesh), opts))
 }
 
@@ -187,6 +235,9 @@ pub fn build(mut prims: Vec<BuildPrim>, opts: &BuildOptions) -> Bvh2 {
             nodes: vec![Bvh2Node::leaf(Aabb::EMPTY, 0, 0)],
             prim_ids: Vec::new(),
         };
+    }
+    if refs::applies(opts) {
+        return refs::build(refs::refs_of_prims(&prims), opts);
     }
     let nodes = match opts.algorithm {
         Algorithm::Sweep => {

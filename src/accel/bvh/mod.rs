@@ -51,15 +51,27 @@ pub struct Bvh<T: TriangleTest, const N: usize> {
 }
 
 impl<T: TriangleTest, const N: usize> Bvh<T, N> {
-    /// Collapse a binary BVH built over `mesh` into an `N`-wide one.
+    /// Collapse a binary BVH built over `mesh` into an `N`-wide one (the
+    /// leaf blocks packed in parallel).
     pub fn from_bvh2(bvh2: &super::Bvh2, mesh: &TriangleMesh) -> Self {
+        convert::collapse_par(bvh2, mesh)
+    }
+
+    /// The same collapse on one thread, a `Vec` per node and per block
+    /// (the first one, kept to measure [`Bvh::from_bvh2`] against; the
+    /// trees are equal).
+    pub fn from_bvh2_sequential(bvh2: &super::Bvh2, mesh: &TriangleMesh) -> Self {
         convert::collapse(bvh2, mesh)
     }
 
     /// Build a binary BVH with `opts`, then collapse it.
     pub fn build(mesh: &TriangleMesh, opts: &super::BuildOptions) -> crate::Result<Self> {
         let b2 = super::build::build_mesh(mesh, opts)?;
-        Ok(Self::from_bvh2(&b2, mesh))
+        Ok(if opts.steps >= super::build::Steps::Full {
+            Self::from_bvh2(&b2, mesh)
+        } else {
+            Self::from_bvh2_sequential(&b2, mesh)
+        })
     }
 
     /// Bytes of the node pool, not counting the leaf blocks.
