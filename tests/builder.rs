@@ -129,7 +129,7 @@ fn builds_are_the_same_on_one_and_two_threads() {
     }
 }
 
-fn collapse_and_trace<T: TriangleTest>(name: &str, mesh: &TriangleMesh) {
+fn collapse_and_trace<T: TriangleTest + std::fmt::Debug>(name: &str, mesh: &TriangleMesh) {
     let o = opts(Steps::Full, 32, 4);
     let b2 = build_mesh(mesh, &o).unwrap();
     let par = Bvh4::<T>::from_bvh2(&b2, mesh);

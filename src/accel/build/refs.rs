@@ -190,10 +190,26 @@ impl Bins {
             count: vec![0; 6 * n],
         }
     }
-    /// Empty the first set (the second is left empty by [`Bins::bin`]).
-    fn clear(&mut self) {
-        self.bounds[..3 * self.n].fill(EMPTY_BIN);
-        self.count[..3 * self.n].fill(0);
+    /// Empty the first set after binning `prims` with `origin` and
+    /// `scale` (the second is left empty by [`Bins::bin`]): the bins they
+    /// fell into when they are few, else all of them. Scratch bins are
+    /// kept empty between nodes this way, without a clear of every bin per
+    /// node.
+    fn reset(&mut self, prims: &[PrimRef], origin: Vec4, scale: Vec4) {
+        let n = self.n;
+        if prims.len() < n {
+            let last = Vec4::splat((n - 1) as f32);
+            let base = i32x4::from([0, n as i32, 2 * n as i32, 0]);
+            for p in prims {
+                for k in Self::index(p, origin, scale, last, base) {
+                    self.bounds[k] = EMPTY_BIN;
+                    self.count[k] = 0;
+                }
+            }
+        } else {
+            self.bounds[..3 * n].fill(EMPTY_BIN);
+            self.count[..3 * n].fill(0);
+        }
     }
     /// The bins of one reference on the three axes (of `n` each): the
     /// first builder's `((c - lo) * scale) as usize` clamped to the last
@@ -330,7 +346,7 @@ impl Ctx<'_> {
 
     /// The binned SAH choice: [`super::binned::choose`] over bins filled in
     /// one pass for all three axes.
-    fn choose(&self, prims: &[PrimRef], b: &Boxes, bins: &mut Bins) -> Split {
+    fn choose(&self, prims: &[PrimRef], b: &Boxes, scratch: &mut Bins) -> Split {
         let opts = self.opts;
         let nb = self.nbins;
         let n = prims.len();
@@ -372,9 +388,8 @@ impl Ctx<'_> {
                 .reduce(|| Bins::new(nb), Bins::merge);
             &filled
         } else {
-            bins.clear();
-            bins.bin(prims, o, s);
-            bins
+            scratch.bin(prims, o, s);
+            scratch
         };
         let leaf_cost = opts.intersect_cost * opts.blocks(n);
         let area = b.bounds.half_area();
@@ -433,6 +448,9 @@ impl Ctx<'_> {
                     best = Some((cost, axis, cb.min[axis] + i as f32 / scale[axis]));
                 }
             }
+        }
+        if !(self.par && n >= PARALLEL_BIN_MIN) {
+            scratch.reset(prims, o, s);
         }
         match best {
             Some((cost, _, _)) if cost >= leaf_cost && n <= opts.max_leaf => Split::Leaf,
@@ -567,12 +585,14 @@ fn split_tmp(tmp: &mut [PrimRef], mid: usize) -> (&mut [PrimRef], &mut [PrimRef]
 /// The first builder's in-place partition (the same swaps), by centroid
 /// `< pos` on `axis`, growing both children's boxes as it goes.
 fn partition_seq(prims: &mut [PrimRef], axis: usize, pos: f32) -> (usize, Boxes, Boxes) {
+    // `c[axis] < pos` without a lane picked at run time.
+    let (pv, bit) = (Vec4::splat(pos), 1u32 << axis);
     let (mut l, mut r) = (Acc::EMPTY, Acc::EMPTY);
     let mut i = 0;
     let mut j = prims.len();
     while i < j {
         let c = prims[i].centroid();
-        if c[axis] < pos {
+        if c.cmplt(pv).bitmask() & bit != 0 {
             l.add(&prims[i], c);
             i += 1;
         } else {
@@ -594,7 +614,8 @@ fn partition_par(
     axis: usize,
     pos: f32,
 ) -> (usize, Boxes, Boxes) {
-    let left = |p: &PrimRef| p.centroid()[axis] < pos;
+    let (pv, bit) = (Vec4::splat(pos), 1u32 << axis);
+    let left = |p: &PrimRef| p.centroid().cmplt(pv).bitmask() & bit != 0;
     let counts: Vec<usize> = prims
         .par_chunks(BLOCK)
         .zip(tmp.par_chunks_mut(BLOCK))
@@ -622,7 +643,7 @@ fn partition_par(
             let (mut li, mut ri) = (0, 0);
             for p in s {
                 let c = p.centroid();
-                if c[axis] < pos {
+                if c.cmplt(pv).bitmask() & bit != 0 {
                     la.add(p, c);
                     ld[li] = *p;
                     li += 1;
