@@ -16,6 +16,46 @@
 //! made when the split costs at least as much as the leaf and `n <= max_leaf`;
 //! nodes above `max_leaf` are always split. The top levels are built in
 //! parallel with `rayon::join`.
+//!
+//! ## The fast binned builder
+//!
+//! `Binned` builds with `refs.rs` (Embree's way of building, after its
+//! `heuristic_binning_array_aligned.h` and `bvh_builder_sah.h`):
+//! 32-byte primitive references; per node one binning pass for all three
+//! axes (two bin sets for alternate references, so that neighbours in the
+//! same bin do not wait on each other's stores) and one partition pass that
+//! also computes both children's boxes and centroid boxes; binning and a
+//! stable partition in parallel over blocks of 1024 references in nodes of
+//! at least [`PARALLEL_BIN_MIN`]; the parallel top of the tree kept as
+//! parts and every node written once into the final array; the collapse to
+//! the wide BVH in parallel ([`crate::accel::bvh::Bvh::from_bvh2`]: the
+//! wide nodes in one pass, the leaf blocks packed in parallel into their
+//! places). It builds the first builder's tree to the bit (the same splits
+//! and leaves; only the order of the primitives inside a leaf differs), so
+//! SAH cost and answers are unchanged; tests/builder.rs checks every step
+//! against it, on one and two threads. The steps ([`Steps`]) switch each
+//! change on in turn, to measure each one (`strahl bench MESH --variant
+//! build=legacy --variant build=merged ... --build-passes 7`).
+//!
+//! Measured on the way (2 threads, `Intel(R) Xeon(R) Processor` with
+//! AVX-512, load average 4-5 from other builds on the machine, so the
+//! figures are rough; the README has the final table):
+//! - **The id in a reference's fourth lane as plain bits**: 4x *slower*
+//!   than the first builder on the dragon. Ids below 2^23 are subnormal
+//!   floats, and the fourth lanes go through the boxes' arithmetic
+//!   (min/max, the area products past `truncate`), each a microcode
+//!   assist. Fixed by flipping bit 30 (`PrimRef` in `refs.rs`).
+//! - **`opts.blocks` per SAH candidate**: a 64-bit division per side per
+//!   candidate, the largest cost of the first builder's sweep; a shift for
+//!   power-of-two block sizes (the same values).
+//! - **Candidates after an empty bin** cut the same sets as the one before
+//!   (which wins the tie), so the sweep skips them: the same choice, and
+//!   small nodes (most of them) sweep few bins.
+//! - **Clearing every bin per node** (3 x 32 bins of 36 bytes): scratch
+//!   bins are now emptied where the node's references fell.
+//! - Dead end: none of the four steps was reverted; the parallel binning
+//!   and partition (`parallel`) measured within the noise of `merged` on
+//!   two threads (only the root's levels run with a thread idle).
 
 mod binned;
 mod refs;

@@ -30,8 +30,13 @@ use wide::{f32x4, i32x4};
 const BLOCK: usize = 1024;
 
 /// Subtrees with at least this many primitives are built on two rayon
-/// tasks (the first builder's threshold).
+/// tasks in the grafting steps (the first builder's threshold).
 const SPAWN_MIN: usize = super::PARALLEL_MIN;
+
+/// The same from [`Steps::InPlace`] on, where a task costs no copies: more
+/// and smaller tasks balance two threads better (below
+/// [`PARALLEL_BIN_MIN`], so that a task bins on its own thread).
+const SPAWN_MIN_IN_PLACE: usize = 2 * 1024;
 
 /// Whether the fast builder builds for `opts`.
 pub(crate) fn applies(opts: &BuildOptions) -> bool {
@@ -544,7 +549,7 @@ impl Ctx<'_> {
     }
 
     /// [`Steps::InPlace`]: the parallel top of the tree as [`Part`]s, the
-    /// subtrees below [`SPAWN_MIN`] as chunks, each written once into the
+    /// subtrees below [`SPAWN_MIN_IN_PLACE`] as chunks, each written once into the
     /// final array by [`flatten`].
     fn top(
         &self,
@@ -555,7 +560,7 @@ impl Ctx<'_> {
         depth: usize,
     ) -> Part {
         let n = prims.len();
-        if n < SPAWN_MIN {
+        if n < SPAWN_MIN_IN_PLACE {
             return Part::Chunk(self.chunk(prims, b, offset, depth));
         }
         let mut bins = Bins::new(self.nbins);
