@@ -22,9 +22,7 @@ use strahl::trace::driver::with_threads;
 /// triangle copied 12,000 times (every centroid the same: the index-median
 /// splits, in parallel tasks), and a small icosphere (sequential only).
 fn meshes() -> Vec<(&'static str, TriangleMesh)> {
-    let mut copies = TriangleMesh::default();
-    copies.positions = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
-    copies.indices = vec![[0, 1, 2]; 12_000];
+    let copies = TriangleMesh::new(vec![Vec3::ZERO, Vec3::X, Vec3::Y], vec![[0, 1, 2]; 12_000]);
     vec![
         ("soup", procedural::triangle_soup(24_000, 3)),
         ("terrain", procedural::terrain(90, 5)),
