@@ -53,9 +53,13 @@
 //!   small nodes (most of them) sweep few bins.
 //! - **Clearing every bin per node** (3 x 32 bins of 36 bytes): scratch
 //!   bins are now emptied where the node's references fell.
-//! - Dead end: none of the four steps was reverted; the parallel binning
-//!   and partition (`parallel`) measured within the noise of `merged` on
-//!   two threads (only the root's levels run with a thread idle).
+//! - Dead end, not yet reverted: the parallel binning and partition
+//!   (`parallel` against `merged`) measured even on the bunny and the
+//!   dragon and 12-13 % slower on the crown (load average about 2): with
+//!   two threads only the root's level runs with a thread idle, and the
+//!   stable partition's scratch copy and second pass cost more than that.
+//!   The in-place subtrees and the parallel collapse measured within the
+//!   noise.
 
 mod binned;
 mod refs;
