@@ -24,9 +24,10 @@
 //! 32-byte primitive references; per node one binning pass for all three
 //! axes (two bin sets for alternate references, so that neighbours in the
 //! same bin do not wait on each other's stores) and one partition pass that
-//! also computes both children's boxes and centroid boxes; binning and a
-//! stable partition in parallel over blocks of 1024 references in nodes of
-//! at least [`PARALLEL_BIN_MIN`]; the parallel top of the tree kept as
+//! also computes both children's boxes and centroid boxes; (as the
+//! `parallel` step only, see below) binning and a stable partition in
+//! parallel over blocks of 1024 references in nodes of at least
+//! [`PARALLEL_BIN_MIN`]; the parallel top of the tree kept as
 //! parts and every node written once into the final array; the collapse to
 //! the wide BVH in parallel ([`crate::accel::bvh::Bvh::from_bvh2`]: the
 //! wide nodes in one pass, the leaf blocks packed in parallel into their
@@ -53,7 +54,8 @@
 //!   small nodes (most of them) sweep few bins.
 //! - **Clearing every bin per node** (3 x 32 bins of 36 bytes): scratch
 //!   bins are now emptied where the node's references fell.
-//! - Dead end, not yet reverted: the parallel binning and partition
+//! - Dead end, reverted from the default (kept as the `parallel` step
+//!   only): the parallel binning and partition
 //!   (`parallel` against `merged`) measured even on the bunny and the
 //!   dragon and 12-13 % slower on the crown (load average about 2): with
 //!   two threads only the root's level runs with a thread idle, and the
@@ -159,9 +161,11 @@ pub enum Steps {
     Merged,
     /// And binning and partition in parallel over blocks of
     /// primitives in nodes of at least [`PARALLEL_BIN_MIN`] primitives.
+    /// Measured not to pay on two threads, so the later steps leave it
+    /// out again: they are `merged` and their own change.
     Parallel,
     /// And parallel subtrees written once into the final node array
-    /// (no grafting copies).
+    /// (no grafting copies); without the parallel binning and partition.
     InPlace,
     /// And the collapse to the wide BVH in parallel (all of it).
     Full,

@@ -785,7 +785,7 @@ pub(crate) fn build(mut refs: Vec<PrimRef>, opts: &BuildOptions) -> Bvh2 {
     let ctx = Ctx {
         opts,
         nbins,
-        par: opts.steps >= Steps::Parallel,
+        par: opts.steps == Steps::Parallel,
     };
     let n = refs.len();
     let b = boxes_of(&refs, ctx.par);
