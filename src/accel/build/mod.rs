@@ -16,8 +16,55 @@
 //! made when the split costs at least as much as the leaf and `n <= max_leaf`;
 //! nodes above `max_leaf` are always split. The top levels are built in
 //! parallel with `rayon::join`.
+//!
+//! ## The fast binned builder
+//!
+//! `Binned` builds with `refs.rs` (Embree's way of building, after its
+//! `heuristic_binning_array_aligned.h` and `bvh_builder_sah.h`):
+//! 32-byte primitive references; per node one binning pass for all three
+//! axes (two bin sets for alternate references, so that neighbours in the
+//! same bin do not wait on each other's stores) and one partition pass that
+//! also computes both children's boxes and centroid boxes; (as the
+//! `parallel` step only, see below) binning and a stable partition in
+//! parallel over blocks of 1024 references in nodes of at least
+//! [`PARALLEL_BIN_MIN`]; the parallel top of the tree kept as
+//! parts and every node written once into the final array; the collapse to
+//! the wide BVH in parallel ([`crate::accel::bvh::Bvh::from_bvh2`]: the
+//! wide nodes in one pass, the leaf blocks packed in parallel into their
+//! places). It builds the first builder's tree to the bit (the same splits
+//! and leaves; only the order of the primitives inside a leaf differs), so
+//! SAH cost and answers are unchanged; tests/builder.rs checks every step
+//! against it, on one and two threads. The steps ([`Steps`]) switch each
+//! change on in turn, to measure each one (`strahl bench MESH --variant
+//! build=legacy --variant build=merged ... --build-passes 7`).
+//!
+//! Measured on the way (2 threads, `Intel(R) Xeon(R) Processor` with
+//! AVX-512, load average 4-5 from other builds on the machine, so the
+//! figures are rough; the README has the final table):
+//! - **The id in a reference's fourth lane as plain bits**: 4x *slower*
+//!   than the first builder on the dragon. Ids below 2^23 are subnormal
+//!   floats, and the fourth lanes go through the boxes' arithmetic
+//!   (min/max, the area products past `truncate`), each a microcode
+//!   assist. Fixed by flipping bit 30 (`PrimRef` in `refs.rs`).
+//! - **`opts.blocks` per SAH candidate**: a 64-bit division per side per
+//!   candidate, the largest cost of the first builder's sweep; a shift for
+//!   power-of-two block sizes (the same values).
+//! - **Candidates after an empty bin** cut the same sets as the one before
+//!   (which wins the tie), so the sweep skips them: the same choice, and
+//!   small nodes (most of them) sweep few bins.
+//! - **Clearing every bin per node** (3 x 32 bins of 36 bytes): scratch
+//!   bins are now emptied where the node's references fell.
+//! - Dead end, reverted from the default (kept as the `parallel` step
+//!   only): the parallel binning and partition
+//!   (`parallel` against `merged`) measured even on the bunny and the
+//!   dragon and 12-13 % slower on the crown (load average about 2): with
+//!   two threads only the root's level runs with a thread idle, and the
+//!   stable partition's scratch copy and second pass cost more than that.
+//!   The in-place subtrees and the parallel collapse measured within the
+//!   noise.
 
 mod binned;
+mod refs;
 mod sweep;
 
 use super::bvh2::{Bvh2, Bvh2Node};
@@ -89,7 +136,52 @@ pub struct BuildOptions {
     /// a leaf of `n` costs `C_i ceil(n / block_size)`, in the split costs too,
     /// so the SAH packs leaves to fill blocks (as Embree's builders do).
     pub block_size: usize,
+    /// How much of the fast binned builder runs ([`Steps`]; default all of
+    /// it). Only the binned algorithm has steps; the tree is the same at
+    /// every step.
+    pub steps: Steps,
 }
+
+/// The binned builder's steps, cumulative: each one adds one change to the
+/// one before, so that each change's gain is measured on its own
+/// (`strahl bench MESH --variant build=STEP`). Every step builds the same
+/// tree (the same splits, leaves and primitive sets; the node and primitive
+/// order within it may differ), and the tree is the same on any thread
+/// count.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Steps {
+    /// The first builder: 40-byte primitives, per node a bounds pass, one
+    /// binning pass per axis and a partition pass; parallel subtrees
+    /// grafted (copied) into their parents; the collapse to the wide BVH
+    /// sequential.
+    Legacy,
+    /// 32-byte primitive references; one binning pass for all three axes;
+    /// the partition pass computes both children's boxes and centroid
+    /// boxes.
+    Merged,
+    /// And binning and partition in parallel over blocks of
+    /// primitives in nodes of at least [`PARALLEL_BIN_MIN`] primitives.
+    /// Measured not to pay on two threads, so the later steps leave it
+    /// out again: they are `merged` and their own change.
+    Parallel,
+    /// And parallel subtrees written once into the final node array
+    /// (no grafting copies); without the parallel binning and partition.
+    InPlace,
+    /// And the collapse to the wide BVH in parallel (all of it).
+    Full,
+}
+
+crate::named_enum!(Steps, "builder step", [
+    Legacy => "legacy",
+    Merged => "merged",
+    Parallel => "parallel",
+    InPlace => "in-place",
+    Full => "full",
+]);
+
+/// Nodes with at least this many primitives bin and partition in parallel
+/// (from [`Steps::Parallel`] on).
+pub const PARALLEL_BIN_MIN: usize = 4 * 1024;
 
 impl Default for BuildOptions {
     fn default() -> Self {
@@ -99,6 +191,7 @@ impl Default for BuildOptions {
             intersect_cost: 1.0,
             max_leaf: 8,
             block_size: 1,
+            steps: Steps::Full,
         }
     }
 }
@@ -176,6 +269,9 @@ pub fn prims_of_mesh(mesh: &TriangleMesh) -> Vec<BuildPrim> {
 /// Build a binary BVH over a triangle mesh.
 pub fn build_mesh(mesh: &TriangleMesh, opts: &BuildOptions) -> crate::Result<Bvh2> {
     opts.check()?;
+    if refs::applies(opts) {
+        return Ok(refs::build(refs::refs_of_mesh(mesh), opts));
+    }
     Ok(build(prims_of_mesh(mesh), opts))
 }
 
@@ -187,6 +283,9 @@ pub fn build(mut prims: Vec<BuildPrim>, opts: &BuildOptions) -> Bvh2 {
             nodes: vec![Bvh2Node::leaf(Aabb::EMPTY, 0, 0)],
             prim_ids: Vec::new(),
         };
+    }
+    if refs::applies(opts) {
+        return refs::build(refs::refs_of_prims(&prims), opts);
     }
     let nodes = match opts.algorithm {
         Algorithm::Sweep => {
