@@ -45,6 +45,13 @@ pub trait Intersector: Sync {
         }
     }
 
+    /// Whether [`Intersector::trace_group`] traces a group as one large
+    /// packet (the packet drivers then hand it groups; otherwise one packet
+    /// at a time, which measured faster than going through the group call).
+    fn traces_groups(&self) -> bool {
+        false
+    }
+
     /// A group of [`GROUP`] packets traced together (a large packet: the
     /// packets share one traversal where the structure has such a kernel):
     /// `hits[g][l]` as [`Intersector::trace8`] gives for packet `g`. The

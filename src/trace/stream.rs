@@ -419,9 +419,21 @@ pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
 ) {
     assert_eq!(rays.len(), out.len());
     const G: usize = super::GROUP * LANES;
+    let groups = accel.traces_groups();
     out.par_chunks_mut(super::driver::CHUNK)
         .zip(rays.par_chunks(super::driver::CHUNK))
         .for_each(|(o, r)| {
+            if !groups {
+                for (oc, rc) in o.chunks_mut(LANES).zip(r.chunks(LANES)) {
+                    let p = Packet8::new(rc);
+                    let mut h = [Hit::MISS; LANES];
+                    accel.trace8::<ANY_HIT>(&p, &mut h);
+                    for (x, y) in oc.iter_mut().zip(&h) {
+                        *x = conv(y);
+                    }
+                }
+                return;
+            }
             for (og, rg) in o.chunks_mut(G).zip(r.chunks(G)) {
                 let ps: [Packet8; super::GROUP] = std::array::from_fn(|g| {
                     Packet8::new(
@@ -450,9 +462,21 @@ pub fn trace_packets_soa<A: Intersector, const ANY_HIT: bool, O: Send>(
     assert_eq!(rays.len(), out.len());
     const G: usize = super::GROUP * LANES;
     let per_task = super::driver::CHUNK / LANES;
+    let groups = accel.traces_groups();
     out.par_chunks_mut(super::driver::CHUNK)
         .enumerate()
         .for_each(|(task, o)| {
+            if !groups {
+                for (j, oc) in o.chunks_mut(LANES).enumerate() {
+                    let p = rays.packet(task * per_task + j);
+                    let mut h = [Hit::MISS; LANES];
+                    accel.trace8::<ANY_HIT>(&p, &mut h);
+                    for (x, y) in oc.iter_mut().zip(&h) {
+                        *x = conv(y);
+                    }
+                }
+                return;
+            }
             for (j, og) in o.chunks_mut(G).enumerate() {
                 let k0 = task * per_task + j * super::GROUP;
                 let ps: [Packet8; super::GROUP] = std::array::from_fn(|g| {

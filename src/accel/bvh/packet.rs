@@ -71,6 +71,20 @@
 //!   of pixels; on the dragon its packets part ways within a few levels and
 //!   the leaf tests of every packet that reaches a leaf cost more than the
 //!   node tests saved.
+//! - Dead end, removed: the fast test's packet form returning before its
+//!   division when no lane is inside the triangle: shadow -14% to -20%
+//!   (wall clock, quiet machine, against the previous build in alternated
+//!   runs), as the block form's early exit before it (`kernel=leaf-exit`).
+//!   The watertight form keeps its exit (its plane and barycentric work
+//!   after the edge tests is larger).
+//! - The packet drivers hand a structure groups of packets only where it
+//!   traces them as one ([`crate::trace::Intersector::traces_groups`]):
+//!   building four packets per call and going through the group entry cost
+//!   the fast packets 10% on primary and shadow rays.
+//! - Against the previous build (a59f0e2), alternated runs on a quiet
+//!   machine (load 1.2-1.5), bunny, bvh8, packet mode, wall clock: fast
+//!   primary +5% to +12%, shadow -1% to -4%; watertight primary +36% to
+//!   +44%, shadow +15% to +21%, diffuse +38% to +64%.
 //! - Dead end, removed: visiting every child the interval bound accepts
 //!   without the per-lane test (a frustum-only traversal): primary +5% /
 //!   0%, shadow -53% / -45% (shadow rays' origins spread, so their

@@ -251,6 +251,10 @@ where
         self.trace8::<ANY_HIT>(p, hits, self.single_below);
     }
 
+    fn traces_groups(&self) -> bool {
+        self.kernelp == super::KernelP::Group
+    }
+
     #[inline]
     fn trace_group<const ANY_HIT: bool>(
         &self,

@@ -175,10 +175,6 @@ impl TriangleTest for Fast {
         let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & sum.simd_le(den);
         let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & sum.simd_ge(den);
         let inside = ((pos | neg) & den.is_finite()).to_bitmask() & active;
-        if inside == 0 {
-            // no lane inside: no division at all
-            return (0, zero, zero, zero);
-        }
         let t = dot3(s(&b.n), c) / den;
         let ok = t.simd_ge(p.tmin) & t.simd_le(tmax) & t.is_finite();
         let mask = ok.to_bitmask() & inside;
