@@ -89,11 +89,13 @@ fn commit() {
         if dirty { "+dirty" } else { "" }
     );
     // HEAD itself, the branch it names (loose or packed), and the sources
-    // (a change there may make the tree dirty).
+    // (a change there may make the tree dirty). Not the index: `git status`
+    // rewrites it (the tests run git), and every rewrite reran this script
+    // and recompiled the crate (measured in CI: 106 s before the card
+    // render).
     let mut watch: Vec<PathBuf> = Vec::new();
     if let Some(d) = git(&["rev-parse", "--absolute-git-dir"]) {
         watch.push(Path::new(&d).join("HEAD"));
-        watch.push(Path::new(&d).join("index"));
     }
     if let (Some(common), Some(r)) = (
         git(&["rev-parse", "--path-format=absolute", "--git-common-dir"]),
