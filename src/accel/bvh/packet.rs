@@ -167,6 +167,51 @@ const FRESH_SETUP: u8 = 4;
 const GLOBAL_MASK: u8 = 5;
 const SUBTREE_MASK: u8 = 6;
 
+/// Per-axis bounds over a packet's (or a group's) lanes: origins low and
+/// high, inverse directions low and high.
+type Bounds = ([f32; 3], [f32; 3], [f32; 3], [f32; 3]);
+
+/// The whole-packet early-out of a node: interval arithmetic over the lanes'
+/// origins and inverse directions bounds every lane's entry distance from
+/// below and exit distance from above (rounding is monotone, so the bounds
+/// hold in f32 too), for all N children at once. The children that some
+/// lane may hit, and each child's entry bound (the ordering key).
+#[inline(always)]
+fn interval_test<const N: usize>(
+    node: &super::BvhNode<N>,
+    near: [usize; 3],
+    far: [usize; 3],
+    (o_lo, o_hi, i_lo, i_hi): Bounds,
+    tmin_lo: f32,
+    reach: f32,
+) -> (u32, [f32; 8])
+where
+    W<N>: Width,
+{
+    type V<const N: usize> = <W<N> as Width>::V;
+    let mut tn4 = V::<N>::splat(tmin_lo);
+    let mut tf4 = V::<N>::splat(reach);
+    for a in 0..3 {
+        let (il, ih) = (V::<N>::splat(i_lo[a]), V::<N>::splat(i_hi[a]));
+        let (ol, oh) = (V::<N>::splat(o_lo[a]), V::<N>::splat(o_hi[a]));
+        let n = V::<N>::load(&node.b[near[a]]);
+        let f = V::<N>::load(&node.b[far[a]]);
+        let (d0, d1) = (n - oh, n - ol);
+        let nlo = (d0 * il)
+            .fast_min(d0 * ih)
+            .fast_min((d1 * il).fast_min(d1 * ih));
+        let (e0, e1) = (f - oh, f - ol);
+        let fhi = (e0 * il)
+            .fast_max(e0 * ih)
+            .fast_max((e1 * il).fast_max(e1 * ih));
+        tn4 = tn4.fast_max(nlo);
+        tf4 = tf4.fast_min(fhi.fast_max(fhi * V::<N>::splat(IZE_FAR)));
+    }
+    let mut key = [0f32; 8];
+    tn4.store(&mut key);
+    (tn4.le_bits(tf4), key)
+}
+
 /// The closest (or, for any-hit, the first) hit of each lane as SoA state.
 struct Best8 {
     /// The end of each lane's interval: its hit's `t` once it has one.
@@ -312,7 +357,6 @@ where
         octant: u8,
         hits: &mut [[Hit; LANES]; G],
     ) {
-        type V<const N: usize> = <W<N> as Width>::V;
         let oct = [0, 1, 2].map(|a| ((octant >> a) & 1) as usize);
         let near = [0, 1, 2].map(|a| a + 3 * oct[a]);
         let far = [0, 1, 2].map(|a| a + 3 * (1 - oct[a]));
@@ -348,6 +392,7 @@ where
         let o_hi = [0, 1, 2].map(|a| bound(a, true, false));
         let i_lo = [0, 1, 2].map(|a| bound(a, false, true));
         let i_hi = [0, 1, 2].map(|a| bound(a, false, false));
+        let bounds = (o_lo, o_hi, i_lo, i_hi);
         let tmin_lo = fold(&|p, v| hmin(v.select(p.tmin, inf)), f32::INFINITY, f32::min);
         let reach_from = |best: &[Best8; G], active_v: &[f32x8; G], first: usize| {
             (first..G).fold(f32::NEG_INFINITY, |m, g| {
@@ -378,27 +423,7 @@ where
             while cur.is_inner() {
                 let node = &self.nodes[cur.index()];
                 let first = pmask.trailing_zeros() as usize;
-                let mut tn4 = V::<N>::splat(tmin_lo);
-                let mut tf4 = V::<N>::splat(reach);
-                for a in 0..3 {
-                    let (il, ih) = (V::<N>::splat(i_lo[a]), V::<N>::splat(i_hi[a]));
-                    let (ol, oh) = (V::<N>::splat(o_lo[a]), V::<N>::splat(o_hi[a]));
-                    let n = V::<N>::load(&node.b[near[a]]);
-                    let f = V::<N>::load(&node.b[far[a]]);
-                    let (d0, d1) = (n - oh, n - ol);
-                    let nlo = (d0 * il)
-                        .fast_min(d0 * ih)
-                        .fast_min((d1 * il).fast_min(d1 * ih));
-                    let (e0, e1) = (f - oh, f - ol);
-                    let fhi = (e0 * il)
-                        .fast_max(e0 * ih)
-                        .fast_max((e1 * il).fast_max(e1 * ih));
-                    tn4 = tn4.fast_max(nlo);
-                    tf4 = tf4.fast_min(fhi.fast_max(fhi * V::<N>::splat(IZE_FAR)));
-                }
-                let mut cand = tn4.le_bits(tf4);
-                let mut key = [0f32; 8];
-                tn4.store(&mut key);
+                let (mut cand, key) = interval_test(node, near, far, bounds, tmin_lo, reach);
                 let mut kids = [(NodeRef::EMPTY, f32::INFINITY, 0u32); N];
                 let mut k = 0;
                 while cand != 0 {
@@ -622,6 +647,7 @@ where
         let o_hi = [0, 1, 2].map(|a| hi(p.org[a]));
         let i_lo = [0, 1, 2].map(|a| lo(p.inv[a]));
         let i_hi = [0, 1, 2].map(|a| hi(p.inv[a]));
+        let bounds = (o_lo, o_hi, i_lo, i_hi);
         let interval = !MIXED
             && self.packet_interval
             && (0..3).all(|a| i_lo[a].is_finite() && i_hi[a].is_finite());
@@ -650,30 +676,10 @@ where
                 let mut cand = (1u32 << N) - 1;
                 let mut key = [0f32; 8];
                 if interval {
-                    type V<const N: usize> = <W<N> as Width>::V;
-                    let mut tn4 = V::<N>::splat(tmin_lo);
-                    let mut tf4 = V::<N>::splat(reach);
-                    for a in 0..3 {
-                        let (il, ih) = (V::<N>::splat(i_lo[a]), V::<N>::splat(i_hi[a]));
-                        let (ol, oh) = (V::<N>::splat(o_lo[a]), V::<N>::splat(o_hi[a]));
-                        let n = V::<N>::load(&node.b[near[a]]);
-                        let f = V::<N>::load(&node.b[far[a]]);
-                        let (d0, d1) = (n - oh, n - ol);
-                        let nlo = (d0 * il)
-                            .fast_min(d0 * ih)
-                            .fast_min((d1 * il).fast_min(d1 * ih));
-                        let (e0, e1) = (f - oh, f - ol);
-                        let fhi = (e0 * il)
-                            .fast_max(e0 * ih)
-                            .fast_max((e1 * il).fast_max(e1 * ih));
-                        tn4 = tn4.fast_max(nlo);
-                        tf4 = tf4.fast_min(fhi.fast_max(fhi * V::<N>::splat(IZE_FAR)));
-                    }
-                    cand = tn4.le_bits(tf4);
+                    (cand, key) = interval_test(node, near, far, bounds, tmin_lo, reach);
                     if cand == 0 {
                         break;
                     }
-                    tn4.store(&mut key);
                 }
                 while cand != 0 {
                     let c = cand.trailing_zeros() as usize;
