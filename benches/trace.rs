@@ -217,6 +217,16 @@ fn trace(c: &mut Criterion) {
                 |b| {
                     b.iter(|| {
                         arena.reset();
+                        let f = stream::KeyFrame::new(black_box(batch));
+                        black_box(stream::sort_keys32(&arena, batch, &f).len());
+                    })
+                },
+            );
+            g.bench_function(
+                BenchmarkId::new(format!("{set_name}/keys64+radix"), &scene.spec.name),
+                |b| {
+                    b.iter(|| {
+                        arena.reset();
                         black_box(stream::sort_batch(&arena, black_box(batch)).len());
                     })
                 },

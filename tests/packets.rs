@@ -126,6 +126,7 @@ where
     for policy in [
         StreamPolicy::Auto,
         StreamPolicy::Sorted,
+        StreamPolicy::Sorted64,
         StreamPolicy::Packets,
         StreamPolicy::Single,
     ] {

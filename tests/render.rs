@@ -209,6 +209,7 @@ fn every_stream_policy_renders_the_same_image() {
     for policy in [
         StreamPolicy::Auto,
         StreamPolicy::Sorted,
+        StreamPolicy::Sorted64,
         StreamPolicy::Single,
     ] {
         let b = render_film(&scene, &RenderOptions { policy, ..opts });

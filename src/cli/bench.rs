@@ -64,10 +64,16 @@ pub struct BenchArgs {
     /// Packet kernel: turn off the whole-packet interval early-out (to measure it).
     #[arg(long)]
     pub no_packet_interval: bool,
+    /// Shuffle each set's rays (a fixed permutation, the same for every
+    /// engine) before tracing: the rays of a set without the coherence of
+    /// their order, as secondary rays gathered from many tiles arrive
+    /// (where sorting a wavefront pays, see `--variant stream=sorted`).
+    #[arg(long)]
+    pub shuffle: bool,
     /// Also time a variant of the first accelerator, interleaved with the others (repeatable):
     /// comma-separated settings interval=on|off, single-below=N, soa=on|off (packet mode: rays
     /// in SoA form made untimed, or transposed in the timed region), stream=auto|sorted|packets|single,
-    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit,
+    /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit|prefetch-one|prefetch-multi,
     /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask|group,
     /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree).
     #[arg(long)]
@@ -449,6 +455,10 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 }
             }
         };
+        let mut sets = sets;
+        if a.shuffle {
+            sets.shuffle(0x5eed);
+        }
         let mut summaries = Vec::new();
         for g in &groups {
             summaries.push(bench_group(&a, &spec, g, &sets, threads, &emit)?);

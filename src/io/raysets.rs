@@ -330,6 +330,23 @@ pub struct StandardSets {
 }
 
 impl StandardSets {
+    /// Shuffle every set's rays by a permutation drawn from `seed`
+    /// (Fisher-Yates): the same rays without the coherence of their order.
+    pub fn shuffle(&mut self, seed: u64) {
+        let mut rng = crate::math::rng::SplitMix64::new(seed);
+        for set in [
+            &mut self.primary,
+            &mut self.shadow,
+            &mut self.diffuse,
+            &mut self.random,
+        ] {
+            for i in (1..set.rays.len()).rev() {
+                let j = rng.below(i as u64 + 1) as usize;
+                set.rays.swap(i, j);
+            }
+        }
+    }
+
     /// `(name, set)` in the order of [`SET_NAMES`].
     pub fn iter(&self) -> impl Iterator<Item = (&'static str, &RaySet)> {
         SET_NAMES

@@ -14,20 +14,46 @@
 //!    single rays); the rest ray by ray (packets do not pay for rays
 //!    incoherent in origin and direction — the lesson that led Embree 4 to
 //!    drop streams);
-//! 3. [`StreamPolicy::Sorted`]: a key per ray — the direction octant (3
-//!    bits), a Morton code of the origin quantised to 7 bits per axis in the
-//!    batch's bounds (21 bits) and of the direction quantised to 9 bits per
-//!    axis (27 bits), the ray's index in the low 12 bits — radix-sorted, the
-//!    rays gathered into a [`Wavefront`] (SoA) in the arena and cut into
-//!    packets of 8 rays of one octant;
-//! 4. the answers scattered back to the caller's order.
+//! 3. [`StreamPolicy::Sorted`]: the cheap sort ([`sort_keys32`]): a 32-bit
+//!    key per ray computed 8 rays at a time — the direction octant (3 bits),
+//!    a 15-bit Morton code of the coordinates that vary within the batch
+//!    (origin and octahedral direction, each quantised in the batch's
+//!    bounds, [`KeyFrame`]; a common origin gives all the bits to the
+//!    direction), the ray's index in the low 12 bits — two 9-bit LSD radix
+//!    passes, and the sorted keys are the permutation: packets of up to 8
+//!    rays of one octant are gathered through it, the answers scattered
+//!    back through it (no SoA copy of the batch). The first sort
+//!    ([`StreamPolicy::Sorted64`]: 64-bit keys, up to 7 passes, a SoA
+//!    [`Wavefront`] gathered and scattered) stays to measure against.
+//! 4. the answers in the caller's order.
 //!
-//! Measured on the bunny (README): sorting makes the packets of a primary
-//! set about 10% faster to trace, but the key and the radix sort cost more
-//! than that (about a third of the sorted stream's time), and sorted diffuse
-//! or random rays are still too incoherent for packets; so `Auto` does not
-//! sort. Sorting pays where the input order is not coherent but the rays are
-//! (a shuffled primary set, secondary rays gathered from many tiles).
+//! **Where sorting pays: nowhere measured yet, so `Auto` does not sort.**
+//! Bunny, bvh8, fast test, 1024² sets, 2 threads, CPU-seconds clock (load
+//! 4.2-5.3 from two other builds; Mrays per CPU-second, 5 interleaved
+//! passes; `strahl bench MESH --mode stream --clock cpu --variant
+//! stream=sorted ...`, `--shuffle` for the shuffled sets):
+//!
+//! | set | packets in order | single | sorted (32-bit) | sorted-64 |
+//! |---|---:|---:|---:|---:|
+//! | primary | 27.2 | 12.1 | 14.7 | 11.2 |
+//! | shadow | 14.5 | 7.0 | 10.7 | 8.3 |
+//! | diffuse | 7.5 | 5.9 | 4.0 | 4.8 |
+//! | random | 4.5 | 4.9 | 2.2 | 2.3 |
+//! | primary, shuffled | 5.1 | 7.0 | 5.4 | 4.5 |
+//! | shadow, shuffled | 1.8 | 4.8 | 3.4 | 3.8 |
+//! | diffuse, shuffled | 4.1 | 4.7 | 2.0 | 2.4 |
+//!
+//! The cheap sort is 1.3x the first one's speed on coherent sets, and
+//! the renderer's sorted wavefronts 1.5x (card 16 spp, 1 thread, CPU s:
+//! tile-order packets 0.50, sorted 0.59, sorted-64 0.89; whitted-pov 4 spp:
+//! 0.89, 0.96, 1.44; images identical), but sorted packets never beat the
+//! better of packets in the given order and single rays: the sets and the
+//! renderer's tile wavefronts arrive in an order at least as coherent as a
+//! batch's sort can make, and a shuffled set's batch of 4096 rays is too
+//! sparse (its sorted packets span about 1/22 of the image a side, 46
+//! pixels at 1024², where a row's packet spans 8). The sort alone (keys
+//! and radix) takes 12-17 ns a ray (CPU), most of it the first read of
+//! the rays from memory, which the trace pays anyway.
 
 use super::Intersector;
 use crate::math::packet::{LANES, Packet8, SoaRays};
@@ -35,6 +61,7 @@ use crate::math::{Aabb, Hit, Ray};
 use bumpalo::Bump;
 use glam::Vec3;
 use rayon::prelude::*;
+use wide::f32x8;
 
 thread_local! {
     /// One arena per worker thread, reset per batch and kept for the thread's
@@ -60,8 +87,12 @@ pub enum StreamPolicy {
     /// By the measured coherence of the batch: coherent batches as packets in
     /// the given order, incoherent ones ray by ray.
     Auto,
-    /// Always sorted into a wavefront and cut into packets of one octant.
+    /// Always sorted (32-bit keys, two radix passes, an index permutation:
+    /// [`sort_keys32`]) and cut into packets of one octant.
     Sorted,
+    /// The first sort, to measure against: 64-bit keys, up to 7 radix
+    /// passes, the rays gathered into a SoA [`Wavefront`].
+    Sorted64,
     /// Always packets, in the given order.
     Packets,
     /// Always single rays.
@@ -69,7 +100,8 @@ pub enum StreamPolicy {
 }
 
 crate::named_enum!(StreamPolicy, "stream policy", [
-    Auto => "auto", Sorted => "sorted", Packets => "packets", Single => "single",
+    Auto => "auto", Sorted => "sorted", Sorted64 => "sorted-64", Packets => "packets",
+    Single => "single",
 ]);
 
 /// A batch of rays in SoA, in sorted order, with their positions in the
@@ -307,14 +339,229 @@ pub fn sort_batch<'a>(arena: &'a Bump, rays: &[Ray]) -> &'a [u64] {
     keys
 }
 
+/// Where the 32-bit key's index ends: bits 0..12 hold the ray's index in
+/// its batch, bits 12..14 are zero, bits 14..29 the Morton code, bits
+/// 29..32 the octant.
+const KEY32_LOW: u32 = 14;
+/// Bits of the Morton code in a 32-bit key.
+const MORTON_BITS: u32 = 15;
+
+/// Deposit the low bits of `x` at the set bits of `mask`, lowest first
+/// (BMI2's `pdep` where the build has it).
+#[inline(always)]
+fn deposit(x: u32, mask: u32) -> u32 {
+    #[cfg(all(target_arch = "x86_64", target_feature = "bmi2"))]
+    {
+        // SAFETY: the build enables BMI2.
+        unsafe { std::arch::x86_64::_pdep_u32(x, mask) }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "bmi2")))]
+    {
+        let (mut m, mut out, mut bit) = (mask, 0u32, 0);
+        while m != 0 {
+            let low = m & m.wrapping_neg();
+            if x >> bit & 1 != 0 {
+                out |= low;
+            }
+            bit += 1;
+            m &= m - 1;
+        }
+        out
+    }
+}
+
+/// How a batch's keys are made ([`keys32`]): the five coordinates' lower
+/// bounds, their scales to cells, and where each coordinate's bits go in
+/// the Morton code.
+#[derive(Clone, Copy, Debug)]
+pub struct KeyFrame {
+    lo: [f32; 5],
+    scale: [f32; 5],
+    /// The Morton code's bits of each coordinate (none for a coordinate
+    /// without extent: a common origin, a plane of origins).
+    mask: [u32; 5],
+    /// The number of coordinates with an extent, which share the bits.
+    pub dims: u32,
+}
+
+/// The frame is measured on every `FRAME_STRIDE`-th ray (coordinates
+/// beyond the sample's bounds clamp to the outer cells).
+const FRAME_STRIDE: usize = 4;
+
+/// Eight rays' rows (ox, oy, oz, dx, dy, dz, tmin, tmax) from a run of up
+/// to 8 rays (a short run repeats its first ray).
+#[inline(always)]
+fn rows8(r8: &[Ray]) -> [f32x8; 8] {
+    f32x8::transpose(std::array::from_fn(|l| {
+        let r = r8.get(l).unwrap_or(&r8[0]);
+        f32x8::new([
+            r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
+        ])
+    }))
+}
+
+/// The five sort coordinates of 8 rays' rows: the origin and the
+/// octahedral coordinates of the direction, `|dx| / |d|_1`, `|dy| / |d|_1`
+/// (with the octant, they name the direction).
+#[inline(always)]
+fn coords5x8(rows: &[f32x8; 8]) -> [f32x8; 5] {
+    let (ax, ay, az) = (rows[3].abs(), rows[4].abs(), rows[5].abs());
+    let inv = f32x8::ONE / (ax + ay + az);
+    [rows[0], rows[1], rows[2], ax * inv, ay * inv]
+}
+
+impl KeyFrame {
+    /// The frame of a batch: the bounds of its finite coordinates, measured
+    /// 8 rays at a time on every `FRAME_STRIDE`-th run of 8.
+    pub fn new(rays: &[Ray]) -> Self {
+        let mut lo = [f32x8::splat(f32::INFINITY); 5];
+        let mut hi = [f32x8::splat(f32::NEG_INFINITY); 5];
+        for r8 in rays.chunks(LANES).step_by(FRAME_STRIDE) {
+            let rows = rows8(r8);
+            let c = coords5x8(&rows);
+            let mut ok = c[0].is_finite();
+            for x in &c[1..] {
+                ok &= x.is_finite();
+            }
+            for j in 0..5 {
+                lo[j] = ok.select(c[j], lo[j]).fast_min(lo[j]);
+                hi[j] = ok.select(c[j], hi[j]).fast_max(hi[j]);
+            }
+        }
+        let rmin = |v: f32x8| v.to_array().into_iter().fold(f32::INFINITY, f32::min);
+        let rmax = |v: f32x8| v.to_array().into_iter().fold(f32::NEG_INFINITY, f32::max);
+        let lo = lo.map(rmin);
+        let hi = hi.map(rmax);
+        // an extent below the coordinates' own rounding is none
+        let active: [bool; 5] =
+            std::array::from_fn(|j| hi[j] - lo[j] > 1e-6 * lo[j].abs().max(hi[j].abs()));
+        let k = active.iter().filter(|a| **a).count() as u32;
+        let bits = MORTON_BITS.checked_div(k).unwrap_or(0);
+        let cells = (1u32 << bits) as f32;
+        let mut mask = [0u32; 5];
+        let mut i = 0;
+        for j in 0..5 {
+            if active[j] {
+                for b in 0..bits {
+                    mask[j] |= 1 << (b * k + i);
+                }
+                i += 1;
+            }
+        }
+        let scale = std::array::from_fn(|j| {
+            if active[j] {
+                cells * 0.9999 / (hi[j] - lo[j])
+            } else {
+                0.0
+            }
+        });
+        KeyFrame {
+            lo: lo.map(|x| if x.is_finite() { x } else { 0.0 }),
+            scale,
+            mask,
+            dims: k,
+        }
+    }
+}
+
+/// The 32-bit sort keys of a batch (the cheap sort of [`StreamPolicy::Sorted`]),
+/// computed 8 rays at a time: the direction octant (3 bits, the sign bits
+/// of the direction, which are those of its inverse), then a 15-bit Morton
+/// code of the coordinates that vary within the batch ([`KeyFrame`]: origin
+/// and octahedral direction, each quantised in the batch's bounds; all 15
+/// bits go to the direction where the origin is common, as for camera
+/// rays), then the ray's index (12 bits). Non-finite coordinates quantise
+/// to cell 0 (their rays are answered as misses by every kernel whatever
+/// their packet).
+pub fn keys32<'a>(arena: &'a Bump, rays: &[Ray], f: &KeyFrame) -> &'a mut [u32] {
+    assert!(rays.len() <= BATCH);
+    let keys = arena.alloc_slice_fill_copy(rays.len(), 0u32);
+    let lo = f.lo.map(f32x8::splat);
+    let scale = f.scale.map(f32x8::splat);
+    let top = f32x8::splat(32767.0);
+    for (c, (r8, k8)) in rays.chunks(LANES).zip(keys.chunks_mut(LANES)).enumerate() {
+        let rows = rows8(r8);
+        let x = coords5x8(&rows);
+        // NaN: max/min return their second operand, so NaN becomes 0
+        let q: [[i32; LANES]; 5] = std::array::from_fn(|j| {
+            ((x[j] - lo[j]) * scale[j])
+                .fast_max(f32x8::ZERO)
+                .fast_min(top)
+                .fast_trunc_int()
+                .to_array()
+        });
+        let oct = (
+            rows[3].to_bitmask(),
+            rows[4].to_bitmask(),
+            rows[5].to_bitmask(),
+        );
+        for (l, k) in k8.iter_mut().enumerate() {
+            let mut m = 0;
+            for (qj, mj) in q.iter().zip(&f.mask) {
+                m |= deposit(qj[l] as u32, *mj);
+            }
+            let o = (oct.0 >> l & 1) | (oct.1 >> l & 1) << 1 | (oct.2 >> l & 1) << 2;
+            *k = o << 29 | m << KEY32_LOW | (c * LANES + l) as u32;
+        }
+    }
+    keys
+}
+
+/// LSD radix sort of 32-bit keys on bits `KEY32_LOW..32` (18 bits, two
+/// passes of 9; a pass in which every key has the same digit is skipped),
+/// stable, so keys with equal high bits stay in index order.
+pub fn radix_sort32(keys: &mut [u32], scratch: &mut [u32]) {
+    assert_eq!(keys.len(), scratch.len());
+    const BITS: u32 = 9;
+    let mut src: &mut [u32] = keys;
+    let mut dst: &mut [u32] = scratch;
+    let mut swapped = false;
+    for shift in [KEY32_LOW, KEY32_LOW + BITS] {
+        let mut count = [0u32; 1 << BITS];
+        for &k in src.iter() {
+            count[(k >> shift & ((1 << BITS) - 1)) as usize] += 1;
+        }
+        if count.contains(&(src.len() as u32)) {
+            continue;
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = sum;
+            sum += n;
+        }
+        for &k in src.iter() {
+            let d = (k >> shift & ((1 << BITS) - 1)) as usize;
+            dst[count[d] as usize] = k;
+            count[d] += 1;
+        }
+        std::mem::swap(&mut src, &mut dst);
+        swapped = !swapped;
+    }
+    if swapped {
+        dst.copy_from_slice(src);
+    }
+}
+
+/// The cheap sort of a batch: [`keys32`] in the batch's [`KeyFrame`], then
+/// [`radix_sort32`]; the sorted keys' low 12 bits are the permutation
+/// (indices into `rays`), the top 3 the octant.
+pub fn sort_keys32<'a>(arena: &'a Bump, rays: &[Ray], f: &KeyFrame) -> &'a [u32] {
+    let keys = keys32(arena, rays, f);
+    let scratch = arena.alloc_slice_fill_copy(keys.len(), 0u32);
+    radix_sort32(keys, scratch);
+    keys
+}
+
 /// Trace up to [`BATCH`] rays into `out` (the batch's order; `conv` turns a
 /// hit into the answer type) by the policy ([`StreamPolicy`]): `Auto`
 /// traces the batch as packets of 8 in the given order when it is coherent
 /// (the caller says so with `coherent`, as for primary rays in tile order,
 /// or [`direction_spread`] measures below [`COHERENT_BELOW`]), one ray at a
-/// time when not; `Sorted` sorts it into a wavefront (octant, then Morton
-/// order of origin and direction, [`sort_batch`]) in `arena` and cuts it
-/// into packets of one octant; `Packets` and `Single` force one kernel.
+/// time when not; `Sorted` sorts it ([`sort_keys32`], in `arena`) and
+/// cuts it into packets of one octant (`Sorted64` with the first sort,
+/// [`sort_batch`], into a SoA [`Wavefront`]); `Packets` and `Single` force
+/// one kernel.
 /// The one batch kernel of the stream mode and of the renderer.
 pub fn trace_batch<A: Intersector, const ANY_HIT: bool, O>(
     accel: &A,
@@ -358,6 +605,30 @@ pub fn trace_batch<A: Intersector, const ANY_HIT: bool, O>(
         _ => {}
     }
     arena.reset();
+    if policy == StreamPolicy::Sorted {
+        let keys = sort_keys32(arena, rays, &KeyFrame::new(rays));
+        let n = keys.len();
+        let mut start = 0;
+        while start < n {
+            let o = keys[start] >> 29;
+            let mut end = start + 1;
+            while end < n && end - start < LANES && keys[end] >> 29 == o {
+                end += 1;
+            }
+            let mut r8 = [Ray::new(Vec3::ZERO, Vec3::X, 0.0, -1.0); LANES];
+            for (l, k) in keys[start..end].iter().enumerate() {
+                r8[l] = rays[(k & 0xfff) as usize];
+            }
+            let p = Packet8::new(&r8[..end - start]);
+            let mut hits = [Hit::MISS; LANES];
+            accel.trace8::<ANY_HIT>(&p, &mut hits);
+            for (k, h) in keys[start..end].iter().zip(&hits) {
+                out[(k & 0xfff) as usize] = conv(h);
+            }
+            start = end;
+        }
+        return;
+    }
     let keys = sort_batch(arena, rays);
     let wf = Wavefront::gather(arena, rays, keys.iter().map(|k| (*k & 0xfff) as u32));
     let n = wf.len();
@@ -518,6 +789,79 @@ mod tests {
             radix_sort(&mut keys, &mut scratch);
             assert_eq!(keys, want);
         }
+    }
+
+    fn rays(n: usize, seed: u64, common_origin: bool) -> Vec<Ray> {
+        let mut rng = crate::math::rng::SplitMix64::new(seed);
+        (0..n)
+            .map(|_| {
+                let o = if common_origin {
+                    Vec3::new(1.0, -2.0, 3.0)
+                } else {
+                    rng.point_in(Vec3::splat(-5.0), Vec3::splat(5.0))
+                };
+                Ray::new(o, rng.unit_vector(), 0.0, f32::INFINITY)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn radix_sort32_matches_comparison_sort() {
+        let arena = Bump::new();
+        for n in [0usize, 1, 2, 7, 9, 100, 4096] {
+            for common in [false, true] {
+                let rs = rays(n, n as u64 + 3, common);
+                let f = KeyFrame::new(&rs);
+                let want = if n < 2 {
+                    0
+                } else if common {
+                    2
+                } else {
+                    5
+                };
+                assert_eq!(f.dims, want, "n {n}");
+                let mut keys = keys32(&arena, &rs, &f).to_vec();
+                // the low 12 bits are the index: a permutation
+                assert!(
+                    keys.iter()
+                        .enumerate()
+                        .all(|(i, k)| (k & 0xfff) as usize == i)
+                );
+                let mut want = keys.clone();
+                want.sort_unstable();
+                let mut scratch = vec![0; n];
+                radix_sort32(&mut keys, &mut scratch);
+                assert_eq!(keys, want);
+            }
+        }
+    }
+
+    #[test]
+    fn keys32_follow_the_octant_and_the_direction() {
+        let arena = Bump::new();
+        // a common origin: the Morton code is the direction's alone, so
+        // rays along one direction share every key bit above the index
+        let mut rs = rays(64, 7, true);
+        rs[5].dir = Vec3::new(0.3, -0.4, 0.5);
+        rs[9].dir = Vec3::new(0.6, -0.8, 1.0);
+        let f = KeyFrame::new(&rs);
+        let k = keys32(&arena, &rs, &f);
+        assert_eq!(k[5] >> KEY32_LOW, k[9] >> KEY32_LOW);
+        assert_eq!(k[5] >> 29, 0b010);
+        // NaN and infinite rays still get a key (cell 0 where non-finite)
+        rs[1].org = Vec3::NAN;
+        rs[2].dir = Vec3::new(f32::INFINITY, 0.0, 0.0);
+        let f = KeyFrame::new(&rs);
+        let k = keys32(&arena, &rs, &f);
+        assert_eq!(k[1] & 0xfff, 1);
+        assert_eq!(k[2] & 0xfff, 2);
+    }
+
+    #[test]
+    fn deposit_is_pdep() {
+        assert_eq!(deposit(0b101, 0b1001_0010), 0b1000_0010);
+        assert_eq!(deposit(0xffff_ffff, 0x8421_0842), 0x8421_0842);
+        assert_eq!(deposit(0, u32::MAX), 0);
     }
 
     #[test]

@@ -45,6 +45,14 @@
 //!   often partly hit) and gains at most 1.4 % elsewhere; the blocks run to
 //!   their end (the barycentrics' divisions stay deferred), the exit is a
 //!   variant.
+//! - Fewer prefetches (session of 2026-12-17, bvh8, 512² sets, 9
+//!   interleaved passes, CPU-seconds clock, load 4.3 from other builds):
+//!   the first line only of each inner child (`prefetch-one`) 0.92-1.05
+//!   (random 0.93 / 0.96: the node's other lines are needed); prefetch only
+//!   where two or more children are hit (`prefetch-multi`) 0.96-1.11,
+//!   within the noise of that run on every set but fast diffuse (1.11)
+//!   and watertight diffuse (0.96): not taken, both kept as variants to
+//!   measure on a quiet machine.
 //!
 //! [`Kernel1`] names the earlier form of each step, so that each can be
 //! measured on its own against the kernel as it is (`strahl bench
@@ -80,6 +88,11 @@ pub enum Kernel1 {
     NoPrefetch,
     /// Early exit in the leaf test.
     LeafExit,
+    /// Prefetch only the first cache line of each inner child hit.
+    PrefetchOne,
+    /// Prefetch the children only where two or more are hit (a lone child
+    /// is loaded next anyway).
+    PrefetchMulti,
 }
 
 crate::named_enum!(Kernel1, "single-ray kernel variant", [
@@ -89,6 +102,8 @@ crate::named_enum!(Kernel1, "single-ray kernel variant", [
     NetworkOrder => "network-order",
     NoPrefetch => "no-prefetch",
     LeafExit => "leaf-exit",
+    PrefetchOne => "prefetch-one",
+    PrefetchMulti => "prefetch-multi",
 ]);
 
 const BEST: u8 = 0;
@@ -97,6 +112,8 @@ const NETWORK_ORDER: u8 = 2;
 const NO_PREFETCH: u8 = 3;
 const LEAF_EXIT: u8 = 4;
 const FMA_NODES: u8 = 5;
+const PREFETCH_ONE: u8 = 6;
+const PREFETCH_MULTI: u8 = 7;
 
 /// The node test's per-ray constants.
 pub(crate) struct NodeRay<V: Lanes> {
@@ -287,6 +304,8 @@ where
             Kernel1::NetworkOrder => self.walk1::<ANY_HIT, NETWORK_ORDER>(start, r, best),
             Kernel1::NoPrefetch => self.walk1::<ANY_HIT, NO_PREFETCH>(start, r, best),
             Kernel1::LeafExit => self.walk1::<ANY_HIT, LEAF_EXIT>(start, r, best),
+            Kernel1::PrefetchOne => self.walk1::<ANY_HIT, PREFETCH_ONE>(start, r, best),
+            Kernel1::PrefetchMulti => self.walk1::<ANY_HIT, PREFETCH_MULTI>(start, r, best),
         }
     }
 
@@ -307,13 +326,14 @@ where
                 if mask == 0 {
                     break;
                 }
-                if K != NO_PREFETCH {
+                if K != NO_PREFETCH && (K != PREFETCH_MULTI || mask & (mask - 1) != 0) {
+                    let lines = if K == PREFETCH_ONE { 1 } else { node_lines };
                     let mut m = mask;
                     while m != 0 {
                         let c = node.child[m.trailing_zeros() as usize];
                         m &= m - 1;
                         if c.is_inner() {
-                            prefetch(self.nodes.as_ptr().wrapping_add(c.index()), node_lines);
+                            prefetch(self.nodes.as_ptr().wrapping_add(c.index()), lines);
                         } else {
                             prefetch(self.blocks.as_ptr().wrapping_add(c.first_block()), 1);
                         }
