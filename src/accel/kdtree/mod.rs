@@ -223,6 +223,12 @@ pub struct KdTree<T: TriangleTest> {
     pub refs: Vec<u32>,
     /// The corners of triangle `i` (the mesh's, exactly).
     pub tris: Vec<[Vec3; 3]>,
+    /// The triangles again as the test's SoA blocks, in number order
+    /// (triangle `i` is lane `i % 4` of block `i / 4`), for the packet
+    /// kernel's leaf test: 8 lanes against one triangle, loads instead of a
+    /// scalar test per lane (the block form's arithmetic, so bit-identical
+    /// answers).
+    pub blocks: Vec<T::Block>,
     /// The root box: the bounds of the mesh's finite triangles.
     pub bounds: Aabb,
     /// The depth limit the tree was built with.
@@ -235,6 +241,29 @@ pub struct KdTree<T: TriangleTest> {
     _t: PhantomData<T>,
 }
 
+/// The triangles as blocks of 4 in number order; a triangle with a
+/// non-finite corner (never listed by a leaf) is packed as a point.
+fn number_blocks<T: TriangleTest>(tris: &[[Vec3; 3]]) -> Vec<T::Block> {
+    tris.chunks(4)
+        .enumerate()
+        .map(|(c, ch)| {
+            let four: Vec<([Vec3; 3], u32)> = ch
+                .iter()
+                .enumerate()
+                .map(|(i, t)| {
+                    let t = if t.iter().all(|v| v.is_finite()) {
+                        *t
+                    } else {
+                        [Vec3::ZERO; 3]
+                    };
+                    (t, (4 * c + i) as u32)
+                })
+                .collect();
+            T::make_block(&four)
+        })
+        .collect()
+}
+
 impl<T: TriangleTest> KdTree<T> {
     /// Build over `mesh` with `opts`. Triangles with a non-finite corner are
     /// left out (no ray hits them in the oracle either).
@@ -242,10 +271,12 @@ impl<T: TriangleTest> KdTree<T> {
         opts.check()?;
         let tris = crate::accel::clip::copy_triangles(mesh, MAX_KD_INDEX)?;
         let out = build::build(&tris, opts)?;
+        let blocks = number_blocks::<T>(&tris);
         Ok(KdTree {
             nodes: out.nodes,
             refs: out.refs,
             tris,
+            blocks,
             bounds: out.bounds,
             max_depth: out.max_depth,
             mailbox: opts.mailbox,
@@ -265,9 +296,11 @@ impl<T: TriangleTest> KdTree<T> {
         self.nodes.len() * std::mem::size_of::<KdNode>()
     }
 
-    /// Bytes of the leaf lists and the copied triangles.
+    /// Bytes of the leaf lists, the copied triangles and their blocks.
     pub fn leaf_bytes(&self) -> usize {
-        self.refs.len() * 4 + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+        self.refs.len() * 4
+            + self.tris.len() * std::mem::size_of::<[Vec3; 3]>()
+            + self.blocks.len() * std::mem::size_of::<T::Block>()
     }
 
     /// Bytes of nodes, leaf lists and the copied triangles.

@@ -11,9 +11,11 @@
 //! - Stack: the far child with the lanes that enter it and their intervals;
 //!   a popped entry keeps only the lanes whose closest hit lies beyond its
 //!   start.
-//! - Leaf: each listed triangle against the active lanes, with the scalar
-//!   test (the single-ray kernel's, hence bit-identical answers); the packet
-//!   mailbox remembers which lanes tested a triangle.
+//! - Leaf: each listed triangle against the active lanes 8 at a time, the
+//!   test's packet form over the triangle's lane of the tree's blocks
+//!   (`KdTree::blocks`, in number order: loads, no per-lane scalar test;
+//!   the same arithmetic as the scalar test, hence bit-identical answers);
+//!   the packet mailbox remembers which lanes tested a triangle.
 //! - Policy: inactive lanes are never written; any-hit lanes retire at
 //!   their first hit; below `single_below` active lanes the rest of a
 //!   subtree is traced one ray at a time.
@@ -79,8 +81,9 @@ impl<T: TriangleTest> KdTree<T> {
         if p.valid == 0 {
             return;
         }
-        // The scalar setups, once per packet (the leaf test is the scalar one).
-        let trav: [T::Ray1; LANES] = std::array::from_fn(|l| T::setup(&p.ray(l)));
+        // The single-ray setups of the lanes, read from the packet's own
+        // (no division): the root interval and the single-ray fallback.
+        let trav: [T::Ray1; LANES] = std::array::from_fn(|l| T::setup_lane(p, l));
         for (octant, lanes) in p.octant_groups(p.valid) {
             if self.mailbox {
                 self.trace8_octant::<ANY_HIT, KD_MAILBOX>(
@@ -194,13 +197,20 @@ impl<T: TriangleTest> KdTree<T> {
                     if m == 0 {
                         continue;
                     }
-                    let tri = self.tris[id as usize];
+                    let (hit, t, u, v) = T::intersect8(
+                        p,
+                        &self.blocks[id as usize / 4],
+                        id as usize % 4,
+                        tmax,
+                        m,
+                    );
+                    m = hit;
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;
                         m &= m - 1;
-                        if let Some((t, u, v)) = T::intersect(&trav[l], tri, tmax.as_array()[l])
-                            && hits[l].closer(t, id)
-                        {
+                        let t = t.as_array()[l];
+                        if hits[l].closer(t, id) {
+                            let (u, v) = (u.as_array()[l], v.as_array()[l]);
                             hits[l] = Hit { t, prim: id, u, v };
                             tmax.as_mut_array()[l] = t;
                             if ANY_HIT {
