@@ -147,6 +147,63 @@ struct Group<'m> {
     embree_flags: &'static str,
 }
 
+/// Embree's own SAH tree for the build table: `rtcBuildBVH` at medium
+/// quality over strahl's primitive boxes with the first structure's build
+/// options, timed on every build pass, its SAH cost evaluated with strahl's
+/// cost function after strahl's collapse ([`bench::bvh_sah_as`]).
+#[cfg(embree)]
+struct EmbreeTree {
+    builder: crate::embree::EmbreeBuilder,
+    prims: Vec<crate::accel::build::BuildPrim>,
+    opts: crate::accel::BuildOptions,
+    secs: Vec<f64>,
+    tree: Option<crate::accel::bvh2::Bvh2>,
+}
+
+#[cfg(embree)]
+impl EmbreeTree {
+    /// One more build (the first one's tree is kept).
+    fn build(&mut self, cpu: bool) -> Result<()> {
+        let (b, secs) = timed(cpu, || self.builder.build(&self.prims, &self.opts));
+        let b = b?;
+        // With the wall clock, the rtcBuildBVH call and the primitive array
+        // only (not the arena's read-back into a Bvh2).
+        self.secs.push(if cpu { secs } else { b.build_secs });
+        if self.tree.is_none() {
+            self.tree = Some(b.bvh2);
+        }
+        Ok(())
+    }
+
+    /// The table's line: the median build, the tree's SAH cost as `accel`.
+    fn line(
+        &self,
+        spec: &crate::measure::mesh::MeshSpec,
+        accel: AccelKind,
+        threads: usize,
+    ) -> bench::BuildLine {
+        let tree = self.tree.as_ref().expect("built before its line");
+        let ms = crate::measure::Stats::of(&self.secs).median * 1e3;
+        bench::BuildLine {
+            mesh: spec.name.clone(),
+            accel: format!("rtcBuildBVH as {}", accel.name()),
+            triangle: "-".into(),
+            builder: "medium (its SAH tree)".into(),
+            threads,
+            triangles: spec.mesh.len(),
+            build_ms: ms,
+            bvh2_ms: ms,
+            convert_ms: 0.0,
+            nodes: tree.nodes.len(),
+            node_bytes: 0,
+            leaf_bytes: 0,
+            bytes_per_tri: f64::NAN,
+            sah_cost: bench::bvh_sah_as(tree, &spec.mesh, accel),
+            passes_ms: self.secs.iter().map(|s| s * 1e3).collect(),
+        }
+    }
+}
+
 /// Run `strahl bench` (or, with `--tradeoffs`, the trade-off study).
 pub fn run(a: BenchArgs) -> Result<i32> {
     check_res(a.res)?;
@@ -234,6 +291,8 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     } else {
         vec![(a.accel.triangle, None)]
     };
+    // `--clock cpu` times the builds by the process's CPU seconds too.
+    let cpu_clock = a.clock == "cpu";
     let emit = |v: &dyn erased::Json| {
         if a.json {
             println!("{}", v.json());
@@ -280,6 +339,25 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             "build ms",
             "embree ms / strahl ms",
         ]);
+        // Embree's own SAH tree (rtcBuildBVH, medium) over strahl's
+        // primitive boxes, built once beside the first pair's builds.
+        #[cfg(embree)]
+        let mut embree_tree = if vs_embree {
+            let mut o = variant_build_options(&opts, &labels[0])?;
+            if kinds[0] != AccelKind::Bvh2 {
+                // The wide BVHs' leaves are 4-triangle blocks (as the registry).
+                o.block_size = 4;
+            }
+            Some(EmbreeTree {
+                builder: crate::embree::EmbreeBuilder::new(Some(threads))?,
+                prims: crate::accel::build::prims_of_mesh(&spec.mesh),
+                opts: o,
+                secs: Vec::new(),
+                tree: None,
+            })
+        } else {
+            None
+        };
         let mut groups: Vec<Group> = Vec::new();
         for &(tri, robust) in &pairs {
             let mut g = Group {
@@ -296,7 +374,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             let mut eopts = Vec::new();
             for (&k, label) in kinds.iter().zip(&labels) {
                 let o = variant_build_options(&opts, label)?;
-                let mut e = Engine::build(&spec.mesh, k, tri, &o)?;
+                let mut e = build_timed(&spec.mesh, k, tri, &o, cpu_clock)?;
                 if let Some(n) = a.single_below {
                     e.set_single_below(n);
                 }
@@ -312,10 +390,17 @@ pub fn run(a: BenchArgs) -> Result<i32> {
             let mut embree_secs = Vec::new();
             #[cfg(embree)]
             if let Some(eo) = eo {
-                let (scene, secs) =
-                    crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
+                let (scene, secs) = timed(cpu_clock, || {
+                    crate::embree::EmbreeScene::new(&spec.mesh, eo)
+                });
                 g.embree = Some(scene?);
                 embree_secs.push(secs);
+            }
+            #[cfg(embree)]
+            let tree_here = groups.is_empty();
+            #[cfg(embree)]
+            if let Some(t) = embree_tree.as_mut().filter(|_| tree_here) {
+                t.build(cpu_clock)?;
             }
             // Further builds, interleaved round by round; the first build's
             // structures are the ones traced.
@@ -326,15 +411,20 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 .collect();
             for _ in 1..a.build_passes {
                 for ((&k, o), t) in kinds.iter().zip(&eopts).zip(&mut times) {
-                    let e = Engine::build(&spec.mesh, k, tri, o)?;
+                    let e = build_timed(&spec.mesh, k, tri, o, cpu_clock)?;
                     t.push((e.info.bvh2_secs, e.info.convert_secs));
                 }
                 #[cfg(embree)]
                 if let Some(eo) = eo {
-                    let (scene, secs) =
-                        crate::measure::time(|| crate::embree::EmbreeScene::new(&spec.mesh, eo));
+                    let (scene, secs) = timed(cpu_clock, || {
+                        crate::embree::EmbreeScene::new(&spec.mesh, eo)
+                    });
                     drop(scene?);
                     embree_secs.push(secs);
+                }
+                #[cfg(embree)]
+                if let Some(t) = embree_tree.as_mut().filter(|_| tree_here) {
+                    t.build(cpu_clock)?;
                 }
             }
             for (e, t) in g.engines.iter_mut().zip(&times) {
@@ -353,8 +443,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                 e.info.bvh2_secs = b2 * k;
                 e.info.convert_secs = conv * k;
             }
-            for ((e, label), o) in g.engines.iter().zip(&labels).zip(&eopts) {
-                let bl = bench::build_line(&spec.name, e, o, threads);
+            for (((e, label), o), t) in g.engines.iter().zip(&labels).zip(&eopts).zip(&times) {
+                let mut bl = bench::build_line(&spec.name, e, o, threads);
+                bl.passes_ms = t.iter().map(|(b, c)| (b + c) * 1e3).collect();
                 emit(&bl);
                 builds.row(vec![
                     "strahl".into(),
@@ -393,6 +484,7 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     leaf_bytes: 0,
                     bytes_per_tri: bytes as f64 / spec.mesh.len().max(1) as f64,
                     sah_cost: f32::NAN,
+                    passes_ms: embree_secs.iter().map(|s| s * 1e3).collect(),
                 };
                 emit(&bl);
                 builds.row(vec![
@@ -409,6 +501,23 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     "-".into(),
                 ]);
                 let s_ms = g.engines[0].info.build_secs() * 1e3;
+                if let Some(t) = embree_tree.as_ref().filter(|_| tree_here) {
+                    let row = t.line(&spec, kinds[0], threads);
+                    emit(&row);
+                    builds.row(vec![
+                        "embree".into(),
+                        row.accel.clone(),
+                        "-".into(),
+                        row.builder.clone(),
+                        format!("{:.1}", row.build_ms),
+                        format!("{:.2}", spec.mesh.len() as f64 / row.build_ms / 1e3),
+                        format!("{} (binary)", row.nodes),
+                        "-".into(),
+                        "-".into(),
+                        "-".into(),
+                        format!("{:.2}", row.sah_cost),
+                    ]);
+                }
                 build_ratios.row(vec![
                     format!("{} / {}", tri.name(), g.embree_flags),
                     format!("{} {}", g.engines[0].accel.name(), tri.name()),
@@ -606,7 +715,41 @@ fn bench_group(
     Ok(summary)
 }
 
-/// Apply `--variant` settings to an engine.
+/// `f`'s result and its seconds: wall-clock, or with `cpu` the CPU seconds
+/// of the process's threads (all of them: rayon's and Embree's) where the
+/// system reports them.
+fn timed<R>(cpu: bool, f: impl FnOnce() -> R) -> (R, f64) {
+    let c0 = if cpu {
+        crate::measure::machine::process_cpu_secs()
+    } else {
+        None
+    };
+    let (r, wall) = crate::measure::time(f);
+    match (c0, crate::measure::machine::process_cpu_secs().filter(|_| cpu)) {
+        (Some(a), Some(b)) => (r, b - a),
+        _ => (r, wall),
+    }
+}
+
+/// [`Engine::build`], its parts' seconds (`info`) scaled to the build's CPU
+/// seconds with `cpu` (see [`timed`]).
+fn build_timed<'m>(
+    mesh: &'m crate::geometry::TriangleMesh,
+    k: AccelKind,
+    tri: TriKind,
+    o: &crate::accel::BuildOptions,
+    cpu: bool,
+) -> Result<Engine<'m>> {
+    let (e, secs) = timed(cpu, || Engine::build(mesh, k, tri, o));
+    let mut e = e?;
+    let parts = e.info.bvh2_secs + e.info.convert_secs;
+    if cpu && parts > 0.0 {
+        e.info.bvh2_secs *= secs / parts;
+        e.info.convert_secs *= secs / parts;
+    }
+    Ok(e)
+}
+
 /// The build options of a `--variant`: `opts` with its `build=STEP`, if any.
 fn variant_build_options(
     opts: &crate::accel::BuildOptions,
@@ -625,6 +768,7 @@ fn variant_build_options(
     Ok(o)
 }
 
+/// Apply `--variant` settings to an engine.
 fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
         if kv.starts_with("build=") {

@@ -57,11 +57,16 @@
 //!   their compile-time layout checks).
 //! - `scene`: device and scene creation, the geometry, build options.
 //! - `query`: closest hit and any hit, one body per [`EmbreeMode`] for both.
+//! - `build`: Embree's own SAH builder (`rtcBuildBVH`) over strahl's
+//!   primitive boxes, as a reference tree for strahl's builder
+//!   ([`EmbreeBuilder`]).
 
 pub mod sys;
 
+mod build;
 mod query;
 mod scene;
 
+pub use build::{EmbreeBuilder, EmbreeBvh};
 pub use query::{CHUNK, EmbreeBatch, EmbreeMode};
 pub use scene::{EmbreeOptions, EmbreeScene, Quality};

@@ -77,6 +77,9 @@ pub struct BuildLine {
     pub bytes_per_tri: f64,
     /// The SAH cost of the structure (NaN where it has none).
     pub sah_cost: f32,
+    /// Every build's milliseconds, in the order they ran (`strahl bench
+    /// --build-passes N` builds N times; `build_ms` is their median).
+    pub passes_ms: Vec<f64>,
 }
 
 /// The build figures of a strahl engine.
@@ -103,6 +106,27 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
         leaf_bytes: e.info.leaf_bytes,
         bytes_per_tri: e.info.bytes_per_tri(e.mesh.len()),
         sah_cost: e.info.sah_cost,
+        passes_ms: vec![e.info.build_secs() * 1e3],
+    }
+}
+
+/// The SAH cost that `strahl bench` reports for `accel` (the wide tree's,
+/// [`crate::accel::bvh::Bvh::sah_cost`], with `C_t = C_i = 1`) of a binary
+/// tree built by any builder over `mesh`: collapsed as strahl collapses its
+/// own (the fast blocks; the cost does not depend on the triangle test).
+/// NaN for structures that are not BVHs.
+pub fn bvh_sah_as(
+    b2: &crate::accel::bvh2::Bvh2,
+    mesh: &crate::geometry::TriangleMesh,
+    accel: AccelKind,
+) -> f32 {
+    use crate::accel::bvh::{Bvh4, Bvh8};
+    use crate::geometry::Fast;
+    match accel {
+        AccelKind::Bvh4 => Bvh4::<Fast>::from_bvh2(b2, mesh).sah_cost(1.0, 1.0),
+        AccelKind::Bvh8 => Bvh8::<Fast>::from_bvh2(b2, mesh).sah_cost(1.0, 1.0),
+        AccelKind::Bvh2 => b2.sah_cost(1.0, 1.0),
+        _ => f32::NAN,
     }
 }
 
