@@ -79,7 +79,8 @@ pub struct BenchArgs {
     #[arg(long, default_value = "wall", value_parser = ["wall", "cpu"])]
     pub clock: String,
     /// Build every structure (and Embree's scene) this many times, interleaved round by
-    /// round, and report the median build time (and the medians of its parts).
+    /// round, and report the median build time (and the medians of its parts); above 1,
+    /// after one untimed warm-up round per accuracy pair.
     #[arg(long, default_value_t = 1)]
     pub build_passes: usize,
     /// One JSON object per line instead of tables.
@@ -371,6 +372,22 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                     "default"
                 },
             };
+            // With several build passes, one untimed round first: the first
+            // builds of a process run on fresh memory (page faults, the
+            // allocator's thresholds still growing) and measured up to 1.5x
+            // slower for two to four builds, which put the first pair's
+            // medians behind the second's on the same tree.
+            if a.build_passes > 1 {
+                for (&k, label) in kinds.iter().zip(&labels) {
+                    let o = variant_build_options(&opts, label)?;
+                    drop(Engine::build(&spec.mesh, k, tri, &o)?);
+                }
+                #[cfg(embree)]
+                if let Some(r) = robust {
+                    let eo = super::embree_options(a.embree_high, r, threads);
+                    drop(crate::embree::EmbreeScene::new(&spec.mesh, eo)?);
+                }
+            }
             let mut eopts = Vec::new();
             for (&k, label) in kinds.iter().zip(&labels) {
                 let o = variant_build_options(&opts, label)?;

@@ -111,12 +111,18 @@ impl TriangleTest for Fast {
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> FastBlock {
-        let f = |i: usize| tris.get(i).map(|(p, _)| frame(*p));
-        let col = |k: usize, a: usize| {
-            f32x4::new(std::array::from_fn(|i| {
-                f(i).map(|fr| [fr.0, fr.1, fr.2][k][a]).unwrap_or(0.0)
-            }))
-        };
+        // Each triangle's frame once (not once per stored value: 36 cross
+        // products per block made the fast layout's collapse slower than
+        // the watertight one's); padding lanes are 0.
+        let fr: [[[f32; 3]; 3]; 4] = std::array::from_fn(|i| {
+            tris.get(i)
+                .map(|(p, _)| {
+                    let (e1, e2, n) = frame(*p);
+                    [e1, e2, n]
+                })
+                .unwrap_or([[0.0; 3]; 3])
+        });
+        let col = |k: usize, a: usize| f32x4::new(std::array::from_fn(|i| fr[i][k][a]));
         FastBlock {
             ids: ids_of(tris),
             v0: soa(tris, |t| t[0], Vec3::ZERO),
