@@ -9,7 +9,7 @@
 
 mod common;
 
-use common::{same, test_rays};
+use common::{check_against, oracle, same, test_rays};
 use glam::Vec3;
 use strahl::accel::build::{BuildPrim, PARALLEL_BIN_MIN, Steps, build, build_mesh};
 use strahl::accel::validate::{validate_bvh2, validate_bvh4};
@@ -31,11 +31,14 @@ fn meshes() -> Vec<(&'static str, TriangleMesh)> {
     ]
 }
 
+/// The options of the first builder's tree: fixed bins (the fast builder's
+/// adaptive bins build another tree, checked on its own below).
 fn opts(steps: Steps, bins: usize, block_size: usize) -> BuildOptions {
     BuildOptions {
         algorithm: Algorithm::Binned(bins),
         steps,
         block_size,
+        adaptive_bins: false,
         ..Default::default()
     }
 }
@@ -159,5 +162,96 @@ fn the_parallel_collapse_is_the_sequential_one() {
     for (name, mesh) in meshes() {
         collapse_and_trace::<Fast>(name, &mesh);
         collapse_and_trace::<Watertight>(name, &mesh);
+    }
+}
+
+/// The adaptive bins (Embree's `min(32, 4 + 0.05 n)` per node, the
+/// default): a new tree, so checked on its own: it passes `validate`, every
+/// fast step builds it alike, on one and two threads the same layout, and
+/// its wide BVHs agree with brute force ray by ray (its SAH cost against the
+/// fixed bins' is printed).
+#[test]
+fn the_adaptive_bins_tree() {
+    assert!(BuildOptions::default().adaptive_bins, "the default");
+    for (name, mesh) in meshes() {
+        let o = |steps| BuildOptions {
+            adaptive_bins: true,
+            ..opts(steps, 32, 4)
+        };
+        let full = build_mesh(&mesh, &o(Steps::Full)).unwrap();
+        validate_bvh2(&full, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        for steps in [Steps::Merged, Steps::Parallel, Steps::InPlace] {
+            let b = build_mesh(&mesh, &o(steps)).unwrap();
+            assert_eq!(b.nodes, full.nodes, "{name} {steps}: the nodes");
+            assert_eq!(leaf_sets(&b), leaf_sets(&full), "{name} {steps}: the leaves");
+        }
+        for steps in [Steps::Parallel, Steps::Full] {
+            let one = with_threads(1, || build_mesh(&mesh, &o(steps)).unwrap()).unwrap();
+            let two = with_threads(2, || build_mesh(&mesh, &o(steps)).unwrap()).unwrap();
+            assert_eq!(one.nodes, two.nodes, "{name} {steps}: nodes on 1 and 2 threads");
+            assert_eq!(one.prim_ids, two.prim_ids, "{name} {steps}: order on 1 and 2 threads");
+        }
+        let fixed = build_mesh(&mesh, &opts(Steps::Full, 32, 4)).unwrap();
+        let sah = |b: &Bvh2| Bvh4::<Fast>::from_bvh2(b, &mesh).sah_cost(1.0, 1.0);
+        let (a, f) = (sah(&full), sah(&fixed));
+        eprintln!("{name}: SAH {a:.3} adaptive, {f:.3} fixed bins");
+        // Printed, not asserted: a measurement (lower on the scanned meshes,
+        // higher on the random soup).
+        assert!(a.is_finite() && a > 0.0, "{name}: SAH {a}");
+        let rays = test_rays(&mesh, 300, 5);
+        let b4 = Bvh4::<Fast>::from_bvh2(&full, &mesh);
+        validate_bvh4(&b4, &mesh).unwrap();
+        check_against(name, &b4, &rays, &oracle::<Fast>(&mesh, &rays));
+        let b8 = Bvh8::<Watertight>::from_bvh2(&full, &mesh);
+        validate_bvh4(&b8, &mesh).unwrap();
+        check_against(name, &b8, &rays, &oracle::<Watertight>(&mesh, &rays));
+    }
+}
+
+/// Embree's own SAH tree (`rtcBuildBVH`, medium, over strahl's boxes):
+/// every primitive in exactly one leaf, every node's box contains its
+/// children's and a leaf's its triangles' (`validate_bvh2`), leaves within
+/// `max_leaf`, and its wide BVH agrees with brute force.
+#[test]
+fn embrees_own_tree_covers_every_primitive_once() {
+    #[cfg(not(embree))]
+    common::skip(
+        "builder",
+        "Embree is not built here (cfg(embree) unset): rtcBuildBVH's tree is not checked",
+    );
+    #[cfg(embree)]
+    {
+        use strahl::accel::build::prims_of_mesh;
+        use strahl::embree::EmbreeBuilder;
+        let eb = EmbreeBuilder::new(Some(2)).unwrap();
+        let one = TriangleMesh::new(vec![Vec3::ZERO, Vec3::X, Vec3::Y], vec![[0, 1, 2]]);
+        let mut all = meshes();
+        all.push(("one triangle", one));
+        for (name, mesh) in all {
+            for max_leaf in [8, 1] {
+                let o = BuildOptions {
+                    max_leaf,
+                    ..opts(Steps::Full, 32, 4)
+                };
+                let t = eb.build(&prims_of_mesh(&mesh), &o).unwrap();
+                let b = &t.bvh2;
+                validate_bvh2(b, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+                assert_eq!(b.prim_ids.len(), mesh.len(), "{name}");
+                let biggest = b.nodes.iter().filter(|n| n.is_leaf()).map(|n| n.count).max();
+                assert!(
+                    biggest.unwrap() as usize <= max_leaf.max(1) || name == "copies",
+                    "{name}: a leaf of {biggest:?} with max_leaf {max_leaf}"
+                );
+                if max_leaf == 8 && mesh.len() > 1 {
+                    let rays = test_rays(&mesh, 200, 9);
+                    let b4 = Bvh4::<Watertight>::from_bvh2(b, &mesh);
+                    validate_bvh4(&b4, &mesh).unwrap();
+                    check_against(name, &b4, &rays, &oracle::<Watertight>(&mesh, &rays));
+                }
+            }
+        }
+        // No primitives: an empty tree.
+        let t = eb.build(&[], &BuildOptions::default()).unwrap();
+        assert!(t.bvh2.prim_ids.is_empty());
     }
 }

@@ -69,7 +69,8 @@ pub struct BenchArgs {
     /// in SoA form made untimed, or transposed in the timed region), stream=auto|sorted|packets|single,
     /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit,
     /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask|group,
-    /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree).
+    /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree),
+    /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all).
     #[arg(long)]
     pub variant: Vec<String>,
     /// How each pass is timed: `wall` (seconds of wall-clock time, the
@@ -774,6 +775,11 @@ fn variant_build_options(
 ) -> Result<crate::accel::BuildOptions> {
     let mut o = *opts;
     for kv in spec.split(',') {
+        match kv {
+            "bins=adaptive" => o.adaptive_bins = true,
+            "bins=fixed" => o.adaptive_bins = false,
+            _ => {}
+        }
         if let Some(step) = kv.strip_prefix("build=") {
             o.steps = crate::accel::build::Steps::parse(step).ok_or_else(|| {
                 Error::invalid(format!(
@@ -788,7 +794,7 @@ fn variant_build_options(
 /// Apply `--variant` settings to an engine.
 fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
-        if kv.starts_with("build=") {
+        if kv.starts_with("build=") || kv.starts_with("bins=") {
             // Applied to the build options before the build.
             continue;
         }

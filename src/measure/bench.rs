@@ -89,10 +89,19 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
         accel: e.accel.name().into(),
         triangle: e.tri().name().into(),
         builder: match opts.algorithm {
-            crate::accel::Algorithm::Binned(_)
-                if opts.steps != crate::accel::build::Steps::Full =>
-            {
-                format!("{} ({})", opts.algorithm.name(), opts.steps.name())
+            crate::accel::Algorithm::Binned(_) => {
+                let mut notes = Vec::new();
+                if opts.steps != crate::accel::build::Steps::Full {
+                    notes.push(opts.steps.name().to_string());
+                }
+                if !opts.adaptive_bins && opts.steps > crate::accel::build::Steps::Legacy {
+                    notes.push("fixed bins".into());
+                }
+                if notes.is_empty() {
+                    opts.algorithm.name()
+                } else {
+                    format!("{} ({})", opts.algorithm.name(), notes.join(", "))
+                }
             }
             _ => opts.algorithm.name(),
         },

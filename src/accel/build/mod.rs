@@ -140,6 +140,12 @@ pub struct BuildOptions {
     /// it). Only the binned algorithm has steps; the tree is the same at
     /// every step.
     pub steps: Steps,
+    /// The fast binned builder only (every step but [`Steps::Legacy`]): per
+    /// node `min(bins, 4 + 0.05 n)` bins for `n` primitives, as Embree's
+    /// binning does, instead of `bins` everywhere (default on). A different
+    /// tree from the first builder's: fewer candidates in small nodes, so a
+    /// cheaper sweep, and measured a lower SAH cost (see the module doc).
+    pub adaptive_bins: bool,
 }
 
 /// The binned builder's steps, cumulative: each one adds one change to the
@@ -192,6 +198,7 @@ impl Default for BuildOptions {
             max_leaf: 8,
             block_size: 1,
             steps: Steps::Full,
+            adaptive_bins: true,
         }
     }
 }

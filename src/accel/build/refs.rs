@@ -200,10 +200,10 @@ impl Bins {
     /// fell into when they are few, else all of them. Scratch bins are
     /// kept empty between nodes this way, without a clear of every bin per
     /// node.
-    fn reset(&mut self, prims: &[PrimRef], origin: Vec4, scale: Vec4) {
+    fn reset(&mut self, prims: &[PrimRef], origin: Vec4, scale: Vec4, nb: usize) {
         let n = self.n;
-        if prims.len() < n {
-            let last = Vec4::splat((n - 1) as f32);
+        if prims.len() < nb {
+            let last = Vec4::splat((nb - 1) as f32);
             let base = i32x4::from([0, n as i32, 2 * n as i32, 0]);
             for p in prims {
                 for k in Self::index(p, origin, scale, last, base) {
@@ -238,16 +238,17 @@ impl Bins {
             count[k] += 1;
         }
     }
-    /// Bin `prims` (adding to what the bins hold).
+    /// Bin `prims` into the first `nb` bins of each axis (adding to what
+    /// the bins hold).
     #[inline]
-    fn bin(&mut self, prims: &[PrimRef], origin: Vec4, scale: Vec4) {
+    fn bin(&mut self, prims: &[PrimRef], origin: Vec4, scale: Vec4, nb: usize) {
         let n = self.n;
         let m = 3 * n;
-        let last = Vec4::splat((n - 1) as f32);
+        let last = Vec4::splat((nb - 1) as f32);
         let base = i32x4::from([0, n as i32, 2 * n as i32, 0]);
         let (b0, b1) = self.bounds.split_at_mut(m);
         let (c0, c1) = self.count.split_at_mut(m);
-        if prims.len() < 2 * m {
+        if prims.len() < 6 * nb {
             // Too few for the second set to pay for its merge.
             for p in prims {
                 Self::add(b0, c0, Self::index(p, origin, scale, last, base), p);
@@ -268,7 +269,7 @@ impl Bins {
             let k = Self::index(p, origin, scale, last, base);
             Self::add(b0, c0, k, p);
         }
-        for k in 0..m {
+        for k in (0..3).flat_map(|a| a * n..a * n + nb) {
             b0[k][0] = b0[k][0].min(b1[k][0]);
             b0[k][1] = b0[k][1].max(b1[k][1]);
             c0[k] += c1[k];
@@ -353,8 +354,13 @@ impl Ctx<'_> {
     /// one pass for all three axes.
     fn choose(&self, prims: &[PrimRef], b: &Boxes, scratch: &mut Bins) -> Split {
         let opts = self.opts;
-        let nb = self.nbins;
         let n = prims.len();
+        // Embree's bin count, `min(bins, 4 + 0.05 n)`, where chosen.
+        let nb = if opts.adaptive_bins {
+            self.nbins.min((4.0 + 0.05 * n as f32) as usize)
+        } else {
+            self.nbins
+        };
         let cb = &b.cbounds;
         // Per axis: the bins' origin and scale, or scale 0 (every centroid
         // in bin 0) for an axis the first builder skips.
@@ -384,16 +390,16 @@ impl Ctx<'_> {
             filled = prims
                 .par_chunks(BLOCK)
                 .fold(
-                    || Bins::new(nb),
+                    || Bins::new(self.nbins),
                     |mut acc, c| {
-                        acc.bin(c, o, s);
+                        acc.bin(c, o, s, nb);
                         acc
                     },
                 )
-                .reduce(|| Bins::new(nb), Bins::merge);
+                .reduce(|| Bins::new(self.nbins), Bins::merge);
             &filled
         } else {
-            scratch.bin(prims, o, s);
+            scratch.bin(prims, o, s, nb);
             scratch
         };
         let leaf_cost = opts.intersect_cost * opts.blocks(n);
@@ -415,7 +421,7 @@ impl Ctx<'_> {
         let mut right_count = [0u32; 256];
         let denom = area.max(f32::MIN_POSITIVE);
         for axis in (0..3).filter(|&a| live[a]) {
-            let base = axis * nb;
+            let base = axis * self.nbins;
             let (blo, bhi) = (&bins.bounds[base..base + nb], &bins.count[base..base + nb]);
             let (mut lo, mut hi) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
             let mut cnt = 0;
@@ -455,7 +461,7 @@ impl Ctx<'_> {
             }
         }
         if !(self.par && n >= PARALLEL_BIN_MIN) {
-            scratch.reset(prims, o, s);
+            scratch.reset(prims, o, s, nb);
         }
         match best {
             Some((cost, _, _)) if cost >= leaf_cost && n <= opts.max_leaf => Split::Leaf,
