@@ -25,6 +25,7 @@ use crate::math::Aabb;
 use crate::{Error, Result};
 use glam::Vec3;
 use std::ffi::{CString, c_void};
+use std::mem::MaybeUninit;
 use std::ptr;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
@@ -193,7 +194,10 @@ const EMPTY_SLOT: Slot = Slot {
 /// than 2) sets `broken` and returns a null handle, and the build is
 /// reported as an error.
 struct Arena {
-    slots: Vec<Slot>,
+    /// Uninitialised until taken (so untouched pages cost nothing): a
+    /// slot is written by the callback that takes it before its handle is
+    /// handed out.
+    slots: Vec<MaybeUninit<Slot>>,
     ids: Vec<u32>,
     next_slot: AtomicUsize,
     next_id: AtomicUsize,
@@ -209,10 +213,13 @@ impl Arena {
     fn slot(h: usize) -> Option<(usize, bool)> {
         (h >= 2).then(|| ((h >> 1) - 1, h & 1 == 1))
     }
-    /// Take a slot, or `None` (and `broken`) when none is left.
+    /// Take a slot (written empty), or `None` (and `broken`) when none is
+    /// left.
     fn take(&self) -> Option<usize> {
         let i = self.next_slot.fetch_add(1, Ordering::Relaxed);
         if i < self.slots.len() {
+            // SAFETY: slot `i` was just taken by this call alone.
+            unsafe { self.slot_mut(i).write(EMPTY_SLOT) };
             Some(i)
         } else {
             self.broken.store(true, Ordering::Relaxed);
@@ -229,6 +236,13 @@ impl Arena {
         // SAFETY: `i < slots.len()` (taken by `take`); the slots are written
         // through raw pointers only while the build runs, each by one call.
         unsafe { (self.slots.as_ptr() as *mut Slot).add(i) }
+    }
+    /// A taken slot, after the build.
+    fn get(&self, i: usize) -> Option<&Slot> {
+        // SAFETY: slots below `next_slot` (and the arena's length) were
+        // written by `take`; the build is over, so nothing writes them now.
+        (i < self.next_slot.load(Ordering::Relaxed).min(self.slots.len()))
+            .then(|| unsafe { self.slots[i].assume_init_ref() })
     }
 }
 
@@ -424,8 +438,11 @@ impl EmbreeBuilder {
                 primID: p.id,
             })
             .collect();
+        let mut slots = Vec::with_capacity(2 * n);
+        // SAFETY: `MaybeUninit` needs no initialisation.
+        unsafe { slots.set_len(2 * n) };
         let arena = Arena {
-            slots: vec![EMPTY_SLOT; 2 * n],
+            slots,
             ids: vec![0; n],
             next_slot: AtomicUsize::new(0),
             next_id: AtomicUsize::new(0),
@@ -500,7 +517,7 @@ fn read_tree(arena: &Arena, root: usize, prims: &[BuildPrim]) -> Result<Bvh2> {
     let mut stack = vec![(root, None::<Aabb>, 0usize)];
     while let Some((h, b, at)) = stack.pop() {
         let (i, leaf) = Arena::slot(h).ok_or_else(bad)?;
-        let s = arena.slots.get(i).ok_or_else(bad)?;
+        let s = arena.get(i).ok_or_else(bad)?;
         if leaf {
             let run = arena
                 .ids

@@ -62,6 +62,28 @@
 //!   stable partition's scratch copy and second pass cost more than that.
 //!   The in-place subtrees and the parallel collapse measured within the
 //!   noise.
+//!
+//! Measured in session 22 (2 threads, the same CPU, load average 4-5 from
+//! other builds on the machine, so per-build CPU seconds of the process,
+//! `strahl bench MESH --vs embree --build-passes 7 --clock cpu`, medians):
+//! - **Adaptive bins** (`adaptive_bins`, Embree's `min(32, 4 + 0.05 n)`
+//!   bins per node; the default since; `--variant bins=fixed` measures the
+//!   first builder's tree against it): the sweep and the bin resets of the
+//!   many small nodes shrink. Build: bunny 32.6 -> 22.9 ms (-30 %),
+//!   dragon 491 -> 365 ms (-26 %), crown 2230 -> 1632 ms (-27 %, 3
+//!   builds). SAH (the bvh4's): bunny 25.51 -> 25.32, dragon 38.33 ->
+//!   38.03, crown 87.77 -> 87.93 (+0.2 %), a 24k soup 522.4 -> 546.3
+//!   (+4.6 %); Embree's own tree (`rtcBuildBVH`, medium, same boxes and
+//!   costs) 25.31, 38.03, 87.94, 543.0, so the adaptive tree is Embree's
+//!   tree within 0.1 %. Bytes per triangle rise (crown 65.8 -> 69.1,
+//!   Embree's scene 66.5): leaves fill their 4-triangle blocks less well.
+//! - **The first builds of a process** ran up to 1.5x slower (fresh memory:
+//!   page faults while glibc's mmap threshold grows), two to four builds
+//!   long; `strahl bench` now builds one untimed round before
+//!   `--build-passes`. This, and the fast blocks' frames computed 9 times
+//!   per triangle in `Fast::make_block` (fixed: the bunny's fast collapse
+//!   6.1-7.6 -> 1.6-4.5 ms), made the fast layout look 11 ms slower than
+//!   the watertight one on the same tree.
 
 mod binned;
 mod refs;
@@ -150,10 +172,12 @@ pub struct BuildOptions {
 
 /// The binned builder's steps, cumulative: each one adds one change to the
 /// one before, so that each change's gain is measured on its own
-/// (`strahl bench MESH --variant build=STEP`). Every step builds the same
-/// tree (the same splits, leaves and primitive sets; the node and primitive
-/// order within it may differ), and the tree is the same on any thread
-/// count.
+/// (`strahl bench MESH --variant build=STEP`). With fixed bins
+/// ([`BuildOptions::adaptive_bins`] off) every step builds the same tree
+/// (the same splits, leaves and primitive sets; the node and primitive
+/// order within it may differ); with adaptive bins every step but
+/// [`Steps::Legacy`] (which ignores them) builds the adaptive tree. The
+/// tree is the same on any thread count.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Steps {
     /// The first builder: 40-byte primitives, per node a bounds pass, one

@@ -5,11 +5,14 @@
 //! blocks of [`BLOCK`] references in big nodes, and the parallel subtrees
 //! written once into the final node array.
 //!
-//! The splits are the first builder's to the bit: the same bin of each
-//! centroid, the same costs compared in the same order, the same partition
-//! predicate (centroid below the bin boundary), the same index-median
-//! fallbacks. So every step ([`Steps`]) builds the same tree; only the
-//! order of nodes and of the primitives inside a leaf may differ.
+//! With fixed bins (`BuildOptions::adaptive_bins` off) the splits are the
+//! first builder's to the bit: the same bin of each centroid, the same
+//! costs compared in the same order, the same partition predicate (centroid
+//! below the bin boundary), the same index-median fallbacks. So every step
+//! ([`Steps`]) builds the same tree; only the order of nodes and of the
+//! primitives inside a leaf may differ. With adaptive bins (the default) a
+//! node of `n` references bins into `min(bins, 4 + 0.05 n)` bins per axis,
+//! Embree's count: another tree, the same at every step but the first.
 //! Parallel binning merges per-block bins with `min`, `max` and integer
 //! sums, which are exact, and the parallel partition is stable, so the tree
 //! and its layout do not depend on the thread count.
