@@ -183,13 +183,23 @@ fn the_adaptive_bins_tree() {
         for steps in [Steps::Merged, Steps::Parallel, Steps::InPlace] {
             let b = build_mesh(&mesh, &o(steps)).unwrap();
             assert_eq!(b.nodes, full.nodes, "{name} {steps}: the nodes");
-            assert_eq!(leaf_sets(&b), leaf_sets(&full), "{name} {steps}: the leaves");
+            assert_eq!(
+                leaf_sets(&b),
+                leaf_sets(&full),
+                "{name} {steps}: the leaves"
+            );
         }
         for steps in [Steps::Parallel, Steps::Full] {
             let one = with_threads(1, || build_mesh(&mesh, &o(steps)).unwrap()).unwrap();
             let two = with_threads(2, || build_mesh(&mesh, &o(steps)).unwrap()).unwrap();
-            assert_eq!(one.nodes, two.nodes, "{name} {steps}: nodes on 1 and 2 threads");
-            assert_eq!(one.prim_ids, two.prim_ids, "{name} {steps}: order on 1 and 2 threads");
+            assert_eq!(
+                one.nodes, two.nodes,
+                "{name} {steps}: nodes on 1 and 2 threads"
+            );
+            assert_eq!(
+                one.prim_ids, two.prim_ids,
+                "{name} {steps}: order on 1 and 2 threads"
+            );
         }
         let fixed = build_mesh(&mesh, &opts(Steps::Full, 32, 4)).unwrap();
         let sah = |b: &Bvh2| Bvh4::<Fast>::from_bvh2(b, &mesh).sah_cost(1.0, 1.0);
@@ -237,7 +247,12 @@ fn embrees_own_tree_covers_every_primitive_once() {
                 let b = &t.bvh2;
                 validate_bvh2(b, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
                 assert_eq!(b.prim_ids.len(), mesh.len(), "{name}");
-                let biggest = b.nodes.iter().filter(|n| n.is_leaf()).map(|n| n.count).max();
+                let biggest = b
+                    .nodes
+                    .iter()
+                    .filter(|n| n.is_leaf())
+                    .map(|n| n.count)
+                    .max();
                 assert!(
                     biggest.unwrap() as usize <= max_leaf.max(1) || name == "copies",
                     "{name}: a leaf of {biggest:?} with max_leaf {max_leaf}"

@@ -186,6 +186,7 @@ impl EmbreeTree {
     ) -> bench::BuildLine {
         let tree = self.tree.as_ref().expect("built before its line");
         let ms = crate::measure::Stats::of(&self.secs).median * 1e3;
+        let (sah, bytes) = bench::bvh_sah_as(tree, &spec.mesh, accel);
         bench::BuildLine {
             mesh: spec.name.clone(),
             accel: format!("rtcBuildBVH as {}", accel.name()),
@@ -197,10 +198,10 @@ impl EmbreeTree {
             bvh2_ms: ms,
             convert_ms: 0.0,
             nodes: tree.nodes.len(),
-            node_bytes: 0,
+            node_bytes: bytes,
             leaf_bytes: 0,
-            bytes_per_tri: f64::NAN,
-            sah_cost: bench::bvh_sah_as(tree, &spec.mesh, accel),
+            bytes_per_tri: bytes as f64 / spec.mesh.len().max(1) as f64,
+            sah_cost: sah,
             passes_ms: self.secs.iter().map(|s| s * 1e3).collect(),
         }
     }
@@ -530,9 +531,9 @@ pub fn run(a: BenchArgs) -> Result<i32> {
                         format!("{:.1}", row.build_ms),
                         format!("{:.2}", spec.mesh.len() as f64 / row.build_ms / 1e3),
                         format!("{} (binary)", row.nodes),
+                        format!("{} (strahl's collapse)", row.node_bytes),
                         "-".into(),
-                        "-".into(),
-                        "-".into(),
+                        format!("{:.1}", row.bytes_per_tri),
                         format!("{:.2}", row.sah_cost),
                     ]);
                 }
@@ -743,7 +744,10 @@ fn timed<R>(cpu: bool, f: impl FnOnce() -> R) -> (R, f64) {
         None
     };
     let (r, wall) = crate::measure::time(f);
-    match (c0, crate::measure::machine::process_cpu_secs().filter(|_| cpu)) {
+    match (
+        c0,
+        crate::measure::machine::process_cpu_secs().filter(|_| cpu),
+    ) {
         (Some(a), Some(b)) => (r, b - a),
         _ => (r, wall),
     }

@@ -17,7 +17,9 @@
 //! The declarations below are this module's own; [`super::sys`] (the trace
 //! bindings) is unchanged apart from what it already declares.
 
-use super::sys::{RTCBounds, RTCDevice, RTCError, rtcGetDeviceError, rtcNewDevice, rtcReleaseDevice};
+use super::sys::{
+    RTCBounds, RTCDevice, RTCError, rtcGetDeviceError, rtcNewDevice, rtcReleaseDevice,
+};
 use crate::accel::BuildOptions;
 use crate::accel::build::{BuildPrim, MEDIAN_DEPTH};
 use crate::accel::bvh2::{Bvh2, Bvh2Node};
@@ -487,7 +489,9 @@ impl EmbreeBuilder {
         // arena is ours, Embree's allocator was not used).
         unsafe { rtcReleaseBVH(bvh) };
         if let Some(code) = code {
-            return Err(Error::invalid(format!("embree: rtcBuildBVH failed (error {code})")));
+            return Err(Error::invalid(format!(
+                "embree: rtcBuildBVH failed (error {code})"
+            )));
         }
         if root == 0 || arena.broken.load(Ordering::Relaxed) {
             return Err(Error::invalid(

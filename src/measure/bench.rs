@@ -121,21 +121,28 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
 
 /// The SAH cost that `strahl bench` reports for `accel` (the wide tree's,
 /// [`crate::accel::bvh::Bvh::sah_cost`], with `C_t = C_i = 1`) of a binary
-/// tree built by any builder over `mesh`: collapsed as strahl collapses its
-/// own (the fast blocks; the cost does not depend on the triangle test).
-/// NaN for structures that are not BVHs.
+/// tree built by any builder over `mesh`, and the structure's bytes (nodes
+/// and leaf blocks): collapsed as strahl collapses its own (the fast
+/// blocks; the cost does not depend on the triangle test). NaN and 0 for
+/// structures that are not BVHs.
 pub fn bvh_sah_as(
     b2: &crate::accel::bvh2::Bvh2,
     mesh: &crate::geometry::TriangleMesh,
     accel: AccelKind,
-) -> f32 {
+) -> (f32, usize) {
     use crate::accel::bvh::{Bvh4, Bvh8};
     use crate::geometry::Fast;
     match accel {
-        AccelKind::Bvh4 => Bvh4::<Fast>::from_bvh2(b2, mesh).sah_cost(1.0, 1.0),
-        AccelKind::Bvh8 => Bvh8::<Fast>::from_bvh2(b2, mesh).sah_cost(1.0, 1.0),
-        AccelKind::Bvh2 => b2.sah_cost(1.0, 1.0),
-        _ => f32::NAN,
+        AccelKind::Bvh4 => {
+            let b = Bvh4::<Fast>::from_bvh2(b2, mesh);
+            (b.sah_cost(1.0, 1.0), b.bytes())
+        }
+        AccelKind::Bvh8 => {
+            let b = Bvh8::<Fast>::from_bvh2(b2, mesh);
+            (b.sah_cost(1.0, 1.0), b.bytes())
+        }
+        AccelKind::Bvh2 => (b2.sah_cost(1.0, 1.0), b2.bytes()),
+        _ => (f32::NAN, 0),
     }
 }
 
