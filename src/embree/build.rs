@@ -26,6 +26,7 @@ use crate::accel::bvh2::{Bvh2, Bvh2Node};
 use crate::math::Aabb;
 use crate::{Error, Result};
 use glam::Vec3;
+use std::cell::UnsafeCell;
 use std::ffi::{CString, c_void};
 use std::mem::MaybeUninit;
 use std::ptr;
@@ -199,8 +200,8 @@ struct Arena {
     /// Uninitialised until taken (so untouched pages cost nothing): a
     /// slot is written by the callback that takes it before its handle is
     /// handed out.
-    slots: Vec<MaybeUninit<Slot>>,
-    ids: Vec<u32>,
+    slots: Vec<UnsafeCell<MaybeUninit<Slot>>>,
+    ids: Vec<UnsafeCell<u32>>,
     next_slot: AtomicUsize,
     next_id: AtomicUsize,
     broken: AtomicBool,
@@ -220,31 +221,32 @@ impl Arena {
     fn take(&self) -> Option<usize> {
         let i = self.next_slot.fetch_add(1, Ordering::Relaxed);
         if i < self.slots.len() {
+            let s = self.slot_mut(i)?;
             // SAFETY: slot `i` was just taken by this call alone.
-            unsafe { self.slot_mut(i).write(EMPTY_SLOT) };
+            unsafe { s.write(EMPTY_SLOT) };
             Some(i)
         } else {
             self.broken.store(true, Ordering::Relaxed);
             None
         }
     }
-    /// The slot `i` for writing.
-    ///
-    /// # Safety
-    /// `i` was taken by the caller's callback (or is a child handle Embree
-    /// passes to its parent's callback, which it calls once per node), and
-    /// no other thread touches it during the build.
-    unsafe fn slot_mut(&self, i: usize) -> *mut Slot {
-        // SAFETY: `i < slots.len()` (taken by `take`); the slots are written
-        // through raw pointers only while the build runs, each by one call.
-        unsafe { (self.slots.as_ptr() as *mut Slot).add(i) }
+    /// The slot `i` for writing (`None`, and `broken`, past the arena's
+    /// end). The caller writes it only if it took `i` (or holds the handle
+    /// Embree passes to the one call per node that sets it), so no other
+    /// thread touches it meanwhile.
+    fn slot_mut(&self, i: usize) -> Option<*mut Slot> {
+        let s = self.slots.get(i).map(|c| c.get().cast::<Slot>());
+        if s.is_none() {
+            self.broken.store(true, Ordering::Relaxed);
+        }
+        s
     }
     /// A taken slot, after the build.
     fn get(&self, i: usize) -> Option<&Slot> {
         // SAFETY: slots below `next_slot` (and the arena's length) were
         // written by `take`; the build is over, so nothing writes them now.
         (i < self.next_slot.load(Ordering::Relaxed).min(self.slots.len()))
-            .then(|| unsafe { self.slots[i].assume_init_ref() })
+            .then(|| unsafe { (*self.slots[i].get()).assume_init_ref() })
     }
 }
 
@@ -253,7 +255,7 @@ unsafe extern "C" fn create_node(
     child_count: u32,
     user: *mut c_void,
 ) -> *mut c_void {
-    // SAFETY: `user` is the `Arena` passed in `build_bvh`, alive for the build.
+    // SAFETY: `user` is the `Arena` passed in `EmbreeBuilder::build`, alive for the build.
     let arena = unsafe { &*(user as *const Arena) };
     if child_count != 2 {
         arena.broken.store(true, Ordering::Relaxed);
@@ -281,10 +283,10 @@ unsafe extern "C" fn set_children(
         arena.broken.store(true, Ordering::Relaxed);
         return;
     }
+    let Some(s) = arena.slot_mut(i) else { return };
     // SAFETY: Embree passes `child_count` child handles; slot `i` is this
     // node's, made by `create_node` and set by this one call.
     unsafe {
-        let s = arena.slot_mut(i);
         (*s).child = [*children as usize, *children.add(1) as usize];
     }
 }
@@ -311,10 +313,10 @@ unsafe extern "C" fn set_bounds(
             Vec3::new(b.upper_x, b.upper_y, b.upper_z),
         )
     };
+    let Some(s) = arena.slot_mut(i) else { return };
     // SAFETY: Embree passes `child_count` pointers to live bounds; slot `i`
     // is this node's, set by this one call.
     unsafe {
-        let s = arena.slot_mut(i);
         (*s).bounds = [aabb(&**bounds), aabb(&**bounds.add(1))];
     }
 }
@@ -332,17 +334,16 @@ unsafe extern "C" fn create_leaf(
         arena.broken.store(true, Ordering::Relaxed);
         return ptr::null_mut();
     }
-    let Some(i) = arena.take() else {
+    let Some(s) = arena.take().and_then(|i| Some((i, arena.slot_mut(i)?))) else {
         return ptr::null_mut();
     };
+    let (i, s) = s;
     // SAFETY: Embree passes `count` primitives; `first..first + count` was
     // taken by this call alone and is in range (checked above), as is slot `i`.
     unsafe {
-        let ids = arena.ids.as_ptr() as *mut u32;
         for k in 0..count {
-            *ids.add(first + k) = (*prims.add(k)).primID;
+            *arena.ids[first + k].get() = (*prims.add(k)).primID;
         }
-        let s = arena.slot_mut(i);
         (*s).first = first as u32;
         (*s).count = count as u32;
     }
@@ -445,7 +446,7 @@ impl EmbreeBuilder {
         unsafe { slots.set_len(2 * n) };
         let arena = Arena {
             slots,
-            ids: vec![0; n],
+            ids: (0..n).map(|_| UnsafeCell::new(0)).collect(),
             next_slot: AtomicUsize::new(0),
             next_id: AtomicUsize::new(0),
             broken: AtomicBool::new(false),
@@ -528,7 +529,8 @@ fn read_tree(arena: &Arena, root: usize, prims: &[BuildPrim]) -> Result<Bvh2> {
                 .get(s.first as usize..(s.first + s.count) as usize)
                 .ok_or_else(bad)?;
             let first = ids.len() as u32;
-            ids.extend_from_slice(run);
+            // SAFETY: the build is over; nothing writes the cells now.
+            ids.extend(run.iter().map(|c| unsafe { *c.get() }));
             // A root leaf has no parent to give its box.
             let b = b.unwrap_or_else(|| prims.iter().fold(Aabb::EMPTY, |a, p| a.union(p.bounds)));
             nodes[at] = Bvh2Node::leaf(b, first, s.count);
