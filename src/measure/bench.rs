@@ -77,6 +77,9 @@ pub struct BuildLine {
     pub bytes_per_tri: f64,
     /// The SAH cost of the structure (NaN where it has none).
     pub sah_cost: f32,
+    /// Every build's milliseconds, in the order they ran (`strahl bench
+    /// --build-passes N` builds N times; `build_ms` is their median).
+    pub passes_ms: Vec<f64>,
 }
 
 /// The build figures of a strahl engine.
@@ -86,10 +89,19 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
         accel: e.accel.name().into(),
         triangle: e.tri().name().into(),
         builder: match opts.algorithm {
-            crate::accel::Algorithm::Binned(_)
-                if opts.steps != crate::accel::build::Steps::Full =>
-            {
-                format!("{} ({})", opts.algorithm.name(), opts.steps.name())
+            crate::accel::Algorithm::Binned(_) => {
+                let mut notes = Vec::new();
+                if opts.steps != crate::accel::build::Steps::Full {
+                    notes.push(opts.steps.name().to_string());
+                }
+                if !opts.adaptive_bins && opts.steps > crate::accel::build::Steps::Legacy {
+                    notes.push("fixed bins".into());
+                }
+                if notes.is_empty() {
+                    opts.algorithm.name()
+                } else {
+                    format!("{} ({})", opts.algorithm.name(), notes.join(", "))
+                }
             }
             _ => opts.algorithm.name(),
         },
@@ -103,6 +115,34 @@ pub fn build_line(mesh: &str, e: &Engine, opts: &BuildOptions, threads: usize) -
         leaf_bytes: e.info.leaf_bytes,
         bytes_per_tri: e.info.bytes_per_tri(e.mesh.len()),
         sah_cost: e.info.sah_cost,
+        passes_ms: vec![e.info.build_secs() * 1e3],
+    }
+}
+
+/// The SAH cost that `strahl bench` reports for `accel` (the wide tree's,
+/// [`crate::accel::bvh::Bvh::sah_cost`], with `C_t = C_i = 1`) of a binary
+/// tree built by any builder over `mesh`, and the structure's bytes (nodes
+/// and leaf blocks): collapsed as strahl collapses its own (the fast
+/// blocks; the cost does not depend on the triangle test). NaN and 0 for
+/// structures that are not BVHs.
+pub fn bvh_sah_as(
+    b2: &crate::accel::bvh2::Bvh2,
+    mesh: &crate::geometry::TriangleMesh,
+    accel: AccelKind,
+) -> (f32, usize) {
+    use crate::accel::bvh::{Bvh4, Bvh8};
+    use crate::geometry::Fast;
+    match accel {
+        AccelKind::Bvh4 => {
+            let b = Bvh4::<Fast>::from_bvh2(b2, mesh);
+            (b.sah_cost(1.0, 1.0), b.bytes())
+        }
+        AccelKind::Bvh8 => {
+            let b = Bvh8::<Fast>::from_bvh2(b2, mesh);
+            (b.sah_cost(1.0, 1.0), b.bytes())
+        }
+        AccelKind::Bvh2 => (b2.sah_cost(1.0, 1.0), b2.bytes()),
+        _ => (f32::NAN, 0),
     }
 }
 
