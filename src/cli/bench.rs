@@ -64,6 +64,12 @@ pub struct BenchArgs {
     /// Packet kernel: turn off the whole-packet interval early-out (to measure it).
     #[arg(long)]
     pub no_packet_interval: bool,
+    /// Only measure whether 512-bit SIMD work lowers the clock: a fixed FMA
+    /// loop in f32x8 and f32x16, one dependent chain (latency, a clock
+    /// reading) and 12 independent ones (GFLOP/s), on one thread and on all
+    /// at once; print the table and exit.
+    #[arg(long)]
+    pub simd_clock: bool,
     /// Shuffle each set's rays (a fixed permutation, the same for every
     /// engine) before tracing: the rays of a set without the coherence of
     /// their order, as secondary rays gathered from many tiles arrive
@@ -231,6 +237,40 @@ pub fn run(a: BenchArgs) -> Result<i32> {
     }
     if !(0.0..=86_400.0).contains(&a.idle_wait) {
         return Err(Error::invalid("--idle-wait must be in 0..=86400 seconds"));
+    }
+    if a.simd_clock {
+        let threads = crate::measure::machine::threads_or_all(a.accel.threads());
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::invalid(format!("thread pool: {e}")))?;
+        let lines =
+            pool.install(|| crate::measure::simdclock::probe(threads, a.passes, 50_000_000));
+        println!(
+            "SIMD clock probe: CPU {}, SIMD {}, {} rounds, load average {}",
+            cpu_model(),
+            isa(),
+            a.passes,
+            crate::measure::load_average().map_or("unknown".into(), |l| format!("{l:.2}"))
+        );
+        let mut t = Table::new(&[
+            "bits",
+            "threads",
+            "ns per dependent FMA",
+            "implied GHz (4-cycle FMA)",
+            "GFLOP/s per thread",
+        ]);
+        for l in &lines {
+            t.row(vec![
+                l.bits.to_string(),
+                l.threads.to_string(),
+                format!("{:.3}", l.latency_ns),
+                format!("{:.2}", l.implied_ghz),
+                format!("{:.1}", l.gflops_per_thread),
+            ]);
+        }
+        println!("{}", t.markdown());
+        return Ok(0);
     }
     if let Some(dir) = &a.tradeoffs {
         let o = TradeoffOptions {

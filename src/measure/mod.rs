@@ -13,6 +13,7 @@ pub mod machine;
 pub mod mesh;
 pub mod perf;
 pub mod plot;
+pub mod simdclock;
 pub mod stats;
 pub mod tradeoff;
 

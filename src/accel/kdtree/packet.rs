@@ -197,13 +197,8 @@ impl<T: TriangleTest> KdTree<T> {
                     if m == 0 {
                         continue;
                     }
-                    let (hit, t, u, v) = T::intersect8(
-                        p,
-                        &self.blocks[id as usize / 4],
-                        id as usize % 4,
-                        tmax,
-                        m,
-                    );
+                    let (hit, t, u, v) =
+                        T::intersect8(p, &self.blocks[id as usize / 4], id as usize % 4, tmax, m);
                     m = hit;
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;
