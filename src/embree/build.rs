@@ -267,6 +267,28 @@ unsafe extern "C" fn create_node(
     }
 }
 
+/// The arena and the slot of inner node `node` where Embree hands over a
+/// binary node; the arena marked broken otherwise (a leaf handle, a bad
+/// child count).
+///
+/// # Safety
+/// `user` is the build's `Arena`, alive for the call.
+unsafe fn binary_node<'a>(
+    node: *mut c_void,
+    child_count: u32,
+    user: *mut c_void,
+) -> Option<(&'a Arena, usize)> {
+    // SAFETY: the caller's contract.
+    let arena = unsafe { &*(user as *const Arena) };
+    match Arena::slot(node as usize) {
+        Some((i, false)) if child_count == 2 => Some((arena, i)),
+        _ => {
+            arena.broken.store(true, Ordering::Relaxed);
+            None
+        }
+    }
+}
+
 unsafe extern "C" fn set_children(
     node: *mut c_void,
     children: *mut *mut c_void,
@@ -274,15 +296,9 @@ unsafe extern "C" fn set_children(
     user: *mut c_void,
 ) {
     // SAFETY: as in `create_node`.
-    let arena = unsafe { &*(user as *const Arena) };
-    let Some((i, false)) = Arena::slot(node as usize) else {
-        arena.broken.store(true, Ordering::Relaxed);
+    let Some((arena, i)) = (unsafe { binary_node(node, child_count, user) }) else {
         return;
     };
-    if child_count != 2 {
-        arena.broken.store(true, Ordering::Relaxed);
-        return;
-    }
     let Some(s) = arena.slot_mut(i) else { return };
     // SAFETY: Embree passes `child_count` child handles; slot `i` is this
     // node's, made by `create_node` and set by this one call.
@@ -298,15 +314,9 @@ unsafe extern "C" fn set_bounds(
     user: *mut c_void,
 ) {
     // SAFETY: as in `create_node`.
-    let arena = unsafe { &*(user as *const Arena) };
-    let Some((i, false)) = Arena::slot(node as usize) else {
-        arena.broken.store(true, Ordering::Relaxed);
+    let Some((arena, i)) = (unsafe { binary_node(node, child_count, user) }) else {
         return;
     };
-    if child_count != 2 {
-        arena.broken.store(true, Ordering::Relaxed);
-        return;
-    }
     let aabb = |b: &RTCBounds| {
         Aabb::new(
             Vec3::new(b.lower_x, b.lower_y, b.lower_z),

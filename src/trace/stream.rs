@@ -283,16 +283,29 @@ fn part1by3x9(x: u32) -> u64 {
 /// unique, so the order is total), 8 bits a pass; passes in which every key
 /// has the same digit are skipped (the octant of a primary set, say).
 pub fn radix_sort(keys: &mut [u64], scratch: &mut [u64]) {
+    lsd_radix::<u64, 256>(keys, scratch, (12..64).step_by(8));
+}
+
+/// The one LSD radix sort of both key widths: stable passes over the
+/// digits `(key >> shift) & (B - 1)` for each shift in order, a pass
+/// skipped where every key has the same digit; the sorted keys end in
+/// `keys`.
+fn lsd_radix<K: Copy + Into<u64>, const B: usize>(
+    keys: &mut [K],
+    scratch: &mut [K],
+    shifts: impl IntoIterator<Item = u32>,
+) {
     assert_eq!(keys.len(), scratch.len());
-    let mut src: &mut [u64] = keys;
-    let mut dst: &mut [u64] = scratch;
+    let digit = |k: K, shift: u32| (k.into() >> shift) as usize & (B - 1);
+    let mut src: &mut [K] = keys;
+    let mut dst: &mut [K] = scratch;
     let mut swapped = false;
-    for shift in (12..64).step_by(8) {
-        let mut count = [0usize; 256];
+    for shift in shifts {
+        let mut count = [0u32; B];
         for &k in src.iter() {
-            count[((k >> shift) & 0xff) as usize] += 1;
+            count[digit(k, shift)] += 1;
         }
-        if count.contains(&src.len()) {
+        if count.contains(&(src.len() as u32)) {
             continue;
         }
         let mut sum = 0;
@@ -302,8 +315,8 @@ pub fn radix_sort(keys: &mut [u64], scratch: &mut [u64]) {
             sum += n;
         }
         for &k in src.iter() {
-            let d = ((k >> shift) & 0xff) as usize;
-            dst[count[d]] = k;
+            let d = digit(k, shift);
+            dst[count[d] as usize] = k;
             count[d] += 1;
         }
         std::mem::swap(&mut src, &mut dst);
@@ -511,36 +524,7 @@ pub fn keys32<'a>(arena: &'a Bump, rays: &[Ray], f: &KeyFrame) -> &'a mut [u32] 
 /// passes of 9; a pass in which every key has the same digit is skipped),
 /// stable, so keys with equal high bits stay in index order.
 pub fn radix_sort32(keys: &mut [u32], scratch: &mut [u32]) {
-    assert_eq!(keys.len(), scratch.len());
-    const BITS: u32 = 9;
-    let mut src: &mut [u32] = keys;
-    let mut dst: &mut [u32] = scratch;
-    let mut swapped = false;
-    for shift in [KEY32_LOW, KEY32_LOW + BITS] {
-        let mut count = [0u32; 1 << BITS];
-        for &k in src.iter() {
-            count[(k >> shift & ((1 << BITS) - 1)) as usize] += 1;
-        }
-        if count.contains(&(src.len() as u32)) {
-            continue;
-        }
-        let mut sum = 0;
-        for c in count.iter_mut() {
-            let n = *c;
-            *c = sum;
-            sum += n;
-        }
-        for &k in src.iter() {
-            let d = (k >> shift & ((1 << BITS) - 1)) as usize;
-            dst[count[d] as usize] = k;
-            count[d] += 1;
-        }
-        std::mem::swap(&mut src, &mut dst);
-        swapped = !swapped;
-    }
-    if swapped {
-        dst.copy_from_slice(src);
-    }
+    lsd_radix::<u32, 512>(keys, scratch, [KEY32_LOW, KEY32_LOW + 9]);
 }
 
 /// The cheap sort of a batch: [`keys32`] in the batch's [`KeyFrame`], then
