@@ -31,10 +31,12 @@
 //! 8-wide forms perform the same IEEE operations in the same order and
 //! agree bit for bit.
 
+use super::leaf::{BlockHits, LeafTest, NO_PRIM, ShapeLeaf};
 use super::surface::{SurfaceHit, valid8};
-use crate::math::{Aabb, Ray};
+use crate::math::packet::Packet8;
+use crate::math::{Aabb, Hit, Ray, TravRay};
 use glam::Vec3;
-use wide::f32x8;
+use wide::{f32x4, f32x8};
 
 /// The axis-aligned box `[min, max]` as a solid primitive.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -154,6 +156,190 @@ impl AaBox {
         let ok = valid8(org, dir, tmin, tmax) & overlap & (entry | exit);
         let t = entry.select(t0, t1);
         (ok.to_bitmask(), ok.select(t + f32x8::ZERO, f32x8::INFINITY))
+    }
+}
+
+/// Up to 4 boxes in SoA for [`BoxTest`]: the low and high corners. A
+/// padding lane is the empty box (`+inf`, `-inf`), and is masked out too.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+pub struct BoxBlock {
+    /// The low corners: x, y, z, one lane per box.
+    pub min: [[f32; 4]; 3],
+    /// The high corners.
+    pub max: [[f32; 4]; 3],
+    /// The box ids; [`NO_PRIM`] for a padding lane.
+    pub ids: [u32; 4],
+}
+
+/// The box test's per-ray setup: the node test's (whose inverse direction
+/// is the one [`AaBox::intersect`] computes) and whether the ray is valid.
+#[derive(Clone, Copy, Debug)]
+pub struct BoxRay {
+    /// The node test's setup.
+    pub trav: TravRay,
+    /// [`Ray::is_valid`] of the ray: an invalid ray misses every box.
+    pub valid: bool,
+}
+
+impl std::ops::Deref for BoxRay {
+    type Target = TravRay;
+    #[inline(always)]
+    fn deref(&self) -> &TravRay {
+        &self.trav
+    }
+}
+
+/// The axis-aligned box as a leaf test of the wide BVH: 4 boxes per block,
+/// the slab test of [`AaBox::intersect`] for one ray against the 4 boxes
+/// (`f32x4`) and for 8 rays against one box (`f32x8`), the same IEEE
+/// operations in the same order, so every form gives its `t` bit for bit.
+/// The normal of the final hit is [`AaBox::intersect`]'s, computed once
+/// from the box and `t` ([`ShapeLeaf::normal`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct BoxTest;
+
+impl LeafTest for BoxTest {
+    const NAME: &'static str = "box";
+    type Block = BoxBlock;
+    type Ray1 = BoxRay;
+
+    #[inline(always)]
+    fn setup(ray: &Ray) -> BoxRay {
+        BoxRay {
+            trav: TravRay::new(ray),
+            valid: ray.is_valid(),
+        }
+    }
+
+    #[inline]
+    fn setup_lane(p: &Packet8, l: usize) -> BoxRay {
+        BoxRay {
+            trav: p.trav(l),
+            valid: p.valid >> l & 1 != 0,
+        }
+    }
+
+    #[inline(always)]
+    fn block_ids(b: &BoxBlock) -> &[u32; 4] {
+        &b.ids
+    }
+
+    #[inline(always)]
+    fn intersect_block<const EARLY_EXIT: bool>(r: &BoxRay, b: &BoxBlock, tmax: f32) -> BlockHits {
+        if !r.valid {
+            return BlockHits::NONE;
+        }
+        let mut t0 = f32x4::splat(f32::NEG_INFINITY);
+        let mut t1 = f32x4::splat(f32::INFINITY);
+        for a in 0..3 {
+            let (lo, hi) = if r.octant[a] != 0 {
+                (b.max[a], b.min[a])
+            } else {
+                (b.min[a], b.max[a])
+            };
+            let (o, inv) = (f32x4::splat(r.org[a]), f32x4::splat(r.inv_dir[a]));
+            let tn = (f32x4::new(lo) - o) * inv;
+            let tf = (f32x4::new(hi) - o) * inv;
+            // Compare and select, as the scalar form: a NaN lane keeps t0/t1.
+            t0 = tn.simd_gt(t0).select(tn, t0);
+            t1 = tf.simd_lt(t1).select(tf, t1);
+        }
+        let (tmin, tmax) = (f32x4::splat(r.tmin), f32x4::splat(tmax));
+        let overlap = t0.simd_le(t1);
+        let entry = t0.simd_ge(tmin) & t0.simd_le(tmax) & t0.is_finite();
+        let exit = t1.simd_ge(tmin) & t1.simd_le(tmax) & t1.is_finite();
+        let pad = pad4(&b.ids);
+        let mask = (overlap & (entry | exit)).to_bitmask() & pad;
+        let t = entry.select(t0, t1) + f32x4::ZERO;
+        BlockHits {
+            mask,
+            t: t.to_array(),
+            nu: [0.0; 4],
+            nv: [0.0; 4],
+            den: [1.0; 4],
+        }
+    }
+
+    #[inline(always)]
+    fn intersect8(
+        p: &Packet8,
+        b: &BoxBlock,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8) {
+        // The active lanes are valid rays, and the packet's inverse
+        // directions are `1 / dir` as [`AaBox::intersect8`] computes them.
+        let mut t0 = f32x8::NEG_INFINITY;
+        let mut t1 = f32x8::INFINITY;
+        for a in 0..3 {
+            let inv = p.inv[a];
+            let neg = inv.is_sign_negative();
+            let (bmin, bmax) = (f32x8::splat(b.min[a][i]), f32x8::splat(b.max[a][i]));
+            let lo = neg.select(bmax, bmin);
+            let hi = neg.select(bmin, bmax);
+            let tn = (lo - p.org[a]) * inv;
+            let tf = (hi - p.org[a]) * inv;
+            t0 = tn.simd_gt(t0).select(tn, t0);
+            t1 = tf.simd_lt(t1).select(tf, t1);
+        }
+        let overlap = t0.simd_le(t1);
+        let entry = t0.simd_ge(p.tmin) & t0.simd_le(tmax) & t0.is_finite();
+        let exit = t1.simd_ge(p.tmin) & t1.simd_le(tmax) & t1.is_finite();
+        let mask = (overlap & (entry | exit)).to_bitmask() & active;
+        let t = entry.select(t0, t1) + f32x8::ZERO;
+        (mask, t, f32x8::ZERO, f32x8::ZERO)
+    }
+}
+
+/// The lanes of a block that hold a box.
+#[inline(always)]
+fn pad4(ids: &[u32; 4]) -> u32 {
+    (0..4).fold(0, |m, i| m | ((ids[i] != NO_PRIM) as u32) << i)
+}
+
+impl ShapeLeaf for BoxTest {
+    type Prim = AaBox;
+
+    fn bounds(p: &AaBox) -> Aabb {
+        p.bounds()
+    }
+
+    fn make_block(prims: &[(AaBox, u32)]) -> BoxBlock {
+        assert!(prims.len() <= 4, "a block holds at most 4 boxes");
+        let mut b = BoxBlock {
+            min: [[f32::INFINITY; 4]; 3],
+            max: [[f32::NEG_INFINITY; 4]; 3],
+            ids: [NO_PRIM; 4],
+        };
+        for (i, (p, id)) in prims.iter().enumerate() {
+            for a in 0..3 {
+                b.min[a][i] = p.min[a];
+                b.max[a][i] = p.max[a];
+            }
+            b.ids[i] = *id;
+        }
+        b
+    }
+
+    fn block_prim(b: &BoxBlock, i: usize) -> AaBox {
+        AaBox::new(
+            Vec3::new(b.min[0][i], b.min[1][i], b.min[2][i]),
+            Vec3::new(b.max[0][i], b.max[1][i], b.max[2][i]),
+        )
+    }
+
+    #[inline]
+    fn intersect_prim(p: &AaBox, ray: &Ray, tmax: f32) -> Option<(f32, f32)> {
+        p.intersect(ray, tmax).map(|h| (h.t, 0.0))
+    }
+
+    /// The normal of [`AaBox::intersect`] at the hit (the face it enters or
+    /// leaves by at `h.t`): the scalar test once more, for the final hit.
+    #[inline]
+    fn normal(p: &AaBox, ray: &Ray, h: &Hit) -> Vec3 {
+        p.intersect(ray, h.t).map_or(Vec3::Z, |s| s.normal)
     }
 }
 

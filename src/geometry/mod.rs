@@ -1,6 +1,7 @@
 //! Primitives and their intersection tests.
 
 pub mod aabox;
+pub mod leaf;
 pub mod mesh;
 pub mod plane;
 pub mod procedural;
@@ -8,5 +9,6 @@ pub mod sphere;
 pub mod surface;
 pub mod triangle;
 
+pub use leaf::{LeafTest, ShapeLeaf};
 pub use mesh::TriangleMesh;
 pub use triangle::{Fast, TriangleTest, Watertight};

@@ -38,11 +38,12 @@
 //! comparison and ends in a miss. The scalar and the 8-wide forms perform the
 //! same IEEE operations in the same order, so they agree bit for bit.
 
+use super::leaf::{BlockHits, LeafTest, NO_PRIM, ShapeLeaf};
 pub use super::surface::{SurfaceHit, pack8, valid8};
-use crate::math::packet::lane_mask;
-use crate::math::{Aabb, Ray};
+use crate::math::packet::{Packet8, lane_mask};
+use crate::math::{Aabb, Hit, Ray, TravRay};
 use glam::{DVec3, Vec3};
-use wide::{f32x8, f64x8};
+use wide::{f32x4, f32x8, f64x4, f64x8};
 
 /// A sphere with centre `center` and radius `radius` (its sign is ignored).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -208,50 +209,260 @@ impl Sphere {
         tmin: f32x8,
         tmax: f32x8,
     ) -> (u32, f32x8, u32) {
-        let wide = |v: f32x8| f64x8::new(v.to_array().map(|x| x as f64));
-        let narrow = |v: f64x8| f32x8::new(v.to_array().map(|x| x as f32));
-        let zero = f64x8::ZERO;
-        let [dx, dy, dz] = dir.map(wide);
-        let [ox, oy, oz] = org.map(wide);
-        let fx = ox - f64x8::splat(self.center.x as f64);
-        let fy = oy - f64x8::splat(self.center.y as f64);
-        let fz = oz - f64x8::splat(self.center.z as f64);
+        let c = [self.center.x, self.center.y, self.center.z].map(|x| x as f64);
         let r = self.radius as f64;
-        let r2 = f64x8::splat(r * r);
-        let a = dx * dx + dy * dy + dz * dz;
-        let b = fx * dx + fy * dy + fz * dz;
+        sphere8(c, r * r, org, dir, tmin, tmax)
+    }
+}
+
+/// The 8-wide test against the sphere of centre `c` and squared radius
+/// `r2` (both widened from the f32 sphere, `r2 = r * r` in f64): the lanes
+/// hit, their `t` (`+inf` where missed) and the lanes whose hit is the far
+/// root. [`Sphere::intersect8_side`] and [`SphereTest::intersect8`] (from a
+/// leaf block) share it.
+#[inline(always)]
+fn sphere8(
+    c: [f64; 3],
+    r2: f64,
+    org: [f32x8; 3],
+    dir: [f32x8; 3],
+    tmin: f32x8,
+    tmax: f32x8,
+) -> (u32, f32x8, u32) {
+    let wide = |v: f32x8| f64x8::new(v.to_array().map(|x| x as f64));
+    let narrow = |v: f64x8| f32x8::new(v.to_array().map(|x| x as f32));
+    let zero = f64x8::ZERO;
+    let [dx, dy, dz] = dir.map(wide);
+    let [ox, oy, oz] = org.map(wide);
+    let fx = ox - f64x8::splat(c[0]);
+    let fy = oy - f64x8::splat(c[1]);
+    let fz = oz - f64x8::splat(c[2]);
+    let r2 = f64x8::splat(r2);
+    let a = dx * dx + dy * dy + dz * dz;
+    let b = fx * dx + fy * dy + fz * dz;
+    let c = (fx * fx + fy * fy + fz * fz) - r2;
+    let k = b / a;
+    let px = fx - k * dx;
+    let py = fy - k * dy;
+    let pz = fz - k * dz;
+    let disc = r2 - (px * px + py * py + pz * pz);
+    let valid = disc.simd_ge(zero)
+        & a.simd_gt(zero)
+        & a.simd_lt(f64x8::splat(f64::INFINITY))
+        & r2.simd_gt(zero);
+    let valid_bits = valid.to_bitmask();
+    // No lane meets the sphere (most tests, past the bounding box): the
+    // square root and the two divisions of the roots are not needed.
+    if valid_bits == 0 {
+        return (0, f32x8::INFINITY, 0);
+    }
+    let s = (a * disc).sqrt();
+    let sb = b.simd_lt(zero).select(-s, s);
+    let q = -(b + sb);
+    let t1 = q / a;
+    let t2 = q.simd_eq(zero).select(t1, c / q);
+    let (t1, t2) = (narrow(t1), narrow(t2));
+    let ord = t1.simd_le(t2);
+    let lo = ord.select(t1, t2);
+    let hi = ord.select(t2, t1);
+    let lo_ok = lo.simd_ge(tmin) & lo.simd_le(tmax);
+    let hi_ok = hi.simd_ge(tmin) & hi.simd_le(tmax);
+    let t = lo_ok.select(lo, hi);
+    let bits = valid_bits & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
+    let ok = lane_mask(bits);
+    let far = bits & !lo_ok.to_bitmask();
+    (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY), far)
+}
+
+/// Up to 4 spheres in SoA for [`SphereTest`], widened to f64 once, at
+/// packing (the test's arithmetic is f64): centres and squared radii.
+/// A padding lane has radius 0, which is never hit.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub struct SphereBlock {
+    /// The centres: x, y, z, one lane per sphere.
+    pub c: [[f64; 4]; 3],
+    /// The squared radii `(r as f64)²`.
+    pub r2: [f64; 4],
+    /// The sphere ids; [`NO_PRIM`] for a padding lane.
+    pub ids: [u32; 4],
+}
+
+/// The sphere test's per-ray setup: the node test's, and the origin and
+/// direction widened to f64 with `a = d · d` (the same for every sphere).
+#[derive(Clone, Copy, Debug)]
+pub struct SphereRay {
+    /// The node test's setup.
+    pub trav: TravRay,
+    /// The origin in f64.
+    pub o: [f64; 3],
+    /// The direction in f64.
+    pub d: [f64; 3],
+    /// `d · d` in f64, summed as [`Sphere::intersect`] sums it.
+    pub a: f64,
+}
+
+impl std::ops::Deref for SphereRay {
+    type Target = TravRay;
+    #[inline(always)]
+    fn deref(&self) -> &TravRay {
+        &self.trav
+    }
+}
+
+impl SphereRay {
+    #[inline(always)]
+    fn of(trav: TravRay) -> Self {
+        let o = trav.org.to_array().map(|x| x as f64);
+        let d = trav.dir.to_array().map(|x| x as f64);
+        SphereRay {
+            trav,
+            o,
+            d,
+            a: d[0] * d[0] + d[1] * d[1] + d[2] * d[2],
+        }
+    }
+}
+
+/// The sphere as a leaf test of the wide BVH: 4 spheres per block, the
+/// block form for one ray in `f64x4` (the 4 spheres at once), the packet
+/// form in `f64x8` (8 rays against one sphere): the same IEEE operations in
+/// the same order as [`Sphere::intersect_t`], so every form gives its `t`
+/// and root bit for bit. The far-root flag is the hit's `u` (0 or 1), from
+/// which [`Sphere::normal_at`] computes the final hit's normal. Both forms
+/// return before the square root and the divisions when no lane meets its
+/// sphere (whatever `EARLY_EXIT` says: measured on the binary shape BVH's
+/// 8-wide test, -3 % on the card).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SphereTest;
+
+impl LeafTest for SphereTest {
+    const NAME: &'static str = "sphere";
+    type Block = SphereBlock;
+    type Ray1 = SphereRay;
+
+    #[inline(always)]
+    fn setup(ray: &Ray) -> SphereRay {
+        SphereRay::of(TravRay::new(ray))
+    }
+
+    #[inline]
+    fn setup_lane(p: &Packet8, l: usize) -> SphereRay {
+        SphereRay::of(p.trav(l))
+    }
+
+    #[inline(always)]
+    fn block_ids(b: &SphereBlock) -> &[u32; 4] {
+        &b.ids
+    }
+
+    #[inline(always)]
+    fn intersect_block<const EARLY_EXIT: bool>(
+        r: &SphereRay,
+        b: &SphereBlock,
+        tmax: f32,
+    ) -> BlockHits {
+        let zero = f64x4::ZERO;
+        let [dx, dy, dz] = r.d.map(f64x4::splat);
+        let fx = f64x4::splat(r.o[0]) - f64x4::new(b.c[0]);
+        let fy = f64x4::splat(r.o[1]) - f64x4::new(b.c[1]);
+        let fz = f64x4::splat(r.o[2]) - f64x4::new(b.c[2]);
+        let r2 = f64x4::new(b.r2);
+        let a = f64x4::splat(r.a);
+        let bb = fx * dx + fy * dy + fz * dz;
         let c = (fx * fx + fy * fy + fz * fz) - r2;
-        let k = b / a;
+        let k = bb / a;
         let px = fx - k * dx;
         let py = fy - k * dy;
         let pz = fz - k * dz;
         let disc = r2 - (px * px + py * py + pz * pz);
         let valid = disc.simd_ge(zero)
             & a.simd_gt(zero)
-            & a.simd_lt(f64x8::splat(f64::INFINITY))
+            & a.simd_lt(f64x4::splat(f64::INFINITY))
             & r2.simd_gt(zero);
         let valid_bits = valid.to_bitmask();
-        // No lane meets the sphere (most tests, past the bounding box): the
-        // square root and the two divisions of the roots are not needed.
         if valid_bits == 0 {
-            return (0, f32x8::INFINITY, 0);
+            return BlockHits::NONE;
         }
         let s = (a * disc).sqrt();
-        let sb = b.simd_lt(zero).select(-s, s);
-        let q = -(b + sb);
+        let sb = bb.simd_lt(zero).select(-s, s);
+        let q = -(bb + sb);
         let t1 = q / a;
         let t2 = q.simd_eq(zero).select(t1, c / q);
+        let narrow = |v: f64x4| f32x4::new(v.to_array().map(|x| x as f32));
         let (t1, t2) = (narrow(t1), narrow(t2));
+        let (tmin, tmax) = (f32x4::splat(r.tmin), f32x4::splat(tmax));
         let ord = t1.simd_le(t2);
         let lo = ord.select(t1, t2);
         let hi = ord.select(t2, t1);
         let lo_ok = lo.simd_ge(tmin) & lo.simd_le(tmax);
         let hi_ok = hi.simd_ge(tmin) & hi.simd_le(tmax);
-        let t = lo_ok.select(lo, hi);
-        let bits = valid_bits & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
-        let ok = lane_mask(bits);
-        let far = bits & !lo_ok.to_bitmask();
-        (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY), far)
+        let t = lo_ok.select(lo, hi) + f32x4::ZERO;
+        let mask = valid_bits & ((lo_ok | hi_ok) & t.is_finite()).to_bitmask();
+        let far = mask & !lo_ok.to_bitmask();
+        BlockHits {
+            mask,
+            t: t.to_array(),
+            nu: std::array::from_fn(|i| (far >> i & 1) as f32),
+            nv: [0.0; 4],
+            den: [1.0; 4],
+        }
+    }
+
+    #[inline(always)]
+    fn intersect8(
+        p: &Packet8,
+        b: &SphereBlock,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8) {
+        let c = [b.c[0][i], b.c[1][i], b.c[2][i]];
+        let (bits, t, far) = sphere8(c, b.r2[i], p.org, p.dir, p.tmin, tmax);
+        let far = lane_mask(far) & f32x8::ONE;
+        (bits & active, t, far, f32x8::ZERO)
+    }
+}
+
+impl ShapeLeaf for SphereTest {
+    type Prim = Sphere;
+
+    fn bounds(p: &Sphere) -> Aabb {
+        p.bounds()
+    }
+
+    fn make_block(prims: &[(Sphere, u32)]) -> SphereBlock {
+        assert!(prims.len() <= 4, "a block holds at most 4 spheres");
+        let mut b = SphereBlock {
+            c: [[0.0; 4]; 3],
+            r2: [0.0; 4],
+            ids: [NO_PRIM; 4],
+        };
+        for (i, (s, id)) in prims.iter().enumerate() {
+            for a in 0..3 {
+                b.c[a][i] = s.center[a] as f64;
+            }
+            let r = s.radius as f64;
+            b.r2[i] = r * r;
+            b.ids[i] = *id;
+        }
+        b
+    }
+
+    fn block_prim(b: &SphereBlock, i: usize) -> Sphere {
+        let c = Vec3::new(b.c[0][i] as f32, b.c[1][i] as f32, b.c[2][i] as f32);
+        Sphere::new(c, b.r2[i].sqrt() as f32)
+    }
+
+    #[inline]
+    fn intersect_prim(p: &Sphere, ray: &Ray, tmax: f32) -> Option<(f32, f32)> {
+        p.intersect_t(ray, tmax)
+            .map(|(t, far)| (t, far as u32 as f32))
+    }
+
+    #[inline]
+    fn normal(p: &Sphere, ray: &Ray, h: &Hit) -> Vec3 {
+        p.normal_at(ray, h.t, h.u != 0.0)
     }
 }
 

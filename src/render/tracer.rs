@@ -2,30 +2,43 @@
 //!
 //! - Triangles: the 4-wide BVH ([`Bvh4`], watertight test, 4-triangle
 //!   leaf blocks), with its 8-ray packet kernel.
-//! - Spheres and axis-aligned boxes: a binary BVH each, from the same SAH
-//!   builder over their bounding boxes ([`crate::accel::build::build`]),
-//!   primitives reordered into leaf order; a single-ray traversal (near
-//!   child first) and an 8-ray packet traversal (a node is visited when any
-//!   lane enters it), with the primitives' own scalar and 8-wide tests in
-//!   the leaves, which agree bit for bit; ties between equal `t` go to the
-//!   lower primitive, so both traversals give the same answer.
-//! - Planes (unbounded): tested one by one (8 lanes at a time in packets).
+//! - Spheres and axis-aligned boxes: the same wide BVH and kernels
+//!   ([`crate::accel::Bvh`], single-ray and packet), with the primitives'
+//!   own leaf tests as the parameter ([`SphereTest`], [`BoxTest`]: 4
+//!   primitives per SoA block, one ray against a block or 8 rays against
+//!   one primitive, bit for bit their scalar tests), built by the same SAH
+//!   builder over the primitives' boxes (leaves of at most 4, one block
+//!   each), primitives numbered in leaf order ([`ShapeTree`]). The leaf
+//!   tests report `t` and the sphere's far-root flag (the hit's `u`); the
+//!   normal is computed once, for the final hit ([`ShapeLeaf::normal`]).
+//!   Ties between equal `t` go to the lower primitive, so every traversal
+//!   and mode gives the same answer.
+//! - Planes (unbounded): tested one by one (8 lanes at a time in packets),
+//!   only in scenes that have planes.
+//!
+//! Formerly the spheres and boxes had a binary BVH each, traced per packet
+//! with one primitive's 8-wide test per leaf step, and per ray with the
+//! binary traversal. Measured against it (old binary against new,
+//! alternating, CPU seconds; figures in docs/render-profile.md).
 //!
 //! [`SceneGeom`] combines the layers into one [`Intersector`], with one
 //! `const bool` per layer: the layers a scene does not have are not in the
 //! code at all (no sphere test, not even an empty-tree check, in a
 //! triangle-only scene). Primitive ids are global: triangles first, then
-//! spheres, boxes, planes. [`SceneTracer`] is the interface the integrator
-//! sees: whole wavefronts at a time (one dynamic call per wavefront, never
-//! per ray), answered as [`Surf`] records built once per final hit.
+//! spheres, boxes, planes; a later layer wins a tie in `t` against an
+//! earlier one (each is traced below the closest hit so far, inclusive).
+//! [`SceneTracer`] is the interface the integrator sees: whole wavefronts
+//! at a time (one dynamic call per wavefront, never per ray), answered as
+//! [`Surf`] records built once per final hit.
 
 use crate::accel::build::{BuildPrim, build};
-use crate::accel::bvh2::{Bvh2Node, traverse1, traverse8};
-use crate::accel::{BuildOptions, Bvh4};
-use crate::geometry::Watertight;
-use crate::geometry::aabox::AaBox;
+use crate::accel::bvh::{Bvh, NodeRef};
+use crate::accel::{BuildOptions, Bvh4, MAX_DEPTH};
+use crate::geometry::aabox::BoxTest;
+use crate::geometry::leaf::NO_PRIM;
 use crate::geometry::plane::Plane;
-use crate::geometry::sphere::Sphere;
+use crate::geometry::sphere::SphereTest;
+use crate::geometry::{ShapeLeaf, Watertight};
 use crate::math::packet::{LANES, Packet8, lane_mask};
 use crate::math::{Aabb, Hit, Ray};
 pub use crate::render::surface::Surf;
@@ -36,90 +49,35 @@ use bumpalo::Bump;
 use glam::Vec3;
 use wide::f32x8;
 
-/// A bounded analytic primitive.
-pub trait Shape: Copy + Send + Sync {
-    /// The bounding box the BVH is built over.
-    fn bounds(&self) -> Aabb;
-    /// The closest hit with `ray.tmin <= t <= tmax`, and a flag that
-    /// [`Shape::normal`] takes back (a sphere's far root).
-    fn hit(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)>;
-    /// Eight rays (SoA): the lanes hit with `tmin <= t <= tmax`, their `t`
-    /// and the lanes whose flag is set, bit for bit as [`Shape::hit`] per lane.
-    fn hit8(&self, org: [f32x8; 3], dir: [f32x8; 3], tmin: f32x8, tmax: f32x8)
-    -> (u32, f32x8, u32);
-    /// The unit outward normal at the hit of `ray` at `t` with its flag.
-    fn normal(&self, ray: &Ray, t: f32, flag: bool) -> Vec3;
-}
+/// The width of the spheres' and boxes' BVHs.
+pub const SHAPE_WIDTH: usize = 4;
 
-impl Shape for Sphere {
-    fn bounds(&self) -> Aabb {
-        Sphere::bounds(self)
-    }
-    #[inline(always)]
-    fn hit(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)> {
-        self.intersect_t(ray, tmax)
-    }
-    #[inline(always)]
-    fn hit8(
-        &self,
-        org: [f32x8; 3],
-        dir: [f32x8; 3],
-        tmin: f32x8,
-        tmax: f32x8,
-    ) -> (u32, f32x8, u32) {
-        self.intersect8_side(org, dir, tmin, tmax)
-    }
-    fn normal(&self, ray: &Ray, t: f32, far: bool) -> Vec3 {
-        // The test's accurate normal at the root it found, without the
-        // roots again.
-        self.normal_at(ray, t, far)
-    }
-}
-
-impl Shape for AaBox {
-    fn bounds(&self) -> Aabb {
-        AaBox::bounds(self)
-    }
-    #[inline(always)]
-    fn hit(&self, ray: &Ray, tmax: f32) -> Option<(f32, bool)> {
-        self.intersect(ray, tmax).map(|h| (h.t, false))
-    }
-    #[inline(always)]
-    fn hit8(
-        &self,
-        org: [f32x8; 3],
-        dir: [f32x8; 3],
-        tmin: f32x8,
-        tmax: f32x8,
-    ) -> (u32, f32x8, u32) {
-        let (bits, t) = self.intersect8(org, dir, tmin, tmax);
-        (bits, t, 0)
-    }
-    fn normal(&self, ray: &Ray, t: f32, _: bool) -> Vec3 {
-        self.intersect(ray, t).map_or(Vec3::Z, |h| h.normal)
-    }
-}
-
-/// A binary BVH over analytic primitives, which are stored in leaf order.
+/// A wide BVH over analytic primitives of one kind, which are numbered and
+/// stored in leaf order.
 #[derive(Clone, Debug)]
-pub struct ShapeBvh<T: Shape> {
-    /// The binary BVH's nodes; a leaf's `first .. first + count` index `prims`.
-    pub nodes: Vec<Bvh2Node>,
+pub struct ShapeTree<T: ShapeLeaf> {
+    /// The wide BVH; its blocks hold the primitives with their global ids
+    /// (`base` plus the index in `prims`).
+    pub bvh: Bvh<T, SHAPE_WIDTH>,
     /// The primitives in leaf order (not the scene's order).
-    pub prims: Vec<T>,
+    pub prims: Vec<T::Prim>,
     /// The material of each primitive (in leaf order).
     pub materials: Vec<u32>,
+    /// The global id of `prims[0]`.
+    pub base: u32,
 }
 
-impl<T: Shape> ShapeBvh<T> {
-    /// Build over `items`, with `materials[i]` the material of `items[i]`
-    /// (leaves of at most 4 primitives); both are reordered into leaf order.
-    pub fn build(items: &[T], materials: &[u32]) -> Self {
+impl<T: ShapeLeaf> ShapeTree<T> {
+    /// Build over `items`, with `materials[i]` the material of `items[i]`,
+    /// the ids from `base` on (leaves of at most 4 primitives: the same
+    /// binary tree, and so the same leaf order, as the former shape BVH's);
+    /// both are reordered into leaf order.
+    pub fn build(items: &[T::Prim], materials: &[u32], base: u32) -> Self {
         let prims: Vec<BuildPrim> = items
             .iter()
             .enumerate()
             .map(|(i, s)| {
-                let b = s.bounds();
+                let b = T::bounds(s);
                 BuildPrim {
                     bounds: b,
                     centroid: b.center(),
@@ -132,104 +90,134 @@ impl<T: Shape> ShapeBvh<T> {
             ..Default::default()
         };
         let b2 = build(prims, &opts);
-        ShapeBvh {
-            nodes: b2.nodes,
-            prims: b2.prim_ids.iter().map(|&i| items[i as usize]).collect(),
+        let order: Vec<T::Prim> = b2.prim_ids.iter().map(|&i| items[i as usize]).collect();
+        let bvh = Bvh::from_bvh2_with(&b2, |first, count| {
+            let lane: Vec<(T::Prim, u32)> = (first..first + count)
+                .map(|j| (order[j], base + j as u32))
+                .collect();
+            T::make_block(&lane)
+        });
+        ShapeTree {
+            bvh,
+            prims: order,
             materials: b2.prim_ids.iter().map(|&i| materials[i as usize]).collect(),
+            base,
         }
     }
 
-    /// The closest (or, with `ANY_HIT`, any) hit below `tmax`: `(t, index,
-    /// flag)` (the flag of [`Shape::hit`]);
-    /// of hits at the same `t` the lower index, so that the answer does not
-    /// depend on the order of the visit (and equals [`ShapeBvh::trace8`]'s).
-    /// The binary BVH's single-ray traversal with the primitives' own tests
-    /// in the leaves.
+    /// The closest (or, with `ANY_HIT`, any) hit of `ray` (assumed valid)
+    /// with `ray.tmin <= t <= ray.tmax`, its global id and `u` as the leaf
+    /// test reports it: the wide BVH's single-ray kernel.
     #[inline]
-    pub fn trace<const ANY_HIT: bool>(
-        &self,
-        ray: &Ray,
-        inv: Vec3,
-        tmax: f32,
-    ) -> Option<(f32, u32, bool)> {
-        let mut best: Option<(f32, u32, bool)> = None;
-        traverse1::<ANY_HIT>(
-            &self.nodes,
-            ray.org,
-            inv,
-            ray.tmin,
-            tmax,
-            |first, count, tmax| {
-                for i in first..first + count {
-                    if let Some((t, flag)) = self.prims[i as usize].hit(ray, *tmax)
-                        && best.is_none_or(|(bt, bi, _)| t < bt || i < bi)
-                    {
-                        best = Some((t, i, flag));
-                        if ANY_HIT {
-                            return true;
-                        }
-                        *tmax = t;
-                    }
-                }
-                false
-            },
-        );
-        best
+    pub fn trace1<const ANY_HIT: bool>(&self, ray: &Ray) -> Hit {
+        let mut h = Hit::MISS;
+        if !self.bvh.root.is_empty() {
+            self.bvh
+                .traverse1::<ANY_HIT>(self.bvh.root, &T::setup(ray), &mut h);
+        }
+        h
     }
 
-    /// The packet form of [`ShapeBvh::trace`]: the lanes of `active`, each
-    /// below its `tmax` lane; `t`, `id` and the bits of `flags` receive each
-    /// lane's closest hit (or, with `ANY_HIT`, a hit) and its flag, lanes
-    /// without one are left as they are.
-    /// The binary BVH's packet traversal with the primitives' 8-wide tests
-    /// in the leaves, bit for bit as the scalar ones; ties go to the lower
-    /// index, so every lane gets the answer of the single-ray traversal.
+    /// The packet form of [`ShapeTree::trace1`]: the valid lanes of `p`,
+    /// each below its `tmax`; a lane's hit replaces `hits[l]`, lanes without
+    /// one are left as they are. The wide BVH's packet kernel.
     #[inline]
-    pub fn trace8<const ANY_HIT: bool>(
-        &self,
-        p: &Packet8,
-        active: u32,
-        tmax: &mut f32x8,
-        t: &mut [f32; LANES],
-        id: &mut [u32; LANES],
-        flags: &mut u32,
-    ) {
-        traverse8::<ANY_HIT, false>(
-            &self.nodes,
-            p,
-            active,
-            tmax,
-            |first, count, active, tmax| {
-                for i in first..first + count {
-                    let (hit, ti, fl) = self.prims[i as usize].hit8(p.org, p.dir, p.tmin, *tmax);
-                    let mut m = hit & *active;
-                    if m == 0 {
+    pub fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
+        let mut sub = [Hit::MISS; LANES];
+        self.bvh
+            .trace8::<ANY_HIT>(p, &mut sub, self.bvh.single_below);
+        for (h, s) in hits.iter_mut().zip(sub) {
+            if s.is_hit() {
+                *h = s;
+            }
+        }
+    }
+
+    /// Check the tree: every node's box contains its children's, every
+    /// leaf's box its primitives' boxes, each primitive is in exactly one
+    /// block lane with its id and its own data, ids are `base ..
+    /// base + n`, padding comes last, and the depth is within `MAX_DEPTH`.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.prims.len();
+        let mut seen = vec![0u32; n];
+        let b = &self.bvh;
+        if b.root.is_empty() {
+            return if n == 0 {
+                Ok(())
+            } else {
+                Err("empty root over primitives".into())
+            };
+        }
+        if !b.bounds.contains(
+            &self
+                .prims
+                .iter()
+                .fold(Aabb::EMPTY, |a, p| a.union(T::bounds(p))),
+        ) {
+            return Err("the root box does not contain the primitives".into());
+        }
+        let mut stack = vec![(b.root, b.bounds, 1usize)];
+        while let Some((r, bounds, d)) = stack.pop() {
+            if d > MAX_DEPTH {
+                return Err(format!("depth {d} exceeds {MAX_DEPTH}"));
+            }
+            if r.is_inner() {
+                let node = b.nodes.get(r.index()).ok_or("inner index out of range")?;
+                for c in 0..SHAPE_WIDTH {
+                    let cb = node.child_bounds(c);
+                    if node.child[c] == NodeRef::EMPTY {
+                        if !cb.is_empty() {
+                            return Err(format!("empty slot {c} of node {} has a box", r.index()));
+                        }
                         continue;
                     }
-                    let ta = ti.to_array();
-                    let mut won = 0;
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if ta[l] < t[l] || i < id[l] {
-                            t[l] = ta[l];
-                            id[l] = i;
-                            won |= 1 << l;
-                        }
+                    if !bounds.contains(&cb) {
+                        return Err(format!("node {} does not contain child {c}", r.index()));
                     }
-                    *flags = (*flags & !won) | (fl & won);
-                    if ANY_HIT {
-                        *active &= !won;
-                        *tmax = lane_mask(won).select(f32x8::NEG_INFINITY, *tmax);
-                        if *active == 0 {
-                            return;
+                    stack.push((node.child[c], cb, d + 1));
+                }
+            } else if r.is_leaf() {
+                let range = r.first_block()..r.first_block() + r.leaf_blocks();
+                let blocks = b.blocks.get(range).ok_or("leaf blocks out of range")?;
+                for blk in blocks {
+                    let ids = T::block_ids(blk);
+                    if ids[0] == NO_PRIM {
+                        return Err("an empty block".into());
+                    }
+                    for (lane, &id) in ids.iter().enumerate() {
+                        if id == NO_PRIM {
+                            if ids[lane..].iter().any(|&i| i != NO_PRIM) {
+                                return Err("padding before a primitive in a block".into());
+                            }
+                            break;
                         }
-                    } else {
-                        *tmax = lane_mask(won).select(ti, *tmax);
+                        let i = id.wrapping_sub(self.base) as usize;
+                        if id < self.base || i >= n {
+                            return Err(format!(
+                                "block references id {id} outside {}..{}",
+                                self.base,
+                                self.base as usize + n
+                            ));
+                        }
+                        seen[i] += 1;
+                        if T::block_prim(blk, lane) != self.prims[i] {
+                            return Err(format!("block lane of primitive {id} does not hold it"));
+                        }
+                        if !bounds.contains(&T::bounds(&self.prims[i])) {
+                            return Err(format!("leaf box does not contain primitive {id}"));
+                        }
                     }
                 }
-            },
-        );
+            }
+        }
+        match seen.iter().position(|&c| c != 1) {
+            Some(i) => Err(format!(
+                "primitive {} is referenced {} times",
+                self.base as usize + i,
+                seen[i]
+            )),
+            None => Ok(()),
+        }
     }
 }
 
@@ -237,10 +225,10 @@ impl<T: Shape> ShapeBvh<T> {
 pub struct SceneAccel {
     /// The triangles' 4-wide BVH (watertight test).
     pub mesh: Bvh4<Watertight>,
-    /// The spheres' BVH.
-    pub spheres: ShapeBvh<Sphere>,
-    /// The boxes' BVH.
-    pub boxes: ShapeBvh<AaBox>,
+    /// The spheres' wide BVH.
+    pub spheres: ShapeTree<SphereTest>,
+    /// The boxes' wide BVH.
+    pub boxes: ShapeTree<BoxTest>,
     /// The planes, in scene order (unbounded: tested one by one).
     pub planes: Vec<Plane>,
     /// The material of each plane.
@@ -275,8 +263,8 @@ impl SceneAccel {
         let plane_base = box_base + scene.boxes.len() as u32;
         Ok(SceneAccel {
             mesh,
-            spheres: ShapeBvh::build(&scene.spheres, &scene.sphere_materials),
-            boxes: ShapeBvh::build(&scene.boxes, &scene.box_materials),
+            spheres: ShapeTree::build(&scene.spheres, &scene.sphere_materials, sphere_base),
+            boxes: ShapeTree::build(&scene.boxes, &scene.box_materials, box_base),
             planes: scene.planes.clone(),
             plane_materials: scene.plane_materials.clone(),
             sphere_base,
@@ -349,8 +337,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
             if !ray.is_valid() {
                 return Hit::MISS;
             }
-            let inv = Vec3::ONE / ray.dir;
-            self.analytic1::<ANY_HIT>(ray, inv, &mut best);
+            self.analytic1::<ANY_HIT>(ray, &mut best);
         }
         best
     }
@@ -362,23 +349,22 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
             <Bvh4<Watertight> as Intersector>::trace8::<ANY_HIT>(&a.mesh, p, hits);
         }
         if S || B {
-            // Spheres and boxes, 8 lanes at a time, below each lane's closest hit.
-            let mut active = p.valid;
-            let mut tmax = [f32::NEG_INFINITY; LANES];
-            let ray_tmax = p.tmax.to_array();
-            for l in 0..LANES {
-                if ANY_HIT && hits[l].is_hit() {
-                    active &= !(1 << l);
-                } else {
-                    tmax[l] = ray_tmax[l].min(hits[l].t);
-                }
+            // Spheres, then boxes, each below every lane's closest hit so
+            // far (inclusive: a tie in `t` goes to the later layer); with
+            // `ANY_HIT` only the lanes without a hit.
+            let mut below: Option<Packet8> = None;
+            if M {
+                below = Some(bounded::<ANY_HIT>(p, hits));
             }
-            let mut tmax = f32x8::new(tmax);
             if S {
-                layer8::<_, ANY_HIT>(&a.spheres, a.sphere_base, p, &mut active, &mut tmax, hits);
+                a.spheres
+                    .trace8::<ANY_HIT>(below.as_ref().unwrap_or(p), hits);
             }
-            if B && active != 0 {
-                layer8::<_, ANY_HIT>(&a.boxes, a.box_base, p, &mut active, &mut tmax, hits);
+            if B {
+                if S {
+                    below = Some(bounded::<ANY_HIT>(p, hits));
+                }
+                a.boxes.trace8::<ANY_HIT>(below.as_ref().unwrap_or(p), hits);
             }
         }
         if P {
@@ -418,68 +404,61 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
     }
 }
 
-/// One bounded layer for a packet: hits below `tmax` replace `hits`.
+/// `p` with each valid lane's interval ending at its hit in `hits` (a lane
+/// without one keeps its `tmax`); with `ANY_HIT` the lanes that have a hit
+/// are no longer valid.
 #[inline(always)]
-fn layer8<T: Shape, const ANY_HIT: bool>(
-    tree: &ShapeBvh<T>,
-    base: u32,
-    p: &Packet8,
-    active: &mut u32,
-    tmax: &mut f32x8,
-    hits: &mut [Hit; LANES],
-) {
-    let mut t = [f32::INFINITY; LANES];
-    let mut id = [u32::MAX; LANES];
-    let mut flags = 0;
-    tree.trace8::<ANY_HIT>(p, *active, tmax, &mut t, &mut id, &mut flags);
-    for l in 0..LANES {
-        if id[l] != u32::MAX {
-            hits[l] = Hit {
-                t: t[l],
-                prim: base + id[l],
-                u: (flags >> l & 1) as f32,
-                v: 0.0,
-            };
+fn bounded<const ANY_HIT: bool>(p: &Packet8, hits: &[Hit; LANES]) -> Packet8 {
+    let mut q = p.clone();
+    let mut tmax = p.tmax.to_array();
+    for (l, h) in hits.iter().enumerate() {
+        if p.valid >> l & 1 != 0 && h.is_hit() {
             if ANY_HIT {
-                *active &= !(1 << l);
+                q.valid &= !(1 << l);
+            } else {
+                tmax[l] = tmax[l].min(h.t);
             }
         }
     }
+    q.tmax = f32x8::new(tmax);
+    q
 }
 
 impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M, S, B, P> {
-    /// Spheres and boxes for one ray, below `best`.
+    /// Spheres and boxes for one ray, below `best` (inclusive).
     #[inline(always)]
-    fn bounded1<const ANY_HIT: bool>(&self, ray: &Ray, inv: Vec3, best: &mut Hit) {
+    fn bounded1<const ANY_HIT: bool>(&self, ray: &Ray, best: &mut Hit) {
         let a = self.accel;
-        let mut tmax = ray.tmax.min(best.t);
-        if S && let Some((t, i, far)) = a.spheres.trace::<ANY_HIT>(ray, inv, tmax) {
-            *best = Hit {
-                t,
-                prim: a.sphere_base + i,
-                u: far as u32 as f32,
-                v: 0.0,
+        if S {
+            let r = Ray {
+                tmax: ray.tmax.min(best.t),
+                ..*ray
             };
-            if ANY_HIT {
-                return;
+            let h = a.spheres.trace1::<ANY_HIT>(&r);
+            if h.is_hit() {
+                *best = h;
+                if ANY_HIT {
+                    return;
+                }
             }
-            tmax = t;
         }
-        if B && let Some((t, i, _)) = a.boxes.trace::<ANY_HIT>(ray, inv, tmax) {
-            *best = Hit {
-                t,
-                prim: a.box_base + i,
-                u: 0.0,
-                v: 0.0,
+        if B {
+            let r = Ray {
+                tmax: ray.tmax.min(best.t),
+                ..*ray
             };
+            let h = a.boxes.trace1::<ANY_HIT>(&r);
+            if h.is_hit() {
+                *best = h;
+            }
         }
     }
 
     /// Every analytic layer for one ray, below `best`.
     #[inline(always)]
-    fn analytic1<const ANY_HIT: bool>(&self, ray: &Ray, inv: Vec3, best: &mut Hit) {
+    fn analytic1<const ANY_HIT: bool>(&self, ray: &Ray, best: &mut Hit) {
         if S || B {
-            self.bounded1::<ANY_HIT>(ray, inv, best);
+            self.bounded1::<ANY_HIT>(ray, best);
             if ANY_HIT && best.is_hit() {
                 return;
             }
@@ -539,7 +518,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
         if S && id >= a.sphere_base && id < a.box_base {
             let i = (id - a.sphere_base) as usize;
             // `u` is the far-root flag of the test that found the hit.
-            let n = a.spheres.prims[i].normal(ray, h.t, h.u != 0.0);
+            let n = SphereTest::normal(&a.spheres.prims[i], ray, h);
             return Surf {
                 t: h.t,
                 prim: id,
@@ -551,7 +530,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
         }
         if B && id >= a.box_base && id < a.plane_base {
             let i = (id - a.box_base) as usize;
-            let n = a.boxes.prims[i].normal(ray, h.t, false);
+            let n = BoxTest::normal(&a.boxes.prims[i], ray, h);
             return Surf {
                 t: h.t,
                 prim: id,
@@ -666,6 +645,7 @@ pub fn with_tracer<R>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::aabox::AaBox;
     use crate::math::rng::SplitMix64;
 
     fn scene(name: &str) -> Scene {
@@ -680,6 +660,8 @@ mod tests {
     /// hit bit for bit.
     fn packets_agree<const M: bool, const S: bool, const B: bool, const P: bool>(sc: &Scene) {
         let accel = SceneAccel::build(sc).unwrap();
+        accel.spheres.validate().unwrap();
+        accel.boxes.validate().unwrap();
         let g = SceneGeom::<M, S, B, P> {
             accel: &accel,
             scene: sc,
@@ -761,11 +743,11 @@ mod tests {
         } else {
             Hit::MISS
         };
-        fn layer<T: Shape>(prims: &[T], base: u32, r: &Ray, best: &mut Hit) {
+        fn layer<T: ShapeLeaf>(prims: &[T::Prim], base: u32, r: &Ray, best: &mut Hit) {
             let tmax = r.tmax.min(best.t);
             let mut found: Option<(f32, u32)> = None;
             for (i, s) in prims.iter().enumerate() {
-                if let Some((t, _)) = s.hit(r, found.map_or(tmax, |f| f.0))
+                if let Some((t, _)) = T::intersect_prim(s, r, found.map_or(tmax, |f| f.0))
                     && found.is_none_or(|f| t < f.0)
                 {
                     found = Some((t, i as u32));
@@ -781,10 +763,10 @@ mod tests {
             }
         }
         if S {
-            layer(&a.spheres.prims, a.sphere_base, r, &mut best);
+            layer::<SphereTest>(&a.spheres.prims, a.sphere_base, r, &mut best);
         }
         if B {
-            layer(&a.boxes.prims, a.box_base, r, &mut best);
+            layer::<BoxTest>(&a.boxes.prims, a.box_base, r, &mut best);
         }
         if P {
             for (k, plane) in a.planes.iter().enumerate() {

@@ -9,7 +9,7 @@
 
 use super::{Bvh, BvhNode, NodeRef};
 use crate::accel::bvh2::Bvh2;
-use crate::geometry::{TriangleMesh, TriangleTest};
+use crate::geometry::{LeafTest, TriangleMesh, TriangleTest};
 use rayon::prelude::*;
 
 pub(super) fn collapse<T: TriangleTest, const N: usize>(
@@ -102,6 +102,22 @@ pub(super) fn collapse_par<T: TriangleTest, const N: usize>(
     b2: &Bvh2,
     mesh: &TriangleMesh,
 ) -> Bvh<T, N> {
+    let ids = &b2.prim_ids;
+    collapse_with(b2, |first, count| {
+        let mut tris = [([glam::Vec3::ZERO; 3], 0u32); 4];
+        for (t, &id) in tris.iter_mut().zip(&ids[first..first + count]) {
+            *t = (mesh.triangle(id as usize), id);
+        }
+        T::make_block(&tris[..count])
+    })
+}
+
+/// [`collapse_par`] over any primitives: `pack(first, count)` makes the
+/// block of the binary leaves' entries `prim_ids[first .. first + count]`.
+pub(super) fn collapse_with<T: LeafTest, const N: usize>(
+    b2: &Bvh2,
+    pack: impl Fn(usize, usize) -> T::Block + Sync,
+) -> Bvh<T, N> {
     let mut out = Bvh {
         root: NodeRef::EMPTY,
         bounds: b2.bounds(),
@@ -115,23 +131,13 @@ pub(super) fn collapse_par<T: TriangleTest, const N: usize>(
     if b2.prim_ids.is_empty() {
         return out;
     }
-    // Per block: its first entry in `prim_ids` and its triangle count.
+    // Per block: its first entry in `prim_ids` and its primitive count.
     let mut src: Vec<(u32, u32)> = Vec::with_capacity(b2.prim_ids.len() / 3 + 1);
     out.root = shape::<N>(b2, 0, &mut out.nodes, &mut src);
-    let ids = &b2.prim_ids;
     out.blocks = src
         .par_iter()
         .with_min_len(256)
-        .map(|&(first, count)| {
-            let mut tris = [([glam::Vec3::ZERO; 3], 0u32); 4];
-            for (t, &id) in tris
-                .iter_mut()
-                .zip(&ids[first as usize..(first + count) as usize])
-            {
-                *t = (mesh.triangle(id as usize), id);
-            }
-            T::make_block(&tris[..count as usize])
-        })
+        .map(|&(first, count)| pack(first as usize, count as usize))
         .collect();
     out
 }

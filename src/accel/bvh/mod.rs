@@ -1,9 +1,11 @@
 //! The compact wide BVH: collapsed from the binary BVH, child boxes in SoA,
-//! leaves of up to 4 triangles in SoA blocks laid out for the triangle test
-//! `T`. The width `N` is a const parameter, instantiated in one place:
-//! [`Bvh4`] (the 4-wide BVH: 128-byte nodes, child boxes tested with
-//! `f32x4`) and [`Bvh8`] (256-byte nodes, `f32x8`), with one kernel body
-//! for both.
+//! leaves of up to 4 primitives in SoA blocks laid out for the leaf test
+//! `T` ([`LeafTest`]: a triangle test, or the renderer's spheres and boxes,
+//! [`crate::geometry::sphere::SphereTest`],
+//! [`crate::geometry::aabox::BoxTest`]). The width `N` is a const
+//! parameter, instantiated in one place: [`Bvh4`] (the 4-wide BVH: 128-byte
+//! nodes, child boxes tested with `f32x4`) and [`Bvh8`] (256-byte nodes,
+//! `f32x8`), with one kernel body for both and for every leaf test.
 
 mod convert;
 pub mod node;
@@ -15,7 +17,7 @@ pub use traverse::Kernel1;
 
 pub use node::{Bvh4Node, BvhNode, NodeRef};
 
-use crate::geometry::{TriangleMesh, TriangleTest};
+use crate::geometry::{LeafTest, TriangleMesh, TriangleTest};
 
 /// Traversal stack entries: a level pushes at most `N - 1` children, so
 /// `7 * MAX_DEPTH` covers the widest node (8) at the deepest tree.
@@ -27,18 +29,19 @@ pub type Bvh4<T> = Bvh<T, 4>;
 /// The 8-wide BVH.
 pub type Bvh8<T> = Bvh<T, 8>;
 
-/// An `N`-wide BVH over a triangle mesh, with triangle test `T`.
+/// An `N`-wide BVH over a triangle mesh (triangle test `T`) or over
+/// analytic primitives (their leaf test `T`).
 #[derive(Clone, Debug)]
-pub struct Bvh<T: TriangleTest, const N: usize> {
+pub struct Bvh<T: LeafTest, const N: usize> {
     /// The root reference (an inner node, a leaf, or empty).
     pub root: NodeRef,
     /// The root box: the binary BVH's root box ([`Aabb::EMPTY`] for an empty tree).
     pub bounds: Aabb,
     /// The inner nodes, indexed by [`NodeRef::index`].
     pub nodes: Vec<BvhNode<N>>,
-    /// The leaf blocks of up to 4 triangles each, indexed by
-    /// [`NodeRef::first_block`]; they hold the triangles themselves, in the layout
-    /// of the test `T`, so the tree does not borrow the mesh.
+    /// The leaf blocks of up to 4 primitives each, indexed by
+    /// [`NodeRef::first_block`]; they hold the primitives themselves, in the
+    /// layout of the test `T`, so the tree does not borrow the mesh.
     pub blocks: Vec<T::Block>,
     /// The packet kernel traces the rest of a subtree one ray at a time when
     /// fewer lanes than this are active (0: never).
@@ -74,6 +77,19 @@ impl<T: TriangleTest, const N: usize> Bvh<T, N> {
         } else {
             Self::from_bvh2_sequential(&b2, mesh)
         })
+    }
+}
+
+impl<T: LeafTest, const N: usize> Bvh<T, N> {
+    /// Collapse a binary BVH into an `N`-wide one whose leaf blocks
+    /// `pack(first, count)` makes from the binary leaves' entries
+    /// `prim_ids[first .. first + count]` (at most 4; in parallel): the
+    /// collapse of [`Bvh::from_bvh2`] over any primitives.
+    pub fn from_bvh2_with(
+        bvh2: &super::Bvh2,
+        pack: impl Fn(usize, usize) -> T::Block + Sync,
+    ) -> Self {
+        convert::collapse_with(bvh2, pack)
     }
 
     /// Bytes of the node pool, not counting the leaf blocks.

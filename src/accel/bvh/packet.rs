@@ -17,7 +17,7 @@
 //!   bound); a popped entry is skipped when no active ray's closest hit lies
 //!   beyond it.
 //! - Leaf: each triangle of a block against the active rays
-//!   ([`TriangleTest::intersect8`], bit-identical to the single-ray test);
+//!   ([`LeafTest::intersect8`], bit-identical to the single-ray test);
 //!   the closest hit so far is SoA state (`t`, triangle, `u`, `v` as
 //!   vectors) updated by selects, with the tie rule of [`Hit::closer`].
 //! - Policy: inactive lanes are never written; the any-hit kernel retires a
@@ -95,7 +95,7 @@
 //!   8: 4.3, 4.5, 4.6).
 
 use super::{Bvh, NodeRef, STACK};
-use crate::geometry::TriangleTest;
+use crate::geometry::LeafTest;
 use crate::geometry::triangle::NO_PRIM;
 use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
@@ -249,7 +249,7 @@ impl Best8 {
     }
 }
 
-impl<T: TriangleTest, const N: usize> Bvh<T, N>
+impl<T: LeafTest, const N: usize> Bvh<T, N>
 where
     W<N>: Width,
 {

@@ -51,7 +51,7 @@
 //! --variant kernel=NAME`); the figures are in the README's kernel table.
 
 use super::{Bvh, NodeRef, STACK};
-use crate::geometry::TriangleTest;
+use crate::geometry::{LeafTest, TriangleTest};
 use crate::math::aabb::IZE_FAR;
 use crate::math::simd::{Lanes, W, Width};
 use crate::math::{Hit, Ray, TravRay};
@@ -265,7 +265,7 @@ where
     }
 }
 
-impl<T: TriangleTest, const N: usize> Bvh<T, N>
+impl<T: LeafTest, const N: usize> Bvh<T, N>
 where
     W<N>: Width,
 {
