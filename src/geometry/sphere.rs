@@ -229,11 +229,9 @@ fn sphere8(
     tmin: f32x8,
     tmax: f32x8,
 ) -> (u32, f32x8, u32) {
-    let wide = |v: f32x8| f64x8::new(v.to_array().map(|x| x as f64));
-    let narrow = |v: f64x8| f32x8::new(v.to_array().map(|x| x as f32));
     let zero = f64x8::ZERO;
-    let [dx, dy, dz] = dir.map(wide);
-    let [ox, oy, oz] = org.map(wide);
+    let [dx, dy, dz] = [widen8(dir[0]), widen8(dir[1]), widen8(dir[2])];
+    let [ox, oy, oz] = [widen8(org[0]), widen8(org[1]), widen8(org[2])];
     let fx = ox - f64x8::splat(c[0]);
     let fy = oy - f64x8::splat(c[1]);
     let fz = oz - f64x8::splat(c[2]);
@@ -261,7 +259,7 @@ fn sphere8(
     let q = -(b + sb);
     let t1 = q / a;
     let t2 = q.simd_eq(zero).select(t1, c / q);
-    let (t1, t2) = (narrow(t1), narrow(t2));
+    let (t1, t2) = (narrow8(t1), narrow8(t2));
     let ord = t1.simd_le(t2);
     let lo = ord.select(t1, t2);
     let hi = ord.select(t2, t1);
@@ -272,6 +270,39 @@ fn sphere8(
     let ok = lane_mask(bits);
     let far = bits & !lo_ok.to_bitmask();
     (bits, ok.select(t + f32x8::ZERO, f32x8::INFINITY), far)
+}
+
+/// The lanes widened to f64, written out (`array::map` was left as a loop
+/// through `try_map` in the packet kernel: 5 % of the card's profile).
+#[inline(always)]
+fn widen8(v: f32x8) -> f64x8 {
+    let a = v.to_array();
+    f64x8::new([
+        a[0] as f64,
+        a[1] as f64,
+        a[2] as f64,
+        a[3] as f64,
+        a[4] as f64,
+        a[5] as f64,
+        a[6] as f64,
+        a[7] as f64,
+    ])
+}
+
+/// The lanes rounded to f32, written out (see [`widen8`]).
+#[inline(always)]
+fn narrow8(v: f64x8) -> f32x8 {
+    let a = v.to_array();
+    f32x8::new([
+        a[0] as f32,
+        a[1] as f32,
+        a[2] as f32,
+        a[3] as f32,
+        a[4] as f32,
+        a[5] as f32,
+        a[6] as f32,
+        a[7] as f32,
+    ])
 }
 
 /// Up to 4 spheres in SoA for [`SphereTest`], widened to f64 once, at
@@ -389,7 +420,10 @@ impl LeafTest for SphereTest {
         let q = -(bb + sb);
         let t1 = q / a;
         let t2 = q.simd_eq(zero).select(t1, c / q);
-        let narrow = |v: f64x4| f32x4::new(v.to_array().map(|x| x as f32));
+        let narrow = |v: f64x4| {
+            let a = v.to_array();
+            f32x4::new([a[0] as f32, a[1] as f32, a[2] as f32, a[3] as f32])
+        };
         let (t1, t2) = (narrow(t1), narrow(t2));
         let (tmin, tmax) = (f32x4::splat(r.tmin), f32x4::splat(tmax));
         let ord = t1.simd_le(t2);
