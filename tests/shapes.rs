@@ -12,7 +12,7 @@ use glam::Vec3;
 use strahl::geometry::aabox::{AaBox, BoxTest};
 use strahl::geometry::leaf::NO_PRIM;
 use strahl::geometry::sphere::{Sphere, SphereTest};
-use strahl::geometry::{LeafTest, ShapeLeaf};
+use strahl::geometry::ShapeLeaf;
 use strahl::math::packet::{LANES, Packet8};
 use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};

@@ -49,8 +49,12 @@ use bumpalo::Bump;
 use glam::Vec3;
 use wide::f32x8;
 
-/// The width of the spheres' and boxes' BVHs.
-pub const SHAPE_WIDTH: usize = 4;
+/// The width of the spheres' and boxes' BVHs: 8 (CPU seconds, old binary
+/// and new alternating, 5 runs each, medians, 2 threads, load 4.3-5.4: on
+/// 1000 random spheres, docs/render-profile.md, 8-wide 1.83 s, 4-wide
+/// 2.07 s, the former binary shape BVH 2.21 s; on the card, 16 spp, 0.60 /
+/// 0.62 / 0.54 s).
+pub const SHAPE_WIDTH: usize = 8;
 
 /// A wide BVH over analytic primitives of one kind, which are numbered and
 /// stored in leaf order.
