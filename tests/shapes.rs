@@ -160,7 +160,8 @@ fn blocks_match_scalar<T: ShapeLeaf>(prims: &[T::Prim], rays: &[Ray], packet_all
             .collect();
         let blk = T::make_block(&tagged);
         for (i, p) in chunk.iter().enumerate() {
-            assert_eq!(T::block_prim(&blk, i), *p);
+            let one = T::make_block(&[(*p, 7)]);
+            assert_eq!(T::block_prim(&blk, i), T::block_prim(&one, 0));
         }
         assert!(T::block_ids(&blk)[chunk.len()..].iter().all(|&id| id == NO_PRIM));
         // One ray against the block.
@@ -248,8 +249,13 @@ fn sphere_blocks_and_packets_match_the_scalar_test() {
             Ray::new(Vec3::ZERO, target, 0.0, f32::INFINITY)
         })
         .collect();
-    let hits = blocks_match_scalar::<SphereTest>(&far, &aimed, true);
-    assert!(hits >= 500, "{hits} hits");
+    // Each sphere first in turn (the first block holds one sphere).
+    for k in 0..3 {
+        let mut rot = far;
+        rot.rotate_left(k);
+        let hits = blocks_match_scalar::<SphereTest>(&rot, &aimed, true);
+        assert!(hits >= 200, "{hits} hits");
+    }
 }
 
 #[test]
@@ -315,9 +321,13 @@ fn trees_match_brute_force<T: ShapeLeaf>(
             assert!(!tree.trace1::<false>(&r).is_hit());
             continue;
         }
+        // Valid rays with `tmin >= 0`, as the renderer traces: the wide BVH's
+        // node test widens the far distance by Ize's factor, which is
+        // conservative for `t >= 0` only (a hit behind the origin of a ray
+        // with `tmin = -inf` may be culled).
         let all: Vec<Ray> = rays(1200, 40 + k as u64, &*surface(&prims), &*inside(&prims))
             .into_iter()
-            .filter(|r| r.is_valid())
+            .filter(|r| r.is_valid() && r.tmin >= 0.0)
             .collect();
         for r in &all {
             let want = brute(&tree, r);

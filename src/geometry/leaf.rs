@@ -164,7 +164,9 @@ pub trait ShapeLeaf: LeafTest {
     /// that never hit).
     fn make_block(prims: &[(Self::Prim, u32)]) -> Self::Block;
 
-    /// Lane `i` of a block, as the primitive it was packed from.
+    /// Lane `i` of a block, as the primitive it was packed from, up to what
+    /// the test ignores (a sphere's radius comes back as `|r|`): packing
+    /// it again gives the same lane.
     fn block_prim(b: &Self::Block, i: usize) -> Self::Prim;
 
     /// The scalar test: the closest hit with `ray.tmin <= t <= tmax` and the

@@ -204,7 +204,8 @@ impl<T: ShapeLeaf> ShapeTree<T> {
                             ));
                         }
                         seen[i] += 1;
-                        if T::block_prim(blk, lane) != self.prims[i] {
+                        let want = T::block_prim(&T::make_block(&[(self.prims[i], id)]), 0);
+                        if T::block_prim(blk, lane) != want {
                             return Err(format!("block lane of primitive {id} does not hold it"));
                         }
                         if !bounds.contains(&T::bounds(&self.prims[i])) {
