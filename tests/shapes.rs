@@ -9,10 +9,10 @@
 //! brute force over every primitive.
 
 use glam::Vec3;
+use strahl::geometry::ShapeLeaf;
 use strahl::geometry::aabox::{AaBox, BoxTest};
 use strahl::geometry::leaf::NO_PRIM;
 use strahl::geometry::sphere::{Sphere, SphereTest};
-use strahl::geometry::ShapeLeaf;
 use strahl::math::packet::{LANES, Packet8};
 use strahl::math::rng::SplitMix64;
 use strahl::math::{Hit, Ray};
@@ -101,7 +101,11 @@ fn boxes(n: usize, seed: u64) -> Vec<AaBox> {
                 rng.range(-3.0, 3.0),
                 rng.range(-3.0, 3.0),
             );
-            let mut h = Vec3::new(rng.range(0.05, 1.2), rng.range(0.05, 1.2), rng.range(0.05, 1.2));
+            let mut h = Vec3::new(
+                rng.range(0.05, 1.2),
+                rng.range(0.05, 1.2),
+                rng.range(0.05, 1.2),
+            );
             if i % 7 == 0 {
                 h.y = 0.0; // a flat box
             }
@@ -129,9 +133,14 @@ fn in_sphere(ps: &[Sphere]) -> impl Fn(&mut SplitMix64) -> Vec3 + '_ {
 fn on_box(ps: &[AaBox]) -> impl Fn(&mut SplitMix64) -> Vec3 + '_ {
     move |rng| {
         let b = ps[rng.below(ps.len() as u64) as usize];
-        let mut p = b.min + (b.max - b.min) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let mut p =
+            b.min + (b.max - b.min) * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
         let a = rng.below(3) as usize;
-        p[a] = if rng.below(2) == 0 { b.min[a] } else { b.max[a] };
+        p[a] = if rng.below(2) == 0 {
+            b.min[a]
+        } else {
+            b.max[a]
+        };
         p
     }
 }
@@ -148,7 +157,11 @@ fn in_box(ps: &[AaBox]) -> impl Fn(&mut SplitMix64) -> Vec3 + '_ {
 /// packet form is also exact on invalid lanes (the sphere's; the box's
 /// packet form is only called with valid lanes, as the kernels do).
 /// Returns the hits seen.
-fn blocks_match_scalar<T: ShapeLeaf>(prims: &[T::Prim], rays: &[Ray], packet_all_lanes: bool) -> usize {
+fn blocks_match_scalar<T: ShapeLeaf>(
+    prims: &[T::Prim],
+    rays: &[Ray],
+    packet_all_lanes: bool,
+) -> usize {
     let mut hits = 0;
     for (k, chunk) in prims.chunks(4).enumerate() {
         // Blocks of 1 to 4 primitives.
@@ -163,7 +176,11 @@ fn blocks_match_scalar<T: ShapeLeaf>(prims: &[T::Prim], rays: &[Ray], packet_all
             let one = T::make_block(&[(*p, 7)]);
             assert_eq!(T::block_prim(&blk, i), T::block_prim(&one, 0));
         }
-        assert!(T::block_ids(&blk)[chunk.len()..].iter().all(|&id| id == NO_PRIM));
+        assert!(
+            T::block_ids(&blk)[chunk.len()..]
+                .iter()
+                .all(|&id| id == NO_PRIM)
+        );
         // One ray against the block.
         for r in rays {
             let r1 = T::setup(r);
@@ -411,7 +428,11 @@ fn the_final_normal_is_the_scalar_tests() {
         let want = s.intersect(r, r.tmax).unwrap();
         assert_eq!(want.t.to_bits(), h.t.to_bits());
         let n = SphereTest::normal(s, r, &h);
-        assert_eq!(n.to_array().map(f32::to_bits), want.normal.to_array().map(f32::to_bits), "{r:?}");
+        assert_eq!(
+            n.to_array().map(f32::to_bits),
+            want.normal.to_array().map(f32::to_bits),
+            "{r:?}"
+        );
         if h.u != 0.0 { far += 1 } else { near += 1 }
     }
     assert!(near > 100 && far > 100, "near {near} far {far}");

@@ -31,6 +31,20 @@
 //!   `eps` of the exact root of the f32 inputs in every case of
 //!   tests/edges.rs (far, tiny and huge spheres).
 //!
+//! As a leaf test of the wide BVH ([`SphereTest`]): 4 spheres per block,
+//! widened to f64 once at packing; one ray against the block in `f64x4`,
+//! 8 rays against one sphere in `f64x8`; the same operations, so the same
+//! `t` and root bit for bit (tests/shapes.rs). The widening and narrowing
+//! of the lanes are written out element by element: `array::map` stayed a
+//! loop through `try_map` inside the packet kernel (5 % of the card's
+//! profile; card at 16 spp, median CPU s: 0.75 -> 0.57, the former
+//! binary 0.55 and 0.53 in the same runs, 3 and 5 runs). Dead end: an f32 filter in
+//! front of the f64 arithmetic (`|f × d|² > (r |d|₁ + m |f|₁ |d|₁)²`, a
+//! conservative line-miss test without a division) did not pay: card 0.59
+//! against 0.58 CPU s, whitted-pov 0.76 against 0.75 (5 alternating runs,
+//! load 5); the sphere tests are not where the packet kernel's time goes on
+//! a 49-sphere tree.
+//!
 //! The smallest root in `[tmin, tmax]` (both inclusive) is returned, so a ray
 //! starting inside the sphere hits the far root; `t` is in units of `d`
 //! (`d` need not be unit length). A sphere with `r² = 0` is never hit, and no

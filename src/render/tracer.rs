@@ -16,10 +16,22 @@
 //! - Planes (unbounded): tested one by one (8 lanes at a time in packets),
 //!   only in scenes that have planes.
 //!
-//! Formerly the spheres and boxes had a binary BVH each, traced per packet
-//! with one primitive's 8-wide test per leaf step, and per ray with the
-//! binary traversal. Measured against it (old binary against new,
-//! alternating, CPU seconds; figures in docs/render-profile.md).
+//! Formerly the spheres and boxes had a binary BVH each (`ShapeBvh`),
+//! traced per packet by the binary BVH's unordered packet traversal with
+//! one primitive's 8-wide test per leaf step, and per ray by its
+//! single-ray traversal. Measured against it (the former binary and this
+//! one alternating, 5 runs each, median CPU seconds, 2 threads, load
+//! 4.4-5.6; images equal byte for byte; docs/render-profile.md): 1000
+//! random spheres 2.36 -> 1.96 s (-17 %), the card (49 spheres, 64 spp)
+//! 2.03 -> 2.11 s (+4 %), scenes/whitted-pov.toml (2 spheres) 0.80 ->
+//! 0.87 s (+9 %). The wide kernels pay where the tree is deep enough to
+//! order; on trees of one to a few nodes their fixed cost per packet
+//! (interval bounds, octant groups, the SoA hit state) is not won back.
+//! Dead ends, measured the same way (card, 16 spp): 4-wide trees (0.62 s
+//! against 0.60 8-wide; 2.07 against 1.83 s on 1000 spheres), never
+//! switching to single rays (`single_below = 0`: 0.58), no whole-packet
+//! interval test (0.58), an f32 filter in front of the f64 sphere test
+//! (0.59; whitted-pov 0.76 against 0.75).
 //!
 //! [`SceneGeom`] combines the layers into one [`Intersector`], with one
 //! `const bool` per layer: the layers a scene does not have are not in the
@@ -33,6 +45,7 @@
 
 use crate::accel::build::{BuildPrim, build};
 use crate::accel::bvh::{Bvh, NodeRef};
+use crate::accel::bvh2::{Bvh2, Bvh2Node};
 use crate::accel::{BuildOptions, Bvh4, MAX_DEPTH};
 use crate::geometry::aabox::BoxTest;
 use crate::geometry::leaf::NO_PRIM;
@@ -93,7 +106,20 @@ impl<T: ShapeLeaf> ShapeTree<T> {
             max_leaf: 4,
             ..Default::default()
         };
-        let b2 = build(prims, &opts);
+        // Up to 4 primitives: one block, the root a leaf ([`ShapeTree::trace8`]
+        // tests it without the kernel), in scene order.
+        let b2 = if items.len() <= 4 {
+            Bvh2 {
+                nodes: vec![Bvh2Node::leaf(
+                    prims.iter().fold(Aabb::EMPTY, |a, p| a.union(p.bounds)),
+                    0,
+                    items.len() as u32,
+                )],
+                prim_ids: (0..items.len() as u32).collect(),
+            }
+        } else {
+            build(prims, &opts)
+        };
         let order: Vec<T::Prim> = b2.prim_ids.iter().map(|&i| items[i as usize]).collect();
         let bvh = Bvh::from_bvh2_with(&b2, |first, count| {
             let lane: Vec<(T::Prim, u32)> = (first..first + count)
@@ -125,14 +151,60 @@ impl<T: ShapeLeaf> ShapeTree<T> {
     /// The packet form of [`ShapeTree::trace1`]: the valid lanes of `p`,
     /// each below its `tmax`; a lane's hit replaces `hits[l]`, lanes without
     /// one are left as they are. The wide BVH's packet kernel.
+    /// A tree of one block (up to 4 primitives: the root is a leaf) is
+    /// its block, tested primitive by primitive without the kernel.
     #[inline]
     pub fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
         let mut sub = [Hit::MISS; LANES];
-        self.bvh
-            .trace8::<ANY_HIT>(p, &mut sub, self.bvh.single_below);
+        let root = self.bvh.root;
+        if root.is_leaf() && root.leaf_blocks() == 1 {
+            self.block8::<ANY_HIT>(&self.bvh.blocks[root.first_block()], p, &mut sub);
+        } else {
+            self.bvh
+                .trace8::<ANY_HIT>(p, &mut sub, self.bvh.single_below);
+        }
         for (h, s) in hits.iter_mut().zip(sub) {
             if s.is_hit() {
                 *h = s;
+            }
+        }
+    }
+
+    /// The primitives of one block against the valid lanes of `p`: the
+    /// packet kernel's leaf step (the same test, the same tie rule).
+    #[inline(always)]
+    fn block8<const ANY_HIT: bool>(&self, blk: &T::Block, p: &Packet8, sub: &mut [Hit; LANES]) {
+        let mut tmax = p.tmax;
+        let mut active = p.valid;
+        for (i, &id) in T::block_ids(blk).iter().enumerate() {
+            if id == NO_PRIM {
+                break;
+            }
+            let (mut m, t, u, v) = T::intersect8(p, blk, i, tmax, active);
+            if m == 0 {
+                continue;
+            }
+            let (ta, ua, va) = (t.to_array(), u.to_array(), v.to_array());
+            let hit = m;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if ANY_HIT || sub[l].closer(ta[l], id) {
+                    sub[l] = Hit {
+                        t: ta[l],
+                        prim: id,
+                        u: ua[l],
+                        v: va[l],
+                    };
+                }
+            }
+            if ANY_HIT {
+                active &= !hit;
+                if active == 0 {
+                    return;
+                }
+            } else {
+                tmax = lane_mask(hit).select(tmax.min(t), tmax);
             }
         }
     }
