@@ -314,10 +314,13 @@ fn brute<T: ShapeLeaf>(tree: &ShapeTree<T>, r: &Ray) -> Hit {
     best
 }
 
+/// A generator of points (on or inside the primitives).
+type Points<'a> = Box<dyn Fn(&mut SplitMix64) -> Vec3 + 'a>;
+
 fn trees_match_brute_force<T: ShapeLeaf>(
     make: impl Fn(usize) -> Vec<T::Prim>,
-    surface: for<'a> fn(&'a [T::Prim]) -> Box<dyn Fn(&mut SplitMix64) -> Vec3 + 'a>,
-    inside: for<'a> fn(&'a [T::Prim]) -> Box<dyn Fn(&mut SplitMix64) -> Vec3 + 'a>,
+    surface: for<'a> fn(&'a [T::Prim]) -> Points<'a>,
+    inside: for<'a> fn(&'a [T::Prim]) -> Points<'a>,
 ) {
     let mut total = 0;
     for (k, n) in [0usize, 1, 3, 4, 5, 17, 49, 200].into_iter().enumerate() {
@@ -382,8 +385,8 @@ fn trees_match_brute_force<T: ShapeLeaf>(
                 );
                 assert_eq!(o[l].is_hit(), want.is_hit(), "{r:?}");
             }
-            for l in rs.len()..LANES {
-                assert_eq!(h[l], Hit::MISS, "a padding lane was written");
+            for pad in &h[rs.len()..] {
+                assert_eq!(*pad, Hit::MISS, "a padding lane was written");
             }
             start += rs.len();
             w = w % 8 + 1;
