@@ -21,12 +21,14 @@
 //! one primitive's 8-wide test per leaf step, and per ray by its
 //! single-ray traversal. Measured against it (the former binary and this
 //! one alternating, 5 runs each, median CPU seconds, 2 threads, load
-//! 4.4-5.6; images equal byte for byte; docs/render-profile.md): 1000
-//! random spheres 2.36 -> 1.96 s (-17 %), the card (49 spheres, 64 spp)
-//! 2.03 -> 2.11 s (+4 %), scenes/whitted-pov.toml (2 spheres) 0.80 ->
-//! 0.87 s (+9 %). The wide kernels pay where the tree is deep enough to
-//! order; on trees of one to a few nodes their fixed cost per packet
-//! (interval bounds, octant groups, the SoA hit state) is not won back.
+//! 2.8-3.1; images equal byte for byte; docs/render-profile.md): 1000
+//! random spheres 2.57 -> 2.08 s (-19 %), the card (49 spheres, 64 spp)
+//! 2.14 -> 2.24 s (+5 %), scenes/whitted-pov.toml (2 spheres) 0.78 ->
+//! 0.74 s (-5 %, with the one-block case for trees of up to 4 primitives;
+//! 0.81 s through the kernel, in the same run). The wide kernels pay where
+//! the tree is deep enough to order; on the card's tree of a few nodes
+//! their fixed cost per packet (interval bounds, octant groups, the SoA hit
+//! state, the ordered traversal) is not won back (likely; not isolated).
 //! Dead ends, measured the same way (card, 16 spp): 4-wide trees (0.62 s
 //! against 0.60 8-wide; 2.07 against 1.83 s on 1000 spheres), never
 //! switching to single rays (`single_below = 0`: 0.58), no whole-packet
