@@ -2,8 +2,9 @@
 //! and eight rays ([`traverse8`]), each with the leaf test as a parameter
 //! (a closure, monomorphised into the kernel: no `dyn`), as in madmann91/bvh's
 //! `intersect<IsAnyHit, ..., LeafFn>`. The triangle kernel
-//! ([`super::Bvh2Tracer`]) and the renderer's sphere and box trees
-//! (`render::tracer::ShapeBvh`) are these traversals with their own leaves.
+//! ([`super::Bvh2Tracer`]) is these traversals with its leaves (the
+//! renderer's sphere and box trees were too, until they moved into the
+//! wide BVH as `render::tracer::ShapeTree`).
 //!
 //! The leaf owns the answer: the traversal only hands it a node's primitive
 //! range and the current interval end(s), and learns back whether to stop.
