@@ -140,14 +140,7 @@ impl<T: TriangleTest> LeafTest for T {
         <T as TriangleTest>::intersect8(p, b, i, tmax, active)
     }
 
-    #[inline(always)]
-    fn closest_in_block<const EARLY_EXIT: bool>(
-        r: &Self::Ray1,
-        b: &Self::Block,
-        tmax: f32,
-    ) -> Option<(f32, u32, f32, f32)> {
-        <T as TriangleTest>::closest_in_block::<EARLY_EXIT>(r, b, tmax)
-    }
+    // `closest_in_block`: the trait's one body, over the block test above.
 }
 
 /// A leaf test over an analytic primitive (sphere, box): how its blocks are

@@ -142,32 +142,6 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
         tmax: f32x8,
         active: u32,
     ) -> (u32, f32x8, f32x8, f32x8);
-
-    /// The closest hit in a block, if any (ties go to the lower triangle number).
-    #[inline(always)]
-    fn closest_in_block<const EARLY_EXIT: bool>(
-        r: &Self::Ray1,
-        b: &Self::Block,
-        tmax: f32,
-    ) -> Option<(f32, u32, f32, f32)> {
-        let h = Self::intersect_block::<EARLY_EXIT>(r, b, tmax);
-        let mut mask = h.mask;
-        if mask == 0 {
-            return None;
-        }
-        let ids = Self::block_ids(b);
-        let mut best = mask.trailing_zeros() as usize;
-        mask &= mask - 1;
-        while mask != 0 {
-            let i = mask.trailing_zeros() as usize;
-            mask &= mask - 1;
-            if h.t[i] < h.t[best] || (h.t[i] == h.t[best] && ids[i] < ids[best]) {
-                best = i;
-            }
-        }
-        let (u, v) = h.uv(best);
-        Some((h.t[best], ids[best], u, v))
-    }
 }
 
 #[inline]
