@@ -65,6 +65,16 @@ const KERNELS: &[Kernel] = &[
         name: "bvh4-watertight-packet",
         make: |mesh, bvh2| packets(Bvh4::<Watertight>::from_bvh2(bvh2, mesh)),
     },
+    Kernel {
+        // the kd-tree's packet kernel (leaf tests 8 lanes at a time)
+        name: "kdtree-watertight-packet",
+        make: |mesh, _| {
+            packets(
+                strahl::accel::kdtree::KdTree::<Watertight>::build(mesh, &Default::default())
+                    .expect("the kd-tree of a valid mesh"),
+            )
+        },
+    },
 ];
 
 /// The packet kernel of `accel`: packets of 8 consecutive rays, on the
