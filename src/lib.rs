@@ -18,7 +18,7 @@
 //! ## Layers
 //!
 //! Each module may use only modules of its own layer or a lower one
-//! (tests/layers.rs reads every `crate::` path against this table and fails
+//! (tests/suite/layers.rs reads every `crate::` path against this table and fails
 //! on an upward import or an import cycle between sibling modules):
 //!
 //! | layer | modules | what |

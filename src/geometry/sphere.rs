@@ -25,16 +25,16 @@
 //!   `c' = |f|² - r²` are rounded to `eps |f|` and `eps |f|²`, which ruins
 //!   the near root of a huge sphere seen from close by (a ground of radius
 //!   1e6 from 1 above: `c'` is 2e6, the rounding of `|f|²` 6.5e4, and `t`
-//!   came out 5 % off, tests/edges.rs), and the normals of far spheres (an
+//!   came out 5 % off, tests/suite/edges.rs), and the normals of far spheres (an
 //!   error of `eps |f| / r`, a whole radian for a unit sphere 1e7 away).
 //!   In f64 these errors are 2^-29 times smaller: `t` is within a few
 //!   `eps` of the exact root of the f32 inputs in every case of
-//!   tests/edges.rs (far, tiny and huge spheres).
+//!   tests/suite/edges.rs (far, tiny and huge spheres).
 //!
 //! As a leaf test of the wide BVH ([`SphereTest`]): 4 spheres per block,
 //! widened to f64 once at packing; one ray against the block in `f64x4`,
 //! 8 rays against one sphere in `f64x8`; the same operations, so the same
-//! `t` and root bit for bit (tests/shapes.rs). The widening and narrowing
+//! `t` and root bit for bit (tests/suite/shapes.rs). The widening and narrowing
 //! of the lanes are written out element by element: `array::map` stayed a
 //! loop through `try_map` inside the packet kernel (5 % of the card's
 //! profile; card at 16 spp, median CPU s: 0.75 -> 0.57, the former

@@ -8,7 +8,7 @@
 //!   mode. The closed meshes are icospheres (several subdivision levels) at
 //!   the origin and translated by 1e4 to 1e7 along (1, 0.7, -0.4) (scaled
 //!   so that an ulp at the offset is at most 1/64 of the radius, as in
-//!   tests/watertight.rs), with random rays from their inner half and rays
+//!   tests/suite/watertight.rs), with random rays from their inner half and rays
 //!   aimed exactly at vertices and at points of shared edges; and, when
 //!   present, the Stanford bunny, which has holes in its base: for it only
 //!   rays aimed at vertices and edges away from its boundary count (a ray

@@ -193,7 +193,7 @@ pub fn direction_spread(rays: &[Ray]) -> f32 {
 /// leaving a surface in all directions, as diffuse bounces of a primary
 /// set) is still traced as packets: its packets start in one subtree and
 /// part ways there, and the packet kernel's per-subtree lane masks make that
-/// pay. Measured (tests/packets.rs, 256 x 256 sets of a terrain and the
+/// pay. Measured (tests/suite/packets.rs, 256 x 256 sets of a terrain and the
 /// bunny): diffuse batches 0.03-0.12, random 0.78-0.81; on the bunny at
 /// 1024 x 1024, as packets instead of single rays, diffuse +21% (fast) /
 /// +23% (watertight), random -13% / -14% (bvh8, 2 threads, CPU-seconds

@@ -33,7 +33,7 @@
 //! wide nodes in one pass, the leaf blocks packed in parallel into their
 //! places). It builds the first builder's tree to the bit (the same splits
 //! and leaves; only the order of the primitives inside a leaf differs), so
-//! SAH cost and answers are unchanged; tests/builder.rs checks every step
+//! SAH cost and answers are unchanged; tests/suite/builder.rs checks every step
 //! against it, on one and two threads. The steps ([`Steps`]) switch each
 //! change on in turn, to measure each one (`strahl bench MESH --variant
 //! build=legacy --variant build=merged ... --build-passes 7`).

@@ -13,7 +13,7 @@
 //!   `org * rdir` precomputed), is the variant `fma-nodes`: its rounding is
 //!   not conservative, so a hit on a box face can be culled by one kernel
 //!   and found by another (a ray in the plane of an axis-aligned quad grid,
-//!   tests/edges.rs section 2, got different answers from the stream and
+//!   tests/suite/edges.rs section 2, got different answers from the stream and
 //!   the single-ray kernels with it, once with the inverse direction
 //!   clamped to ±1e18 as Embree's `rcp_safe` does); modes must agree bit
 //!   for bit, so it stays a measured variant (figure in the README's

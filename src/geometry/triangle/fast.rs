@@ -15,7 +15,7 @@
 //! single-ray kernel, which runs the blocks to their end), one division
 //! for `t` and the barycentrics' divisions only for a hit. (Not a product
 //! with `1 / den`: a subnormal `den`, from a tiny direction, overflows the
-//! reciprocal; tests/kdtree_grid.rs's tiny-direction ray caught it.) The arithmetic
+//! reciprocal; tests/suite/kdtree_grid.rs's tiny-direction ray caught it.) The arithmetic
 //! is written once ([`edges`], generic over [`Real`]) for the scalar test,
 //! the 4-lane block and the 8-lane packet, so all three agree bit for bit.
 

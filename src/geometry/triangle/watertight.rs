@@ -79,7 +79,7 @@ fn edge_functions<R: Real>(
 /// `t` from the plane: `(n · (p0 - o)) / (n · d)`, with the accurate unit
 /// normal. Its relative error is bounded by a few roundings over the
 /// cosine of the ray's angle to the plane, whatever the triangle's shape
-/// (tests/edges.rs states and checks the bound on needles and fans), where
+/// (tests/suite/edges.rs states and checks the bound on needles and fans), where
 /// the sheared-barycentric `t` of the 2013 paper loses digits in
 /// proportion to how thin the triangle is.
 #[inline(always)]

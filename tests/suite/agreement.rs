@@ -2,7 +2,7 @@
 //! brute-force oracle: on procedural meshes and, where ../shared/meshes is
 //! present, on the bunny's four standard sets.
 
-mod common;
+use crate::common;
 
 use common::{Want, check_against, grid_line_rays, oracle, test_rays};
 use glam::Vec3;

@@ -2,7 +2,7 @@
 //! bit: t, triangle, u, v), for every ray count, with NaN and infinite rays
 //! mixed in, with masked-off lanes left untouched.
 
-mod common;
+use crate::common;
 
 use common::{SENTINEL, check_lanes, packet_rays, same};
 use glam::Vec3;

@@ -25,10 +25,10 @@
 //! here: a ray from its inside may leave through a hole.
 //!
 //! `cargo test --release --test watertight -- --nocapture` prints these
-//! cases as rows of the robustness table (tests/edges.rs prints the others;
-//! the harness both use is tests/common/robust.rs).
+//! cases as rows of the robustness table (tests/suite/edges.rs prints the others;
+//! the harness both use is tests/suite/common/robust.rs).
 
-mod common;
+use crate::common;
 
 use common::robust::{
     Row, Run, Visit, agree_rel, assert_rows, each_accel, pct, print_rows, trace_run, ulp,

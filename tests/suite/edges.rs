@@ -14,8 +14,8 @@
 //! section 5 to the triangle tests they cost, counted (`Counted`), against
 //! those of good rays. Times are printed, never asserted.
 //!
-//! 1. watertightness (tests/watertight.rs; the harness is
-//!    tests/common/robust.rs);
+//! 1. watertightness (tests/suite/watertight.rs; the harness is
+//!    tests/suite/common/robust.rs);
 //! 2. axis-parallel rays with `±0` components from the planes of boxes,
 //!    grazing rays, rays that start on a surface;
 //! 3. spheres far away, tiny and huge against an f64 reference;
@@ -26,7 +26,7 @@
 //! 7. needles and fans: the watertight test's `t` on slivers against an
 //!    f64 reference, within its stated bound.
 
-mod common;
+use crate::common;
 
 use common::robust::{
     Check, NoValidate, Row, Run, Validate, Visit, agree_rel, assert_rows, each_accel, markdown,
@@ -60,7 +60,7 @@ use wide::f32x8;
 const EPS: f64 = f32::EPSILON as f64;
 
 /// Every case's rows, in the order of the issue (section 1 is
-/// tests/watertight.rs's).
+/// tests/suite/watertight.rs's).
 fn all_rows() -> Vec<Row> {
     let mut rows = Vec::new();
     for case in [

@@ -1,7 +1,7 @@
 //! The benchmark protocol end to end: OBJ numbering and errors, view files,
 //! the binary ray/hit/occlusion files, and the standard ray sets.
 
-mod common;
+use crate::common;
 
 use glam::{DVec3, Vec3};
 use std::io::Write;

@@ -12,7 +12,7 @@
 //! `strahl imgdiff` and `strahl converge --reference` read); `.strahl`
 //! (part files of sharded renders) `strahl::render::shard::merge`.
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -280,7 +280,7 @@ fn valid_rays() -> Vec<u8> {
     rays_to_bytes(&RaySet::new(RayKind::Closest, rays))
 }
 
-const VALID_SCENE: &str = include_str!("data/scenes/bad-input-valid.toml");
+const VALID_SCENE: &str = include_str!("../data/scenes/bad-input-valid.toml");
 
 /// The edits a case applies: `(position, what, byte)`; `what % 4` is
 /// replace, insert, delete or truncate at `position % len`.

@@ -4,7 +4,7 @@
 //! with `STRAHL_BLESS=1 cargo test --release --test render`), no acne far
 //! from the origin, and clear errors for bad scene files.
 
-mod common;
+use crate::common;
 
 use glam::{DVec3, Vec3};
 use std::path::{Path, PathBuf};
@@ -66,7 +66,7 @@ fn sphere_hit(o: DVec3, d: DVec3, c: DVec3, r: f64) -> (Option<f64>, f64) {
     (Some(-b - disc.sqrt()), perp)
 }
 
-const ANALYTIC: &str = include_str!("data/scenes/render-analytic.toml");
+const ANALYTIC: &str = include_str!("../data/scenes/render-analytic.toml");
 
 #[test]
 fn diffuse_sphere_matches_the_closed_form() {
@@ -665,7 +665,7 @@ fn golden_bunny_fallback() {
 /// A matte floor and sphere around (1e4, 1e4, 1e4), where an ulp is about
 /// 0.001: floor pixels not in the sphere's shadow and sphere pixels facing
 /// the light must all be lit exactly as the closed form says.
-const FAR: &str = include_str!("data/scenes/render-far.toml");
+const FAR: &str = include_str!("../data/scenes/render-far.toml");
 
 /// Pixels that the closed form says are lit but that came out darker.
 fn acne_pixels(offset: OffsetMode) -> (usize, usize) {

@@ -7,7 +7,7 @@
 //! `PARALLEL_BIN_MIN`, tasks above 8192 primitives) and small enough to
 //! take well under a second.
 
-mod common;
+use crate::common;
 
 use common::{check_against, oracle, same, test_rays};
 use glam::Vec3;

@@ -311,7 +311,7 @@ fn csv_without_times(p: &Path) -> Vec<String> {
 fn sharded_converge_merges_into_one_runs_files() {
     let dir = tmp("converge");
     let scene = dir.join("ball.toml");
-    std::fs::write(&scene, include_str!("data/scenes/converge-ball.toml")).unwrap();
+    std::fs::write(&scene, include_str!("../data/scenes/converge-ball.toml")).unwrap();
     let sc = scene.to_string_lossy().into_owned();
     let args = [
         "--samplers",

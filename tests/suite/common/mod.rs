@@ -1,8 +1,8 @@
-//! Helpers shared by the integration tests (each test binary includes this
-//! module with `mod common;` and uses what it needs): the ray generators,
+//! Helpers shared by the integration tests (the one test binary, tests/suite,
+//! declares this module once; each test module uses what it needs): the ray generators,
 //! the oracles and the agreement rules, ../shared data with visible skips,
 //! the fixed property-test configuration, and the robustness harness of
-//! tests/edges.rs and tests/watertight.rs ([`robust`]).
+//! tests/suite/edges.rs and tests/suite/watertight.rs ([`robust`]).
 
 #![allow(dead_code)]
 

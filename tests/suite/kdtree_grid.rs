@@ -5,14 +5,14 @@
 //! standard sets; the kd-tree's packet kernel gives the single-ray answers
 //! bit for bit; every structure built here is validated.
 //!
-//! `cargo test --release --test kdtree_grid -- --ignored --nocapture`
+//! `cargo test --release --test suite -- kdtree_grid:: --ignored --nocapture`
 //! prints build and single-thread figures on the bunny: `STRAHL_RES` (512)
 //! is the resolution of the standard sets, `STRAHL_PASSES` (5) the passes
 //! (interleaved, the best kept), `STRAHL_SWEEP=1` adds other densities and
 //! kd-tree costs, `STRAHL_ONLY_KD=1` leaves the grids out of the table,
 //! `STRAHL_BUILD_ONLY=1` stops after the builds.
 
-mod common;
+use crate::common;
 
 use common::{
     SENTINEL, agree, check_against, check_lanes, grid_line_rays, oracle, packet_rays, same,

@@ -200,7 +200,7 @@ fn every_sampler_is_deterministic_for_a_seed() {
 
 /// A white box face, rotated so that its edges cross the pixels obliquely,
 /// on black: each pixel's value is the share of it that the face covers.
-const EDGE: &str = include_str!("data/scenes/distribution-edge.toml");
+const EDGE: &str = include_str!("../data/scenes/distribution-edge.toml");
 
 fn edge_reference(sc: &Scene) -> Film {
     let mut o = RenderOptions::of(sc);
@@ -247,7 +247,7 @@ fn error_falls_with_spp_faster_for_jitter_than_for_random() {
 
 /// A diffuse sphere on a floor under a point light: smooth shading, a
 /// silhouette and a hard shadow edge.
-const SHADED: &str = include_str!("data/scenes/distribution-shaded.toml");
+const SHADED: &str = include_str!("../data/scenes/distribution-shaded.toml");
 
 #[test]
 fn adaptive_sampling_saves_rays_at_equal_error() {

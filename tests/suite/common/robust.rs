@@ -1,4 +1,4 @@
-//! The robustness harness of tests/edges.rs and tests/watertight.rs: the
+//! The robustness harness of tests/suite/edges.rs and tests/suite/watertight.rs: the
 //! table [`Row`]s and their check, every accelerator built, validated and
 //! visited ([`each_accel`]) in every mode ([`Run`]), and the relative
 //! agreement rule ([`agree_rel`]).

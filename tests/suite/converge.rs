@@ -19,7 +19,7 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 /// A sphere over a checkered plane with a point light: an edge and a shadow.
-const SCENE: &str = include_str!("data/scenes/converge-ball.toml");
+const SCENE: &str = include_str!("../data/scenes/converge-ball.toml");
 
 fn scene_file(dir: &Path) -> PathBuf {
     std::fs::create_dir_all(dir).unwrap();
