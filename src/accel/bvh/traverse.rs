@@ -309,7 +309,11 @@ where
         }
     }
 
-    #[inline(always)]
+    /// Out of line: [`Bvh::traverse1`] dispatches on the variant at run
+    /// time, and inlined, every variant's body was compiled into each of its
+    /// callers (the packet kernels' fallbacks held eight copies, 1.7 MB of
+    /// the binary's 10, and the crate's compile time followed).
+    #[inline(never)]
     fn walk1<const ANY_HIT: bool, const K: u8>(&self, start: NodeRef, r: &T::Ray1, best: &mut Hit) {
         let nr = NodeRay::<<W<N> as Width>::V>::new(r);
         let mut tmax = if best.is_hit() { best.t } else { r.tmax };
