@@ -54,6 +54,13 @@
 //!   and watertight diffuse (0.96): not taken, both kept as variants to
 //!   measure on a quiet machine.
 //!
+//! - **dead end**: Embree's two-child path (two children hit: one compare,
+//!   push the far one, no insertion into a local array), session of
+//!   2026-12-17 (bunny, bvh8, fast, 1024² sets, 9 interleaved passes, two
+//!   runs, no other work running): primary 0.987 / 0.992, shadow (not ordered, so
+//!   the same code: the noise) 0.969 / 1.012, diffuse 0.986 / 1.032,
+//!   random 1.087 / 0.942 against the general insertion. Removed.
+//!
 //! [`Kernel1`] names the earlier form of each step, so that each can be
 //! measured on its own against the kernel as it is (`strahl bench
 //! --variant kernel=NAME`); the figures are in the README's kernel table.
@@ -72,7 +79,7 @@ use std::mem::MaybeUninit;
 /// fused, non-conservative node test), `network-order` (the children
 /// sorted by a sorting network instead of by insertion), `no-prefetch`,
 /// `leaf-exit` (the block test returns as soon as no lane passes the edge
-/// tests).
+/// tests), `prefetch-one`, `prefetch-multi` (fewer prefetches).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Kernel1 {
     /// Every step in its current form.
@@ -132,7 +139,10 @@ pub(crate) struct NodeRay<V: Lanes> {
 impl<V: Lanes> NodeRay<V> {
     #[inline(always)]
     fn new(r: &TravRay) -> Self {
-        let near = [0, 1, 2].map(|a| a + 3 * r.octant[a]);
+        // `& 1`: the octant bits are public fields; the node test reads
+        // its rows unchecked and relies on them being 0 or 1.
+        let oct = r.octant.map(|o| o & 1);
+        let near = [0, 1, 2].map(|a| a + 3 * oct[a]);
         let inv = [r.inv_dir.x, r.inv_dir.y, r.inv_dir.z];
         let org = [r.org.x, r.org.y, r.org.z];
         NodeRay {
@@ -141,7 +151,7 @@ impl<V: Lanes> NodeRay<V> {
             inv_far: inv.map(|i| V::splat(i * IZE_FAR)),
             org_inv: [0, 1, 2].map(|a| V::splat(org[a] * inv[a])),
             near,
-            far: [0, 1, 2].map(|a| a + 3 * (1 - r.octant[a])),
+            far: [0, 1, 2].map(|a| a + 3 * (1 - oct[a])),
             tmin: V::splat(r.tmin),
         }
     }
@@ -155,7 +165,15 @@ impl<V: Lanes> NodeRay<V> {
         let mut tn = self.tmin;
         let mut tf = V::splat(tmax);
         for a in 0..3 {
-            let (bn, bf) = (V::load(&b[self.near[a]]), V::load(&b[self.far[a]]));
+            // SAFETY: `near` and `far` are `a + 3 * bit` with `a < 3` and a
+            // bit masked to 0 or 1 in `NodeRay::new`, so below 6. Checked
+            // indexing cost a compare and branch per plane (six per node).
+            let (bn, bf) = unsafe {
+                (
+                    V::load(b.get_unchecked(self.near[a])),
+                    V::load(b.get_unchecked(self.far[a])),
+                )
+            };
             let (n, f) = if K == LEGACY_NODES {
                 (
                     (bn - self.org[a]) * self.inv[a],
