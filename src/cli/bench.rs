@@ -82,7 +82,8 @@ pub struct BenchArgs {
     /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit|prefetch-one|prefetch-multi,
     /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask|group,
     /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree),
-    /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all).
+    /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all),
+    /// small-sweep=N (nodes of at most N <= 32 primitives split by the exact SAH over sorted centroids).
     #[arg(long)]
     pub variant: Vec<String>,
     /// How each pass is timed: `wall` (seconds of wall-clock time, the
@@ -834,6 +835,18 @@ fn variant_build_options(
             "bins=fixed" => o.adaptive_bins = false,
             _ => {}
         }
+        if let Some(k) = kv.strip_prefix("small-sweep=") {
+            o.small_sweep = k
+                .parse()
+                .ok()
+                .filter(|&k| k <= crate::accel::build::SMALL_SWEEP_MAX)
+                .ok_or_else(|| {
+                    Error::invalid(format!(
+                        "--variant {spec}: small-sweep={k} is not a node size 0..={}",
+                        crate::accel::build::SMALL_SWEEP_MAX
+                    ))
+                })?;
+        }
         if let Some(step) = kv.strip_prefix("build=") {
             o.steps = crate::accel::build::Steps::parse(step).ok_or_else(|| {
                 Error::invalid(format!(
@@ -848,7 +861,7 @@ fn variant_build_options(
 /// Apply `--variant` settings to an engine.
 fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
-        if kv.starts_with("build=") || kv.starts_with("bins=") {
+        if kv.starts_with("build=") || kv.starts_with("bins=") || kv.starts_with("small-sweep=") {
             // Applied to the build options before the build.
             continue;
         }

@@ -270,3 +270,102 @@ fn embrees_own_tree_covers_every_primitive_once() {
         assert!(t.bvh2.prim_ids.is_empty());
     }
 }
+
+/// The small-node sweep (`BuildOptions::small_sweep`): on small meshes the
+/// root's cut is the cheapest of every cut between centroids sorted per
+/// axis (costed as the builder costs cuts: block-granular counts, the
+/// first axis and cut on a tie), found here by enumeration; and on the
+/// larger meshes its trees validate, build alike on 1 and 2 threads and
+/// agree with brute force.
+#[test]
+fn the_small_sweep_tree() {
+    use strahl::math::Aabb;
+    let o = |k: usize, steps| BuildOptions {
+        adaptive_bins: true,
+        small_sweep: k,
+        max_leaf: 1,
+        ..opts(steps, 32, 4)
+    };
+    for seed in 0..40u64 {
+        let n = 2 + (seed as usize * 7) % 31;
+        let mesh = procedural::triangle_soup(n, seed + 11);
+        let b = build_mesh(&mesh, &o(32, Steps::Full)).unwrap();
+        validate_bvh2(&b, &mesh).unwrap();
+        // the expected cut, by enumeration
+        let tri = |i: usize| {
+            let [a, b, c] = mesh.triangle(i);
+            Aabb::EMPTY.grow(a).grow(b).grow(c)
+        };
+        let all = (0..mesh.len()).fold(Aabb::EMPTY, |a, i| a.union(tri(i)));
+        let blocks = |c: usize| c.div_ceil(4) as f32;
+        let mut best: Option<(f32, Vec<u32>)> = None;
+        for axis in 0..3 {
+            let mut ids: Vec<u32> = (0..n as u32).collect();
+            ids.sort_by(|&x, &y| {
+                let (cx, cy) = (
+                    tri(x as usize).center()[axis],
+                    tri(y as usize).center()[axis],
+                );
+                cx.total_cmp(&cy).then(x.cmp(&y))
+            });
+            for k in 1..n {
+                let l = ids[..k]
+                    .iter()
+                    .fold(Aabb::EMPTY, |a, &i| a.union(tri(i as usize)));
+                let r = ids[k..]
+                    .iter()
+                    .fold(Aabb::EMPTY, |a, &i| a.union(tri(i as usize)));
+                let cost = 1.0
+                    + (l.half_area() * blocks(k) + r.half_area() * blocks(n - k))
+                        / all.half_area().max(f32::MIN_POSITIVE);
+                if best.as_ref().is_none_or(|b| cost < b.0) {
+                    let mut left = ids[..k].to_vec();
+                    left.sort_unstable();
+                    best = Some((cost, left));
+                }
+            }
+        }
+        let (_, want) = best.unwrap();
+        let root = &b.nodes[0];
+        assert!(!root.is_leaf(), "n {n}: max_leaf 1 splits the root");
+        let side = |c: usize| {
+            let mut v = Vec::new();
+            let mut stack = vec![c];
+            while let Some(i) = stack.pop() {
+                let nd = &b.nodes[i];
+                if nd.is_leaf() {
+                    v.extend_from_slice(
+                        &b.prim_ids[nd.first as usize..(nd.first + nd.count) as usize],
+                    );
+                } else {
+                    stack.extend([nd.first as usize, nd.first as usize + 1]);
+                }
+            }
+            v.sort_unstable();
+            v
+        };
+        let (l, r) = (side(root.first as usize), side(root.first as usize + 1));
+        assert!(
+            l == want || r == want,
+            "seed {seed}, n {n}: root cut {l:?} | {r:?}, the cheapest sorted cut has {want:?} on one side"
+        );
+    }
+    for (name, mesh) in meshes() {
+        let o = |steps| BuildOptions {
+            max_leaf: 8,
+            ..o(32, steps)
+        };
+        let full = build_mesh(&mesh, &o(Steps::Full)).unwrap();
+        validate_bvh2(&full, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let one = with_threads(1, || build_mesh(&mesh, &o(Steps::Full)).unwrap()).unwrap();
+        assert_eq!(one.nodes, full.nodes, "{name}: nodes on 1 and 2 threads");
+        assert_eq!(
+            one.prim_ids, full.prim_ids,
+            "{name}: order on 1 and 2 threads"
+        );
+        let rays = test_rays(&mesh, 200, 9);
+        let b8 = Bvh8::<Fast>::from_bvh2(&full, &mesh);
+        validate_bvh4(&b8, &mesh).unwrap();
+        check_against(name, &b8, &rays, &oracle::<Fast>(&mesh, &rays));
+    }
+}

@@ -77,6 +77,22 @@
 //!   costs) 25.31, 38.03, 87.94, 543.0, so the adaptive tree is Embree's
 //!   tree within 0.1 %. Bytes per triangle rise (crown 65.8 -> 69.1,
 //!   Embree's scene 66.5): leaves fill their 4-triangle blocks less well.
+//! - **Small-node sweep** (`small_sweep`, off by default; `--variant
+//!   small-sweep=N`), session of 2026-12-17: nodes of at most N
+//!   primitives are cut by the exact SAH over their centroids sorted per
+//!   axis instead of their 4-5 adaptive bins, so leaves fill their
+//!   4-triangle blocks (the adaptive bins' lost bytes). Fast layout, bvh4,
+//!   5 builds (median), 2 threads; build ms / bytes per triangle / SAH:
+//!   bunny adaptive 15.9 / 68.2 / 25.32, N = 16 17.2 / 67.4 / 25.48,
+//!   N = 32 18.4 / 66.5 / 25.65, fixed bins 21.2 / 66.2 / 25.51; dragon
+//!   277 / 70.8 / 38.03, 309 / 68.5 / 38.16, 340 / 66.7 / 38.53, 363 /
+//!   67.7 / 38.33 (Embree's scene: 66.9 and 69.8 bytes). N = 32 meets
+//!   Embree's bytes at +16-23 % build time but a 1.3 % higher SAH (cuts
+//!   that fill blocks, not the cheapest boxes); trace speed on the bunny
+//!   (bvh8, 9 interleaved passes) within that run's noise (0.83-1.14 per
+//!   set and mode). Not the default: the SAH target comes first. (Sorting
+//!   the references by `total_cmp` in the comparator, before the keys were
+//!   precomputed as integers, cost +56 % on the bunny for the same tree.)
 //! - **The first builds of a process** ran up to 1.5x slower (fresh memory:
 //!   page faults while glibc's mmap threshold grows), two to four builds
 //!   long; `strahl bench` now builds one untimed round before
@@ -168,7 +184,16 @@ pub struct BuildOptions {
     /// tree from the first builder's: fewer candidates in small nodes, so a
     /// cheaper sweep, and measured a lower SAH cost (see the module doc).
     pub adaptive_bins: bool,
+    /// The fast binned builder with adaptive bins only: a node of at most
+    /// this many primitives (2..=[`SMALL_SWEEP_MAX`]; 0 or 1: never) is
+    /// split by the exact SAH over its centroids sorted per axis (every
+    /// cut, block-granular leaf costs), not by its few bins. Default 0
+    /// (off).
+    pub small_sweep: usize,
 }
+
+/// The largest [`BuildOptions::small_sweep`].
+pub const SMALL_SWEEP_MAX: usize = 32;
 
 /// The binned builder's steps, cumulative: each one adds one change to the
 /// one before, so that each change's gain is measured on its own
@@ -223,6 +248,7 @@ impl Default for BuildOptions {
             block_size: 1,
             steps: Steps::Full,
             adaptive_bins: true,
+            small_sweep: 0,
         }
     }
 }

@@ -298,6 +298,13 @@ struct Ctx<'o> {
     par: bool,
 }
 
+/// What [`Ctx::sweep_small`] chose: a leaf, or a cut after `mid`
+/// references in their new order.
+enum Small {
+    Leaf,
+    Split(usize),
+}
+
 /// What a node becomes.
 enum Made {
     Leaf,
@@ -330,6 +337,15 @@ impl Ctx<'_> {
                     axis: b.cbounds.largest_axis(),
                 }
             }
+        } else if opts.adaptive_bins && n <= opts.small_sweep.min(super::SMALL_SWEEP_MAX) {
+            match self.sweep_small(prims, b) {
+                Some(Small::Leaf) => return Made::Leaf,
+                Some(Small::Split(mid)) => {
+                    let (lp, rp) = prims.split_at(mid);
+                    return Made::Split(mid, boxes_of(lp, false), boxes_of(rp, false));
+                }
+                None => self.choose(prims, b, bins),
+            }
         } else {
             self.choose(prims, b, bins)
         };
@@ -351,6 +367,80 @@ impl Ctx<'_> {
         };
         let (lp, rp) = prims.split_at(mid);
         Made::Split(mid, boxes_of(lp, self.par), boxes_of(rp, self.par))
+    }
+
+    /// The exact SAH split of a small node ([`BuildOptions::small_sweep`]):
+    /// per axis with extent, the references ordered by centroid (ties by
+    /// id) and every cut between them costed with block-granular leaf
+    /// counts, as the binned choice costs its candidates; the cheapest cut
+    /// (first axis, then first cut on a tie), or a leaf where that is
+    /// cheaper and allowed. The references are left in the chosen axis's
+    /// order. `None` where no axis has extent (the binned choice decides).
+    fn sweep_small(&self, prims: &mut [PrimRef], b: &Boxes) -> Option<Small> {
+        const M: usize = super::SMALL_SWEEP_MAX;
+        let opts = self.opts;
+        let n = prims.len();
+        debug_assert!((2..=M).contains(&n));
+        let denom = b.bounds.half_area().max(f32::MIN_POSITIVE);
+        let blocks = |c: usize| opts.blocks(c);
+        let mut order = [[0u8; M]; 3];
+        let mut best: Option<(f32, usize, usize)> = None;
+        let cent: [Vec4; M] =
+            std::array::from_fn(|i| prims.get(i).map_or(Vec4::ZERO, |p| p.centroid()));
+        for axis in 0..3 {
+            let ext = b.cbounds.max[axis] - b.cbounds.min[axis];
+            if ext.is_nan() || ext <= 0.0 {
+                continue;
+            }
+            // Sort keys: the centroid's bits made monotone (the order of
+            // `total_cmp`), then the id; the slot rides along.
+            let mut keys = [(0u64, 0u8); M];
+            for (i, k) in keys[..n].iter_mut().enumerate() {
+                let bits = cent[i][axis].to_bits();
+                let m = if bits >> 31 != 0 {
+                    !bits
+                } else {
+                    bits | 0x8000_0000
+                };
+                *k = ((m as u64) << 32 | prims[i].id() as u64, i as u8);
+            }
+            keys[..n].sort_unstable_by_key(|k| k.0);
+            let ord = &mut order[axis][..n];
+            for (o, k) in ord.iter_mut().zip(&keys[..n]) {
+                *o = k.1;
+            }
+            let mut right_area = [0f32; M];
+            let (mut lo, mut hi) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
+            for k in (1..n).rev() {
+                let p = &prims[ord[k] as usize];
+                lo = lo.min(p.lo);
+                hi = hi.max(p.hi);
+                right_area[k] = half_area(lo, hi);
+            }
+            let (mut lo, mut hi) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
+            for k in 1..n {
+                let p = &prims[ord[k - 1] as usize];
+                lo = lo.min(p.lo);
+                hi = hi.max(p.hi);
+                let cost = opts.traversal_cost
+                    + opts.intersect_cost
+                        * (half_area(lo, hi) * blocks(k) + right_area[k] * blocks(n - k))
+                        / denom;
+                if best.is_none_or(|b| cost < b.0) {
+                    best = Some((cost, axis, k));
+                }
+            }
+        }
+        let (cost, axis, k) = best?;
+        if cost >= opts.intersect_cost * blocks(n) && n <= opts.max_leaf {
+            return Some(Small::Leaf);
+        }
+        let mut tmp = [prims[0]; M];
+        tmp[..n].copy_from_slice(prims);
+        for (dst, &i) in prims.iter_mut().zip(&order[axis][..n]) {
+            *dst = tmp[i as usize];
+        }
+        Some(Small::Split(k))
     }
 
     /// The binned SAH choice: [`super::binned::choose`] over bins filled in
