@@ -50,10 +50,34 @@ pub fn phong(kd: Vec3, ks: Vec3, shininess: f32, n: Vec3, l: Vec3, v_r: Vec3) ->
     if ks != Vec3::ZERO {
         let c = v_r.dot(l);
         if c > 0.0 {
-            f += ks * c.powf(shininess);
+            f += ks * spec_pow(c, shininess);
         }
     }
     f
+}
+
+/// `c^s` for the specular lobe (and the sky's gradient): by repeated squaring where `s` is a whole
+/// number up to 1024 (the common case: scene files give 10, 50, 99), else
+/// `powf`. Each squaring doubles the relative error of the power before
+/// it, so the result is within about `2 s` ulp of `powf` (1.2e-5 relative
+/// at `s = 99`, far below the 8-bit output's step of 2e-3), at a fraction
+/// of its cost: `powf` was 4.5 % of the card's profile.
+#[inline]
+pub fn spec_pow(c: f32, s: f32) -> f32 {
+    if s.fract() == 0.0 && (0.0..=1024.0).contains(&s) {
+        let mut e = s as u32;
+        let (mut base, mut r) = (c, 1.0f32);
+        while e != 0 {
+            if e & 1 != 0 {
+                r *= base;
+            }
+            base *= base;
+            e >>= 1;
+        }
+        r
+    } else {
+        c.powf(s)
+    }
 }
 
 #[cfg(test)]
@@ -78,5 +102,25 @@ mod tests {
         let a = crit - 0.01;
         assert!(refract(Vec3::new(a.sin(), -a.cos(), 0.0), n, 1.5).is_some());
         assert_eq!(reflect(v, n), Vec3::new(v.x, -v.y, 0.0));
+    }
+
+    /// Squaring agrees with `powf` within `2 s` ulp on whole exponents
+    /// (results near the subnormal range aside) and is `powf` itself
+    /// elsewhere.
+    #[test]
+    fn spec_pow_is_powf() {
+        for s in [
+            0.0f32, 1.0, 2.0, 7.0, 10.0, 50.0, 99.0, 128.0, 1000.0, 1024.0,
+        ] {
+            for i in 1..=1000 {
+                let c = i as f32 / 1000.0;
+                let (a, b) = (spec_pow(c, s), c.powf(s));
+                let tol = (2.0 * s + 8.0) * f32::EPSILON * b + 1e-30;
+                assert!((a - b).abs() <= tol, "{c}^{s}: {a} against powf {b}");
+            }
+        }
+        for s in [0.5f32, 10.25, 1024.5, 2048.0] {
+            assert_eq!(spec_pow(0.75, s), 0.75f32.powf(s), "{s}");
+        }
     }
 }

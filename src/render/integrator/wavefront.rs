@@ -39,7 +39,7 @@
 use super::whitted::Whitted;
 use crate::math::{Hit, Ray};
 use crate::render::offset::offset_ray_origin;
-use crate::render::shading::{phong, reflect, refract};
+use crate::render::shading::{phong, reflect, refract, spec_pow};
 use crate::render::tracer::{Query, Surf};
 use crate::scene::Background;
 use bumpalo::Bump;
@@ -186,7 +186,7 @@ impl Whitted<'_> {
                 horizon,
                 up,
                 exponent,
-            } => zenith + (horizon - zenith) * (1.0 - d.dot(up)).max(0.0).powf(exponent),
+            } => zenith + (horizon - zenith) * spec_pow((1.0 - d.dot(up)).max(0.0), exponent),
         }
     }
 
