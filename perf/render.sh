@@ -111,19 +111,24 @@ else
       ts+=("$(wall "$strahl" render scenes/whitted-pov.toml --threads "$th" -o "$out/whitted-strahl.png")")
     done
     pov=$(best "${tp[@]}"); st=$(best "${ts[@]}"); r=$(ratio "$pov" "$st")
-    pspp=$(tr '\r' '\n' < "$out/povray.log" | sed -n 's/.*Smpls\/Pxl: *\([0-9.]*\).*/\1/p' | tail -1)
+    # POV-Ray's rays per image pixel: its "Pixels" (the corners it traced)
+    # and "Samples" (the subdivisions') over 1024 x 768, counted as strahl
+    # counts its primary rays (corners included).
+    pstat=$(tr '\r' '\n' < "$out/povray.log" | grep 'Smpls/Pxl' | tail -1)
+    ppix=$(echo "$pstat" | sed -n 's/.*Pixels: *\([0-9]*\).*/\1/p')
+    psmp=$(echo "$pstat" | sed -n 's/.*Samples: *\([0-9]*\).*/\1/p')
+    pspp=$(echo "scale=2; ($ppix + $psmp) / (1024 * 768)" | bc)
     sspp=$("$strahl" render scenes/whitted-pov.toml --threads "$th" -o "$out/whitted-strahl.png" | sed -n 's/.*: \([0-9.]*\) primary rays per pixel.*/\1/p')
-    echo "Whitted, $th thread(s): POV-Ray ${pov} s (${pspp} samples/pixel), strahl ${st} s (${sspp} primary rays/pixel)"
-    row "Whitted 1024 x 768, depth 8, +A0.1 +AM2 +R3" "$th / $th" "POV-Ray ${pov} s, ${pspp} samples/px" "strahl ${st} s, ${sspp} rays/px" "${r}x" ">= 10x" "$(le 10 "$r" && echo yes || echo no)"
-    # strahl's threshold refines more than POV-Ray's at 0.1: the same scene
-    # at about POV-Ray's samples per pixel (threshold 0.5), for reference.
+    echo "Whitted, $th thread(s): POV-Ray ${pov} s (${pspp} rays/pixel), strahl ${st} s (${sspp} primary rays/pixel)"
+    row "Whitted 1024 x 768, depth 8, +A0.1 +AM2 +R3" "$th / $th" "POV-Ray ${pov} s, ${pspp} rays/px" "strahl ${st} s, ${sspp} rays/px" "${r}x" ">= 10x" "$(le 10 "$r" && echo yes || echo no)"
+    # The same scene at threshold 0.5 (fewer rays), for reference.
     te=()
     for _ in $(seq "$rounds"); do
       te+=("$(wall "$strahl" render scenes/whitted-pov.toml --threads "$th" --adaptive-threshold 0.5 -o "$out/whitted-strahl-05.png")")
     done
     st5=$(best "${te[@]}"); r5=$(ratio "$pov" "$st5")
     sspp5=$("$strahl" render scenes/whitted-pov.toml --threads "$th" --adaptive-threshold 0.5 -o "$out/whitted-strahl-05.png" | sed -n 's/.*: \([0-9.]*\) primary rays per pixel.*/\1/p')
-    row "Whitted, strahl at POV-Ray's samples/px (threshold 0.5)" "$th / $th" "POV-Ray ${pov} s, ${pspp} samples/px" "strahl ${st5} s, ${sspp5} rays/px" "${r5}x" "(reference)" "-"
+    row "Whitted, strahl at threshold 0.5" "$th / $th" "POV-Ray ${pov} s, ${pspp} rays/px" "strahl ${st5} s, ${sspp5} rays/px" "${r5}x" "(reference)" "-"
   done
 fi
 

@@ -79,7 +79,7 @@ pub struct RenderArgs {
     /// Adaptive sampling: refinement levels below the pixel (0..=4).
     #[arg(long)]
     pub adaptive_finer: Option<u32>,
-    /// Adaptive sampling: bilinear (centre ray against the interpolation) or constant (corners).
+    /// Adaptive sampling: bilinear (centre ray against the interpolation), constant (corners) or povray (corners, POV-Ray's +AM2 test).
     #[arg(long, value_parser = super::named::<Interpolation>())]
     pub adaptive_interpolation: Option<Interpolation>,
 }

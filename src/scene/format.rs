@@ -137,7 +137,7 @@ pub struct AdaptiveDef {
     pub finer: Option<u32>,
     /// The largest colour difference left unrefined (default 0.05).
     pub threshold: Option<f32>,
-    /// "bilinear" (default) or "constant".
+    /// "bilinear" (default), "constant" or "povray" (POV-Ray's +AM2 test).
     pub interpolation: Option<String>,
 }
 

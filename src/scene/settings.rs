@@ -99,12 +99,63 @@ pub enum Interpolation {
     /// Bilinear between the corners; refine where a ray through the cell's
     /// centre differs from the interpolated value by more than the threshold.
     Bilinear,
+    /// POV-Ray 3.7's method 2 (`+AM2`, `SubdivideOnePixel`): the cell's
+    /// value is the mean of its corners, as [`Interpolation::Constant`];
+    /// refine where any two corners, each channel encoded `c^(1/2.5)`
+    /// (POV-Ray's default `Antialias_Gamma`; negative values as 0), differ
+    /// by at least the threshold in `|dR| + |dG| + |dB|`.
+    Povray,
 }
 
 crate::named_enum!(Interpolation, "interpolation", [
     Constant => "constant",
     Bilinear => "bilinear",
+    Povray => "povray",
 ]);
+
+/// POV-Ray's default `Antialias_Gamma`, the encoding of [`Interpolation::Povray`]'s test.
+pub const POVRAY_AA_GAMMA: f32 = 2.5;
+
+impl Interpolation {
+    /// Whether the split test reads the nodes' values encoded
+    /// ([`Interpolation::encode`]) rather than as they are.
+    pub fn encodes(self) -> bool {
+        self == Interpolation::Povray
+    }
+
+    /// A node's value as the split test reads it: POV-Ray's gamma encoding
+    /// `c^(1/2.5)` per channel (negative values as 0) for
+    /// [`Interpolation::Povray`], else `c` itself.
+    #[inline]
+    pub fn encode(self, c: glam::Vec3) -> glam::Vec3 {
+        if self.encodes() {
+            c.max(glam::Vec3::ZERO).powf(1.0 / POVRAY_AA_GAMMA)
+        } else {
+            c
+        }
+    }
+
+    /// Whether the cell with corner values `c` (as [`Interpolation::encode`]
+    /// gives them) is refined at `threshold`, by this interpolation's test
+    /// (the bilinear test needs the centre, `centre`; the others ignore it).
+    #[inline]
+    pub fn refines(self, c: &[glam::Vec3; 4], centre: glam::Vec3, threshold: f32) -> bool {
+        match self {
+            Interpolation::Bilinear => {
+                let mean = (c[0] + c[1] + c[2] + c[3]) * 0.25;
+                (centre - mean).abs().max_element() > threshold
+            }
+            Interpolation::Constant => {
+                let lo = c[0].min(c[1]).min(c[2]).min(c[3]);
+                let hi = c[0].max(c[1]).max(c[2]).max(c[3]);
+                (hi - lo).max_element() > threshold
+            }
+            Interpolation::Povray => {
+                (0..4).any(|i| (i + 1..4).any(|j| (c[i] - c[j]).abs().element_sum() >= threshold))
+            }
+        }
+    }
+}
 
 /// The lecture's adaptive sampling ("Primärstrahlen Adaptives Sampling").
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -250,6 +301,37 @@ mod tests {
             Interpolation::parse("constant"),
             Some(Interpolation::Constant)
         );
+        assert_eq!(Interpolation::parse("povray"), Some(Interpolation::Povray));
+    }
+
+    /// POV-Ray's test encodes with gamma 2.5 and sums the channels, so it
+    /// refines dark and grey differences that the linear largest-channel
+    /// test leaves; any pair of corners counts; `>=`, not `>`.
+    #[test]
+    fn povray_split_test() {
+        use glam::Vec3;
+        let cell = |a: Vec3, b: Vec3| [a, a, a, b];
+        let pov = |c: &[Vec3; 4], t| {
+            let p = Interpolation::Povray;
+            p.refines(&c.map(|v| p.encode(v)), Vec3::ZERO, t)
+        };
+        let lin = |c: &[Vec3; 4], t| Interpolation::Constant.refines(c, Vec3::ZERO, t);
+        // 0.005^0.4 = 0.1202: a dark step POV-Ray refines and the linear test not
+        let dark = cell(Vec3::ZERO, Vec3::new(0.005, 0.0, 0.0));
+        assert!(pov(&dark, 0.1) && !lin(&dark, 0.1));
+        let darker = cell(Vec3::ZERO, Vec3::new(0.001, 0.0, 0.0)); // 0.0631
+        assert!(!pov(&darker, 0.1));
+        // the channels add: 3 x 0.04 in encoded grey
+        let g = |v: f32| Vec3::splat(v.powf(2.5));
+        let grey = cell(g(0.5), g(0.54));
+        assert!(pov(&grey, 0.1) && !pov(&cell(g(0.5), g(0.52)), 0.1));
+        // >= at the threshold itself (exactly representable differences)
+        let step = cell(g(0.25), g(0.5));
+        let d = (g(0.5).powf(0.4) - g(0.25).powf(0.4)).element_sum();
+        assert!(pov(&step, d) && !pov(&step, d + 1e-6));
+        // negative radiance counts as 0; equal corners never refine
+        assert!(!pov(&cell(Vec3::splat(-1.0), Vec3::ZERO), 0.0001));
+        assert!(!pov(&[Vec3::splat(0.3); 4], 1e-6));
         assert!("Box".parse::<FilterKind>().is_err());
     }
 }

@@ -35,6 +35,14 @@ impl Whitted<'_> {
         let nn = (nx * ny) as usize;
         wk.nodes.clear();
         wk.nodes.resize(nn, Vec3::ZERO);
+        // The values the split test compares: the nodes' own, or (POV-Ray's
+        // test) their encoding, computed once per node rather than once per
+        // cell corner (four times: `powf` was 15 % of whitted-pov's profile).
+        let encoded = a.interpolation.encodes();
+        wk.enc_nodes.clear();
+        if encoded {
+            wk.enc_nodes.resize(nn, Vec3::ZERO);
+        }
         wk.node_state.clear();
         wk.node_state.resize(nn, 0);
         wk.cells.clear();
@@ -92,22 +100,23 @@ impl Whitted<'_> {
                 self.waves::<TRANSPARENT, TEXTURES, DIST>(wk);
                 for (slot, &k) in wk.queue.iter().enumerate() {
                     wk.nodes[k as usize] = wk.accum[slot];
+                    if encoded {
+                        wk.enc_nodes[k as usize] = a.interpolation.encode(wk.accum[slot]);
+                    }
                 }
             }
             // -- refine or keep each cell
             wk.next_cells.clear();
             for &[x, y, s] in &wk.cells {
-                let at = |x: u32, y: u32| wk.nodes[(y * nx + x) as usize];
+                let vals = if encoded { &wk.enc_nodes } else { &wk.nodes };
+                let at = |x: u32, y: u32| vals[(y * nx + x) as usize];
                 let c = [at(x, y), at(x + s, y), at(x, y + s), at(x + s, y + s)];
-                let split = s > 1
-                    && if bilinear {
-                        let mean = (c[0] + c[1] + c[2] + c[3]) * 0.25;
-                        (at(x + s / 2, y + s / 2) - mean).abs().max_element() > a.threshold
-                    } else {
-                        let lo = c[0].min(c[1]).min(c[2]).min(c[3]);
-                        let hi = c[0].max(c[1]).max(c[2]).max(c[3]);
-                        (hi - lo).max_element() > a.threshold
-                    };
+                let centre = if bilinear {
+                    at(x + s / 2, y + s / 2)
+                } else {
+                    Vec3::ZERO
+                };
+                let split = s > 1 && a.interpolation.refines(&c, centre, a.threshold);
                 if split {
                     let h = s / 2;
                     for (dx, dy) in [(0, 0), (h, 0), (0, h), (h, h)] {

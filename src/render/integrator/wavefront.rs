@@ -158,6 +158,9 @@ pub struct Worker {
     pub(super) sample_pos: Vec<Vec2>,
     /// Adaptive sampling: node values and states, cells, node slots.
     pub(super) nodes: Vec<Vec3>,
+    /// The nodes' values as the split test reads them, where it encodes
+    /// them ([`crate::scene::settings::Interpolation::encodes`]).
+    pub(super) enc_nodes: Vec<Vec3>,
     pub(super) node_state: Vec<u8>,
     pub(super) cells: Vec<[u32; 3]>,
     pub(super) next_cells: Vec<[u32; 3]>,

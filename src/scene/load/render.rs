@@ -81,8 +81,8 @@ impl Resolver<'_> {
                     self.cx.err(
                         &a.span(),
                         format!(
-                            "[render] adaptive `interpolation` is \"bilinear\" or \"constant\", \
-                             not \"{name}\""
+                            "[render] adaptive `interpolation` is \"bilinear\", \"constant\" \
+                             or \"povray\", not \"{name}\""
                         ),
                     )
                 })?,
