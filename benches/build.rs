@@ -78,6 +78,16 @@ fn build(c: &mut Criterion) {
                 b.iter(|| build_mesh(black_box(mesh), &opts).expect("valid build options"))
             });
         }
+        // The small-node sweep (`--variant small-sweep=32`), beside the default.
+        let sweep = BuildOptions {
+            small_sweep: 32,
+            ..BuildOptions::default()
+        };
+        g.bench_with_input(
+            BenchmarkId::new("binned32-small-sweep32", name),
+            mesh,
+            |b, mesh| b.iter(|| build_mesh(black_box(mesh), &sweep).expect("valid build options")),
+        );
         collapse::<Fast>(&mut g, name, mesh);
         collapse::<Watertight>(&mut g, name, mesh);
     }

@@ -56,7 +56,7 @@ pub fn phong(kd: Vec3, ks: Vec3, shininess: f32, n: Vec3, l: Vec3, v_r: Vec3) ->
     f
 }
 
-/// `c^s` for the specular lobe (and the sky's gradient): by repeated squaring where `s` is a whole
+/// `c^s` for the specular lobe (and the sky's gradient): by repeated squaring (`powi`) where `s` is a whole
 /// number up to 1024 (the common case: scene files give 10, 50, 99), else
 /// `powf`. Each squaring doubles the relative error of the power before
 /// it, so the result is within about `2 s` ulp of `powf` (1.2e-5 relative
@@ -65,16 +65,7 @@ pub fn phong(kd: Vec3, ks: Vec3, shininess: f32, n: Vec3, l: Vec3, v_r: Vec3) ->
 #[inline]
 pub fn spec_pow(c: f32, s: f32) -> f32 {
     if s.fract() == 0.0 && (0.0..=1024.0).contains(&s) {
-        let mut e = s as u32;
-        let (mut base, mut r) = (c, 1.0f32);
-        while e != 0 {
-            if e & 1 != 0 {
-                r *= base;
-            }
-            base *= base;
-            e >>= 1;
-        }
-        r
+        c.powi(s as i32)
     } else {
         c.powf(s)
     }

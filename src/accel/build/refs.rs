@@ -396,12 +396,7 @@ impl Ctx<'_> {
             // `total_cmp`), then the id; the slot rides along.
             let mut keys = [(0u64, 0u8); M];
             for (i, k) in keys[..n].iter_mut().enumerate() {
-                let bits = cent[i][axis].to_bits();
-                let m = if bits >> 31 != 0 {
-                    !bits
-                } else {
-                    bits | 0x8000_0000
-                };
+                let m = crate::math::ordered_bits(cent[i][axis]);
                 *k = ((m as u64) << 32 | prims[i].id() as u64, i as u8);
             }
             keys[..n].sort_unstable_by_key(|k| k.0);

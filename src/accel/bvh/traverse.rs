@@ -203,9 +203,7 @@ impl<V: Lanes> NodeRay<V> {
 /// slot, so that keys sort by distance, then slot.
 #[inline(always)]
 fn order_key(t: f32, slot: usize) -> u32 {
-    let b = t.to_bits();
-    let m = if b >> 31 != 0 { !b } else { b | 0x8000_0000 };
-    (m & !7) | slot as u32
+    (crate::math::ordered_bits(t) & !7) | slot as u32
 }
 
 /// Compare-exchange: `k[i] <= k[j]` afterwards.
