@@ -80,7 +80,7 @@ pub struct BenchArgs {
     /// comma-separated settings interval=on|off, single-below=N, soa=on|off (packet mode: rays
     /// in SoA form made untimed, or transposed in the timed region), stream=auto|sorted|packets|single,
     /// kernel=best|legacy-nodes|fma-nodes|network-order|no-prefetch|leaf-exit|prefetch-one|prefetch-multi,
-    /// packet=best|hmin-order|lane-hits|octant-split|fresh-setup|blend-permute|global-mask|subtree-mask|group,
+    /// packet=best|blend-permute|subtree-mask|group,
     /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree),
     /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all),
     /// small-sweep=N (nodes of at most N <= 32 primitives split by the exact SAH over sorted centroids).

@@ -40,7 +40,9 @@
 //! 4-6; variants of identical code differ by up to 4% by code layout, so
 //! that is the noise floor), 2 threads, Intel Xeon with AVX-512 (model
 //! hidden), 2026-12-17. Gain of the default over the variant, watertight /
-//! fast test:
+//! fast test (the variants `lane-hits`, `octant-split`, `global-mask`,
+//! `hmin-order` and `fresh-setup` were removed after these measurements: each
+//! compiled another copy of the kernel for every tree type):
 //! - SoA hit state instead of per-lane stores (`lane-hits`): primary +5% /
 //!   +8%, shadow +4% / -1%.
 //! - The watertight corners permuted once per packet when its lanes share
@@ -110,37 +112,23 @@ pub const SINGLE_BELOW: u32 = 3;
 
 /// The packet kernel's variants, to measure each step against its
 /// predecessor in one run (`strahl bench --variant packet=NAME`):
-/// `best`, `hmin-order` (children ordered by the smallest entry distance
-/// over the lanes that hit them, a horizontal minimum per child, even where
-/// the interval bound is at hand), `lane-hits` (the closest hit kept per
-/// lane in the caller's array, stored and reloaded lane by lane),
-/// `octant-split` (a packet of mixed octants traced once per octant),
-/// `fresh-setup` (the single-ray fallback set up from the lane's ray, with
-/// its divisions), `blend-permute` (the watertight test permutes each
+/// `best`, `blend-permute` (the watertight test permutes each
 /// lane's corners by blends even where the packet's lanes share one
-/// permutation), `global-mask` (every subtree traced with all the packet's
-/// lanes, not only those that hit its box, in mixed-octant packets too),
-/// `subtree-mask` (each subtree with the lanes that hit its box, in
-/// one-octant packets too), `group` (the packet mode's groups of
+/// permutation), `subtree-mask` (each subtree with the lanes that hit its
+/// box, in one-octant packets too), `group` (the packet mode's groups of
 /// [`crate::trace::GROUP`] packets traced as one large packet,
-/// [`Bvh::trace_group`], instead of packet by packet).
+/// [`Bvh::trace_group`], instead of packet by packet). The predecessors
+/// whose gains the module doc records (`hmin-order`, `lane-hits`,
+/// `octant-split`, `fresh-setup`, `global-mask`) were removed once measured:
+/// each was a compiled copy of the kernel (a third of the binary's packet
+/// code) for a comparison already made.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum KernelP {
     /// Every step in its current form.
     #[default]
     Best,
-    /// Child order by a horizontal minimum per child.
-    HminOrder,
-    /// Per-lane hit updates.
-    LaneHits,
-    /// Mixed-octant packets traced once per octant.
-    OctantSplit,
-    /// Single-ray fallback with a fresh setup.
-    FreshSetup,
     /// Watertight corners permuted per lane.
     BlendPermute,
-    /// One lane mask for the whole traversal.
-    GlobalMask,
     /// A lane mask per subtree in every packet.
     SubtreeMask,
     /// Large packets.
@@ -149,23 +137,13 @@ pub enum KernelP {
 
 crate::named_enum!(KernelP, "packet kernel variant", [
     Best => "best",
-    HminOrder => "hmin-order",
-    LaneHits => "lane-hits",
-    OctantSplit => "octant-split",
-    FreshSetup => "fresh-setup",
     BlendPermute => "blend-permute",
-    GlobalMask => "global-mask",
     SubtreeMask => "subtree-mask",
     Group => "group",
 ]);
 
 const BEST: u8 = 0;
-const HMIN_ORDER: u8 = 1;
-const LANE_HITS: u8 = 2;
-const OCTANT_SPLIT: u8 = 3;
-const FRESH_SETUP: u8 = 4;
-const GLOBAL_MASK: u8 = 5;
-const SUBTREE_MASK: u8 = 6;
+const SUBTREE_MASK: u8 = 1;
 
 /// Per-axis bounds over a packet's (or a group's) lanes: origins low and
 /// high, inverse directions low and high.
@@ -271,11 +249,6 @@ where
         }
         match self.kernelp {
             KernelP::Best | KernelP::Group => self.trace8_k::<ANY_HIT, BEST>(p, hits, single_below),
-            KernelP::HminOrder => self.trace8_k::<ANY_HIT, HMIN_ORDER>(p, hits, single_below),
-            KernelP::LaneHits => self.trace8_k::<ANY_HIT, LANE_HITS>(p, hits, single_below),
-            KernelP::OctantSplit => self.trace8_k::<ANY_HIT, OCTANT_SPLIT>(p, hits, single_below),
-            KernelP::FreshSetup => self.trace8_k::<ANY_HIT, FRESH_SETUP>(p, hits, single_below),
-            KernelP::GlobalMask => self.trace8_k::<ANY_HIT, GLOBAL_MASK>(p, hits, single_below),
             KernelP::SubtreeMask => self.trace8_k::<ANY_HIT, SUBTREE_MASK>(p, hits, single_below),
             KernelP::BlendPermute => {
                 let mut q = p.clone();
@@ -292,17 +265,11 @@ where
         hits: &mut [Hit; LANES],
         single_below: u32,
     ) {
-        let mut groups = p.octant_groups(p.valid);
-        let Some((octant, lanes)) = groups.next() else {
+        let Some((octant, lanes)) = p.octant_groups(p.valid).next() else {
             return;
         };
         if lanes == p.valid {
             self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
-        } else if K == OCTANT_SPLIT {
-            self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
-            for (octant, lanes) in groups {
-                self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
-            }
         } else {
             self.trace8_group::<ANY_HIT, K, true>(p, 0, p.valid, hits, single_below);
         }
@@ -569,7 +536,7 @@ where
     /// watertight packets 13% on the bunny's primary set).
     #[cold]
     #[inline(never)]
-    fn fallback<const ANY_HIT: bool, const K: u8>(
+    fn fallback<const ANY_HIT: bool>(
         &self,
         cur: NodeRef,
         p: &Packet8,
@@ -581,21 +548,11 @@ where
         while m != 0 {
             let l = m.trailing_zeros() as usize;
             m &= m - 1;
-            let r = if K == FRESH_SETUP {
-                T::setup(&p.ray(l))
-            } else {
-                T::setup_lane(p, l)
-            };
-            if K != LANE_HITS {
-                best.store(l, &mut hits[l]);
-            }
+            let r = T::setup_lane(p, l);
+            best.store(l, &mut hits[l]);
             self.traverse1::<ANY_HIT>(cur, &r, &mut hits[l]);
             if hits[l].is_hit() {
-                if K == LANE_HITS {
-                    best.tmax.as_mut_array()[l] = hits[l].t;
-                } else {
-                    best.load(l, &hits[l]);
-                }
+                best.load(l, &hits[l]);
                 if ANY_HIT {
                     active &= !(1 << l);
                 }
@@ -661,7 +618,7 @@ where
             while cur.is_inner() {
                 if active.count_ones() < single_below {
                     // -- few lanes left: the rest of this subtree one ray at a time
-                    let left = self.fallback::<ANY_HIT, K>(cur, p, active, &mut best, hits);
+                    let left = self.fallback::<ANY_HIT>(cur, p, active, &mut best, hits);
                     done |= active & !left;
                     cur = NodeRef::EMPTY;
                     break;
@@ -707,13 +664,13 @@ where
                     if bits != 0 {
                         let d = if ANY_HIT {
                             f32::NEG_INFINITY
-                        } else if interval && K != HMIN_ORDER {
+                        } else if interval {
                             key[c]
                         } else {
                             hmin(hm.select(tn, inf))
                         };
                         // the child's lanes: those that hit its box
-                        let subtree = K == SUBTREE_MASK || (MIXED && K != GLOBAL_MASK);
+                        let subtree = K == SUBTREE_MASK || MIXED;
                         let bits = if subtree { bits } else { active };
                         // insertion by distance, nearest first
                         let mut j = k;
@@ -739,46 +696,12 @@ where
                 }
             }
             // -- leaf: each triangle against the subtree's lanes
-            if cur.is_leaf() && K != LANE_HITS {
+            if cur.is_leaf() {
                 let first = cur.first_block();
                 let blocks = &self.blocks[first..first + cur.leaf_blocks()];
                 self.leaf8::<ANY_HIT>(p, blocks, &mut best, &mut active, &mut done);
                 if ANY_HIT {
                     active_v = lane_mask(active);
-                }
-            } else if cur.is_leaf() {
-                let first = cur.first_block();
-                'blocks: for blk in &self.blocks[first..first + cur.leaf_blocks()] {
-                    let ids = T::block_ids(blk);
-                    for (i, &id) in ids.iter().enumerate() {
-                        if id == NO_PRIM {
-                            break;
-                        }
-                        let (m, t, u, v) = T::intersect8(p, blk, i, best.tmax, active);
-                        if m == 0 {
-                            continue;
-                        }
-                        // the `lane-hits` variant: per-lane stores
-                        let mut rest = m;
-                        while rest != 0 {
-                            let l = rest.trailing_zeros() as usize;
-                            rest &= rest - 1;
-                            let (t, u, v) = (t.as_array()[l], u.as_array()[l], v.as_array()[l]);
-                            // any-hit: the lane's first hit is its answer
-                            if ANY_HIT || hits[l].closer(t, id) {
-                                hits[l] = Hit { t, prim: id, u, v };
-                            }
-                            best.tmax.as_mut_array()[l] = hits[l].t;
-                        }
-                        if ANY_HIT {
-                            done |= m;
-                            active &= !m;
-                            if active == 0 {
-                                break 'blocks;
-                            }
-                            active_v = lane_mask(active);
-                        }
-                    }
                 }
             }
             if ANY_HIT && done == lanes {
@@ -812,13 +735,11 @@ where
                 break;
             }
         }
-        if K != LANE_HITS {
-            let mut m = lanes;
-            while m != 0 {
-                let l = m.trailing_zeros() as usize;
-                m &= m - 1;
-                best.store(l, &mut hits[l]);
-            }
+        let mut m = lanes;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            best.store(l, &mut hits[l]);
         }
     }
 }
