@@ -69,8 +69,8 @@ else
   row "card, 64 random spp, 512 x 512" "1 / 2" "card.cpp ${card} s, RMSE ${e_card}" "strahl ${two} s, RMSE ${e_strahl}" "${r2}x" ">= 10x" "$(le 10 "$r2" && echo yes || echo no)"
   # Equal error: the cheapest (sampler, spp) at or below card.cpp's RMSE, 2 threads.
   eq_best=""; eq_time=""; eq_err=""
-  for sampler in jitter hammersley; do
-    for spp in 8 12 16 20 24 28 32 40 48 64; do
+  for sampler in jitter hammersley sobol; do
+    for spp in 8 12 16 18 20 22 24 28 32 40 48 64; do
       img="$out/card-$sampler-$spp.png"
       ts=()
       for _ in $(seq "$rounds"); do

@@ -239,7 +239,7 @@ pub fn parse_samplers(s: &str) -> Result<Vec<SamplerKind>> {
     for n in names {
         let k = SamplerKind::parse(&n.to_ascii_lowercase()).ok_or_else(|| {
             Error::invalid(format!(
-                "--samplers: unknown sampler '{n}' (grid, random, poisson, jitter, adaptive, hammersley)"
+                "--samplers: unknown sampler '{n}' (grid, random, poisson, jitter, adaptive, hammersley, sobol)"
             ))
         })?;
         if !out.contains(&k) {

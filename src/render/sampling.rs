@@ -13,6 +13,16 @@
 //!   low-discrepancy; what 1-sample and Whitted renders used before);
 //! - `adaptive`: not a per-pixel pattern but the lecture's adaptive
 //!   refinement of a coarse grid ([`crate::render::integrator::adaptive`]).
+//! - `sobol`: the first two dimensions of the Sobol sequence (a (0,2)-sequence:
+//!   every power-of-two prefix is a (0,m,2)-net), Owen-scrambled (nested
+//!   uniform scrambling by Laine and Karras's hash) and with the sample
+//!   index shuffled by the same scramble, under a key of the pixel and
+//!   dimension (Burley, "Practical Hash-based Owen Scrambling", JCGT 2020).
+//!   Where `spp` is a power of two every pixel's samples of every dimension
+//!   are a (0,m,2)-net (one point in each elementary interval of area
+//!   1/spp); the scramble keeps the net's stratification, where a
+//!   Cranley-Patterson shift (Hammersley's padding here) moves strata across
+//!   the torus' seam, and its error falls faster for smooth integrands.
 //!
 //! Every number is a function of `(seed, pixel, sample, dimension)`: no
 //! state, so images do not depend on thread count or tile order.
@@ -166,7 +176,14 @@ impl Sampler {
     /// caller drawing several samples of one pixel computes it once.
     #[inline]
     pub fn key(&self, px: u32, py: u32, d: u32) -> u64 {
-        pixel_key(self.seed, px, py, d)
+        let k = pixel_key(self.seed, px, py, d);
+        if self.kind == SamplerKind::Sobol && (d == dim::LENS || d == SOBOL_LIGHT) {
+            // One index shuffle (the key's low word) for the pixel and the
+            // lens: their four coordinates are one 4D Sobol point.
+            (k & !0xffff_ffff) | (pixel_key(self.seed, px, py, dim::PIXEL) & 0xffff_ffff)
+        } else {
+            k
+        }
     }
 
     /// The sample index `s` of dimension `d` permuted per pixel and
@@ -237,7 +254,35 @@ impl Sampler {
                 toroidal(pat[i as usize] + unit2(key, 0x7a11))
             }
             SamplerKind::Random | SamplerKind::Adaptive => unit2(key, s as u64 + 1),
+            SamplerKind::Sobol => {
+                let (ks, kx, ky) = sobol_seeds(key);
+                let i = self.sobol_index(s, ks);
+                let (x, y) = if d == dim::LENS {
+                    (sobol_dir(i, &SOBOL2), sobol_dir(i, &SOBOL3))
+                } else if d == SOBOL_LIGHT {
+                    (sobol_dir(i, &SOBOL4), sobol_dir(i, &SOBOL5))
+                } else {
+                    (sobol0(i), sobol1(i))
+                };
+                Vec2::new(
+                    unit_u32(owen_scramble(x, kx)),
+                    unit_u32(owen_scramble(y, ky)),
+                )
+            }
         }
+    }
+
+    /// Sample `s` shuffled within the power-of-two block of `spp`
+    /// (`shuffle` is the key's scramble): the first `2^m >= spp` samples
+    /// map onto a permutation of `0..2^m`, so that a power-of-two `spp`
+    /// takes a whole net.
+    #[inline(always)]
+    fn sobol_index(&self, s: u32, shuffle: u32) -> u32 {
+        let mask = self
+            .spp
+            .checked_next_power_of_two()
+            .map_or(u32::MAX, |p| p - 1);
+        (s & !mask) | (owen_scramble(s, shuffle) & mask)
     }
 
     /// A 1D sample in `[0, 1)` (stratified along one axis where the
@@ -259,9 +304,117 @@ impl Sampler {
         match self.kind {
             SamplerKind::Grid => (i() as f32 + 0.5) / n as f32,
             SamplerKind::Random | SamplerKind::Adaptive => u,
+            SamplerKind::Sobol => {
+                let (ks, kx, _) = sobol_seeds(key);
+                unit_u32(owen_scramble(sobol0(self.sobol_index(s, ks)), kx))
+            }
             _ => below_one((i() as f32 + u) / n as f32),
         }
     }
+}
+
+/// The three scramble seeds of a pixel's dimension: the index shuffle's
+/// and the two coordinates'.
+#[inline(always)]
+fn sobol_seeds(key: u64) -> (u32, u32, u32) {
+    let h = mix64(key ^ 0x50b0_1dee_d5ee_d5ee);
+    (key as u32, (key >> 32) as u32, h as u32)
+}
+
+/// The first dimension of the Sobol sequence (van der Corput's): the index's
+/// bits mirrored, as a 0.32 fixed-point fraction.
+#[inline(always)]
+pub fn sobol0(i: u32) -> u32 {
+    i.reverse_bits()
+}
+
+/// The second dimension of the Sobol sequence (generator matrix: Pascal's
+/// triangle mod 2), as a 0.32 fixed-point fraction.
+#[inline(always)]
+pub fn sobol1(mut i: u32) -> u32 {
+    let (mut v, mut r) = (1u32 << 31, 0u32);
+    while i != 0 {
+        if i & 1 != 0 {
+            r ^= v;
+        }
+        i >>= 1;
+        v ^= v >> 1;
+    }
+    r
+}
+
+/// Point `i` of a Sobol dimension from its direction numbers.
+#[inline(always)]
+fn sobol_dir(mut i: u32, v: &[u32; 32]) -> u32 {
+    let (mut r, mut k) = (0u32, 0usize);
+    while i != 0 {
+        if i & 1 != 0 {
+            r ^= v[k];
+        }
+        i >>= 1;
+        k += 1;
+    }
+    r
+}
+
+/// The direction numbers of a Sobol dimension (Joe and Kuo's
+/// new-joe-kuo-6.21201: primitive polynomial of degree `s` with inner
+/// coefficients `a`, initial numbers `m`).
+const fn sobol_directions<const S: usize>(s: usize, a: u32, m: [u32; S]) -> [u32; 32] {
+    let mut v = [0u32; 32];
+    let mut k = 0;
+    while k < 32 {
+        v[k] = if k < s {
+            m[k] << (31 - k)
+        } else {
+            let mut x = v[k - s] ^ (v[k - s] >> s);
+            let mut j = 1;
+            while j < s {
+                if (a >> (s - 1 - j)) & 1 != 0 {
+                    x ^= v[k - j];
+                }
+                j += 1;
+            }
+            x
+        };
+        k += 1;
+    }
+    v
+}
+
+/// Sobol's third and fourth dimensions (the lens' coordinates, with the
+/// pixel's first two: one 4D point).
+const SOBOL2: [u32; 32] = sobol_directions(2, 1, [1, 3]);
+const SOBOL3: [u32; 32] = sobol_directions(3, 1, [1, 3, 1]);
+const SOBOL4: [u32; 32] = sobol_directions(3, 2, [1, 1, 1]);
+const SOBOL5: [u32; 32] = sobol_directions(4, 1, [1, 1, 3, 3]);
+/// The first light's position at the first hit: Sobol's fifth and sixth
+/// dimensions, with the pixel's and the lens' one 6D point.
+const SOBOL_LIGHT: u32 = dim::BOUNCE + dim::LIGHT;
+
+/// Laine and Karras's hash (as refined by Burley 2020): a permutation of
+/// 32-bit words in which each bit depends only on the bits below it.
+#[inline(always)]
+fn laine_karras(mut x: u32, seed: u32) -> u32 {
+    x = x.wrapping_add(seed);
+    x ^= x.wrapping_mul(0x6c50_b47c);
+    x ^= x.wrapping_mul(0xb82f_1e52);
+    x ^= x.wrapping_mul(0xc7af_e638);
+    x ^= x.wrapping_mul(0x8d22_f6e6);
+    x
+}
+
+/// Nested uniform (Owen) scrambling of a 0.32 fixed-point fraction: each
+/// digit flipped by a hash of the digits before it.
+#[inline(always)]
+pub fn owen_scramble(x: u32, seed: u32) -> u32 {
+    laine_karras(x.reverse_bits(), seed).reverse_bits()
+}
+
+/// A 0.32 fixed-point fraction as an `f32` in `[0, 1)` (its top 24 bits).
+#[inline(always)]
+fn unit_u32(x: u32) -> f32 {
+    (x >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
 /// Shirley and Chiu's concentric map of the unit square onto the unit disk
@@ -499,7 +652,49 @@ mod tests {
                 toroidal(pat[i as usize] + unit2(key, 0x7a11))
             }
             SamplerKind::Random | SamplerKind::Adaptive => unit2(key, s as u64 + 1),
+            SamplerKind::Sobol => {
+                // the lens and the first light shuffle as the pixel does
+                let key = if d == dim::LENS || d == SOBOL_LIGHT {
+                    let shared = pixel_key(sm.seed, px, py, dim::PIXEL);
+                    (key >> 32 << 32) | (shared & 0xffff_ffff)
+                } else {
+                    key
+                };
+                let (ks, kx, ky) = sobol_seeds(key);
+                let m = n.next_power_of_two() - 1;
+                let i = (s & !m) | (owen_scramble(s, ks) & m);
+                let (x, y) = match d {
+                    dim::LENS => (sobol_dir(i, &SOBOL2), sobol_dir(i, &SOBOL3)),
+                    SOBOL_LIGHT => (sobol_dir(i, &SOBOL4), sobol_dir(i, &SOBOL5)),
+                    _ => (sobol_matrix(i, 0), sobol_matrix(i, 1)),
+                };
+                Vec2::new(
+                    ((owen_scramble(x, kx) >> 8) as f64 / 16_777_216.0) as f32,
+                    ((owen_scramble(y, ky) >> 8) as f64 / 16_777_216.0) as f32,
+                )
+            }
         }
+    }
+
+    /// Dimension `d` (0 or 1) of the Sobol sequence from its generator
+    /// matrix: the identity (mirrored) for the first, Pascal's triangle mod
+    /// 2 for the second (digit `r` of point `i` is the parity of the sum
+    /// over the index's bits `c` of `binomial(c, r)`).
+    fn sobol_matrix(i: u32, d: u32) -> u32 {
+        let mut x = 0u32;
+        for r in 0..32u32 {
+            let mut bit = 0u32;
+            for c in 0..32u32 {
+                let entry = if d == 0 {
+                    (r == c) as u32
+                } else {
+                    ((c & r) == r) as u32
+                };
+                bit ^= entry & (i >> c) & 1;
+            }
+            x |= bit << (31 - r);
+        }
+        x
     }
 
     fn direct1(sm: &Sampler, px: u32, py: u32, s: u32, d: u32) -> f32 {
@@ -510,7 +705,174 @@ mod tests {
         match sm.kind {
             SamplerKind::Grid => (i as f32 + 0.5) / n as f32,
             SamplerKind::Random | SamplerKind::Adaptive => u,
+            SamplerKind::Sobol => {
+                let (ks, kx, _) = sobol_seeds(sm.key(px, py, d));
+                let m = n.next_power_of_two() - 1;
+                let i = (s & !m) | (owen_scramble(s, ks) & m);
+                ((owen_scramble(sobol_matrix(i, 0), kx) >> 8) as f64 / 16_777_216.0) as f32
+            }
             _ => below_one((i as f32 + u) / n as f32),
+        }
+    }
+
+    /// Power-of-two `spp`: every pixel's samples of every dimension are a
+    /// (0,m,2)-net (one point in each elementary interval of area 1/spp, of
+    /// every shape), and stratified in 1D; other `spp` take the first
+    /// samples of the next power's net (no two in one of its 1D strata).
+    /// The scramble differs by pixel and dimension, the index shuffle too.
+    #[test]
+    fn sobol_samples_are_nets() {
+        for spp in [1u32, 2, 4, 8, 16, 64, 256, 3, 12, 24, 100] {
+            let sm = Sampler::new(SamplerKind::Sobol, spp, 5).unwrap();
+            let m = spp.next_power_of_two().trailing_zeros();
+            let full = spp.is_power_of_two();
+            for (px, py) in [(0, 0), (7, 3), (511, 200)] {
+                for d in [dim::PIXEL, dim::TIME, dim::bounce(1, dim::LIGHT)] {
+                    let pts: Vec<Vec2> = (0..spp).map(|s| sm.get(px, py, s, d)).collect();
+                    assert!(
+                        pts.iter()
+                            .all(|p| p.x >= 0.0 && p.x < 1.0 && p.y >= 0.0 && p.y < 1.0)
+                    );
+                    for a in 0..=m {
+                        let (nx, ny) = (1u32 << a, 1u32 << (m - a));
+                        let mut count = vec![0u32; 1 << m];
+                        for p in &pts {
+                            let (cx, cy) = ((p.x * nx as f32) as u32, (p.y * ny as f32) as u32);
+                            count[(cy * nx + cx) as usize] += 1;
+                        }
+                        if full {
+                            assert!(
+                                count.iter().all(|&c| c == 1),
+                                "spp {spp} d {d} {nx}x{ny}: {count:?}"
+                            );
+                        } else if a == 0 || a == m {
+                            assert!(
+                                count.iter().all(|&c| c <= 1),
+                                "spp {spp} d {d} {nx}x{ny}: {count:?}"
+                            );
+                        }
+                    }
+                    let mut c1 = vec![0u32; 1 << m];
+                    for s in 0..spp {
+                        c1[(sm.get1(px, py, s, d) * (1 << m) as f32) as usize] += 1;
+                    }
+                    assert!(c1.iter().all(|&c| c <= 1), "1D strata {c1:?}");
+                }
+            }
+        }
+        // Decorrelated: two dimensions (and two pixels) do not repeat one
+        // another's points.
+        let sm = Sampler::new(SamplerKind::Sobol, 16, 5).unwrap();
+        let seq = |px, d| (0..16).map(|s| sm.get(px, 0, s, d)).collect::<Vec<_>>();
+        assert_ne!(seq(0, dim::LENS), seq(0, dim::TIME));
+        assert_ne!(seq(0, dim::LENS), seq(1, dim::LENS));
+        assert_ne!(seq(0, dim::PIXEL), seq(1, dim::PIXEL));
+    }
+
+    /// The smallest `t` for which `pts` (`2^m` points, coordinates in
+    /// `[0, 1)`) is a (t,m,s)-net: every box of `2^a_1 x .. x 2^a_s`
+    /// dyadic intervals with `a_1 + .. + a_s = m - t` holds `2^t` points.
+    fn net_t(pts: &[Vec<f32>], m: u32) -> u32 {
+        let s = pts[0].len();
+        fn splits(s: usize, total: u32, out: &mut Vec<Vec<u32>>, cur: &mut Vec<u32>) {
+            if cur.len() == s - 1 {
+                cur.push(total);
+                out.push(cur.clone());
+                cur.pop();
+                return;
+            }
+            for a in 0..=total {
+                cur.push(a);
+                splits(s, total - a, out, cur);
+                cur.pop();
+            }
+        }
+        (0..=m)
+            .find(|&t| {
+                let mut shapes = Vec::new();
+                splits(s, m - t, &mut shapes, &mut Vec::new());
+                shapes.iter().all(|a| {
+                    let mut count = std::collections::HashMap::new();
+                    for p in pts {
+                        let cell: Vec<u32> = (0..s)
+                            .map(|k| (p[k] * (1u32 << a[k]) as f32) as u32)
+                            .collect();
+                        *count.entry(cell).or_insert(0u32) += 1;
+                    }
+                    count.len() == 1 << (m - t) && count.values().all(|&c| c == 1 << t)
+                })
+            })
+            .unwrap_or(m)
+    }
+
+    /// The pixel's, the lens' and the first light's samples are one 6D
+    /// Sobol point per sample (one index shuffle): its projections are nets
+    /// of Sobol's quality (t = the sum of the primitive polynomials' degrees
+    /// less one over the dimensions: 0 for the pixel, at most 1 + 2 for the
+    /// lens, 3 for pixel and lens, 8 for all six), each coordinate
+    /// stratified alone (t = 0), whatever the scramble.
+    #[test]
+    fn sobol_pixel_lens_and_light_are_one_point() {
+        let m = 8;
+        for seed in [5u64, 6] {
+            let sm = Sampler::new(SamplerKind::Sobol, 1 << m, seed).unwrap();
+            for (px, py) in [(0, 0), (300, 17)] {
+                let dims = [dim::PIXEL, dim::LENS, dim::BOUNCE + dim::LIGHT];
+                let keys = dims.map(|d| sm.key(px, py, d));
+                let pts: Vec<Vec<f32>> = (0..1u32 << m)
+                    .map(|s| {
+                        let mut v = Vec::new();
+                        for (k, d) in keys.iter().zip(dims) {
+                            let p = sm.get_keyed(*k, s, d);
+                            v.extend([p.x, p.y]);
+                        }
+                        v
+                    })
+                    .collect();
+                let proj = |ks: &[usize]| -> Vec<Vec<f32>> {
+                    pts.iter()
+                        .map(|p| ks.iter().map(|&k| p[k]).collect())
+                        .collect()
+                };
+                for k in 0..6 {
+                    assert_eq!(net_t(&proj(&[k]), m), 0, "coordinate {k} is not stratified");
+                }
+                assert_eq!(net_t(&proj(&[0, 1]), m), 0);
+                assert!(net_t(&proj(&[2, 3]), m) <= 3);
+                assert!(net_t(&proj(&[4, 5]), m) <= 5);
+                assert!(net_t(&proj(&[0, 1, 2, 3]), m) <= 3);
+                assert!(net_t(&proj(&[0, 1, 2, 3, 4, 5]), m) <= 8);
+                // and the three are not the same 2D pattern shifted
+                assert_ne!(proj(&[0, 1]), proj(&[2, 3]));
+            }
+        }
+    }
+
+    /// The digit-by-digit forms: the loop's second Sobol dimension is the
+    /// generator matrix's, and the Owen scramble is a bijection that keeps
+    /// each prefix of digits a function of the same prefix (nested).
+    #[test]
+    fn sobol_generators_and_the_scramble() {
+        let mut x = 0x2545_f491u32;
+        for i in (0..4096u32).chain((0..4096).map(|_| {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        })) {
+            assert_eq!(sobol0(i), sobol_matrix(i, 0), "sobol0({i})");
+            assert_eq!(sobol1(i), sobol_matrix(i, 1), "sobol1({i})");
+        }
+        for seed in [0u32, 1, 0xdead_beef] {
+            let mut seen = vec![false; 1 << 12];
+            for v in 0..1u32 << 12 {
+                let f = v << 20;
+                let g = owen_scramble(f, seed);
+                // the top 12 digits depend only on the top 12 digits
+                assert_eq!(g >> 20, owen_scramble(f | 0xf_ffff, seed) >> 20);
+                assert!(!seen[(g >> 20) as usize]);
+                seen[(g >> 20) as usize] = true;
+            }
         }
     }
 
@@ -592,6 +954,7 @@ mod tests {
             SamplerKind::Poisson,
             SamplerKind::Jitter,
             SamplerKind::Adaptive,
+            SamplerKind::Sobol,
         ];
         for kind in kinds {
             for spp in [1u32, 2, 3, 16, 24, 64] {

@@ -62,10 +62,26 @@ pub fn phong(kd: Vec3, ks: Vec3, shininess: f32, n: Vec3, l: Vec3, v_r: Vec3) ->
 /// it, so the result is within about `2 s` ulp of `powf` (1.2e-5 relative
 /// at `s = 99`, far below the 8-bit output's step of 2e-3), at a fraction
 /// of its cost: `powf` was 4.5 % of the card's profile.
+///
+/// The squaring is written out here rather than called as `powi`: for an
+/// exponent not known at compile time `powi` is a call into the runtime's
+/// `__powisf2` (2.5 % of the card's profile), which runs this same loop (the
+/// same multiplications in the same order, so the same bits: unit test
+/// `spec_pow_is_the_runtimes_powi`).
 #[inline]
 pub fn spec_pow(c: f32, s: f32) -> f32 {
     if s.fract() == 0.0 && (0.0..=1024.0).contains(&s) {
-        c.powi(s as i32)
+        let (mut a, mut n, mut r) = (c, s as u32, 1.0f32);
+        loop {
+            if n & 1 != 0 {
+                r *= a;
+            }
+            n >>= 1;
+            if n == 0 {
+                return r;
+            }
+            a *= a;
+        }
     } else {
         c.powf(s)
     }
@@ -93,6 +109,22 @@ mod tests {
         let a = crit - 0.01;
         assert!(refract(Vec3::new(a.sin(), -a.cos(), 0.0), n, 1.5).is_some());
         assert_eq!(reflect(v, n), Vec3::new(v.x, -v.y, 0.0));
+    }
+
+    /// The written-out squaring is `powi`, bit for bit.
+    #[test]
+    fn spec_pow_is_the_runtimes_powi() {
+        for s in 0..=1024u32 {
+            for i in 0..=2000 {
+                let c = i as f32 / 1000.0 - 0.5;
+                let c = c * (1.0 + (s % 7) as f32 * 1e-3);
+                let (a, b) = (
+                    spec_pow(c, s as f32),
+                    std::hint::black_box(c).powi(s as i32),
+                );
+                assert_eq!(a.to_bits(), b.to_bits(), "{c}^{s}: {a} against powi {b}");
+            }
+        }
     }
 
     /// Squaring agrees with `powf` within `2 s` ulp on whole exponents

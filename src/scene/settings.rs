@@ -78,6 +78,9 @@ pub enum SamplerKind {
     Jitter,
     /// The lecture's adaptive refinement of a coarse grid.
     Adaptive,
+    /// The 2D Sobol sequence, Owen-scrambled and shuffled per pixel and
+    /// dimension (Burley 2020).
+    Sobol,
 }
 
 crate::named_enum!(SamplerKind, "sampler", [
@@ -87,6 +90,7 @@ crate::named_enum!(SamplerKind, "sampler", [
     Poisson => "poisson",
     Jitter => "jitter",
     Adaptive => "adaptive",
+    Sobol => "sobol",
 ]);
 
 /// How adaptive sampling interpolates a cell and decides to refine it.

@@ -46,12 +46,13 @@ fn rmse(a: &Film, b: &Film) -> f64 {
     (s / (a.pixels.len() * 3) as f64).sqrt()
 }
 
-const SAMPLERS: [SamplerKind; 5] = [
+const SAMPLERS: [SamplerKind; 6] = [
     SamplerKind::Grid,
     SamplerKind::Random,
     SamplerKind::Poisson,
     SamplerKind::Jitter,
     SamplerKind::Hammersley,
+    SamplerKind::Sobol,
 ];
 
 // ------------------------------------------------------------------ samplers
@@ -233,12 +234,14 @@ fn error_falls_with_spp_faster_for_jitter_than_for_random() {
         slope.insert(k.name(), (errs[2] / errs[0]).ln() / 16f64.ln());
     }
     eprintln!("slopes of log RMSE against log spp: {slope:.3?}");
-    assert!(
-        slope["jitter"] < slope["random"] - 0.1,
-        "jitter {} is not faster than random {}",
-        slope["jitter"],
-        slope["random"]
-    );
+    for fast in ["jitter", "sobol"] {
+        assert!(
+            slope[fast] < slope["random"] - 0.1,
+            "{fast} {} is not faster than random {}",
+            slope[fast],
+            slope["random"]
+        );
+    }
     assert!(
         slope["random"] < -0.35 && slope["random"] > -0.65,
         "random should fall as n^-1/2"

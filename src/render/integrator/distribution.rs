@@ -66,7 +66,7 @@ impl Whitted<'_> {
     /// [`Whitted::primary`] with the pixel's keys given ([`Whitted::pixel_keys`]).
     /// The time is drawn only where something moves: without a motion layer
     /// no ray reads it, and it is the shutter's opening.
-    #[inline]
+    #[inline(always)]
     pub(super) fn primary_keyed<const DIST: bool>(
         &self,
         x: f32,
