@@ -257,17 +257,26 @@ impl Sampler {
             SamplerKind::Sobol => {
                 let (ks, kx, ky) = sobol_seeds(key);
                 let i = self.sobol_index(s, ks);
-                let (x, y) = if d == dim::LENS {
-                    (sobol_dir(i, &SOBOL2), sobol_dir(i, &SOBOL3))
+                // as many bits as the block of `spp` has (the same for
+                // every sample below it: a loop the branch predictor knows)
+                let bits = 32 - (s | self.spp.next_power_of_two().wrapping_sub(1)).leading_zeros();
+                let dir = |v: &[u32; 32]| sobol_dir_bits(i, v, bits);
+                // The coordinates with their digits mirrored (the scramble's
+                // domain): the index itself for the first dimension.
+                let (rx, ry) = if d == dim::LENS {
+                    (dir(&SOBOL_REV[2]), dir(&SOBOL_REV[3]))
                 } else if d == SOBOL_LIGHT {
-                    (sobol_dir(i, &SOBOL4), sobol_dir(i, &SOBOL5))
+                    (dir(&SOBOL_REV[4]), dir(&SOBOL_REV[5]))
                 } else {
-                    (sobol0(i), sobol1(i))
+                    (i, dir(&SOBOL_REV[1]))
                 };
-                Vec2::new(
-                    unit_u32(owen_scramble(x, kx)),
-                    unit_u32(owen_scramble(y, ky)),
-                )
+                // Both words in one: two scalar hash chains side by side (as
+                // a pair of vector lanes, the compiler's choice, each
+                // multiplication's latency was 10 cycles instead of 3: the
+                // sampler took 27 % of the card's time instead of 6 %).
+                let xy = (laine_karras(rx, kx).reverse_bits() as u64) << 32
+                    | laine_karras(ry, ky).reverse_bits() as u64;
+                Vec2::new(unit_u32((xy >> 32) as u32), unit_u32(xy as u32))
             }
         }
     }
@@ -317,8 +326,15 @@ impl Sampler {
 /// and the two coordinates'.
 #[inline(always)]
 fn sobol_seeds(key: u64) -> (u32, u32, u32) {
-    let h = mix64(key ^ 0x50b0_1dee_d5ee_d5ee);
-    (key as u32, (key >> 32) as u32, h as u32)
+    // The key is a 64-bit hash already: its halves, and a third word mixed
+    // from both by one multiplication (a full mix here was on the sample's
+    // critical path).
+    let (lo, hi) = (key as u32, (key >> 32) as u32);
+    (
+        lo,
+        hi,
+        (lo ^ hi.rotate_left(13)).wrapping_mul(0x9e37_79b9) ^ hi >> 7,
+    )
 }
 
 /// The first dimension of the Sobol sequence (van der Corput's): the index's
@@ -344,15 +360,20 @@ pub fn sobol1(mut i: u32) -> u32 {
 }
 
 /// Point `i` of a Sobol dimension from its direction numbers.
+#[cfg(test)]
+fn sobol_dir(i: u32, v: &[u32; 32]) -> u32 {
+    sobol_dir_bits(i, v, 32 - i.leading_zeros())
+}
+
+/// [`sobol_dir`] over the low `bits` bits of `i` (its others zero), without
+/// a branch on any bit: a loop that ran while bits were left, testing each,
+/// mispredicted on every other bit of the shuffled (random) index and cost
+/// the sampler about 30 cycles a sample.
 #[inline(always)]
-fn sobol_dir(mut i: u32, v: &[u32; 32]) -> u32 {
-    let (mut r, mut k) = (0u32, 0usize);
-    while i != 0 {
-        if i & 1 != 0 {
-            r ^= v[k];
-        }
-        i >>= 1;
-        k += 1;
+fn sobol_dir_bits(i: u32, v: &[u32; 32], bits: u32) -> u32 {
+    let mut r = 0u32;
+    for (k, vk) in v.iter().enumerate().take(bits as usize) {
+        r ^= vk & 0u32.wrapping_sub((i >> k) & 1);
     }
     r
 }
@@ -388,6 +409,35 @@ const SOBOL2: [u32; 32] = sobol_directions(2, 1, [1, 3]);
 const SOBOL3: [u32; 32] = sobol_directions(3, 1, [1, 3, 1]);
 const SOBOL4: [u32; 32] = sobol_directions(3, 2, [1, 1, 1]);
 const SOBOL5: [u32; 32] = sobol_directions(4, 1, [1, 1, 3, 3]);
+
+/// The direction numbers of Sobol's first six dimensions with their bits
+/// mirrored: `sobol_dir(i, &SOBOL_REV[d])` is dimension `d`'s point with
+/// its digits mirrored, the domain the Owen scramble works in.
+const SOBOL_REV: [[u32; 32]; 6] = {
+    let dims = [
+        sobol_directions(1, 0, [1]),
+        sobol_directions(1, 0, [1]),
+        SOBOL2,
+        SOBOL3,
+        SOBOL4,
+        SOBOL5,
+    ];
+    let mut out = [[0u32; 32]; 6];
+    let mut d = 0;
+    while d < 6 {
+        let mut k = 0;
+        while k < 32 {
+            out[d][k] = if d == 0 {
+                1 << k
+            } else {
+                dims[d][k].reverse_bits()
+            };
+            k += 1;
+        }
+        d += 1;
+    }
+    out
+};
 /// The first light's position at the first hit: Sobol's fifth and sixth
 /// dimensions, with the pixel's and the lens' one 6D point.
 const SOBOL_LIGHT: u32 = dim::BOUNCE + dim::LIGHT;
@@ -862,6 +912,12 @@ mod tests {
         })) {
             assert_eq!(sobol0(i), sobol_matrix(i, 0), "sobol0({i})");
             assert_eq!(sobol1(i), sobol_matrix(i, 1), "sobol1({i})");
+            assert_eq!(sobol_dir(i, &SOBOL_REV[0]), i);
+            assert_eq!(sobol_dir(i, &SOBOL_REV[1]), sobol1(i).reverse_bits());
+            assert_eq!(
+                sobol_dir(i, &SOBOL_REV[3]),
+                sobol_dir(i, &SOBOL3).reverse_bits()
+            );
         }
         for seed in [0u32, 1, 0xdead_beef] {
             let mut seen = vec![false; 1 << 12];
