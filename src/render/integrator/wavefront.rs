@@ -34,6 +34,27 @@
 //! from tile to tile (no allocation per ray or per tile once they have
 //! grown).
 //!
+//! ## Dead end: shading 8 hits at a time
+//!
+//! Tried (2026-12-17): the shading loop's arithmetic in `f32x8` over chunks
+//! of 8 hits (the records loaded as vectors and transposed: rays, surfaces
+//! with `repr(C)` and the normals first, path states, materials; hit
+//! points, the normals turned to the ray, the mirror direction, the offset
+//! origins, each light's sample, the facing test, Phong with a vector
+//! square-and-multiply for whole exponents, the contribution), then per hit
+//! in wavefront order the slot additions and the pushes of the new rays.
+//! Bit for bit the scalar loop's images on every scene of scenes/. Timed
+//! against the scalar loop, user CPU seconds, 1 thread, medians of 5-7
+//! alternated runs (Intel Xeon, AVX-512, load 1.4-1.7): card 16 spp 0.560
+//! against 0.560 (the first form, gathering lane by lane into arrays and
+//! loading them as vectors, was 11 % slower: store-forwarding stalls),
+//! whitted-pov 0.520 against 0.510, bunny 1024² 4 spp 0.810 against 0.830.
+//! The arithmetic was not what the loop waits on: the gathers of the
+//! array-of-structs records and the per-hit pushes of rays and states (32
+//! and 36-48 bytes each) remain, and the profile stayed flat. Reverted; the
+//! next step is the wavefronts themselves in SoA (issue 15), so that the
+//! gathers and pushes become vector loads and compress-stores.
+//!
 //! [`StreamPolicy`]: crate::trace::stream::StreamPolicy
 
 use super::whitted::Whitted;
