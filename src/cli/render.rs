@@ -58,7 +58,8 @@ pub struct RenderArgs {
     #[arg(long)]
     pub general: bool,
     /// Per-pixel sample pattern (default: the scene's, else hammersley):
-    /// grid, random, poisson (disk), jitter, or adaptive refinement.
+    /// grid, random, poisson (disk), jitter, hammersley, sobol
+    /// (Owen-scrambled), or adaptive refinement.
     #[arg(long, value_parser = super::named::<SamplerKind>())]
     pub sampler: Option<SamplerKind>,
     /// Seed of the random samplers and distribution effects (default: the scene's, else 0).

@@ -501,6 +501,26 @@ fn temp_dir(tag: &str) -> PathBuf {
     d
 }
 
+/// A reader that stops reading (`strahl ... | head -1`) ends the process
+/// quietly, without a panic for the failed write.
+#[test]
+fn a_closed_output_pipe_is_not_a_panic() {
+    let dir = temp_dir("closed-pipe");
+    let out = dir.join("x.png");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_strahl"))
+        .args(["render", "--width", "16", "--height", "16", "-o"])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run strahl");
+    drop(child.stdout.take());
+    let o = child.wait_with_output().expect("wait for strahl");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert_ne!(o.status.code(), Some(101), "{err}");
+}
+
 fn strahl(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_strahl"))
         .args(args)
