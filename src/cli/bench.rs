@@ -83,7 +83,8 @@ pub struct BenchArgs {
     /// packet=best|blend-permute|subtree-mask|group,
     /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree),
     /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all),
-    /// small-sweep=N (nodes of at most N <= 32 primitives split by the exact SAH over sorted centroids).
+    /// small-sweep=N (nodes of at most N <= 32 primitives split by the exact SAH over sorted centroids),
+    /// reinsert=N (up to N rounds of reinsertion after the build: subtrees moved where the SAH cost grows least).
     #[arg(long)]
     pub variant: Vec<String>,
     /// How each pass is timed: `wall` (seconds of wall-clock time, the
@@ -847,6 +848,18 @@ fn variant_build_options(
                     ))
                 })?;
         }
+        if let Some(k) = kv.strip_prefix("reinsert=") {
+            o.reinsert = k
+                .parse()
+                .ok()
+                .filter(|&k| k <= crate::accel::build::REINSERT_MAX)
+                .ok_or_else(|| {
+                    Error::invalid(format!(
+                        "--variant {spec}: reinsert={k} is not a round count 0..={}",
+                        crate::accel::build::REINSERT_MAX
+                    ))
+                })?;
+        }
         if let Some(step) = kv.strip_prefix("build=") {
             o.steps = crate::accel::build::Steps::parse(step).ok_or_else(|| {
                 Error::invalid(format!(
@@ -861,7 +874,11 @@ fn variant_build_options(
 /// Apply `--variant` settings to an engine.
 fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
     for kv in spec.split(',').filter(|s| !s.is_empty()) {
-        if kv.starts_with("build=") || kv.starts_with("bins=") || kv.starts_with("small-sweep=") {
+        if kv.starts_with("build=")
+            || kv.starts_with("bins=")
+            || kv.starts_with("small-sweep=")
+            || kv.starts_with("reinsert=")
+        {
             // Applied to the build options before the build.
             continue;
         }

@@ -369,3 +369,72 @@ fn the_small_sweep_tree() {
         check_against(name, &b8, &rays, &oracle::<Fast>(&mesh, &rays));
     }
 }
+
+/// Reinsertion (`BuildOptions::reinsert`): every tree validates, costs no
+/// more than the top-down tree (less on meshes with room to gain), keeps the
+/// leaves (the same primitive sets), builds alike on 1 and 2 threads, and
+/// answers as brute force does through the wide BVH; an impossible round
+/// count is an error.
+#[test]
+fn reinsertion_lowers_the_cost_and_keeps_the_answers() {
+    let o = |rounds: u32| BuildOptions {
+        adaptive_bins: true,
+        reinsert: rounds,
+        ..opts(Steps::Full, 32, 4)
+    };
+    let leaves = |b: &Bvh2| {
+        let mut v: Vec<Vec<u32>> = b
+            .nodes
+            .iter()
+            .filter(|n| n.is_leaf())
+            .map(|n| {
+                let mut l = b.prim_ids[n.first as usize..(n.first + n.count) as usize].to_vec();
+                l.sort_unstable();
+                l
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let mut gained = 0;
+    for (name, mesh) in meshes() {
+        let base = build_mesh(&mesh, &o(0)).unwrap();
+        let opt = build_mesh(&mesh, &o(20)).unwrap();
+        validate_bvh2(&opt, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let (c0, c1) = (base.sah_cost(1.0, 1.0), opt.sah_cost(1.0, 1.0));
+        let mut again = base.clone();
+        let stats = strahl::accel::build::reinsert::optimize(&mut again, 20);
+        assert_eq!(
+            again.nodes, opt.nodes,
+            "{name}: the option and the pass differ"
+        );
+        eprintln!("{name}: SAH {c0:.4} -> {c1:.4} with reinsertion ({stats:?})");
+        assert!(c1 <= c0 * (1.0 + 1e-5), "{name}: {c0} -> {c1}");
+        if c1 < c0 * 0.999 {
+            gained += 1;
+        }
+        assert_eq!(leaves(&base), leaves(&opt), "{name}: the leaves changed");
+        let one = with_threads(1, || build_mesh(&mesh, &o(20)).unwrap()).unwrap();
+        assert_eq!(one.nodes, opt.nodes, "{name}: nodes on 1 and 2 threads");
+        let rays = test_rays(&mesh, 200, 5);
+        let b8 = Bvh8::<Fast>::from_bvh2(&opt, &mesh);
+        validate_bvh4(&b8, &mesh).unwrap();
+        check_against(name, &b8, &rays, &oracle::<Fast>(&mesh, &rays));
+        let b4 = Bvh4::<Watertight>::from_bvh2(&opt, &mesh);
+        check_against(name, &b4, &rays, &oracle::<Watertight>(&mesh, &rays));
+    }
+    assert!(gained > 0, "reinsertion gained on no mesh");
+    // a soup: much to gain
+    let soup = procedural::triangle_soup(3000, 3);
+    let (c0, c1) = (
+        build_mesh(&soup, &o(0)).unwrap().sah_cost(1.0, 1.0),
+        build_mesh(&soup, &o(50)).unwrap().sah_cost(1.0, 1.0),
+    );
+    eprintln!("soup: SAH {c0:.4} -> {c1:.4}");
+    assert!(c1 < c0 * 0.995, "soup: {c0} -> {c1}");
+    let bad = BuildOptions {
+        reinsert: strahl::accel::build::REINSERT_MAX + 1,
+        ..o(0)
+    };
+    assert!(build_mesh(&soup, &bad).is_err());
+}

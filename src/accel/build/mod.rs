@@ -93,6 +93,10 @@
 //!   set and mode). Not the default: the SAH target comes first. (Sorting
 //!   the references by `total_cmp` in the comparator, before the keys were
 //!   precomputed as integers, cost +56 % on the bunny for the same tree.)
+//! - **Reinsertion** (`reinsert`, off by default; `--variant
+//!   reinsert=N`), 2026-12-17: the top-down tree improved by moving
+//!   subtrees ([`reinsert`], where the figures are): on the bunny -0.3 %
+//!   SAH for 6.5x the build time; not the default.
 //! - **The first builds of a process** ran up to 1.5x slower (fresh memory:
 //!   page faults while glibc's mmap threshold grows), two to four builds
 //!   long; `strahl bench` now builds one untimed round before
@@ -103,6 +107,7 @@
 
 mod binned;
 mod refs;
+pub mod reinsert;
 mod sweep;
 
 use super::bvh2::{Bvh2, Bvh2Node};
@@ -190,7 +195,14 @@ pub struct BuildOptions {
     /// cut, block-granular leaf costs), not by its few bins. Default 0
     /// (off).
     pub small_sweep: usize,
+    /// Rounds of reinsertion after the top-down build ([`reinsert`]: the
+    /// subtrees of largest area moved to where the SAH cost grows least;
+    /// 0, the default: none; at most [`REINSERT_MAX`]).
+    pub reinsert: u32,
 }
+
+/// The most rounds of [`BuildOptions::reinsert`].
+pub const REINSERT_MAX: u32 = 1000;
 
 /// The largest [`BuildOptions::small_sweep`].
 pub const SMALL_SWEEP_MAX: usize = 32;
@@ -249,6 +261,7 @@ impl Default for BuildOptions {
             steps: Steps::Full,
             adaptive_bins: true,
             small_sweep: 0,
+            reinsert: 0,
         }
     }
 }
@@ -282,6 +295,12 @@ impl BuildOptions {
         {
             return Err(crate::Error::invalid(format!(
                 "bin count {b} is out of range 2..=256"
+            )));
+        }
+        if self.reinsert > REINSERT_MAX {
+            return Err(crate::Error::invalid(format!(
+                "{} reinsertion rounds are more than {REINSERT_MAX}",
+                self.reinsert
             )));
         }
         Ok(())
@@ -327,7 +346,9 @@ pub fn prims_of_mesh(mesh: &TriangleMesh) -> Vec<BuildPrim> {
 pub fn build_mesh(mesh: &TriangleMesh, opts: &BuildOptions) -> crate::Result<Bvh2> {
     opts.check()?;
     if refs::applies(opts) {
-        return Ok(refs::build(refs::refs_of_mesh(mesh), opts));
+        let mut b = refs::build(refs::refs_of_mesh(mesh), opts);
+        reinsert::optimize(&mut b, opts.reinsert);
+        return Ok(b);
     }
     Ok(build(prims_of_mesh(mesh), opts))
 }
@@ -342,7 +363,9 @@ pub fn build(mut prims: Vec<BuildPrim>, opts: &BuildOptions) -> Bvh2 {
         };
     }
     if refs::applies(opts) {
-        return refs::build(refs::refs_of_prims(&prims), opts);
+        let mut b = refs::build(refs::refs_of_prims(&prims), opts);
+        reinsert::optimize(&mut b, opts.reinsert);
+        return b;
     }
     let nodes = match opts.algorithm {
         Algorithm::Sweep => {
@@ -355,10 +378,12 @@ pub fn build(mut prims: Vec<BuildPrim>, opts: &BuildOptions) -> Bvh2 {
             ctx.subtree(&mut prims, 0, 0)
         }
     };
-    Bvh2 {
+    let mut b = Bvh2 {
         nodes,
         prim_ids: prims.iter().map(|p| p.id).collect(),
-    }
+    };
+    reinsert::optimize(&mut b, opts.reinsert);
+    b
 }
 
 /// The result of choosing a split: the side of each primitive is decided by
