@@ -38,6 +38,13 @@ impl Whitted<'_> {
         // The values the split test compares: the nodes' own, or (POV-Ray's
         // test) their encoding, computed once per node rather than once per
         // cell corner (four times: `powf` was 15 % of whitted-pov's profile).
+        // Dead end (2026-12-17): encoding lazily, only the corners of cells
+        // that a bound cannot decide (|a^0.4 - b^0.4| <= |a - b|^0.4, and
+        // <= 0.4 |a - b| / min(lo, 1); decided cells exactly as the encoded
+        // test decides them, images identical at thresholds 0.02-1.0) cut
+        // `powf` from 7.9 % to 2.6 % of whitted-pov's profile but not its
+        // time: 0.490 against 0.490 CPU s, 1 thread, medians of 11
+        // alternated runs. Reverted.
         let encoded = a.interpolation.encodes();
         wk.enc_nodes.clear();
         if encoded {
