@@ -89,6 +89,9 @@ pub struct Sampler {
     points: Vec<Vec2>,
     /// `x % spp` without a division ([`FastMod`]), for [`permute`].
     modn: FastMod,
+    /// Sobol: the index bits of the power-of-two block that holds `spp`
+    /// samples (`2^m - 1` for the least `2^m >= spp`).
+    block_mask: u32,
 }
 
 /// `x % d` for 32-bit `x` by multiplications (Lemire, Kaser and Kurz,
@@ -145,6 +148,7 @@ impl Sampler {
             poisson_radius: 0.0,
             points: Vec::new(),
             modn: FastMod::new(spp),
+            block_mask: spp.checked_next_power_of_two().map_or(u32::MAX, |p| p - 1),
         };
         match kind {
             SamplerKind::Hammersley => s.points = (0..spp).map(|i| hammersley(i, spp)).collect(),
@@ -259,7 +263,7 @@ impl Sampler {
                 let i = self.sobol_index(s, ks);
                 // as many bits as the block of `spp` has (the same for
                 // every sample below it: a loop the branch predictor knows)
-                let bits = 32 - (s | self.spp.next_power_of_two().wrapping_sub(1)).leading_zeros();
+                let bits = 32 - (s | self.block_mask).leading_zeros();
                 let dir = |v: &[u32; 32]| sobol_dir_bits(i, v, bits);
                 // The coordinates with their digits mirrored (the scramble's
                 // domain): the index itself for the first dimension.
@@ -287,10 +291,7 @@ impl Sampler {
     /// takes a whole net.
     #[inline(always)]
     fn sobol_index(&self, s: u32, shuffle: u32) -> u32 {
-        let mask = self
-            .spp
-            .checked_next_power_of_two()
-            .map_or(u32::MAX, |p| p - 1);
+        let mask = self.block_mask;
         (s & !mask) | (owen_scramble(s, shuffle) & mask)
     }
 
