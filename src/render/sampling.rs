@@ -222,8 +222,12 @@ impl Sampler {
     }
 
     /// [`Sampler::get`] with the key of the pixel and dimension given
-    /// (`key` is [`Sampler::key`]`(px, py, d)`).
-    #[inline]
+    /// (`key` is [`Sampler::key`]`(px, py, d)`). Always inlined: in a
+    /// caller's loop over one pixel's samples the key's seeds and the
+    /// pattern's dispatch stay out of the loop (card, 1 thread, medians of
+    /// 7 alternated runs: Sobol 24 spp 1.03 -> 1.00 s, Hammersley 0.98 ->
+    /// 0.97, random 16 spp 0.53 -> 0.52; 54 KB more code).
+    #[inline(always)]
     pub fn get_keyed(&self, key: u64, s: u32, d: u32) -> Vec2 {
         match self.kind {
             SamplerKind::Hammersley => {
