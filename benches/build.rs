@@ -88,6 +88,18 @@ fn build(c: &mut Criterion) {
             mesh,
             |b, mesh| b.iter(|| build_mesh(black_box(mesh), &sweep).expect("valid build options")),
         );
+        // Three rounds of reinsertion (`--variant reinsert=3`), beside the default.
+        let reinsert = BuildOptions {
+            reinsert: 3,
+            ..BuildOptions::default()
+        };
+        g.bench_with_input(
+            BenchmarkId::new("binned32-reinsert3", name),
+            mesh,
+            |b, mesh| {
+                b.iter(|| build_mesh(black_box(mesh), &reinsert).expect("valid build options"))
+            },
+        );
         collapse::<Fast>(&mut g, name, mesh);
         collapse::<Watertight>(&mut g, name, mesh);
     }

@@ -76,6 +76,7 @@ fn bench_samplers(c: &mut Criterion) {
         SamplerKind::Poisson,
         SamplerKind::Jitter,
         SamplerKind::Hammersley,
+        SamplerKind::Sobol,
     ] {
         let s = Sampler::new(kind, spp, 1).unwrap();
         g.bench_function(BenchmarkId::from_parameter(kind.name()), |b| {
