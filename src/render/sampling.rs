@@ -34,6 +34,7 @@
 
 use crate::error::{Error, Result};
 use glam::Vec2;
+use wide::u32x8;
 
 pub use crate::scene::settings::{AdaptiveOptions, Interpolation, MAX_FINER, SamplerKind};
 
@@ -299,6 +300,42 @@ impl Sampler {
         (s & !mask) | (owen_scramble(s, shuffle) & mask)
     }
 
+    /// Samples `s0 .. s0 + 8` of dimension `d` under `key`: eight
+    /// [`Sampler::get_keyed`] calls, bit for bit (unit test
+    /// `eight_samples_are_eight_single_ones`); the Sobol pattern computes
+    /// them 8 lanes at a time (its hashes are integer multiplications, its
+    /// result an exact conversion).
+    #[inline(always)]
+    pub fn get_keyed8(&self, key: u64, s0: u32, d: u32) -> [Vec2; 8] {
+        if self.kind != SamplerKind::Sobol {
+            return std::array::from_fn(|l| self.get_keyed(key, s0 + l as u32, d));
+        }
+        let (ks, kx, ky) = sobol_seeds(key);
+        let s = u32x8::splat(s0) + u32x8::new([0, 1, 2, 3, 4, 5, 6, 7]);
+        let mask = u32x8::splat(self.block_mask);
+        let i = (s & !mask) | (reverse8(laine_karras8(reverse8(s), ks)) & mask);
+        let last = s0.saturating_add(7);
+        let bits = 32 - (last | self.block_mask).leading_zeros();
+        let dir = |v: &[u32; 32]| {
+            let mut r = u32x8::ZERO;
+            for (k, &vk) in v.iter().enumerate().take(bits as usize) {
+                let bit = u32x8::splat(1 << k);
+                r ^= (i & bit).simd_eq(bit).select(u32x8::splat(vk), u32x8::ZERO);
+            }
+            r
+        };
+        let (rx, ry) = if d == dim::LENS {
+            (dir(&SOBOL_REV[2]), dir(&SOBOL_REV[3]))
+        } else if d == SOBOL_LIGHT {
+            (dir(&SOBOL_REV[4]), dir(&SOBOL_REV[5]))
+        } else {
+            (i, dir(&SOBOL_REV[1]))
+        };
+        let x = unit8(reverse8(laine_karras8(rx, kx)));
+        let y = unit8(reverse8(laine_karras8(ry, ky)));
+        std::array::from_fn(|l| Vec2::new(x[l], y[l]))
+    }
+
     /// A 1D sample in `[0, 1)` (stratified along one axis where the
     /// pattern is: grid, jitter, Poisson and Hammersley strata in `n`).
     #[inline]
@@ -457,6 +494,36 @@ fn laine_karras(mut x: u32, seed: u32) -> u32 {
     x ^= x.wrapping_mul(0xc7af_e638);
     x ^= x.wrapping_mul(0x8d22_f6e6);
     x
+}
+
+/// [`laine_karras`], 8 lanes.
+#[inline(always)]
+fn laine_karras8(x: u32x8, seed: u32) -> u32x8 {
+    let mut x = x + u32x8::splat(seed);
+    x ^= x * u32x8::splat(0x6c50_b47c);
+    x ^= x * u32x8::splat(0xb82f_1e52);
+    x ^= x * u32x8::splat(0xc7af_e638);
+    x ^= x * u32x8::splat(0x8d22_f6e6);
+    x
+}
+
+/// `u32::reverse_bits`, 8 lanes (swaps of halves, bytes, nibbles, pairs, bits).
+#[inline(always)]
+fn reverse8(x: u32x8) -> u32x8 {
+    let swap =
+        |x: u32x8, m: u32, k: i32| ((x >> k) & u32x8::splat(m)) | ((x & u32x8::splat(m)) << k);
+    let x = (x >> 16i32) | (x << 16i32);
+    let x = swap(x, 0x00ff_00ff, 8);
+    let x = swap(x, 0x0f0f_0f0f, 4);
+    let x = swap(x, 0x3333_3333, 2);
+    swap(x, 0x5555_5555, 1)
+}
+
+/// [`unit_u32`], 8 lanes (each top 24 bits converted exactly).
+#[inline(always)]
+fn unit8(x: u32x8) -> [f32; 8] {
+    let top: u32x8 = x >> 8i32;
+    top.to_array().map(|v| v as f32 * (1.0 / 16_777_216.0))
 }
 
 /// Nested uniform (Owen) scrambling of a 0.32 fixed-point fraction: each
@@ -1040,6 +1107,41 @@ mod tests {
                             let (w1, g1) = (direct1(&sm, px, py, s, d), sm.get1_keyed(key, s));
                             assert_eq!(g1.to_bits(), w1.to_bits(), "{kind:?} {spp} {d} {s}");
                             assert_eq!(sm.get1(px, py, s, d).to_bits(), g1.to_bits());
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The 8-lane form is eight single samples, bit for bit, for every
+    /// pattern (past `spp` too).
+    #[test]
+    fn eight_samples_are_eight_single_ones() {
+        for kind in SamplerKind::ALL.iter().copied() {
+            for spp in [1u32, 3, 8, 24, 64, 1000] {
+                let sm = Sampler::new(kind, spp, 9).unwrap();
+                for d in [
+                    dim::PIXEL,
+                    dim::LENS,
+                    dim::TIME,
+                    dim::BOUNCE + dim::LIGHT,
+                    dim::bounce(2, 5),
+                ] {
+                    let key = sm.key(4, 7, d);
+                    for s0 in [0u32, 5, 8, 16, spp.saturating_sub(3), spp + 11] {
+                        if kind == SamplerKind::Poisson && d == dim::PIXEL && s0 + 8 > spp {
+                            continue;
+                        }
+                        let got = sm.get_keyed8(key, s0, d);
+                        for (l, g) in got.iter().enumerate() {
+                            let want = sm.get_keyed(key, s0 + l as u32, d);
+                            assert_eq!(
+                                g.to_array().map(f32::to_bits),
+                                want.to_array().map(f32::to_bits),
+                                "{kind:?} spp {spp} d {d} s {}",
+                                s0 + l as u32
+                            );
                         }
                     }
                 }

@@ -18,7 +18,7 @@ use glam::{Vec2, Vec3};
 
 /// The keys of a pixel's distribution dimensions ([`Whitted::pixel_keys`]).
 pub(super) struct PixelKeys {
-    lens: u64,
+    pub(super) lens: u64,
     time: u64,
 }
 
@@ -78,6 +78,28 @@ impl Whitted<'_> {
             return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
         }
         let lens = self.sampler.get_keyed(keys.lens, s, dim::LENS);
+        let time = if self.motion.is_some() {
+            self.time(self.sampler.get1_keyed(keys.time, s))
+        } else {
+            self.shutter[0]
+        };
+        (self.camera.ray(x, y, lens), time)
+    }
+
+    /// [`Whitted::primary_keyed`] with the lens sample given (drawn by the
+    /// caller, e.g. 8 at a time; unused without `DIST`).
+    #[inline(always)]
+    pub(super) fn primary_lens<const DIST: bool>(
+        &self,
+        x: f32,
+        y: f32,
+        lens: Vec2,
+        keys: &PixelKeys,
+        s: u32,
+    ) -> (Ray, f32) {
+        if !DIST {
+            return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
+        }
         let time = if self.motion.is_some() {
             self.time(self.sampler.get1_keyed(keys.time, s))
         } else {

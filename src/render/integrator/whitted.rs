@@ -25,7 +25,7 @@ use crate::render::camera::Camera;
 use crate::render::film::{Film, Sums, TileSums};
 use crate::render::filter::Filter;
 use crate::render::motion::MotionLayer;
-use crate::render::sampling::{AdaptiveOptions, Sampler, dim};
+use crate::render::sampling::{AdaptiveOptions, Sampler, SamplerKind, dim};
 use crate::render::tracer::SceneTracer;
 use crate::scene::Scene;
 use crate::trace::stream::StreamPolicy;
@@ -200,6 +200,10 @@ impl Whitted<'_> {
         wk.accum.resize(npx, Vec3::ZERO);
         let per_pass = (MAX_PRIMARY / npx).max(1) as u32;
         let ior = self.scene.settings.ior;
+        // Sobol samples are drawn 8 at a time (as vectors, the same values);
+        // the other patterns one by one (batched, the random sampler's
+        // loop was 5 % slower).
+        let batched = self.sampler.kind == SamplerKind::Sobol;
         let mut s0 = 0;
         while s0 < self.spp {
             let s1 = self.spp.min(s0 + per_pass);
@@ -212,11 +216,39 @@ impl Whitted<'_> {
                     let (gx, gy) = (tile.x0 + px, tile.y0 + py);
                     let key = self.sampler.key(gx, gy, dim::PIXEL);
                     let keys = self.pixel_keys::<DIST>(gx, gy);
+                    // the pixel's and lens' samples 8 at a time (the Sobol
+                    // pattern computes them as vectors; the same values)
+                    let mut pix = [Vec2::ZERO; 8];
+                    let mut lens = [Vec2::ZERO; 8];
                     for s in s0..s1 {
-                        let o = self.sampler.get_keyed(key, s, dim::PIXEL);
-                        let x = gx as f32 + o.x;
-                        let y = gy as f32 + o.y;
-                        let (ray, time) = self.primary_keyed::<DIST>(x, y, &keys, s);
+                        let (ray, time, x, y) = if batched {
+                            let l = ((s - s0) % 8) as usize;
+                            if l == 0 {
+                                if s1 - s >= 8 {
+                                    pix = self.sampler.get_keyed8(key, s, dim::PIXEL);
+                                    if DIST {
+                                        lens = self.sampler.get_keyed8(keys.lens, s, dim::LENS);
+                                    }
+                                } else {
+                                    for k in 0..(s1 - s) as usize {
+                                        let sk = s + k as u32;
+                                        pix[k] = self.sampler.get_keyed(key, sk, dim::PIXEL);
+                                        if DIST {
+                                            lens[k] =
+                                                self.sampler.get_keyed(keys.lens, sk, dim::LENS);
+                                        }
+                                    }
+                                }
+                            }
+                            let (x, y) = (gx as f32 + pix[l].x, gy as f32 + pix[l].y);
+                            let (ray, time) = self.primary_lens::<DIST>(x, y, lens[l], &keys, s);
+                            (ray, time, x, y)
+                        } else {
+                            let o = self.sampler.get_keyed(key, s, dim::PIXEL);
+                            let (x, y) = (gx as f32 + o.x, gy as f32 + o.y);
+                            let (ray, time) = self.primary_keyed::<DIST>(x, y, &keys, s);
+                            (ray, time, x, y)
+                        };
                         let slot = if block.is_some() {
                             wk.sample_pos.push(Vec2::new(x, y));
                             wk.sample_pos.len() as u32 - 1
