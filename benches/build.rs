@@ -78,28 +78,29 @@ fn build(c: &mut Criterion) {
                 b.iter(|| build_mesh(black_box(mesh), &opts).expect("valid build options"))
             });
         }
-        // The small-node sweep (`--variant small-sweep=32`), beside the default.
-        let sweep = BuildOptions {
-            small_sweep: 32,
-            ..BuildOptions::default()
-        };
-        g.bench_with_input(
-            BenchmarkId::new("binned32-small-sweep32", name),
-            mesh,
-            |b, mesh| b.iter(|| build_mesh(black_box(mesh), &sweep).expect("valid build options")),
-        );
-        // Three rounds of reinsertion (`--variant reinsert=3`), beside the default.
-        let reinsert = BuildOptions {
-            reinsert: 3,
-            ..BuildOptions::default()
-        };
-        g.bench_with_input(
-            BenchmarkId::new("binned32-reinsert3", name),
-            mesh,
-            |b, mesh| {
-                b.iter(|| build_mesh(black_box(mesh), &reinsert).expect("valid build options"))
-            },
-        );
+        // The small-node sweep (`--variant small-sweep=32`) and three rounds
+        // of reinsertion (`--variant reinsert=3`), beside the default.
+        let options = [
+            (
+                "binned32-small-sweep32",
+                BuildOptions {
+                    small_sweep: 32,
+                    ..BuildOptions::default()
+                },
+            ),
+            (
+                "binned32-reinsert3",
+                BuildOptions {
+                    reinsert: 3,
+                    ..BuildOptions::default()
+                },
+            ),
+        ];
+        for (label, opts) in options {
+            g.bench_with_input(BenchmarkId::new(label, name), mesh, |b, mesh| {
+                b.iter(|| build_mesh(black_box(mesh), &opts).expect("valid build options"))
+            });
+        }
         collapse::<Fast>(&mut g, name, mesh);
         collapse::<Watertight>(&mut g, name, mesh);
     }

@@ -836,29 +836,31 @@ fn variant_build_options(
             "bins=fixed" => o.adaptive_bins = false,
             _ => {}
         }
-        if let Some(k) = kv.strip_prefix("small-sweep=") {
-            o.small_sweep = k
-                .parse()
-                .ok()
-                .filter(|&k| k <= crate::accel::build::SMALL_SWEEP_MAX)
-                .ok_or_else(|| {
-                    Error::invalid(format!(
-                        "--variant {spec}: small-sweep={k} is not a node size 0..={}",
-                        crate::accel::build::SMALL_SWEEP_MAX
-                    ))
-                })?;
+        // `NAME=K` with `K` in `0..=max`
+        let bounded = |name: &str, what: &str, max: usize| -> Result<Option<usize>> {
+            let Some(k) = kv.strip_prefix(name).and_then(|r| r.strip_prefix('=')) else {
+                return Ok(None);
+            };
+            match k.parse().ok().filter(|&k| k <= max) {
+                Some(k) => Ok(Some(k)),
+                None => Err(Error::invalid(format!(
+                    "--variant {spec}: {name}={k} is not a {what} 0..={max}"
+                ))),
+            }
+        };
+        if let Some(k) = bounded(
+            "small-sweep",
+            "node size",
+            crate::accel::build::SMALL_SWEEP_MAX,
+        )? {
+            o.small_sweep = k;
         }
-        if let Some(k) = kv.strip_prefix("reinsert=") {
-            o.reinsert = k
-                .parse()
-                .ok()
-                .filter(|&k| k <= crate::accel::build::REINSERT_MAX)
-                .ok_or_else(|| {
-                    Error::invalid(format!(
-                        "--variant {spec}: reinsert={k} is not a round count 0..={}",
-                        crate::accel::build::REINSERT_MAX
-                    ))
-                })?;
+        if let Some(k) = bounded(
+            "reinsert",
+            "round count",
+            crate::accel::build::REINSERT_MAX as usize,
+        )? {
+            o.reinsert = k as u32;
         }
         if let Some(step) = kv.strip_prefix("build=") {
             o.steps = crate::accel::build::Steps::parse(step).ok_or_else(|| {

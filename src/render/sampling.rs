@@ -182,9 +182,9 @@ impl Sampler {
     #[inline]
     pub fn key(&self, px: u32, py: u32, d: u32) -> u64 {
         let k = pixel_key(self.seed, px, py, d);
-        if self.kind == SamplerKind::Sobol && (d == dim::LENS || d == SOBOL_LIGHT) {
-            // One index shuffle (the key's low word) for the pixel and the
-            // lens: their four coordinates are one 4D Sobol point.
+        if self.kind == SamplerKind::Sobol && sobol_joint(d).is_some() {
+            // One index shuffle (the key's low word) for the pixel, the lens
+            // and the first light: their coordinates are one 6D Sobol point.
             (k & !0xffff_ffff) | (pixel_key(self.seed, px, py, dim::PIXEL) & 0xffff_ffff)
         } else {
             k
@@ -269,16 +269,12 @@ impl Sampler {
                 // as many bits as the block of `spp` has (the same for
                 // every sample below it: a loop the branch predictor knows)
                 let bits = 32 - (s | self.block_mask).leading_zeros();
-                let dir = |v: &[u32; 32]| sobol_dir_bits(i, v, bits);
                 // The coordinates with their digits mirrored (the scramble's
                 // domain): the index itself for the first dimension.
-                let (rx, ry) = if d == dim::LENS {
-                    (dir(&SOBOL_REV[2]), dir(&SOBOL_REV[3]))
-                } else if d == SOBOL_LIGHT {
-                    (dir(&SOBOL_REV[4]), dir(&SOBOL_REV[5]))
-                } else {
-                    (i, dir(&SOBOL_REV[1]))
-                };
+                let [rx, ry] = sobol_pair(d).map(|k| match k {
+                    0 => i,
+                    _ => sobol_dir_bits(i, &SOBOL_REV[k], bits),
+                });
                 // Both words in one: two scalar hash chains side by side (as
                 // a pair of vector lanes, the compiler's choice, each
                 // multiplication's latency was 10 cycles instead of 3: the
@@ -324,13 +320,10 @@ impl Sampler {
             }
             r
         };
-        let (rx, ry) = if d == dim::LENS {
-            (dir(&SOBOL_REV[2]), dir(&SOBOL_REV[3]))
-        } else if d == SOBOL_LIGHT {
-            (dir(&SOBOL_REV[4]), dir(&SOBOL_REV[5]))
-        } else {
-            (i, dir(&SOBOL_REV[1]))
-        };
+        let [rx, ry] = sobol_pair(d).map(|k| match k {
+            0 => i,
+            _ => dir(&SOBOL_REV[k]),
+        });
         let x = unit8(reverse8(laine_karras8(rx, kx)));
         let y = unit8(reverse8(laine_karras8(ry, ky)));
         std::array::from_fn(|l| Vec2::new(x[l], y[l]))
@@ -379,6 +372,25 @@ fn sobol_seeds(key: u64) -> (u32, u32, u32) {
     )
 }
 
+/// The Sobol dimensions of the shared point that sample dimension `d`
+/// takes (the lens: 2 and 3, the first light at the first hit: 4 and 5),
+/// `None` for the padded dimensions (each its own shuffle).
+#[inline(always)]
+fn sobol_joint(d: u32) -> Option<[usize; 2]> {
+    match d {
+        dim::LENS => Some([2, 3]),
+        SOBOL_LIGHT => Some([4, 5]),
+        _ => None,
+    }
+}
+
+/// The Sobol dimensions sample dimension `d` is drawn from: its shared
+/// ones ([`sobol_joint`]), else the first two.
+#[inline(always)]
+fn sobol_pair(d: u32) -> [usize; 2] {
+    sobol_joint(d).unwrap_or([0, 1])
+}
+
 /// The first dimension of the Sobol sequence (van der Corput's): the index's
 /// bits mirrored, as a 0.32 fixed-point fraction.
 #[inline(always)]
@@ -387,9 +399,10 @@ pub fn sobol0(i: u32) -> u32 {
 }
 
 /// The second dimension of the Sobol sequence (generator matrix: Pascal's
-/// triangle mod 2), as a 0.32 fixed-point fraction.
-#[inline(always)]
-pub fn sobol1(mut i: u32) -> u32 {
+/// triangle mod 2), as a 0.32 fixed-point fraction: the loop the tables are
+/// checked against.
+#[cfg(test)]
+fn sobol1(mut i: u32) -> u32 {
     let (mut v, mut r) = (1u32 << 31, 0u32);
     while i != 0 {
         if i & 1 != 0 {

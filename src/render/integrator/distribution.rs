@@ -74,16 +74,12 @@ impl Whitted<'_> {
         keys: &PixelKeys,
         s: u32,
     ) -> (Ray, f32) {
-        if !DIST {
-            return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
-        }
-        let lens = self.sampler.get_keyed(keys.lens, s, dim::LENS);
-        let time = if self.motion.is_some() {
-            self.time(self.sampler.get1_keyed(keys.time, s))
+        let lens = if DIST {
+            self.sampler.get_keyed(keys.lens, s, dim::LENS)
         } else {
-            self.shutter[0]
+            Vec2::ZERO
         };
-        (self.camera.ray(x, y, lens), time)
+        self.primary_lens::<DIST>(x, y, lens, keys, s)
     }
 
     /// [`Whitted::primary_keyed`] with the lens sample given (drawn by the

@@ -223,21 +223,12 @@ impl Whitted<'_> {
                     for s in s0..s1 {
                         let (ray, time, x, y) = if batched {
                             let l = ((s - s0) % 8) as usize;
+                            // (a last group of fewer than 8 draws lanes
+                            // past `s1` too, and does not use them)
                             if l == 0 {
-                                if s1 - s >= 8 {
-                                    pix = self.sampler.get_keyed8(key, s, dim::PIXEL);
-                                    if DIST {
-                                        lens = self.sampler.get_keyed8(keys.lens, s, dim::LENS);
-                                    }
-                                } else {
-                                    for k in 0..(s1 - s) as usize {
-                                        let sk = s + k as u32;
-                                        pix[k] = self.sampler.get_keyed(key, sk, dim::PIXEL);
-                                        if DIST {
-                                            lens[k] =
-                                                self.sampler.get_keyed(keys.lens, sk, dim::LENS);
-                                        }
-                                    }
+                                pix = self.sampler.get_keyed8(key, s, dim::PIXEL);
+                                if DIST {
+                                    lens = self.sampler.get_keyed8(keys.lens, s, dim::LENS);
                                 }
                             }
                             let (x, y) = (gx as f32 + pix[l].x, gy as f32 + pix[l].y);
