@@ -10,7 +10,20 @@ use crate::math::Aabb;
 /// (and a leaf's box its triangles'), every triangle is referenced exactly
 /// once, and the depth is within [`MAX_DEPTH`].
 pub fn validate_bvh2(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
+    validate_bvh2_with(b, mesh, false)
+}
+
+/// Check a binary BVH with spatial splits ([`crate::accel::build::spatial`])
+/// over `mesh`: as [`validate_bvh2`], but a triangle may be in several
+/// leaves (never twice in one), each leaf's box holding a part of it, and
+/// the leaves' boxes together must cover it ([`check_coverage`]).
+pub fn validate_bvh2_split(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
+    validate_bvh2_with(b, mesh, true)
+}
+
+fn validate_bvh2_with(b: &Bvh2, mesh: &TriangleMesh, split: bool) -> Result<(), String> {
     let mut seen = vec![0u32; mesh.len()];
+    let mut parts = Vec::new();
     let mut stack = vec![(0usize, 1usize)];
     let mut max_depth = 0;
     while let Some((i, d)) = stack.pop() {
@@ -38,8 +51,17 @@ pub fn validate_bvh2(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
                     ));
                 }
                 seen[id] += 1;
-                if !nb.contains(&mesh.triangle_bounds(id)) {
+                if split {
+                    parts.push((id as u32, nb));
+                } else if !nb.contains(&mesh.triangle_bounds(id)) {
                     return Err(format!("leaf {i} box does not contain triangle {id}"));
+                }
+            }
+            if split {
+                let mut sorted = ids.to_vec();
+                sorted.sort_unstable();
+                if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+                    return Err(format!("leaf {i} holds triangle {} twice", w[0]));
                 }
             }
         } else {
@@ -56,7 +78,54 @@ pub fn validate_bvh2(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
             }
         }
     }
-    check_once(&seen)
+    if split {
+        check_coverage(mesh, &seen, parts)
+    } else {
+        check_once(&seen)
+    }
+}
+
+/// Every triangle is referenced at least once, and the boxes of the leaves
+/// that reference it cover it: its corners and the points of a barycentric
+/// grid (in `f64`, 45 per triangle) each lie in one of them.
+fn check_coverage(
+    mesh: &TriangleMesh,
+    seen: &[u32],
+    mut parts: Vec<(u32, Aabb)>,
+) -> Result<(), String> {
+    if let Some(id) = seen.iter().position(|&c| c == 0) {
+        return Err(format!("triangle {id} is in no leaf"));
+    }
+    parts.sort_unstable_by_key(|p| p.0);
+    const N: usize = 8;
+    for group in parts.chunk_by(|a, b| a.0 == b.0) {
+        let id = group[0].0 as usize;
+        let tri = mesh.triangle(id);
+        if !tri.iter().all(|p| p.is_finite()) {
+            continue;
+        }
+        for i in 0..=N {
+            for j in 0..=N - i {
+                let (u, v) = (i as f64 / N as f64, j as f64 / N as f64);
+                let p: [f64; 3] = std::array::from_fn(|k| {
+                    tri[0][k] as f64 * (1.0 - u - v) + tri[1][k] as f64 * u + tri[2][k] as f64 * v
+                });
+                let inside = |b: &Aabb| {
+                    (0..3).all(|k| {
+                        let slack = 1e-12 * (1.0 + p[k].abs());
+                        b.min[k] as f64 - slack <= p[k] && p[k] <= b.max[k] as f64 + slack
+                    })
+                };
+                if !group.iter().any(|(_, b)| inside(b)) {
+                    return Err(format!(
+                        "triangle {id}: its point {p:?} is in none of its {} leaves' boxes",
+                        group.len()
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 fn check_once(seen: &[u32]) -> Result<(), String> {
@@ -73,7 +142,26 @@ pub fn validate_bvh4<T: TriangleTest, const N: usize>(
     b: &Bvh<T, N>,
     mesh: &TriangleMesh,
 ) -> Result<(), String> {
+    validate_bvh4_with(b, mesh, false)
+}
+
+/// Check a wide BVH collapsed from a tree with spatial splits: as
+/// [`validate_bvh4`], but a triangle may be in several leaves, whose boxes
+/// together must cover it (as [`validate_bvh2_split`]).
+pub fn validate_bvh4_split<T: TriangleTest, const N: usize>(
+    b: &Bvh<T, N>,
+    mesh: &TriangleMesh,
+) -> Result<(), String> {
+    validate_bvh4_with(b, mesh, true)
+}
+
+fn validate_bvh4_with<T: TriangleTest, const N: usize>(
+    b: &Bvh<T, N>,
+    mesh: &TriangleMesh,
+    split: bool,
+) -> Result<(), String> {
     let mut seen = vec![0u32; mesh.len()];
+    let mut parts = Vec::new();
     if b.root.is_empty() {
         return if mesh.is_empty() {
             Ok(())
@@ -116,7 +204,9 @@ pub fn validate_bvh4<T: TriangleTest, const N: usize>(
                     seen[id] += 1;
                     let tb = Aabb::from_points(&T::block_triangle(blk, lane));
                     let mb = mesh.triangle_bounds(id);
-                    if !bounds.contains(&mb) {
+                    if split {
+                        parts.push((id as u32, bounds));
+                    } else if !bounds.contains(&mb) {
                         return Err(format!("leaf box does not contain triangle {id}"));
                     }
                     // Fast blocks store edges, so corners are reconstructed
@@ -133,5 +223,9 @@ pub fn validate_bvh4<T: TriangleTest, const N: usize>(
             }
         }
     }
-    check_once(&seen)
+    if split {
+        check_coverage(mesh, &seen, parts)
+    } else {
+        check_once(&seen)
+    }
 }

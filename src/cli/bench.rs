@@ -84,7 +84,8 @@ pub struct BenchArgs {
     /// build=legacy|merged|parallel|in-place|full (the binned builder's steps, same tree),
     /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all),
     /// small-sweep=N (nodes of at most N <= 32 primitives split by the exact SAH over sorted centroids),
-    /// reinsert=N (up to N rounds of reinsertion after the build: subtrees moved where the SAH cost grows least).
+    /// reinsert=N (up to N rounds of reinsertion after the build: subtrees moved where the SAH cost grows least),
+    /// spatial=F (spatial splits, SBVH: up to F times the triangle count of extra references; 0.2 is Embree's).
     #[arg(long)]
     pub variant: Vec<String>,
     /// How each pass is timed: `wall` (seconds of wall-clock time, the
@@ -862,6 +863,18 @@ fn variant_build_options(
         )? {
             o.reinsert = k as u32;
         }
+        if let Some(f) = kv.strip_prefix("spatial=") {
+            o.spatial = f
+                .parse()
+                .ok()
+                .filter(|f: &f32| (0.0..=crate::accel::build::SPATIAL_MAX).contains(f))
+                .ok_or_else(|| {
+                    Error::invalid(format!(
+                        "--variant {spec}: spatial={f} is not a share 0..={}",
+                        crate::accel::build::SPATIAL_MAX
+                    ))
+                })?;
+        }
         if let Some(step) = kv.strip_prefix("build=") {
             o.steps = crate::accel::build::Steps::parse(step).ok_or_else(|| {
                 Error::invalid(format!(
@@ -880,6 +893,7 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
             || kv.starts_with("bins=")
             || kv.starts_with("small-sweep=")
             || kv.starts_with("reinsert=")
+            || kv.starts_with("spatial=")
         {
             // Applied to the build options before the build.
             continue;

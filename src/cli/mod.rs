@@ -135,6 +135,10 @@ pub struct AccelArgs {
     /// SAH cost of a traversal step (the cost of a triangle test is 1).
     #[arg(long, default_value_t = 1.0)]
     pub traversal_cost: f32,
+    /// BVH builder: spatial splits (SBVH) with up to this share of the triangle count
+    /// again as extra references (0: none; Embree's high quality: 0.2; at most 4).
+    #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
+    pub spatial_splits: f32,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
@@ -153,6 +157,7 @@ impl AccelArgs {
             algorithm,
             max_leaf: self.max_leaf,
             traversal_cost: self.traversal_cost,
+            spatial: self.spatial_splits,
             ..Default::default()
         };
         o.check()?;

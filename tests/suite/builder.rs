@@ -438,3 +438,164 @@ fn reinsertion_lowers_the_cost_and_keeps_the_answers() {
     };
     assert!(build_mesh(&soup, &bad).is_err());
 }
+
+/// Long thin triangles across the whole box, in every direction: the case
+/// spatial splits are for (every object split's boxes overlap).
+fn slivers(n: usize, seed: u64) -> TriangleMesh {
+    let mut rng = strahl::math::rng::SplitMix64::new(seed);
+    let mut positions = Vec::new();
+    for _ in 0..n {
+        let a = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0;
+        let b = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0;
+        let w = rng.unit_vector() * 0.05;
+        positions.extend([a, b, a + w]);
+    }
+    let indices = (0..n as u32)
+        .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+        .collect();
+    TriangleMesh::new(positions, indices)
+}
+
+/// A room of a few large wall triangles with small spheres in it (a small
+/// Sponza: the large triangles' boxes hold most of the room).
+fn room() -> TriangleMesh {
+    let mut m = procedural::box_mesh(Vec3::ZERO, Vec3::new(20.0, 10.0, 20.0), 1);
+    let mut rng = strahl::math::rng::SplitMix64::new(4);
+    for _ in 0..40 {
+        let s = procedural::icosphere(2, 0.5);
+        let c = Vec3::new(
+            rng.next_f32() * 18.0 + 1.0,
+            rng.next_f32() * 8.0 + 1.0,
+            rng.next_f32() * 18.0 + 1.0,
+        );
+        let base = m.positions.len() as u32;
+        m.positions.extend(s.positions.iter().map(|&p| p + c));
+        m.indices
+            .extend(s.indices.iter().map(|t| t.map(|k| k + base)));
+    }
+    // and a few long beams across it, diagonal in all three axes
+    for i in 0..8 {
+        let base = m.positions.len() as u32;
+        let y = 0.5 + i as f32 * 0.5;
+        m.positions.extend([
+            Vec3::new(0.0, y, 0.0),
+            Vec3::new(20.0, 10.0 - y, 20.0),
+            Vec3::new(20.0, 10.1 - y, 20.0),
+        ]);
+        m.indices.push([base, base + 1, base + 2]);
+    }
+    m
+}
+
+#[test]
+fn spatial_splits_lower_the_cost_and_keep_the_answers() {
+    use strahl::accel::validate::{validate_bvh2_split, validate_bvh4_split};
+    let o = |spatial: f32| BuildOptions {
+        adaptive_bins: true,
+        spatial,
+        ..opts(Steps::Full, 32, 4)
+    };
+    let wide_sah =
+        |b: &Bvh2, mesh: &TriangleMesh| Bvh4::<Fast>::from_bvh2(b, mesh).sah_cost(1.0, 1.0);
+    let mut all = meshes();
+    all.push(("slivers", slivers(3000, 11)));
+    all.push(("room", room()));
+    for (name, mesh) in all {
+        let base = build_mesh(&mesh, &o(0.0)).unwrap();
+        let sp = build_mesh(&mesh, &o(0.2)).unwrap();
+        validate_bvh2_split(&sp, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        // the strict check sees the replicas where there are any
+        let extra = sp.prim_ids.len() - mesh.len();
+        assert!(
+            extra <= (0.2 * mesh.len() as f64) as usize,
+            "{name}: {extra} extra references over the budget"
+        );
+        assert_eq!(validate_bvh2(&sp, &mesh).is_ok(), extra == 0, "{name}");
+        let (c0, c1) = (wide_sah(&base, &mesh), wide_sah(&sp, &mesh));
+        eprintln!(
+            "{name}: bvh4 SAH {c0:.4} -> {c1:.4} with spatial splits ({extra} extra references)"
+        );
+        if name == "room" || name == "soup" {
+            assert!(c1 < 0.95 * c0, "{name}: {c0} -> {c1}");
+            assert!(extra > 0, "{name}: no reference was split");
+        }
+        let one = with_threads(1, || build_mesh(&mesh, &o(0.2)).unwrap()).unwrap();
+        assert_eq!(one.nodes, sp.nodes, "{name}: nodes on 1 and 2 threads");
+        assert_eq!(
+            one.prim_ids, sp.prim_ids,
+            "{name}: leaves on 1 and 2 threads"
+        );
+        let rays = test_rays(&mesh, 400, 5);
+        let b8 = Bvh8::<Fast>::from_bvh2(&sp, &mesh);
+        validate_bvh4_split(&b8, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        check_against(name, &b8, &rays, &oracle::<Fast>(&mesh, &rays));
+        let b4 = Bvh4::<Watertight>::from_bvh2(&sp, &mesh);
+        validate_bvh4_split(&b4, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        check_against(name, &b4, &rays, &oracle::<Watertight>(&mesh, &rays));
+        check_against(
+            name,
+            &sp.tracer::<Watertight>(&mesh),
+            &rays,
+            &oracle::<Watertight>(&mesh, &rays),
+        );
+        // a larger budget splits more, and reinsertion runs after it
+        let more = build_mesh(
+            &mesh,
+            &BuildOptions {
+                reinsert: 2,
+                ..o(1.0)
+            },
+        )
+        .unwrap();
+        validate_bvh2_split(&more, &mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(more.prim_ids.len() >= sp.prim_ids.len(), "{name}");
+    }
+    // the options are checked
+    for bad in [-0.1, 4.5, f32::NAN] {
+        assert!(
+            build_mesh(&slivers(10, 1), &o(bad)).is_err(),
+            "spatial {bad}"
+        );
+    }
+    let sweep = BuildOptions {
+        algorithm: Algorithm::Sweep,
+        ..o(0.2)
+    };
+    assert!(build_mesh(&slivers(10, 1), &sweep).is_err());
+}
+
+/// The coverage check fails a tree whose leaf boxes leave part of a split
+/// triangle out (so the test above can fail).
+#[test]
+fn the_coverage_check_finds_a_cut_off_part() {
+    use strahl::accel::validate::validate_bvh2_split;
+    let mesh = slivers(500, 3);
+    let o = BuildOptions {
+        adaptive_bins: true,
+        spatial: 0.5,
+        ..opts(Steps::Full, 32, 4)
+    };
+    let mut b = build_mesh(&mesh, &o).unwrap();
+    validate_bvh2_split(&b, &mesh).unwrap();
+    // shrink a leaf that holds a split triangle: find one by counting
+    let mut count = vec![0u32; mesh.len()];
+    for &id in &b.prim_ids {
+        count[id as usize] += 1;
+    }
+    let leaf = b
+        .nodes
+        .iter()
+        .position(|n| {
+            n.is_leaf()
+                && b.prim_ids[n.first as usize..(n.first + n.count) as usize]
+                    .iter()
+                    .any(|&id| count[id as usize] > 1)
+        })
+        .expect("a leaf with a split triangle");
+    let n = &mut b.nodes[leaf];
+    let c = n.bounds().center();
+    n.min = c.into();
+    n.max = c.into();
+    // its ancestors still hold the old box, so only the coverage can notice
+    assert!(validate_bvh2_split(&b, &mesh).is_err());
+}

@@ -108,6 +108,7 @@
 mod binned;
 mod refs;
 pub mod reinsert;
+pub mod spatial;
 mod sweep;
 
 use super::bvh2::{Bvh2, Bvh2Node};
@@ -199,7 +200,17 @@ pub struct BuildOptions {
     /// subtrees of largest area moved to where the SAH cost grows least;
     /// 0, the default: none; at most [`REINSERT_MAX`]).
     pub reinsert: u32,
+    /// Spatial splits ([`spatial`], the SBVH): up to this share of the
+    /// triangle count again as extra references (a triangle split between
+    /// children is in both). 0, the default: none; at most [`SPATIAL_MAX`];
+    /// Embree's high quality allows 0.2. Binned algorithms over a mesh only
+    /// ([`build_mesh`]; [`build`] over boxes has no triangles to split and
+    /// ignores it).
+    pub spatial: f32,
 }
+
+/// The largest [`BuildOptions::spatial`].
+pub const SPATIAL_MAX: f32 = 4.0;
 
 /// The most rounds of [`BuildOptions::reinsert`].
 pub const REINSERT_MAX: u32 = 1000;
@@ -262,6 +273,7 @@ impl Default for BuildOptions {
             adaptive_bins: true,
             small_sweep: 0,
             reinsert: 0,
+            spatial: 0.0,
         }
     }
 }
@@ -301,6 +313,18 @@ impl BuildOptions {
             return Err(crate::Error::invalid(format!(
                 "{} reinsertion rounds are more than {REINSERT_MAX}",
                 self.reinsert
+            )));
+        }
+        if !(0.0..=SPATIAL_MAX).contains(&self.spatial) {
+            return Err(crate::Error::invalid(format!(
+                "spatial split budget {} is out of range 0..={SPATIAL_MAX}",
+                self.spatial
+            )));
+        }
+        if self.spatial > 0.0 && !matches!(self.algorithm, Algorithm::Binned(_)) {
+            return Err(crate::Error::invalid(format!(
+                "spatial splits need a binned builder, not {}",
+                self.algorithm.name()
             )));
         }
         Ok(())
@@ -345,6 +369,11 @@ pub fn prims_of_mesh(mesh: &TriangleMesh) -> Vec<BuildPrim> {
 /// Build a binary BVH over a triangle mesh.
 pub fn build_mesh(mesh: &TriangleMesh, opts: &BuildOptions) -> crate::Result<Bvh2> {
     opts.check()?;
+    if opts.spatial > 0.0 {
+        let mut b = spatial::build(mesh, opts);
+        reinsert::optimize(&mut b, opts.reinsert);
+        return Ok(b);
+    }
     if refs::applies(opts) {
         let mut b = refs::build(refs::refs_of_mesh(mesh), opts);
         reinsert::optimize(&mut b, opts.reinsert);

@@ -9,7 +9,7 @@ use strahl::accel::bvh2::Bvh2Tracer;
 use strahl::accel::grid::{Grid, Grid2, GridOptions};
 use strahl::accel::kdtree::{KdOptions, KdTree};
 use strahl::accel::registry::{AccelKind, Engine, TriKind};
-use strahl::accel::validate::{validate_bvh2, validate_bvh4};
+use strahl::accel::validate::{validate_bvh2, validate_bvh4, validate_bvh4_split};
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest};
 use strahl::math::{Hit, Ray};
 use strahl::measure::Table;
@@ -151,6 +151,18 @@ impl<T: TriangleTest> Validate for Check<'_, Grid2<T>> {
     }
 }
 
+/// Validation of a tree with spatial splits (the wide BVHs; the others
+/// cannot come from the engine's bvh8 build).
+pub struct CheckSplit<'a, A>(pub &'a A);
+
+impl<T: TriangleTest, const N: usize> Validate for CheckSplit<'_, Bvh<T, N>> {
+    fn validate(&self, mesh: &TriangleMesh) -> Result<(), String> {
+        validate_bvh4_split(self.0, mesh)
+    }
+}
+
+impl<A> NoValidate for &CheckSplit<'_, A> {}
+
 pub trait NoValidate {
     fn validate(&self, _mesh: &TriangleMesh) -> Result<(), String> {
         Ok(())
@@ -213,6 +225,22 @@ pub fn each_accel<T: TriangleTest, V: Visit>(
             .map_err(|m| format!("grid2: invalid grid: {m}"))?;
         v.visit("grid2", &g2, &Run::ALL);
     }
+    // The 8-wide BVH over the spatial-split tree (the SBVH, Embree's
+    // replication budget): its leaf boxes cut triangles, so every case is
+    // traced through boxes that hold only parts of them.
+    let opts = BuildOptions {
+        spatial: 0.2,
+        ..Default::default()
+    };
+    let e = Engine::build(mesh, AccelKind::Bvh8, tri_kind::<T>(), &opts)
+        .map_err(|e| format!("bvh8-sbvh: {e}"))?;
+    strahl::dispatch!(e, |a| {
+        #[allow(clippy::needless_borrow)]
+        (&CheckSplit(a))
+            .validate(mesh)
+            .map_err(|m| format!("bvh8-sbvh: invalid structure: {m}"))?;
+        v.visit("bvh8-sbvh", a, &Run::ALL)
+    });
     // Structures outside the engine that land later: build, validate and
     // visit them here.
     Ok(())
