@@ -14,7 +14,8 @@
 //!   rays aimed at vertices and edges away from its boundary count (a ray
 //!   aimed at a point of the surface must hit it or something before it).
 //! - **Builders** (`builders.*`): binned SAH with 8 to 64 bins, the exact
-//!   SAH sweep and the two median splits: the SAH cost of the 4-wide BVH
+//!   SAH sweep, the two median splits and the SBVH (binned with spatial
+//!   splits, `sbvh`): the SAH cost of the 4-wide BVH
 //!   and Mrays/s (stream mode) against build time, on the bench mesh.
 //!
 //! Throughput is measured as `strahl bench` does: interleaved passes after a
@@ -48,7 +49,23 @@ pub const BUILDERS: &[&str] = &[
     "sweep",
     "median-prim",
     "median-space",
+    "sbvh",
 ];
+
+/// A builder of the trade-off table by name: an [`Algorithm`] name, or
+/// `sbvh` (binned SAH with spatial splits at Embree's budget, 0.2).
+fn builder_options(name: &str) -> Option<BuildOptions> {
+    if name == "sbvh" {
+        return Some(BuildOptions {
+            spatial: 0.2,
+            ..Default::default()
+        });
+    }
+    Algorithm::parse(name).map(|algorithm| BuildOptions {
+        algorithm,
+        ..Default::default()
+    })
+}
 
 /// Where the bunny is looked for, relative to the working directory.
 pub const BUNNY_PATHS: &[&str] = &[
@@ -430,11 +447,12 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
     }
     let mut algos = Vec::new();
     for b in &o.builders {
-        algos.push(Algorithm::parse(b).ok_or_else(|| {
+        let bo = builder_options(b).ok_or_else(|| {
             Error::invalid(format!(
-                "unknown builder '{b}' (binnedN, sweep, median-prim, median-space)"
+                "unknown builder '{b}' (binnedN, sweep, median-prim, median-space, sbvh)"
             ))
-        })?);
+        })?;
+        algos.push((b.clone(), bo));
     }
     let set_names: Vec<&str> = SET_NAMES
         .iter()
@@ -509,21 +527,17 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
         let builds = o.passes.clamp(1, 3);
         let mut bengines = Vec::new();
         let mut brows = Vec::new();
-        for algo in &algos {
-            let bo = BuildOptions {
-                algorithm: *algo,
-                ..Default::default()
-            };
+        for (name, bo) in &algos {
             let mut times = Vec::new();
             let mut last = None;
             for _ in 0..builds {
-                let e = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, &bo)?;
+                let e = Engine::build(&spec.mesh, AccelKind::Bvh4, TriKind::Watertight, bo)?;
                 times.push(e.info.build_secs());
                 last = Some(e);
             }
             let e = last.expect("one build at least");
             brows.push(BuilderRow {
-                builder: algo.name(),
+                builder: name.clone(),
                 build_ms: Stats::of(&times).median * 1e3,
                 builds,
                 sah_cost: e.info.sah_cost,

@@ -294,7 +294,12 @@ fn tradeoffs_on_a_small_mesh() {
         icosphere_levels: vec![0, 2],
         offsets: vec![0.0, 1e5],
         bunny: None,
-        builders: vec!["binned8".into(), "sweep".into(), "median-space".into()],
+        builders: vec![
+            "binned8".into(),
+            "sweep".into(),
+            "median-space".into(),
+            "sbvh".into(),
+        ],
         ..Default::default()
     };
     let rep = strahl::measure::tradeoff::run(&spec, &out, &o).unwrap();
@@ -319,7 +324,8 @@ fn tradeoffs_on_a_small_mesh() {
             assert_eq!(r.misses, 0, "{r:?}");
         }
     }
-    assert_eq!(rep.builders.len(), 3);
+    assert_eq!(rep.builders.len(), 4);
+    assert_eq!(rep.builders[3].builder, "sbvh");
     for b in &rep.builders {
         assert!(
             b.build_ms > 0.0 && b.sah_cost > 0.0 && b.mrays_per_s > 0.0,
@@ -327,12 +333,12 @@ fn tradeoffs_on_a_small_mesh() {
         );
     }
     let csv = std::fs::read_to_string(out.join("builders.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 4);
+    assert_eq!(csv.lines().count(), 5);
     let csv = std::fs::read_to_string(out.join("triangle_tests.csv")).unwrap();
     assert_eq!(csv.lines().count(), 7);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("builders.json")).unwrap()).unwrap();
-    assert_eq!(json["builders"].as_array().unwrap().len(), 3);
+    assert_eq!(json["builders"].as_array().unwrap().len(), 4);
     // A bad builder fails before anything is written.
     let out2 = tmp("tradeoffs-bad");
     let bad = strahl::measure::tradeoff::TradeoffOptions {

@@ -97,6 +97,14 @@
 //!   reinsert=N`), 2026-12-17: the top-down tree improved by moving
 //!   subtrees ([`reinsert`], where the figures are): on the bunny -0.3 %
 //!   SAH for 6.5x the build time; not the default.
+//! - **Spatial splits** (`spatial`, off by default; `--spatial-splits
+//!   SHARE`, `--variant spatial=F`), 2026-12-17: the SBVH ([`spatial`],
+//!   Embree's high-quality rules and budget), against the default tree and
+//!   Embree's high build in one run (perf/sbvh.sh, the README's table):
+//!   Sponza SAH 48.30 -> 42.34 and +15-22 % Mrays/s (fast, best mode per
+//!   set), the bunny 21.48 -> 21.46 and within the noise, at 4-5x the
+//!   build time (Sponza 12 -> 63 ms, the bunny 17 -> 69 ms; Embree high 52
+//!   and 69 ms). Not the default: scanned meshes gain nothing for the time.
 //! - **The first builds of a process** ran up to 1.5x slower (fresh memory:
 //!   page faults while glibc's mmap threshold grows), two to four builds
 //!   long; `strahl bench` now builds one untimed round before
