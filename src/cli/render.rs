@@ -47,6 +47,11 @@ pub struct RenderArgs {
     /// Reflection and refraction bounces (default: the scene's).
     #[arg(long)]
     pub max_depth: Option<u32>,
+    /// The mesh BVH's spatial splits (SBVH): up to this share of the triangle count again
+    /// as extra references (default: the scene's `spatial_splits`, else 0). The image is the
+    /// same; only the time changes.
+    #[arg(long, value_name = "SHARE")]
+    pub spatial_splits: Option<f32>,
     /// How wavefronts are traced: packets (of 8 neighbouring rays, in tile
     /// order), auto (packets where a batch measures coherent, else ray by
     /// ray), sorted (octant and Morton order, then packets), single.
@@ -98,6 +103,7 @@ impl Default for RenderArgs {
             spp: None,
             threads: 0,
             max_depth: None,
+            spatial_splits: None,
             policy: StreamPolicy::Packets,
             general: false,
             sampler: None,
@@ -110,6 +116,20 @@ impl Default for RenderArgs {
             adaptive_interpolation: None,
         }
     }
+}
+
+/// The command line's overrides of how the scene's structures are built.
+fn build_overrides(scene: &mut Scene, a: &RenderArgs) -> Result<()> {
+    if let Some(f) = a.spatial_splits {
+        if !(0.0..=crate::accel::build::SPATIAL_MAX).contains(&f) {
+            return Err(Error::invalid(format!(
+                "--spatial-splits {f} is not a share 0..={}",
+                crate::accel::build::SPATIAL_MAX
+            )));
+        }
+        scene.settings.spatial_splits = f;
+    }
+    Ok(())
 }
 
 /// Options from the scene and the command line's overrides.
@@ -166,7 +186,8 @@ pub fn run(a: RenderArgs) -> Result<i32> {
     // directory should not cost a render.
     let outputs = image_outputs(&a.out, a.hdr.as_ref())?;
     let (scene, load_secs) = time(|| scene::load(&a.scene));
-    let scene = scene?;
+    let mut scene = scene?;
+    build_overrides(&mut scene, &a)?;
     let opts = options(&scene, &a)?;
     for n in &scene.notes {
         eprintln!("note: {n}");
@@ -261,7 +282,8 @@ fn run_shard(a: RenderArgs) -> Result<i32> {
     }
     check_dir(&a.out)?;
     let (loaded, load_secs) = time(|| scene::load_hashed(&a.scene));
-    let (scene, hash) = loaded?;
+    let (mut scene, hash) = loaded?;
+    build_overrides(&mut scene, &a)?;
     let opts = options(&scene, &a)?;
     for n in &scene.notes {
         eprintln!("note: {n}");

@@ -334,6 +334,7 @@ impl SceneAccel {
         }
         let opts = BuildOptions {
             block_size: 4,
+            spatial: scene.settings.spatial_splits,
             ..Default::default()
         };
         let mesh = Bvh4::<Watertight>::build(&scene.mesh, &opts)?;

@@ -8,7 +8,7 @@
 //! ```toml
 //! [render]      # width, height, spp, max_depth, ambient (light), ior (of the scene),
 //!               # sampler, seed, filter, filter_radius, adaptive = { start, finer, threshold,
-//!               # interpolation }
+//!               # interpolation }, spatial_splits (the mesh BVH's SBVH share, 0: none)
 //! [film]        # encoding = "srgb" | "linear", exposure, offset, overflow = "clamp" | "wrap"
 //! [camera]      # eye, look_at | direction, up, fov (vertical, degrees),
 //!               # aperture, lens = "disk" | "square", focus_distance, shutter
@@ -125,6 +125,9 @@ pub struct RenderDef {
     pub filter_radius: Option<Spanned<f32>>,
     /// Adaptive sampling's options.
     pub adaptive: Option<Spanned<AdaptiveDef>>,
+    /// The mesh BVH's spatial splits (SBVH): up to this share of the
+    /// triangle count again as extra references (0, the default: none).
+    pub spatial_splits: Option<Spanned<f32>>,
 }
 
 /// `[render.adaptive]`.

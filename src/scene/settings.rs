@@ -36,6 +36,9 @@ pub struct Settings {
     pub filter: Filter,
     /// Adaptive sampling's parameters (used with [`SamplerKind::Adaptive`]).
     pub adaptive: AdaptiveOptions,
+    /// The mesh BVH's spatial-split budget
+    /// ([`crate::accel::BuildOptions::spatial`]; 0: none).
+    pub spatial_splits: f32,
 }
 
 /// How linear radiance is mapped to 8-bit PNG values.

@@ -674,3 +674,43 @@ fn failed_runs_leave_existing_outputs_alone() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An impossible spatial-split share is refused with a message before any
+/// work, by `render` (no image written) and by `bench`.
+#[test]
+fn a_bad_spatial_split_share_is_refused() {
+    let dir = temp_dir("spatial-share");
+    let png = dir.join("x.png");
+    let s = |p: &Path| p.display().to_string();
+    for share in ["9", "-1", "nan"] {
+        let arg = format!("--spatial-splits={share}");
+        let r = strahl(&[
+            "render",
+            "builtin:card",
+            "--width",
+            "8",
+            "--height",
+            "8",
+            &arg,
+            "-o",
+            &s(&png),
+        ]);
+        assert_eq!(r.status.code(), Some(2), "render {share}");
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(err.contains("--spatial-splits"), "render {share}: {err}");
+        assert!(!png.exists(), "render {share} wrote an image");
+        let r = strahl(&[
+            "bench",
+            "builtin:icosphere",
+            "--res",
+            "8",
+            "--passes",
+            "1",
+            &arg,
+        ]);
+        assert_eq!(r.status.code(), Some(2), "bench {share}");
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(err.contains("spatial split"), "bench {share}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -235,6 +235,70 @@ fn the_general_path_renders_the_same_image() {
     }
 }
 
+/// The mesh BVH with spatial splits renders the same image: a split
+/// triangle is hit in any of its leaves with the same answer (the triangle
+/// scene: a big floor slab of long triangles, split where it overlaps the
+/// bunny; the scene key and the command line's override).
+#[test]
+fn spatial_splits_render_the_same_image() {
+    let mut scene = triangle_only_scene();
+    // long slanted beams through the bunny's box (the bunny's or its
+    // stand-in's), which overlap it wherever an object split puts them
+    for i in 0..40 {
+        let base = scene.mesh.positions.len() as u32;
+        let y = 0.035 * i as f32;
+        scene.mesh.positions.extend([
+            glam::Vec3::new(-0.8, y, -0.6),
+            glam::Vec3::new(0.8, 1.5 - y, 0.6),
+            glam::Vec3::new(0.8, 1.52 - y, 0.62),
+        ]);
+        scene.mesh.indices.push([base, base + 1, base + 2]);
+        if !scene.vertex_normals.is_empty() {
+            scene.vertex_normals.extend([glam::Vec3::ZERO; 3]);
+        }
+        scene.triangle_materials.push(scene.triangle_materials[0]);
+    }
+    let opts = sized(&scene, 96, 96);
+    let a = render_film(&scene, &opts);
+    scene.settings.spatial_splits = 0.5;
+    let accel = strahl::render::tracer::SceneAccel::build(&scene).unwrap();
+    scene.settings.spatial_splits = 0.0;
+    let plain = strahl::render::tracer::SceneAccel::build(&scene).unwrap();
+    scene.settings.spatial_splits = 0.5;
+    use strahl::geometry::TriangleTest;
+    let refs = |b: &strahl::accel::Bvh4<strahl::geometry::Watertight>| -> usize {
+        b.blocks
+            .iter()
+            .map(|k| {
+                strahl::geometry::Watertight::block_ids(k)
+                    .iter()
+                    .filter(|&&id| id != strahl::geometry::triangle::NO_PRIM)
+                    .count()
+            })
+            .sum()
+    };
+    let (n0, n1) = (refs(&plain.mesh), refs(&accel.mesh));
+    eprintln!(
+        "references {n0} -> {n1}, SAH {} -> {}",
+        plain.mesh.sah_cost(1.0, 1.0),
+        accel.mesh.sah_cost(1.0, 1.0)
+    );
+    assert!(
+        n1 > n0,
+        "no triangle was split: the test would prove nothing"
+    );
+    let b = render_film(&scene, &opts);
+    assert!(a == b, "spatial splits changed the image");
+    let text = "[render]\nspatial_splits = 9\n[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n";
+    let e = scene::parse(text, Path::new("bad.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bad.toml") && e.contains("spatial_splits"),
+        "{e}"
+    );
+}
+
 /// A triangle-only scene: the bunny (or its stand-in) on a floor slab of
 /// 49,152 triangles, two lights.
 fn triangle_only_scene() -> Scene {

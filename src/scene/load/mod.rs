@@ -156,6 +156,7 @@ impl<'a> Resolver<'a> {
                 seed: 0,
                 filter: Filter::default(),
                 adaptive: AdaptiveOptions::default(),
+                spatial_splits: 0.0,
             },
             film: FilmSettings {
                 encoding: Encoding::Srgb,

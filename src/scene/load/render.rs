@@ -39,6 +39,19 @@ impl Resolver<'_> {
             }
             self.scene.settings.ior = v;
         }
+        if let Some(f) = &r.spatial_splits {
+            let v = *f.get_ref();
+            if !(0.0..=crate::accel::build::SPATIAL_MAX).contains(&v) {
+                return Err(self.cx.err(
+                    &f.span(),
+                    format!(
+                        "[render] `spatial_splits` is a share 0..={}, got {v}",
+                        crate::accel::build::SPATIAL_MAX
+                    ),
+                ));
+            }
+            self.scene.settings.spatial_splits = v;
+        }
         let st = &mut self.scene.settings;
         if let Some(k) = &r.sampler {
             st.sampler = SamplerKind::parse(k.get_ref()).ok_or_else(|| {
