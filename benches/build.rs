@@ -78,8 +78,9 @@ fn build(c: &mut Criterion) {
                 b.iter(|| build_mesh(black_box(mesh), &opts).expect("valid build options"))
             });
         }
-        // The small-node sweep (`--variant small-sweep=32`) and three rounds
-        // of reinsertion (`--variant reinsert=3`), beside the default.
+        // The small-node sweep (`--variant small-sweep=32`), three rounds
+        // of reinsertion (`--variant reinsert=3`) and spatial splits at
+        // Embree's budget (`--variant spatial=0.2`), beside the default.
         let options = [
             (
                 "binned32-small-sweep32",
@@ -92,6 +93,13 @@ fn build(c: &mut Criterion) {
                 "binned32-reinsert3",
                 BuildOptions {
                     reinsert: 3,
+                    ..BuildOptions::default()
+                },
+            ),
+            (
+                "binned32-spatial0.2",
+                BuildOptions {
+                    spatial: 0.2,
                     ..BuildOptions::default()
                 },
             ),
