@@ -136,7 +136,7 @@ pub struct AccelArgs {
     #[arg(long, default_value_t = 1.0)]
     pub traversal_cost: f32,
     /// BVH builder: spatial splits (SBVH) with up to this share of the triangle count
-    /// again as extra references (0: none; Embree's high quality: 0.2; at most 4).
+    /// again as extra references (0: none; Embree's high quality: 0.2; at most 1).
     #[arg(long, default_value_t = 0.0, value_name = "SHARE")]
     pub spatial_splits: f32,
     /// Worker threads (0: one per core).

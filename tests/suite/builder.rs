@@ -551,7 +551,7 @@ fn spatial_splits_lower_the_cost_and_keep_the_answers() {
         assert!(more.prim_ids.len() >= sp.prim_ids.len(), "{name}");
     }
     // the options are checked
-    for bad in [-0.1, 4.5, f32::NAN] {
+    for bad in [-0.1, 1.5, f32::NAN] {
         assert!(
             build_mesh(&slivers(10, 1), &o(bad)).is_err(),
             "spatial {bad}"

@@ -217,8 +217,10 @@ pub struct BuildOptions {
     pub spatial: f32,
 }
 
-/// The largest [`BuildOptions::spatial`].
-pub const SPATIAL_MAX: f32 = 4.0;
+/// The largest [`BuildOptions::spatial`]: at most twice the references, so
+/// that for up to 2^24 triangles the index-median splits past
+/// [`MEDIAN_DEPTH`] still end within [`super::MAX_DEPTH`] (38 + 25 levels).
+pub const SPATIAL_MAX: f32 = 1.0;
 
 /// The most rounds of [`BuildOptions::reinsert`].
 pub const REINSERT_MAX: u32 = 1000;
