@@ -33,6 +33,23 @@
 //!
 //! Triangles with a non-finite corner are never split: a node that holds one
 //! makes object splits only.
+//!
+//! Measured (bvh8, fast, 2 threads, load about 1.7, 7 interleaved passes;
+//! the README has the comparison with Embree's high build):
+//! - Where it pays: Sponza (large wall and floor triangles) SAH 48.30 ->
+//!   42.34, +10-22 % Mrays/s on every set; scanned meshes (bunny, dragon)
+//!   -0.1 to -0.7 % SAH, trace within the noise. The living room: SAH 26.62
+//!   -> 26.20 but primary packets 2-9 % slower over several runs (a budget
+//!   of 0.00001, which takes no split, builds the default tree and traces
+//!   at its speed, so the loss is the replicas' extra leaf tests, which the
+//!   SAH does not see); a budget of 0.05 there gave a *higher* SAH (26.84):
+//!   the greedy top-down choice spends a small budget high in the tree.
+//! - Dead end: spatial splits only in nodes of at least 16 or 64
+//!   references (to keep replicas out of the bottom levels): SAH 26.22 /
+//!   26.26 on the living room, 42.35 / 42.52 on Sponza, and the trace ratios
+//!   against the default tree unchanged within the noise (living room
+//!   primary 0.98 / 0.90 / 0.96 for no limit / 16 / 64, Sponza 1.10 / 1.00 /
+//!   1.10). Not kept.
 
 use super::{BuildOptions, MEDIAN_DEPTH, PARALLEL_MIN};
 use crate::accel::bvh2::{Bvh2, Bvh2Node};
