@@ -313,36 +313,59 @@ impl Ctx<'_> {
         let mut right = vec![(Aabb::EMPTY, 0u32); nb];
         for a in (0..3).filter(|&a| live[a]) {
             let (bx, ct) = (&boxes[a * nb..(a + 1) * nb], &count[a * nb..(a + 1) * nb]);
-            let mut acc = (Aabb::EMPTY, 0u32);
-            for i in (1..nb).rev() {
-                acc = (acc.0.union(bx[i]), acc.1 + ct[i]);
-                right[i] = acc;
-            }
-            let mut l = (Aabb::EMPTY, 0u32);
-            for i in 1..nb {
-                if ct[i - 1] == 0 {
-                    continue;
-                }
-                l = (l.0.union(bx[i - 1]), l.1 + ct[i - 1]);
-                let (rb, nr) = right[i];
-                if nr == 0 {
-                    continue;
-                }
-                let cost = self.cost(area, &l.0, l.1, &rb, nr);
-                if best.is_none_or(|b| cost < b.cost) {
-                    best = Some(Cut {
-                        cost,
-                        axis: a,
-                        pos: cb.min[a] + i as f32 / scale[a],
-                        lb: l.0,
-                        rb,
-                        nl: l.1,
-                        nr,
-                    });
-                }
-            }
+            let pos = |i: usize| cb.min[a] + i as f32 / scale[a];
+            self.sweep(area, a, bx, ct, ct, pos, &mut right, &mut best);
         }
         best
+    }
+
+    /// The SAH sweep over one axis's bins: a reference enters the bin
+    /// `enter` counts it in and leaves the one `exit` counts it in (the same
+    /// bin for object bins); candidate `i` cuts between bins `i - 1` and
+    /// `i`, at `pos(i)`. A candidate after a bin with nothing in it cuts the
+    /// same sets as the one before it (which wins the tie) and is skipped.
+    /// `right` is scratch of at least `boxes.len()` entries.
+    #[allow(clippy::too_many_arguments)]
+    fn sweep(
+        &self,
+        area: f32,
+        axis: usize,
+        boxes: &[Aabb],
+        enter: &[u32],
+        exit: &[u32],
+        pos: impl Fn(usize) -> f32,
+        right: &mut [(Aabb, u32)],
+        best: &mut Option<Cut>,
+    ) {
+        let nb = boxes.len();
+        let mut acc = (Aabb::EMPTY, 0u32);
+        for i in (1..nb).rev() {
+            acc = (acc.0.union(boxes[i]), acc.1 + exit[i]);
+            right[i] = acc;
+        }
+        let mut l = (Aabb::EMPTY, 0u32);
+        for i in 1..nb {
+            if enter[i - 1] == 0 && exit[i - 1] == 0 && boxes[i - 1].is_empty() {
+                continue;
+            }
+            l = (l.0.union(boxes[i - 1]), l.1 + enter[i - 1]);
+            let (rb, nr) = right[i];
+            if l.1 == 0 || nr == 0 {
+                continue;
+            }
+            let cost = self.cost(area, &l.0, l.1, &rb, nr);
+            if best.is_none_or(|b| cost < b.cost) {
+                *best = Some(Cut {
+                    cost,
+                    axis,
+                    pos: pos(i),
+                    lb: l.0,
+                    rb,
+                    nl: l.1,
+                    nr,
+                });
+            }
+        }
     }
 
     /// The best spatial split over [`SPATIAL_BINS`] slabs of `bounds` per axis.
@@ -381,33 +404,10 @@ impl Ctx<'_> {
         }
         let area = bounds.half_area();
         let mut best: Option<Cut> = None;
+        let mut right = [(Aabb::EMPTY, 0u32); NB];
         for a in (0..3).filter(|&a| live[a]) {
-            let mut right = [(Aabb::EMPTY, 0u32); NB];
-            let mut acc = (Aabb::EMPTY, 0u32);
-            for i in (1..nb).rev() {
-                acc = (acc.0.union(boxes[a][i]), acc.1 + exit[a][i]);
-                right[i] = acc;
-            }
-            let mut l = (Aabb::EMPTY, 0u32);
-            for i in 1..nb {
-                l = (l.0.union(boxes[a][i - 1]), l.1 + entry[a][i - 1]);
-                let (rb, nr) = right[i];
-                if l.1 == 0 || nr == 0 {
-                    continue;
-                }
-                let cost = self.cost(area, &l.0, l.1, &rb, nr);
-                if best.is_none_or(|b| cost < b.cost) {
-                    best = Some(Cut {
-                        cost,
-                        axis: a,
-                        pos: planes[a][i],
-                        lb: l.0,
-                        rb,
-                        nl: l.1,
-                        nr,
-                    });
-                }
-            }
+            let (bx, en, ex) = (&boxes[a][..nb], &entry[a][..nb], &exit[a][..nb]);
+            self.sweep(area, a, bx, en, ex, |i| planes[a][i], &mut right, &mut best);
         }
         best
     }
