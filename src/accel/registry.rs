@@ -13,6 +13,7 @@
 //! [`AccelKind`] and of [`Built`], one arm in [`Built::build`] and one in
 //! [`dispatch_built!`](crate::dispatch_built).
 
+use wide::{f32x8, f32x16};
 use crate::accel::bvh::Bvh;
 use crate::accel::bvh2::{Bvh2Node, Bvh2Tracer};
 use crate::accel::grid::{Grid, Grid2, GridOptions};
@@ -62,6 +63,9 @@ pub enum Mode {
     Single,
     /// Packets of 8 consecutive rays.
     Packet,
+    /// Packets of 16 consecutive rays (the wide BVHs' 16-wide kernel; other
+    /// structures trace them lane by lane).
+    Packet16,
     /// Sorted wavefronts cut into packets of one octant; packets or single
     /// rays per batch by the measured coherence.
     Stream,
@@ -72,7 +76,9 @@ crate::named_enum!(AccelKind, "accelerator", [
     Bvh2 => "bvh2", Brute => "brute",
 ]);
 crate::named_enum!(TriKind, "triangle test", [Fast => "fast", Watertight => "watertight"]);
-crate::named_enum!(Mode, "mode", [Single => "single", Packet => "packet", Stream => "stream"]);
+crate::named_enum!(Mode, "mode", [
+    Single => "single", Packet => "packet", Packet16 => "packet16", Stream => "stream",
+]);
 
 /// What a structure reports and which knobs it takes: one impl per
 /// structure instead of one match arm per structure and test.
@@ -384,27 +390,38 @@ impl<'m> Engine<'m> {
         }
     }
 
-    /// [`Engine::trace_into`] in the packet mode, from the set's rays in SoA
-    /// form (`soa`, made from `set` by [`SoaRays::new`]).
+    /// [`Engine::trace_into`] in a packet mode (`V`: 8 or 16 lanes), from
+    /// the set's rays in SoA form (`soa`, made from `set` by
+    /// [`SoaRays::new`]).
     ///
     /// [`SoaRays::new`]: crate::math::packet::SoaRays::new
-    pub fn trace_packets_soa(&self, soa: &crate::math::packet::SoaRays, ans: &mut Answer) {
+    pub fn trace_packets_soa<V: crate::trace::PacketWidth>(
+        &self,
+        soa: &crate::math::packet::SoaRays<V>,
+        ans: &mut Answer,
+    ) {
         match ans {
             Answer::Hits(h) => {
-                dispatch!(self, |a| stream::trace_packets_soa::<_, false, _>(
+                dispatch!(self, |a| stream::trace_packets_soa::<_, V, false, _>(
                     a,
                     soa,
                     h,
                     |h| *h
                 ))
             }
-            Answer::Occl(o) => dispatch!(self, |a| stream::trace_packets_soa::<_, true, _>(
+            Answer::Occl(o) => dispatch!(self, |a| stream::trace_packets_soa::<_, V, true, _>(
                 a,
                 soa,
                 o,
                 |h| h.is_hit()
             )),
         }
+    }
+
+    /// Whether the structure has a 16-wide packet kernel (the wide BVHs);
+    /// the `packet16` mode of any other traces lane by lane.
+    pub fn has_packet16(&self) -> bool {
+        dispatch!(self, |a| a.has_packet16())
     }
 
     /// Closest hits, one ray at a time.
@@ -416,7 +433,8 @@ impl<'m> Engine<'m> {
     pub fn first_hits_mode(&self, rays: &[crate::math::Ray], out: &mut [Hit], mode: Mode) {
         dispatch!(self, |a| match mode {
             Mode::Single => driver::first_hits(a, rays, out),
-            Mode::Packet => stream::trace_packets::<_, false, _>(a, rays, out, |h| *h),
+            Mode::Packet => stream::trace_packets::<_, f32x8, false, _>(a, rays, out, |h| *h),
+            Mode::Packet16 => stream::trace_packets::<_, f32x16, false, _>(a, rays, out, |h| *h),
             Mode::Stream => stream::trace::<_, false, _>(a, rays, out, self.stream_policy, |h| *h),
         })
     }
@@ -425,7 +443,10 @@ impl<'m> Engine<'m> {
     pub fn any_hits_mode(&self, rays: &[crate::math::Ray], out: &mut [bool], mode: Mode) {
         dispatch!(self, |a| match mode {
             Mode::Single => driver::any_hits(a, rays, out),
-            Mode::Packet => stream::trace_packets::<_, true, _>(a, rays, out, |h| h.is_hit()),
+            Mode::Packet =>
+                stream::trace_packets::<_, f32x8, true, _>(a, rays, out, |h| h.is_hit()),
+            Mode::Packet16 =>
+                stream::trace_packets::<_, f32x16, true, _>(a, rays, out, |h| h.is_hit()),
             Mode::Stream =>
                 stream::trace::<_, true, _>(a, rays, out, self.stream_policy, |h| h.is_hit()),
         })

@@ -662,7 +662,10 @@ fn bench_group(
     let mut contenders = Vec::new();
     for (e, label) in g.engines.iter().zip(&g.labels) {
         for mode in bench::STRAHL_MODES {
-            if a.mode.is_empty() || a.mode.iter().any(|m| m.name() == *mode) {
+            // packet16 only where there is a 16-wide kernel (unless asked for)
+            let asked = a.mode.iter().any(|m| m.name() == *mode);
+            let by_default = *mode != "packet16" || e.has_packet16();
+            if asked || (a.mode.is_empty() && by_default) {
                 let mut c = bench::Contender::strahl(e, mode)?;
                 if !label.is_empty() {
                     c.mode = format!("{mode} [{label}]");

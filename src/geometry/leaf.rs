@@ -23,10 +23,10 @@
 
 use super::triangle::TriangleTest;
 pub use super::triangle::{BlockHits, NO_PRIM};
-use crate::math::packet::Packet8;
+use crate::math::packet::{Packet, Packet8, Packet16, PacketLanes};
 use crate::math::{Aabb, Hit, Ray, TravRay};
 use glam::Vec3;
-use wide::f32x8;
+use wide::{f32x8, f32x16};
 
 /// A leaf test: per-ray setup, a block form and a packet form of one
 /// primitive type's intersection, for the wide BVH's kernels.
@@ -137,10 +137,57 @@ impl<T: TriangleTest> LeafTest for T {
         tmax: f32x8,
         active: u32,
     ) -> (u32, f32x8, f32x8, f32x8) {
-        <T as TriangleTest>::intersect8(p, b, i, tmax, active)
+        <T as TriangleTest>::intersect_p(p, b, i, tmax, active)
     }
 
     // `closest_in_block`: the trait's one body, over the block test above.
+}
+
+/// A leaf test at a packet width `V` (`f32x8` or `f32x16`): what the wide
+/// BVH's packet kernel, written once for both widths, asks of its leaves.
+/// Every leaf test has the 8-wide form (its [`LeafTest`] methods); the
+/// triangle tests, whose packet arithmetic is generic, the 16-wide form
+/// too (the 16-wide packets are an option of the triangle kernels).
+pub trait PacketLeaf<V: PacketLanes>: LeafTest {
+    /// [`LeafTest::setup_lane`] at this width.
+    fn setup_lane_p(p: &Packet<V>, l: usize) -> Self::Ray1;
+    /// [`LeafTest::intersect8`] at this width.
+    fn intersect_p(p: &Packet<V>, b: &Self::Block, i: usize, tmax: V, active: u32)
+    -> (u32, V, V, V);
+}
+
+impl<T: LeafTest> PacketLeaf<f32x8> for T {
+    #[inline(always)]
+    fn setup_lane_p(p: &Packet8, l: usize) -> Self::Ray1 {
+        <T as LeafTest>::setup_lane(p, l)
+    }
+    #[inline(always)]
+    fn intersect_p(
+        p: &Packet8,
+        b: &Self::Block,
+        i: usize,
+        tmax: f32x8,
+        active: u32,
+    ) -> (u32, f32x8, f32x8, f32x8) {
+        <T as LeafTest>::intersect8(p, b, i, tmax, active)
+    }
+}
+
+impl<T: TriangleTest> PacketLeaf<f32x16> for T {
+    #[inline(always)]
+    fn setup_lane_p(p: &Packet16, l: usize) -> Self::Ray1 {
+        <T as TriangleTest>::setup_lane(p, l)
+    }
+    #[inline(always)]
+    fn intersect_p(
+        p: &Packet16,
+        b: &Self::Block,
+        i: usize,
+        tmax: f32x16,
+        active: u32,
+    ) -> (u32, f32x16, f32x16, f32x16) {
+        <T as TriangleTest>::intersect_p(p, b, i, tmax, active)
+    }
 }
 
 /// A leaf test over an analytic primitive (sphere, box): how its blocks are

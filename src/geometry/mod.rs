@@ -9,6 +9,6 @@ pub mod sphere;
 pub mod surface;
 pub mod triangle;
 
-pub use leaf::{LeafTest, ShapeLeaf};
+pub use leaf::{LeafTest, PacketLeaf, ShapeLeaf};
 pub use mesh::TriangleMesh;
 pub use triangle::{Fast, TriangleTest, Watertight};

@@ -1,24 +1,263 @@
-//! Eight rays in SoA (`wide::f32x8` lanes) with a validity mask, and the
-//! per-packet setup computed once: inverse directions, the octant when all
-//! valid lanes share one, and the watertight test's per-lane axis
-//! permutation and shear.
+//! Rays in SoA (`wide::f32x8` or `wide::f32x16` lanes) with a validity
+//! mask, and the per-packet setup computed once: inverse directions, the
+//! octant when all valid lanes share one, and the watertight test's
+//! per-lane axis permutation and shear. One generic packet, [`Packet<V>`],
+//! for either width ([`PacketLanes`]): [`Packet8`] is the default, and
+//! [`Packet16`] the 16-wide option of the wide BVH's triangle kernels.
 //!
 //! Every per-lane quantity is computed exactly as the single-ray setup
 //! ([`TravRay`]) computes it, so packet kernels reproduce single-ray answers
-//! bit for bit.
+//! bit for bit, at either width.
 
+use crate::math::simd::Real;
 use crate::math::{Ray, TravRay};
-use wide::{f32x8, u32x8};
+use std::ops::{BitAnd, BitOr, Not};
+use wide::{f32x8, f32x16, u32x8, u32x16};
 
 /// Lanes in a packet.
 pub const LANES: usize = 8;
 
+/// The vector of a packet's lanes (`f32x8` or `f32x16`) and its `u32`
+/// twin: the operations the packet setup, kernels and leaf tests use, so
+/// that each is written once for both widths. Masks are vectors of
+/// all-ones / all-zeros lanes, as `wide` makes them; `to_bitmask` gives one
+/// bit per lane (16 lanes fit a `u32`).
+pub trait PacketLanes:
+    Real
+    + Send
+    + Sync
+    + std::fmt::Debug
+    + BitAnd<Output = Self>
+    + BitOr<Output = Self>
+    + Not<Output = Self>
+    + 'static
+{
+    /// Lanes per vector.
+    const LANES: usize;
+    /// `u32` lanes of the same width.
+    type U: Copy + Send + Sync + std::fmt::Debug;
+    /// All lanes zero.
+    const ZERO: Self;
+    /// All lanes one.
+    const ONE: Self;
+    /// All lanes `x`.
+    fn splat(x: f32) -> Self;
+    /// Lane `l` from `f(l)`.
+    fn from_fn(f: impl FnMut(usize) -> f32) -> Self;
+    /// The lanes as a slice.
+    fn lanes(&self) -> &[f32];
+    /// The lanes as a mutable slice.
+    fn lanes_mut(&mut self) -> &mut [f32];
+    /// Lane-wise `==` as a mask.
+    fn simd_eq(self, o: Self) -> Self;
+    /// Lane-wise `<`.
+    fn simd_lt(self, o: Self) -> Self;
+    /// Lane-wise `<=`.
+    fn simd_le(self, o: Self) -> Self;
+    /// Lane-wise `>`.
+    fn simd_gt(self, o: Self) -> Self;
+    /// Lane-wise `>=`.
+    fn simd_ge(self, o: Self) -> Self;
+    /// `a` where the mask `self` is set, else `b`.
+    fn select(self, a: Self, b: Self) -> Self;
+    /// One bit per lane: the sign bits.
+    fn to_bitmask(self) -> u32;
+    /// The finite lanes, as a mask.
+    fn is_finite(self) -> Self;
+    /// `|x|`.
+    fn abs(self) -> Self;
+    /// `minps`: the second operand when either is NaN.
+    fn fast_min(self, o: Self) -> Self;
+    /// `maxps`: the second operand when either is NaN.
+    fn fast_max(self, o: Self) -> Self;
+    /// The mask of the lanes whose bit is set in `bits`.
+    fn lane_mask(bits: u32) -> Self;
+    /// The smallest lane (no NaN in the input).
+    fn hmin(self) -> f32;
+    /// The largest lane (no NaN in the input).
+    fn hmax(self) -> f32;
+    /// The bits as `u32` lanes.
+    fn to_bits(self) -> Self::U;
+    /// `u32` lanes, all `x`.
+    fn u_splat(x: u32) -> Self::U;
+    /// The mask of the lanes with `a < b` (unsigned).
+    fn u_lt(a: Self::U, b: Self::U) -> Self;
+    /// `a` where `mask` is set, else `b`.
+    fn u_select(mask: Self, a: Self::U, b: Self::U) -> Self::U;
+    /// The `u32` lanes as a slice.
+    fn u_lanes(u: &Self::U) -> &[u32];
+    /// The `u32` lanes as a mutable slice.
+    fn u_lanes_mut(u: &mut Self::U) -> &mut [u32];
+}
+
+macro_rules! packet_lanes {
+    ($f:ident, $u:ident, $n:expr) => {
+        impl PacketLanes for $f {
+            const LANES: usize = $n;
+            type U = $u;
+            const ZERO: Self = $f::ZERO;
+            const ONE: Self = $f::ONE;
+            #[inline(always)]
+            fn splat(x: f32) -> Self {
+                $f::splat(x)
+            }
+            #[inline(always)]
+            fn from_fn(f: impl FnMut(usize) -> f32) -> Self {
+                $f::new(std::array::from_fn(f))
+            }
+            #[inline(always)]
+            fn lanes(&self) -> &[f32] {
+                self.as_array()
+            }
+            #[inline(always)]
+            fn lanes_mut(&mut self) -> &mut [f32] {
+                self.as_mut_array()
+            }
+            #[inline(always)]
+            fn simd_eq(self, o: Self) -> Self {
+                $f::simd_eq(self, o)
+            }
+            #[inline(always)]
+            fn simd_lt(self, o: Self) -> Self {
+                $f::simd_lt(self, o)
+            }
+            #[inline(always)]
+            fn simd_le(self, o: Self) -> Self {
+                $f::simd_le(self, o)
+            }
+            #[inline(always)]
+            fn simd_gt(self, o: Self) -> Self {
+                $f::simd_gt(self, o)
+            }
+            #[inline(always)]
+            fn simd_ge(self, o: Self) -> Self {
+                $f::simd_ge(self, o)
+            }
+            #[inline(always)]
+            fn select(self, a: Self, b: Self) -> Self {
+                $f::select(self, a, b)
+            }
+            #[inline(always)]
+            fn to_bitmask(self) -> u32 {
+                $f::to_bitmask(self) as u32
+            }
+            #[inline(always)]
+            fn is_finite(self) -> Self {
+                $f::is_finite(self)
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                $f::abs(self)
+            }
+            #[inline(always)]
+            fn fast_min(self, o: Self) -> Self {
+                $f::fast_min(self, o)
+            }
+            #[inline(always)]
+            fn fast_max(self, o: Self) -> Self {
+                $f::fast_max(self, o)
+            }
+            #[inline(always)]
+            fn lane_mask(bits: u32) -> Self {
+                let bit = $u::new(std::array::from_fn(|l| 1u32 << l));
+                $f::from_bits(($u::splat(bits) & bit).simd_eq(bit))
+            }
+            #[inline(always)]
+            fn hmin(self) -> f32 {
+                hmin_of(self)
+            }
+            #[inline(always)]
+            fn hmax(self) -> f32 {
+                hmax_of(self)
+            }
+            #[inline(always)]
+            fn to_bits(self) -> $u {
+                $f::to_bits(self)
+            }
+            #[inline(always)]
+            fn u_splat(x: u32) -> $u {
+                $u::splat(x)
+            }
+            #[inline(always)]
+            fn u_lt(a: $u, b: $u) -> Self {
+                $f::from_bits(a.simd_lt(b))
+            }
+            #[inline(always)]
+            fn u_select(mask: Self, a: $u, b: $u) -> $u {
+                mask.to_bits().select(a, b)
+            }
+            #[inline(always)]
+            fn u_lanes(u: &$u) -> &[u32] {
+                u.as_array()
+            }
+            #[inline(always)]
+            fn u_lanes_mut(u: &mut $u) -> &mut [u32] {
+                u.as_mut_array()
+            }
+        }
+    };
+}
+packet_lanes!(f32x8, u32x8, 8);
+packet_lanes!(f32x16, u32x16, 16);
+
+/// The horizontal minimum of a packet vector.
+trait Horizontal {
+    fn h(self, min: bool) -> f32;
+}
+
+impl Horizontal for f32x8 {
+    #[inline(always)]
+    fn h(self, min: bool) -> f32 {
+        if min { hmin(self) } else { hmax(self) }
+    }
+}
+
+impl Horizontal for f32x16 {
+    #[inline(always)]
+    fn h(self, min: bool) -> f32 {
+        #[cfg(target_feature = "avx512f")]
+        {
+            use std::arch::x86_64::*;
+            let x: __m512 = self.into();
+            // SAFETY: the `avx512f` target feature is enabled for this build.
+            unsafe {
+                if min {
+                    _mm512_reduce_min_ps(x)
+                } else {
+                    _mm512_reduce_max_ps(x)
+                }
+            }
+        }
+        #[cfg(not(target_feature = "avx512f"))]
+        {
+            let a = self.to_array();
+            let (lo, hi): (f32x8, f32x8) = (
+                f32x8::new(std::array::from_fn(|l| a[l])),
+                f32x8::new(std::array::from_fn(|l| a[l + 8])),
+            );
+            if min {
+                hmin(lo.fast_min(hi))
+            } else {
+                hmax(lo.fast_max(hi))
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn hmin_of<V: Horizontal>(v: V) -> f32 {
+    v.h(true)
+}
+
+#[inline(always)]
+fn hmax_of<V: Horizontal>(v: V) -> f32 {
+    v.h(false)
+}
+
 /// An all-ones / all-zeros lane mask from a bitmask.
 #[inline]
 pub fn lane_mask(bits: u32) -> f32x8 {
-    let bit = u32x8::new([1, 2, 4, 8, 16, 32, 64, 128]);
-    let m = (u32x8::splat(bits) & bit).simd_eq(bit);
-    f32x8::from_bits(m)
+    <f32x8 as PacketLanes>::lane_mask(bits)
 }
 
 /// The smallest lane (no NaN in the input: callers select `inf` into the
@@ -66,32 +305,38 @@ pub fn hmax(v: f32x8) -> f32 {
     }
 }
 
-/// Eight rays and their traversal setup.
+/// Eight rays and their traversal setup (the default packet).
+pub type Packet8 = Packet<f32x8>;
+
+/// Sixteen rays and their traversal setup (the 16-wide option).
+pub type Packet16 = Packet<f32x16>;
+
+/// `V::LANES` rays (8 or 16) and their traversal setup.
 #[derive(Clone, Debug)]
-pub struct Packet8 {
+pub struct Packet<V: PacketLanes> {
     /// Origins: x, y, z, one lane per ray.
-    pub org: [f32x8; 3],
+    pub org: [V; 3],
     /// Directions: x, y, z, one lane per ray.
-    pub dir: [f32x8; 3],
+    pub dir: [V; 3],
     /// Inverse directions `1 / dir`, `±inf` for `±0`, as in [`TravRay`].
-    pub inv: [f32x8; 3],
+    pub inv: [V; 3],
     /// The start of each lane's interval.
-    pub tmin: f32x8,
+    pub tmin: V,
     /// The end of each lane's interval (the invalid padding lanes hold `-1`).
-    pub tmax: f32x8,
+    pub tmax: V,
     /// Lanes that hold a valid ray ([`Ray::is_valid`]); the others are never
     /// touched.
     pub valid: u32,
     /// Per axis, the lanes whose inverse direction is negative (sign bit set).
     pub neg: [u32; 3],
     /// Watertight test: per lane, the origin permuted to (kx, ky, kz) ...
-    pub org_k: [f32x8; 3],
+    pub org_k: [V; 3],
     /// ... the shear (Sx, Sy, Sz) ...
-    pub shear: [f32x8; 3],
+    pub shear: [V; 3],
     /// ... and, for each of kx, ky, kz, the lanes where it is axis 0 ...
-    pub k_is0: [f32x8; 3],
+    pub k_is0: [V; 3],
     /// ... the lanes where it is axis 1 (where neither mask is set, axis 2).
-    pub k_is1: [f32x8; 3],
+    pub k_is1: [V; 3],
     /// `[kx, ky, kz]` when every valid lane has the same (a coherent packet:
     /// the watertight test then permutes the triangle's corners once, as
     /// scalars, instead of per lane by blends).
@@ -99,37 +344,24 @@ pub struct Packet8 {
 }
 
 /// The rows of a packet: ox, oy, oz, dx, dy, dz, tmin, tmax.
-type Rows = [f32x8; 8];
+type Rows<V> = [V; 8];
 
 /// A ray set in structure-of-arrays form, the layout the packet kernels
 /// read: the eight columns (ox, oy, oz, dx, dy, dz, tmin, tmax) as vectors
-/// of 8 lanes, 32-byte aligned, the last packet padded with lanes that are
-/// never valid. Made once from a ray set (untimed in a benchmark, as
+/// of `V::LANES` lanes (8 by default, or 16), aligned, the last packet
+/// padded with lanes that are never valid. Made once from a ray set (untimed in a benchmark, as
 /// Embree's rays are converted into its `RTCRayHit8/16` before its timed
 /// region); a packet is then eight aligned loads, not a transpose.
 #[derive(Clone, Debug, Default)]
-pub struct SoaRays {
+pub struct SoaRays<V: PacketLanes = f32x8> {
     len: usize,
-    cols: Vec<Rows>,
+    cols: Vec<Rows<V>>,
 }
 
-impl SoaRays {
+impl<V: PacketLanes> SoaRays<V> {
     /// The rays of `rays` in SoA form.
     pub fn new(rays: &[Ray]) -> Self {
-        let cols = rays
-            .chunks(LANES)
-            .map(|c| {
-                let row = |i: usize| -> f32x8 {
-                    match c.get(i) {
-                        Some(r) => f32x8::new([
-                            r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
-                        ]),
-                        None => f32x8::new(PAD),
-                    }
-                };
-                f32x8::transpose(std::array::from_fn(row))
-            })
-            .collect();
+        let cols = rays.chunks(V::LANES).map(rows_of).collect();
         SoaRays {
             len: rays.len(),
             cols,
@@ -146,17 +378,31 @@ impl SoaRays {
         self.len == 0
     }
 
-    /// The number of packets (`len / 8`, rounded up).
+    /// The number of packets (`len / V::LANES`, rounded up).
     pub fn packets(&self) -> usize {
         self.cols.len()
     }
 
-    /// Packet `k`: rays `8k .. 8k + 8` with their setup (the same packet
-    /// as [`Packet8::new`] of those rays, bit for bit).
+    /// Packet `k`: rays `k V::LANES ..` with their setup (the same packet
+    /// as [`Packet::new`] of those rays, bit for bit).
     #[inline]
-    pub fn packet(&self, k: usize) -> Packet8 {
-        Packet8::from_rows(self.cols[k])
+    pub fn packet(&self, k: usize) -> Packet<V> {
+        Packet::from_rows(self.cols[k])
     }
+}
+
+/// Up to `V::LANES` rays as the eight SoA rows of a packet (padded).
+#[inline]
+fn rows_of<V: PacketLanes>(rays: &[Ray]) -> Rows<V> {
+    let col = |k: usize| {
+        V::from_fn(|l| match rays.get(l) {
+            Some(r) => [
+                r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax,
+            ][k],
+            None => PAD[k],
+        })
+    };
+    std::array::from_fn(col)
 }
 
 /// A lane that is never valid (empty interval).
@@ -176,34 +422,39 @@ impl Packet8 {
                 None => f32x8::new(PAD),
             }
         };
-        let aos: Rows = std::array::from_fn(row);
+        let aos: Rows<f32x8> = std::array::from_fn(row);
         Self::from_rows(f32x8::transpose(aos))
     }
+}
 
-    /// Pack lanes `start .. start + n` (n <= 8) of SoA arrays
+impl Packet16 {
+    /// Pack up to 16 rays; lanes past `rays.len()` are invalid.
+    #[inline]
+    pub fn new(rays: &[Ray]) -> Self {
+        assert!(rays.len() <= 16, "a packet holds at most 16 rays");
+        Self::from_rows(rows_of(rays))
+    }
+}
+
+impl<V: PacketLanes> Packet<V> {
+    /// Pack lanes `start .. start + n` (n <= `V::LANES`) of SoA arrays
     /// `[ox, oy, oz, dx, dy, dz, tmin, tmax]`.
     #[inline]
     pub fn from_soa(cols: [&[f32]; 8], start: usize, n: usize) -> Self {
-        assert!(n <= LANES, "a packet holds at most 8 rays");
-        let rows: Rows = std::array::from_fn(|k| {
-            if n == LANES {
-                f32x8::from(&cols[k][start..start + LANES])
-            } else {
-                f32x8::new(std::array::from_fn(|l| {
-                    if l < n { cols[k][start + l] } else { PAD[k] }
-                }))
-            }
+        assert!(n <= V::LANES, "too many rays for a packet");
+        let rows: Rows<V> = std::array::from_fn(|k| {
+            V::from_fn(|l| if l < n { cols[k][start + l] } else { PAD[k] })
         });
         Self::from_rows(rows)
     }
 
-    /// The setup, computed 8 lanes at a time with the same IEEE operations
-    /// as [`TravRay::new`] per lane.
+    /// The setup, computed `V::LANES` lanes at a time with the same IEEE
+    /// operations as [`TravRay::new`] per lane.
     #[inline]
-    fn from_rows(rows: Rows) -> Self {
+    fn from_rows(rows: Rows<V>) -> Self {
         let [ox, oy, oz, dx, dy, dz, tmin, tmax] = rows;
-        let zero = f32x8::ZERO;
-        let one = f32x8::ONE;
+        let zero = V::ZERO;
+        let one = V::ONE;
         let inv = [one / dx, one / dy, one / dz];
         let dir_zero = dx.simd_eq(zero) & dy.simd_eq(zero) & dz.simd_eq(zero);
         let ok = ox.is_finite()
@@ -229,8 +480,7 @@ impl Packet8 {
         let ky1 = (m0 & neg) | (m2 & pos);
         let k_is0 = [kx0, ky0, m0];
         let k_is1 = [kx1, ky1, m1];
-        let perm =
-            |k: usize, x: f32x8, y: f32x8, z: f32x8| k_is0[k].select(x, k_is1[k].select(y, z));
+        let perm = |k: usize, x: V, y: V, z: V| k_is0[k].select(x, k_is1[k].select(y, z));
         let inv_kz = m0.select(inv[0], m1.select(inv[1], inv[2]));
         let shear = [
             perm(0, dx, dy, dz) * inv_kz,
@@ -257,7 +507,7 @@ impl Packet8 {
             (Some(x), Some(y), Some(z)) => Some([x, y, z]),
             _ => None,
         };
-        Packet8 {
+        Packet {
             org: [ox, oy, oz],
             dir: [dx, dy, dz],
             neg: [
@@ -280,7 +530,7 @@ impl Packet8 {
     /// Lane `l` as a ray.
     #[inline]
     pub fn ray(&self, l: usize) -> Ray {
-        let g = |v: &f32x8| v.as_array()[l];
+        let g = |v: &V| v.lanes()[l];
         Ray::new(
             glam::Vec3::new(g(&self.org[0]), g(&self.org[1]), g(&self.org[2])),
             glam::Vec3::new(g(&self.dir[0]), g(&self.dir[1]), g(&self.dir[2])),
@@ -295,9 +545,7 @@ impl Packet8 {
     /// bit-identical to a fresh setup of the lane's ray.
     #[inline]
     pub fn trav(&self, l: usize) -> TravRay {
-        let g = |v: &[f32x8; 3]| {
-            glam::Vec3::new(v[0].as_array()[l], v[1].as_array()[l], v[2].as_array()[l])
-        };
+        let g = |v: &[V; 3]| glam::Vec3::new(v[0].lanes()[l], v[1].lanes()[l], v[2].lanes()[l]);
         let (org, inv_dir) = (g(&self.org), g(&self.inv));
         TravRay {
             org,
@@ -305,8 +553,8 @@ impl Packet8 {
             inv_dir,
             org_inv: org * inv_dir,
             octant: [0, 1, 2].map(|a| (self.neg[a] >> l & 1) as usize),
-            tmin: self.tmin.as_array()[l],
-            tmax: self.tmax.as_array()[l],
+            tmin: self.tmin.lanes()[l],
+            tmax: self.tmax.lanes()[l],
         }
     }
 
@@ -314,7 +562,7 @@ impl Packet8 {
     /// `(Sx, Sy, Sz)`, as the single-ray setup computes them.
     #[inline]
     pub fn shear_lane(&self, l: usize) -> ([usize; 3], glam::Vec3) {
-        let bit = |m: &f32x8| m.as_array()[l].to_bits() != 0;
+        let bit = |m: &V| m.lanes()[l].to_bits() != 0;
         let k = [0, 1, 2].map(|j| {
             if bit(&self.k_is0[j]) {
                 0
@@ -324,7 +572,7 @@ impl Packet8 {
                 2
             }
         });
-        let s = self.shear.map(|v| v.as_array()[l]);
+        let s = self.shear.map(|v| v.lanes()[l]);
         (k, glam::Vec3::from_array(s))
     }
 
@@ -357,7 +605,7 @@ impl Packet8 {
 
     /// Component `k` (one of kx, ky, kz) of a broadcast point, per lane.
     #[inline(always)]
-    pub fn permute(&self, k: usize, x: f32x8, y: f32x8, z: f32x8) -> f32x8 {
+    pub fn permute(&self, k: usize, x: V, y: V, z: V) -> V {
         self.k_is0[k].select(x, self.k_is1[k].select(y, z))
     }
 }

@@ -3,7 +3,7 @@
 //! width `N` picks its vector type through [`Width`].
 
 use std::ops::{Mul, Sub};
-use wide::{f32x4, f32x8};
+use wide::{f32x4, f32x8, f32x16};
 
 /// The operations the node tests need, on a vector of `f32` lanes.
 pub trait Lanes: Real {
@@ -170,6 +170,7 @@ macro_rules! real_vector {
 }
 real_vector!(f32x4);
 real_vector!(f32x8);
+real_vector!(f32x16);
 
 /// `a · b` of two 3-vectors, as `a.x b.x` then two fused multiply-adds (the
 /// same order for every [`Real`]).

@@ -155,7 +155,7 @@ pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKin
 }
 
 /// strahl's query modes.
-pub const STRAHL_MODES: &[&str] = &["single", "packet", "stream"];
+pub const STRAHL_MODES: &[&str] = &["single", "packet", "packet16", "stream"];
 
 /// One way of tracing a set, timed against the others in the same run.
 pub struct Contender<'a> {
@@ -205,9 +205,9 @@ pub enum Prepared<'s> {
         mode: Mode,
         /// The rays.
         set: &'s RaySet,
-        /// The packet mode's rays in SoA form (made untimed, as Embree's
+        /// The packet modes' rays in SoA form (made untimed, as Embree's
         /// rays are converted into its packets untimed).
-        soa: Option<crate::math::packet::SoaRays>,
+        soa: Soa,
         /// The answers of the last pass.
         answer: Answer,
     },
@@ -221,6 +221,17 @@ pub enum Prepared<'s> {
         /// The set's kind and size, for the answer buffer.
         empty: Answer,
     },
+}
+
+/// A packet mode's rays in SoA form, at its width.
+pub enum Soa {
+    /// Not a packet mode (or SoA off: the packets are made in the timed
+    /// region).
+    None,
+    /// 8-lane packets.
+    Lanes8(crate::math::packet::SoaRays<wide::f32x8>),
+    /// 16-lane packets.
+    Lanes16(crate::math::packet::SoaRays<wide::f32x16>),
 }
 
 impl Prepared<'_> {
@@ -243,8 +254,9 @@ impl Prepared<'_> {
                 soa,
                 answer,
             } => match soa {
-                Some(soa) => engine.trace_packets_soa(soa, answer),
-                None => engine.trace_into(set, answer, *mode),
+                Soa::Lanes8(soa) => engine.trace_packets_soa(soa, answer),
+                Soa::Lanes16(soa) => engine.trace_packets_soa(soa, answer),
+                Soa::None => engine.trace_into(set, answer, *mode),
             },
             #[cfg(embree)]
             Prepared::Embree { scene, batch, .. } => batch.trace(scene),
@@ -301,8 +313,15 @@ impl<'a> Contender<'a> {
                 engine,
                 mode: *mode,
                 set,
-                soa: (*mode == Mode::Packet && engine.packet_soa)
-                    .then(|| crate::math::packet::SoaRays::new(&set.rays)),
+                soa: match mode {
+                    Mode::Packet if engine.packet_soa => {
+                        Soa::Lanes8(crate::math::packet::SoaRays::new(&set.rays))
+                    }
+                    Mode::Packet16 if engine.packet_soa => {
+                        Soa::Lanes16(crate::math::packet::SoaRays::new(&set.rays))
+                    }
+                    _ => Soa::None,
+                },
                 answer: Answer::empty_for(set),
             },
             #[cfg(embree)]

@@ -6,8 +6,9 @@ pub mod driver;
 pub mod stream;
 
 use crate::geometry::TriangleTest;
-use crate::math::packet::{LANES, Packet8};
+use crate::math::packet::{LANES, Packet, Packet8, Packet16, PacketLanes};
 use crate::math::{Hit, Ray};
+use wide::{f32x8, f32x16};
 
 /// The query interface of every accelerator. Monomorphised: the triangle test
 /// and the query kind are type and const parameters, so there is no `dyn` and
@@ -45,6 +46,24 @@ pub trait Intersector: Sync {
         }
     }
 
+    /// A packet of 16 rays, as [`Intersector::trace8`] for 8. The default
+    /// traces the lanes one by one; the wide BVHs have a 16-wide kernel
+    /// (the same generic body as their 8-wide one).
+    fn trace16<const ANY_HIT: bool>(&self, p: &Packet16, hits: &mut [Hit; 16]) {
+        let mut m = p.valid;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            hits[l] = self.trace1::<ANY_HIT>(&p.ray(l));
+        }
+    }
+
+    /// Whether the structure has a 16-wide packet kernel (otherwise
+    /// [`Intersector::trace16`] traces lane by lane).
+    fn has_packet16(&self) -> bool {
+        false
+    }
+
     /// Whether [`Intersector::trace_group`] traces a group as one large
     /// packet (the packet drivers then hand it groups; otherwise one packet
     /// at a time, which measured faster than going through the group call).
@@ -64,6 +83,44 @@ pub trait Intersector: Sync {
         for (p, h) in ps.iter().zip(hits.iter_mut()) {
             self.trace8::<ANY_HIT>(p, h);
         }
+    }
+}
+
+/// A packet width the drivers trace at (`f32x8`, `f32x16`): how a packet
+/// of that width is made from rays and handed to a structure, so that the
+/// packet drivers are written once for both widths.
+pub trait PacketWidth: PacketLanes {
+    /// Pack up to `LANES` rays (the rest of the lanes invalid).
+    fn pack(rays: &[Ray]) -> Packet<Self>;
+    /// Trace a packet: `hits` has `LANES` entries.
+    fn trace<A: Intersector + ?Sized, const ANY_HIT: bool>(
+        a: &A,
+        p: &Packet<Self>,
+        hits: &mut [Hit],
+    );
+}
+
+impl PacketWidth for f32x8 {
+    #[inline(always)]
+    fn pack(rays: &[Ray]) -> Packet8 {
+        Packet8::new(rays)
+    }
+    #[inline(always)]
+    fn trace<A: Intersector + ?Sized, const ANY_HIT: bool>(a: &A, p: &Packet8, hits: &mut [Hit]) {
+        let hits: &mut [Hit; LANES] = hits.try_into().expect("8 answers for 8 lanes");
+        a.trace8::<ANY_HIT>(p, hits);
+    }
+}
+
+impl PacketWidth for f32x16 {
+    #[inline(always)]
+    fn pack(rays: &[Ray]) -> Packet16 {
+        Packet16::new(rays)
+    }
+    #[inline(always)]
+    fn trace<A: Intersector + ?Sized, const ANY_HIT: bool>(a: &A, p: &Packet16, hits: &mut [Hit]) {
+        let hits: &mut [Hit; 16] = hits.try_into().expect("16 answers for 16 lanes");
+        a.trace16::<ANY_HIT>(p, hits);
     }
 }
 

@@ -55,7 +55,7 @@
 //! and radix) takes 12-17 ns a ray (CPU), most of it the first read of
 //! the rays from memory, which the trace pays anyway.
 
-use super::Intersector;
+use super::{Intersector, PacketWidth};
 use crate::math::packet::{LANES, Packet8, SoaRays};
 use crate::math::{Aabb, Hit, Ray};
 use bumpalo::Bump;
@@ -664,9 +664,9 @@ pub fn trace<A: Intersector, const ANY_HIT: bool, O: Send>(
         });
 }
 
-/// Answers of a ray set by packets of 8 consecutive rays, unsorted, in
-/// parallel (the `packet` mode).
-pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
+/// Answers of a ray set by packets of `V::LANES` (8 or 16) consecutive
+/// rays, unsorted, in parallel (the `packet` and `packet16` modes).
+pub fn trace_packets<A: Intersector, V: PacketWidth, const ANY_HIT: bool, O: Send>(
     accel: &A,
     rays: &[Ray],
     out: &mut [O],
@@ -674,15 +674,15 @@ pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
 ) {
     assert_eq!(rays.len(), out.len());
     const G: usize = super::GROUP * LANES;
-    let groups = accel.traces_groups();
+    let groups = V::LANES == LANES && accel.traces_groups();
     out.par_chunks_mut(super::driver::CHUNK)
         .zip(rays.par_chunks(super::driver::CHUNK))
         .for_each(|(o, r)| {
             if !groups {
-                for (oc, rc) in o.chunks_mut(LANES).zip(r.chunks(LANES)) {
-                    let p = Packet8::new(rc);
-                    let mut h = [Hit::MISS; LANES];
-                    accel.trace8::<ANY_HIT>(&p, &mut h);
+                for (oc, rc) in o.chunks_mut(V::LANES).zip(r.chunks(V::LANES)) {
+                    let p = V::pack(rc);
+                    let mut h = [Hit::MISS; 16];
+                    V::trace::<A, ANY_HIT>(accel, &p, &mut h[..V::LANES]);
                     for (x, y) in oc.iter_mut().zip(&h) {
                         *x = conv(y);
                     }
@@ -705,33 +705,49 @@ pub fn trace_packets<A: Intersector, const ANY_HIT: bool, O: Send>(
         });
 }
 
-/// [`trace_packets`] over a ray set already in SoA form ([`SoaRays`]): the
-/// packets are loads, not transposes. The same answers as
-/// [`trace_packets`] of the same rays, bit for bit.
-pub fn trace_packets_soa<A: Intersector, const ANY_HIT: bool, O: Send>(
+/// [`trace_packets`] over a ray set already in SoA form ([`SoaRays`] of
+/// the packet width `V`): the packets are loads, not transposes. The same
+/// answers as [`trace_packets`] of the same rays, bit for bit.
+pub fn trace_packets_soa<A: Intersector, V: PacketWidth, const ANY_HIT: bool, O: Send>(
+    accel: &A,
+    rays: &SoaRays<V>,
+    out: &mut [O],
+    conv: impl Fn(&Hit) -> O + Sync,
+) {
+    assert_eq!(rays.len(), out.len());
+    let per_task = super::driver::CHUNK / V::LANES;
+    if accel.traces_groups() {
+        if let Some(rays) = (rays as &dyn std::any::Any).downcast_ref::<SoaRays<f32x8>>() {
+            return trace_groups_soa::<A, ANY_HIT, O>(accel, rays, out, conv);
+        }
+    }
+    out.par_chunks_mut(super::driver::CHUNK)
+        .enumerate()
+        .for_each(|(task, o)| {
+            for (j, oc) in o.chunks_mut(V::LANES).enumerate() {
+                let p = rays.packet(task * per_task + j);
+                let mut h = [Hit::MISS; 16];
+                V::trace::<A, ANY_HIT>(accel, &p, &mut h[..V::LANES]);
+                for (x, y) in oc.iter_mut().zip(&h) {
+                    *x = conv(y);
+                }
+            }
+        });
+}
+
+/// [`trace_packets_soa`] for a structure that traces groups of packets as
+/// one ([`Intersector::traces_groups`]).
+fn trace_groups_soa<A: Intersector, const ANY_HIT: bool, O: Send>(
     accel: &A,
     rays: &SoaRays,
     out: &mut [O],
     conv: impl Fn(&Hit) -> O + Sync,
 ) {
-    assert_eq!(rays.len(), out.len());
     const G: usize = super::GROUP * LANES;
     let per_task = super::driver::CHUNK / LANES;
-    let groups = accel.traces_groups();
     out.par_chunks_mut(super::driver::CHUNK)
         .enumerate()
         .for_each(|(task, o)| {
-            if !groups {
-                for (j, oc) in o.chunks_mut(LANES).enumerate() {
-                    let p = rays.packet(task * per_task + j);
-                    let mut h = [Hit::MISS; LANES];
-                    accel.trace8::<ANY_HIT>(&p, &mut h);
-                    for (x, y) in oc.iter_mut().zip(&h) {
-                        *x = conv(y);
-                    }
-                }
-                return;
-            }
             for (j, og) in o.chunks_mut(G).enumerate() {
                 let k0 = task * per_task + j * super::GROUP;
                 let ps: [Packet8; super::GROUP] = std::array::from_fn(|g| {

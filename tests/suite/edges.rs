@@ -50,12 +50,11 @@ use strahl::geometry::procedural;
 use strahl::geometry::sphere::{Sphere, pack8};
 use strahl::geometry::triangle::BlockHits;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
-use strahl::math::packet::Packet8;
+use strahl::math::packet::{Packet, Packet8, PacketLanes};
 use strahl::math::rng::SplitMix64;
 use strahl::math::{Aabb, Hit, Ray, TravRay};
 use strahl::trace::Intersector;
 use strahl::trace::brute::Brute;
-use wide::f32x8;
 
 const EPS: f64 = f32::EPSILON as f64;
 
@@ -1111,7 +1110,7 @@ impl<T: TriangleTest> TriangleTest for Counted<T> {
     fn setup(ray: &Ray) -> T::Ray1 {
         T::setup(ray)
     }
-    fn setup_lane(p: &Packet8, l: usize) -> T::Ray1 {
+    fn setup_lane<V: PacketLanes>(p: &Packet<V>, l: usize) -> T::Ray1 {
         T::setup_lane(p, l)
     }
     fn intersect(r: &T::Ray1, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)> {
@@ -1135,15 +1134,15 @@ impl<T: TriangleTest> TriangleTest for Counted<T> {
         count(4);
         T::intersect_block::<EARLY_EXIT>(r, b, tmax)
     }
-    fn intersect8(
-        p: &Packet8,
+    fn intersect_p<V: PacketLanes>(
+        p: &Packet<V>,
         b: &Self::Block,
         i: usize,
-        tmax: f32x8,
+        tmax: V,
         active: u32,
-    ) -> (u32, f32x8, f32x8, f32x8) {
+    ) -> (u32, V, V, V) {
         count(active.count_ones());
-        T::intersect8(p, b, i, tmax, active)
+        T::intersect_p(p, b, i, tmax, active)
     }
 }
 

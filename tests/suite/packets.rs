@@ -12,7 +12,7 @@ use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::accel::{BuildOptions, Bvh4, Bvh8};
 use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
-use strahl::math::packet::{Packet8, SoaRays};
+use strahl::math::packet::{Packet8, Packet16, SoaRays};
 use strahl::math::simd::{W, Width};
 use strahl::math::{Hit, Ray};
 use strahl::measure::bench::make_sets;
@@ -72,6 +72,34 @@ where
             }
         }
     }
+    // 16-wide packets (the same generic kernel at 16 lanes): every variant,
+    // the fallback thresholds, partial packets of many sizes
+    for (kp, single_below) in KernelP::ALL
+        .iter()
+        .flat_map(|&kp| [0, 3, 16].map(|s| (kp, s)))
+    {
+        bvh.kernelp = kp;
+        for width in [1, 2, 7, 8, 9, 13, 15, 16] {
+            for (k, chunk) in rays.chunks(width).enumerate() {
+                let p = Packet16::new(chunk);
+                let mut h = [SENTINEL; 16];
+                bvh.trace16::<false>(&p, &mut h, single_below);
+                let mut o = [SENTINEL; 16];
+                bvh.trace16::<true>(&p, &mut o, single_below);
+                check_lanes(
+                    &format!(
+                        "{label} {} packet16={} width {width} below {single_below}",
+                        T::NAME,
+                        kp.name()
+                    ),
+                    chunk,
+                    k * width,
+                    (&h, &o),
+                    (&single, &occl),
+                );
+            }
+        }
+    }
     // large packets (the `group` variant): groups of 4 packets, the last
     // ones partial or empty, of one octant or mixed
     bvh.kernelp = KernelP::Group;
@@ -103,7 +131,7 @@ where
     }
     bvh.kernelp = KernelP::Best;
     // the SoA form gives the same packets and answers
-    let soa = SoaRays::new(rays);
+    let soa: SoaRays = SoaRays::new(rays);
     for (k, chunk) in rays.chunks(8).enumerate() {
         assert_eq!(
             format!("{:?}", soa.packet(k)),
@@ -112,14 +140,32 @@ where
         );
     }
     let mut h = vec![SENTINEL; rays.len()];
-    stream::trace_packets_soa::<_, false, _>(&bvh, &soa, &mut h, |h| *h);
+    stream::trace_packets_soa::<_, _, false, _>(&bvh, &soa, &mut h, |h| *h);
     assert!(
         h.iter().zip(&single).all(|(a, b)| same(a, b)),
         "{label}: SoA packet driver"
     );
     let mut o = vec![false; rays.len()];
-    stream::trace_packets_soa::<_, true, _>(&bvh, &soa, &mut o, |h| h.is_hit());
+    stream::trace_packets_soa::<_, _, true, _>(&bvh, &soa, &mut o, |h| h.is_hit());
     assert_eq!(o, occl, "{label}: SoA packet driver, occlusion");
+    // and at 16 lanes
+    let soa16 = SoaRays::<wide::f32x16>::new(rays);
+    for (k, chunk) in rays.chunks(16).enumerate() {
+        assert_eq!(
+            format!("{:?}", soa16.packet(k)),
+            format!("{:?}", Packet16::new(chunk)),
+            "{label}: SoA packet16 {k}"
+        );
+    }
+    let mut h = vec![SENTINEL; rays.len()];
+    stream::trace_packets_soa::<_, _, false, _>(&bvh, &soa16, &mut h, |h| *h);
+    assert!(
+        h.iter().zip(&single).all(|(a, b)| same(a, b)),
+        "{label}: SoA packet16 driver"
+    );
+    let mut o = vec![false; rays.len()];
+    stream::trace_packets_soa::<_, _, true, _>(&bvh, &soa16, &mut o, |h| h.is_hit());
+    assert_eq!(o, occl, "{label}: SoA packet16 driver, occlusion");
     // streams with each policy, at every length 1..=29 and the whole set
     let mut lens: Vec<usize> = (1..=29).collect();
     lens.push(rays.len());
@@ -146,13 +192,22 @@ where
             }
         }
     }
-    // the packet mode driver (consecutive packets)
+    // the packet mode drivers (consecutive packets of 8 and of 16)
     let mut h = vec![Hit::MISS; rays.len()];
-    stream::trace_packets::<_, false, _>(&bvh, rays, &mut h, |h| *h);
+    stream::trace_packets::<_, wide::f32x8, false, _>(&bvh, rays, &mut h, |h| *h);
     assert!(
         h.iter().zip(&single).all(|(a, b)| same(a, b)),
         "{label}: packet driver"
     );
+    let mut h = vec![Hit::MISS; rays.len()];
+    stream::trace_packets::<_, wide::f32x16, false, _>(&bvh, rays, &mut h, |h| *h);
+    assert!(
+        h.iter().zip(&single).all(|(a, b)| same(a, b)),
+        "{label}: packet16 driver"
+    );
+    let mut o = vec![false; rays.len()];
+    stream::trace_packets::<_, wide::f32x16, true, _>(&bvh, rays, &mut o, |h| h.is_hit());
+    assert_eq!(o, occl, "{label}: packet16 driver, occlusion");
 }
 
 fn check(label: &str, mesh: &TriangleMesh, n: usize) {
@@ -199,6 +254,22 @@ fn lane_setup_is_the_single_ray_setup() {
                 format!("{:?}", Watertight::setup_lane(&p, l)),
                 format!("{:?}", Watertight::setup(&chunk[l])),
                 "watertight lane {l} of {chunk:?}"
+            );
+        }
+    }
+    // and in 16-lane packets, the partial last one included
+    for chunk in rays.chunks(16) {
+        let p = Packet16::new(chunk);
+        for l in 0..chunk.len() {
+            assert_eq!(
+                format!("{:?}", Fast::setup_lane(&p, l)),
+                format!("{:?}", Fast::setup(&chunk[l])),
+                "fast lane {l} of a 16-lane packet"
+            );
+            assert_eq!(
+                format!("{:?}", Watertight::setup_lane(&p, l)),
+                format!("{:?}", Watertight::setup(&chunk[l])),
+                "watertight lane {l} of a 16-lane packet"
             );
         }
     }
@@ -264,8 +335,19 @@ fn bad_rays_in_packets_do_not_change_other_lanes() {
             })
             .collect();
         let mut h = vec![Hit::MISS; 8];
-        stream::trace_packets::<_, false, _>(&bvh, &rays, &mut h, |h| *h);
+        stream::trace_packets::<_, wide::f32x8, false, _>(&bvh, &rays, &mut h, |h| *h);
         for (r, h) in rays.iter().zip(&h) {
+            if r.is_valid() {
+                assert!(same(h, &want));
+            } else {
+                assert!(!h.is_hit());
+            }
+        }
+        // 16 lanes: the mix twice, the second half shifted
+        let rays16: Vec<Ray> = (0..16).map(|l| rays[(l + l / 8 * 3) % 8]).collect();
+        let mut h = vec![Hit::MISS; 16];
+        stream::trace_packets::<_, wide::f32x16, false, _>(&bvh, &rays16, &mut h, |h| *h);
+        for (r, h) in rays16.iter().zip(&h) {
             if r.is_valid() {
                 assert!(same(h, &want));
             } else {
@@ -285,7 +367,7 @@ fn engine_modes_agree_on_bunny_sets() {
         let sets = make_sets(&e, &spec.view, 160);
         for (name, set) in sets.iter() {
             let single = e.trace(set, Mode::Single);
-            for mode in [Mode::Packet, Mode::Stream] {
+            for mode in [Mode::Packet, Mode::Packet16, Mode::Stream] {
                 let other = e.trace(set, mode);
                 match (&single, &other) {
                     (strahl::io::rays::Answer::Hits(a), strahl::io::rays::Answer::Hits(b)) => {

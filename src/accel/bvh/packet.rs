@@ -97,14 +97,14 @@
 //!   8: 4.3, 4.5, 4.6).
 
 use super::{Bvh, NodeRef, STACK};
-use crate::geometry::LeafTest;
+use crate::geometry::{LeafTest, PacketLeaf};
 use crate::geometry::triangle::NO_PRIM;
 use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
-use crate::math::packet::{LANES, Packet8, hmax, hmin, lane_mask};
+use crate::math::packet::{LANES, Packet, Packet8, Packet16, PacketLanes, hmax, hmin, lane_mask};
 use crate::math::simd::{Lanes, W, Width};
 use std::mem::MaybeUninit;
-use wide::{f32x8, u32x8};
+use wide::f32x8;
 
 /// The default switch to single rays: fewer active lanes than this. Measured
 /// on the standard sets (see the README's packet table).
@@ -191,26 +191,37 @@ where
 }
 
 /// The closest (or, for any-hit, the first) hit of each lane as SoA state.
-struct Best8 {
+struct Best<V: PacketLanes> {
     /// The end of each lane's interval: its hit's `t` once it has one.
-    tmax: f32x8,
+    tmax: V,
     /// The hit's triangle, `NO_PRIM` for none.
-    prim: u32x8,
-    u: f32x8,
-    v: f32x8,
+    prim: V::U,
+    u: V,
+    v: V,
 }
 
-impl Best8 {
+impl<V: PacketLanes> Best<V> {
+    /// No hit yet: each lane's interval ends at `tmax`.
+    #[inline(always)]
+    fn new(tmax: V) -> Self {
+        Best {
+            tmax,
+            prim: V::u_splat(NO_PRIM),
+            u: V::ZERO,
+            v: V::ZERO,
+        }
+    }
+
     /// Copy lane `l` into `h` (a lane without a hit is left as it is).
     #[inline]
     fn store(&self, l: usize, h: &mut Hit) {
-        let prim = self.prim.as_array()[l];
+        let prim = V::u_lanes(&self.prim)[l];
         if prim != NO_PRIM {
             *h = Hit {
-                t: self.tmax.as_array()[l],
+                t: self.tmax.lanes()[l],
                 prim,
-                u: self.u.as_array()[l],
-                v: self.v.as_array()[l],
+                u: self.u.lanes()[l],
+                v: self.v.lanes()[l],
             };
         }
     }
@@ -219,10 +230,10 @@ impl Best8 {
     #[inline]
     fn load(&mut self, l: usize, h: &Hit) {
         if h.is_hit() {
-            self.tmax.as_mut_array()[l] = h.t;
-            self.prim.as_mut_array()[l] = h.prim;
-            self.u.as_mut_array()[l] = h.u;
-            self.v.as_mut_array()[l] = h.v;
+            self.tmax.lanes_mut()[l] = h.t;
+            V::u_lanes_mut(&mut self.prim)[l] = h.prim;
+            self.u.lanes_mut()[l] = h.u;
+            self.v.lanes_mut()[l] = h.v;
         }
     }
 }
@@ -231,14 +242,42 @@ impl<T: LeafTest, const N: usize> Bvh<T, N>
 where
     W<N>: Width,
 {
-    /// Trace a packet: `hits[l]` receives lane `l`'s answer for every valid
-    /// lane; other lanes of `hits` are left as they are.
+    /// Trace a packet of 8: `hits[l]` receives lane `l`'s answer for every
+    /// valid lane; other lanes of `hits` are left as they are.
     pub fn trace8<const ANY_HIT: bool>(
         &self,
         p: &Packet8,
         hits: &mut [Hit; LANES],
         single_below: u32,
     ) {
+        self.trace_p::<f32x8, ANY_HIT>(p, hits, single_below)
+    }
+
+    /// Trace a packet of 16 (the 16-wide option; every triangle test has
+    /// it): as [`Bvh::trace8`], 16 lanes at a time.
+    pub fn trace16<const ANY_HIT: bool>(
+        &self,
+        p: &Packet16,
+        hits: &mut [Hit; 16],
+        single_below: u32,
+    ) where
+        T: PacketLeaf<wide::f32x16>,
+    {
+        self.trace_p::<wide::f32x16, ANY_HIT>(p, hits, single_below)
+    }
+
+    /// A packet of either width (`V`: 8 or 16 lanes), the one body of
+    /// [`Bvh::trace8`] and [`Bvh::trace16`]: `hits[l]` (`V::LANES` of
+    /// them) receives lane `l`'s answer for every valid lane.
+    pub fn trace_p<V: PacketLanes, const ANY_HIT: bool>(
+        &self,
+        p: &Packet<V>,
+        hits: &mut [Hit],
+        single_below: u32,
+    ) where
+        T: PacketLeaf<V>,
+    {
+        assert_eq!(hits.len(), V::LANES);
         if self.root.is_empty() {
             return;
         }
@@ -248,30 +287,36 @@ where
             }
         }
         match self.kernelp {
-            KernelP::Best | KernelP::Group => self.trace8_k::<ANY_HIT, BEST>(p, hits, single_below),
-            KernelP::SubtreeMask => self.trace8_k::<ANY_HIT, SUBTREE_MASK>(p, hits, single_below),
+            KernelP::Best | KernelP::Group => {
+                self.trace_pk::<V, ANY_HIT, BEST>(p, hits, single_below)
+            }
+            KernelP::SubtreeMask => {
+                self.trace_pk::<V, ANY_HIT, SUBTREE_MASK>(p, hits, single_below)
+            }
             KernelP::BlendPermute => {
                 let mut q = p.clone();
                 q.k_uniform = None;
-                self.trace8_k::<ANY_HIT, BEST>(&q, hits, single_below)
+                self.trace_pk::<V, ANY_HIT, BEST>(&q, hits, single_below)
             }
         }
     }
 
     #[inline(always)]
-    fn trace8_k<const ANY_HIT: bool, const K: u8>(
+    fn trace_pk<V: PacketLanes, const ANY_HIT: bool, const K: u8>(
         &self,
-        p: &Packet8,
-        hits: &mut [Hit; LANES],
+        p: &Packet<V>,
+        hits: &mut [Hit],
         single_below: u32,
-    ) {
+    ) where
+        T: PacketLeaf<V>,
+    {
         let Some((octant, lanes)) = p.octant_groups(p.valid).next() else {
             return;
         };
         if lanes == p.valid {
-            self.trace8_group::<ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
+            self.trace_lanes::<V, ANY_HIT, K, false>(p, octant, lanes, hits, single_below);
         } else {
-            self.trace8_group::<ANY_HIT, K, true>(p, 0, p.valid, hits, single_below);
+            self.trace_lanes::<V, ANY_HIT, K, true>(p, 0, p.valid, hits, single_below);
         }
     }
 
@@ -332,12 +377,7 @@ where
         let ninf = f32x8::splat(f32::NEG_INFINITY);
         let mut active: [u32; G] = std::array::from_fn(|g| ps[g].valid);
         let mut active_v: [f32x8; G] = std::array::from_fn(|g| lane_mask(active[g]));
-        let mut best: [Best8; G] = std::array::from_fn(|g| Best8 {
-            tmax: ps[g].tmax,
-            prim: u32x8::splat(NO_PRIM),
-            u: f32x8::ZERO,
-            v: f32x8::ZERO,
-        });
+        let mut best: [Best<f32x8>; G] = std::array::from_fn(|g| Best::new(ps[g].tmax));
         // -- the group's interval bounds, over every valid lane of every packet
         let fold = |f: &dyn Fn(&Packet8, f32x8) -> f32, init: f32, pick: fn(f32, f32) -> f32| {
             ps.iter()
@@ -361,7 +401,7 @@ where
         let i_hi = [0, 1, 2].map(|a| bound(a, false, false));
         let bounds = (o_lo, o_hi, i_lo, i_hi);
         let tmin_lo = fold(&|p, v| hmin(v.select(p.tmin, inf)), f32::INFINITY, f32::min);
-        let reach_from = |best: &[Best8; G], active_v: &[f32x8; G], first: usize| {
+        let reach_from = |best: &[Best<f32x8>; G], active_v: &[f32x8; G], first: usize| {
             (first..G).fold(f32::NEG_INFINITY, |m, g| {
                 m.max(hmax(active_v[g].select(best[g].tmax, ninf)))
             })
@@ -441,7 +481,7 @@ where
                         continue;
                     }
                     let mut done = 0;
-                    self.leaf8::<ANY_HIT>(
+                    self.leaf_p::<f32x8, ANY_HIT>(
                         &ps[g],
                         &self.blocks[first..first + cur.leaf_blocks()],
                         &mut best[g],
@@ -488,37 +528,40 @@ where
     /// (or any-hit: the first) kept in `best`; any-hit lanes that hit leave
     /// `active` and join `done`.
     #[inline(always)]
-    fn leaf8<const ANY_HIT: bool>(
+    fn leaf_p<V: PacketLanes, const ANY_HIT: bool>(
         &self,
-        p: &Packet8,
+        p: &Packet<V>,
         blocks: &[T::Block],
-        best: &mut Best8,
+        best: &mut Best<V>,
         active: &mut u32,
         done: &mut u32,
-    ) {
+    ) where
+        T: PacketLeaf<V>,
+    {
         for blk in blocks {
             let ids = T::block_ids(blk);
             for (i, &id) in ids.iter().enumerate() {
                 if id == NO_PRIM {
                     break;
                 }
-                let (m, t, u, v) = T::intersect8(p, blk, i, best.tmax, *active);
+                let (m, t, u, v) =
+                    <T as PacketLeaf<V>>::intersect_p(p, blk, i, best.tmax, *active);
                 if m == 0 {
                     continue;
                 }
-                let idv = u32x8::splat(id);
+                let idv = V::u_splat(id);
                 let upd = if ANY_HIT {
-                    lane_mask(m)
+                    V::lane_mask(m)
                 } else {
                     // Hit::closer: a smaller t, or the same t and a lower
                     // triangle (a lane without a hit holds NO_PRIM)
-                    let tie = t.simd_eq(best.tmax) & f32x8::from_bits(idv.simd_lt(best.prim));
-                    lane_mask(m) & (t.simd_lt(best.tmax) | tie)
+                    let tie = t.simd_eq(best.tmax) & V::u_lt(idv, best.prim);
+                    V::lane_mask(m) & (t.simd_lt(best.tmax) | tie)
                 };
                 best.tmax = upd.select(t, best.tmax);
                 best.u = upd.select(u, best.u);
                 best.v = upd.select(v, best.v);
-                best.prim = upd.to_bits().select(idv, best.prim);
+                best.prim = V::u_select(upd, idv, best.prim);
                 if ANY_HIT {
                     *done |= m;
                     *active &= !m;
@@ -536,19 +579,22 @@ where
     /// watertight packets 13% on the bunny's primary set).
     #[cold]
     #[inline(never)]
-    fn fallback<const ANY_HIT: bool>(
+    fn fallback<V: PacketLanes, const ANY_HIT: bool>(
         &self,
         cur: NodeRef,
-        p: &Packet8,
+        p: &Packet<V>,
         mut active: u32,
-        best: &mut Best8,
-        hits: &mut [Hit; LANES],
-    ) -> u32 {
+        best: &mut Best<V>,
+        hits: &mut [Hit],
+    ) -> u32
+    where
+        T: PacketLeaf<V>,
+    {
         let mut m = active;
         while m != 0 {
             let l = m.trailing_zeros() as usize;
             m &= m - 1;
-            let r = T::setup_lane(p, l);
+            let r = <T as PacketLeaf<V>>::setup_lane_p(p, l);
             best.store(l, &mut hits[l]);
             self.traverse1::<ANY_HIT>(cur, &r, &mut hits[l]);
             if hits[l].is_hit() {
@@ -567,39 +613,36 @@ where
     /// variants' register allocation and layout interfered: up to 13% on
     /// the watertight packets, by which variant the compiler favoured).
     #[inline(never)]
-    fn trace8_group<const ANY_HIT: bool, const K: u8, const MIXED: bool>(
+    fn trace_lanes<V: PacketLanes, const ANY_HIT: bool, const K: u8, const MIXED: bool>(
         &self,
-        p: &Packet8,
+        p: &Packet<V>,
         octant: u8,
         lanes: u32,
-        hits: &mut [Hit; LANES],
+        hits: &mut [Hit],
         single_below: u32,
-    ) {
+    ) where
+        T: PacketLeaf<V>,
+    {
         let oct = [0, 1, 2].map(|a| ((octant >> a) & 1) as usize);
         let near = [0, 1, 2].map(|a| a + 3 * oct[a]);
         let far = [0, 1, 2].map(|a| a + 3 * (1 - oct[a]));
         // MIXED: per lane, whether the near plane of axis a is the max plane
-        let neg_v = [0, 1, 2].map(|a| lane_mask(p.neg[a]));
-        let ize = f32x8::splat(IZE_FAR);
+        let neg_v = [0, 1, 2].map(|a| V::lane_mask(p.neg[a]));
+        let ize = V::splat(IZE_FAR);
         // the lanes that may still hit something in the current subtree
         let mut active = lanes;
-        let mut active_v = lane_mask(active);
+        let mut active_v = V::lane_mask(active);
         // any-hit: the lanes that have their answer
         let mut done = 0u32;
-        let inf = f32x8::splat(f32::INFINITY);
-        let ninf = f32x8::splat(f32::NEG_INFINITY);
-        let mut best = Best8 {
-            tmax: p.tmax,
-            prim: u32x8::splat(NO_PRIM),
-            u: f32x8::ZERO,
-            v: f32x8::ZERO,
-        };
+        let inf = V::splat(f32::INFINITY);
+        let ninf = V::splat(f32::NEG_INFINITY);
+        let mut best = Best::new(p.tmax);
         // -- the packet's interval bounds (origin and inverse direction per
         // axis, over its lanes) for the whole-packet early-out below; off
         // when an inverse direction is infinite (a zero component) or the
         // octants are mixed. Bounds over all lanes hold for any subset.
-        let lo = |v: f32x8| hmin(active_v.select(v, inf));
-        let hi = |v: f32x8| hmax(active_v.select(v, ninf));
+        let lo = |v: V| active_v.select(v, inf).hmin();
+        let hi = |v: V| active_v.select(v, ninf).hmax();
         let o_lo = [0, 1, 2].map(|a| lo(p.org[a]));
         let o_hi = [0, 1, 2].map(|a| hi(p.org[a]));
         let i_lo = [0, 1, 2].map(|a| lo(p.inv[a]));
@@ -618,7 +661,7 @@ where
             while cur.is_inner() {
                 if active.count_ones() < single_below {
                     // -- few lanes left: the rest of this subtree one ray at a time
-                    let left = self.fallback::<ANY_HIT>(cur, p, active, &mut best, hits);
+                    let left = self.fallback::<V, ANY_HIT>(cur, p, active, &mut best, hits);
                     done |= active & !left;
                     cur = NodeRef::EMPTY;
                     break;
@@ -645,14 +688,10 @@ where
                     let mut tf = best.tmax;
                     for a in 0..3 {
                         let (bn, bf) = if MIXED {
-                            let (lo, hi) =
-                                (f32x8::splat(node.b[a][c]), f32x8::splat(node.b[a + 3][c]));
+                            let (lo, hi) = (V::splat(node.b[a][c]), V::splat(node.b[a + 3][c]));
                             (neg_v[a].select(hi, lo), neg_v[a].select(lo, hi))
                         } else {
-                            (
-                                f32x8::splat(node.b[near[a]][c]),
-                                f32x8::splat(node.b[far[a]][c]),
-                            )
+                            (V::splat(node.b[near[a]][c]), V::splat(node.b[far[a]][c]))
                         };
                         let n = (bn - p.org[a]) * p.inv[a];
                         let f = (bf - p.org[a]) * p.inv[a] * ize;
@@ -667,7 +706,7 @@ where
                         } else if interval {
                             key[c]
                         } else {
-                            hmin(hm.select(tn, inf))
+                            hm.select(tn, inf).hmin()
                         };
                         // the child's lanes: those that hit its box
                         let subtree = K == SUBTREE_MASK || MIXED;
@@ -692,16 +731,16 @@ where
                 cur = kids[0].0;
                 if active != kids[0].2 {
                     active = kids[0].2;
-                    active_v = lane_mask(active);
+                    active_v = V::lane_mask(active);
                 }
             }
             // -- leaf: each triangle against the subtree's lanes
             if cur.is_leaf() {
                 let first = cur.first_block();
                 let blocks = &self.blocks[first..first + cur.leaf_blocks()];
-                self.leaf8::<ANY_HIT>(p, blocks, &mut best, &mut active, &mut done);
+                self.leaf_p::<V, ANY_HIT>(p, blocks, &mut best, &mut active, &mut done);
                 if ANY_HIT {
-                    active_v = lane_mask(active);
+                    active_v = V::lane_mask(active);
                 }
             }
             if ANY_HIT && done == lanes {
@@ -718,9 +757,9 @@ where
                 if mask == 0 {
                     continue;
                 }
-                let mask_v = lane_mask(mask);
+                let mask_v = V::lane_mask(mask);
                 if !ANY_HIT {
-                    reach = hmax(mask_v.select(best.tmax, ninf));
+                    reach = mask_v.select(best.tmax, ninf).hmax();
                     if d > reach {
                         continue;
                     }

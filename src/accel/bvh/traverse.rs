@@ -284,6 +284,15 @@ where
         self.trace8::<ANY_HIT>(p, hits, self.single_below);
     }
 
+    #[inline]
+    fn trace16<const ANY_HIT: bool>(&self, p: &crate::math::packet::Packet16, hits: &mut [Hit; 16]) {
+        self.trace16::<ANY_HIT>(p, hits, self.single_below);
+    }
+
+    fn has_packet16(&self) -> bool {
+        true
+    }
+
     fn traces_groups(&self) -> bool {
         self.kernelp == super::KernelP::Group
     }

@@ -176,7 +176,7 @@ impl<T: TriangleTest> Intersector for Bvh2Tracer<'_, T> {
             |first, count, active, tmax| {
                 for &id in &ids[first as usize..(first + count) as usize] {
                     let blk = T::make_block(&[(self.mesh.triangle(id as usize), id)]);
-                    let (mut m, t, u, v) = T::intersect8(p, &blk, 0, *tmax, *active);
+                    let (mut m, t, u, v) = T::intersect_p(p, &blk, 0, *tmax, *active);
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;
                         m &= m - 1;

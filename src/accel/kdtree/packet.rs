@@ -198,7 +198,7 @@ impl<T: TriangleTest> KdTree<T> {
                         continue;
                     }
                     let (hit, t, u, v) =
-                        T::intersect8(p, &self.blocks[id as usize / 4], id as usize % 4, tmax, m);
+                        T::intersect_p(p, &self.blocks[id as usize / 4], id as usize % 4, tmax, m);
                     m = hit;
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;

@@ -20,11 +20,11 @@
 //! the 4-lane block and the 8-lane packet, so all three agree bit for bit.
 
 use super::{BlockHits, TriangleTest, ids_of, lane, pad_mask, soa};
-use crate::math::packet::Packet8;
+use crate::math::packet::{Packet, PacketLanes};
 use crate::math::simd::{Real, cross3, dot3};
 use crate::math::{Ray, TravRay};
 use glam::Vec3;
-use wide::{f32x4, f32x8};
+use wide::f32x4;
 
 /// Möller–Trumbore, the fast test.
 #[derive(Clone, Copy, Debug, Default)]
@@ -84,7 +84,7 @@ impl TriangleTest for Fast {
     }
 
     #[inline]
-    fn setup_lane(p: &Packet8, l: usize) -> FastRay {
+    fn setup_lane<V: PacketLanes>(p: &Packet<V>, l: usize) -> FastRay {
         FastRay(p.trav(l))
     }
 
@@ -167,16 +167,16 @@ impl TriangleTest for Fast {
     }
 
     #[inline(always)]
-    fn intersect8(
-        p: &Packet8,
+    fn intersect_p<V: PacketLanes>(
+        p: &Packet<V>,
         b: &FastBlock,
         i: usize,
-        tmax: f32x8,
+        tmax: V,
         active: u32,
-    ) -> (u32, f32x8, f32x8, f32x8) {
-        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
+    ) -> (u32, V, V, V) {
+        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| V::splat(v[a].as_array()[i]));
         let (c, den, u, v) = edges(p.org, p.dir, s(&b.v0), s(&b.e1), s(&b.e2), s(&b.n));
-        let zero = f32x8::ZERO;
+        let zero = V::ZERO;
         let sum = u + v;
         let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & sum.simd_le(den);
         let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & sum.simd_ge(den);

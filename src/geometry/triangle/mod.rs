@@ -31,10 +31,10 @@
 mod fast;
 mod watertight;
 
-use crate::math::packet::Packet8;
+use crate::math::packet::{Packet, PacketLanes};
 use crate::math::{Ray, TravRay};
 use glam::Vec3;
-use wide::{f32x4, f32x8};
+use wide::f32x4;
 
 pub use fast::{Fast, FastBlock, FastRay};
 pub use watertight::{ExactBlock, Watertight, WatertightRay, unit_normal};
@@ -107,7 +107,7 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
     /// The setup of lane `l` of a packet, read from the packet's own setup
     /// (no division): bit-identical to `setup(&p.ray(l))`. The packet
     /// kernels' single-ray fallbacks start from it.
-    fn setup_lane(p: &Packet8, l: usize) -> Self::Ray1;
+    fn setup_lane<V: PacketLanes>(p: &Packet<V>, l: usize) -> Self::Ray1;
 
     /// Intersect one triangle; `Some((t, u, v))` when `r.tmin <= t <= tmax`.
     fn intersect(r: &Self::Ray1, p: [Vec3; 3], tmax: f32) -> Option<(f32, f32, f32)>;
@@ -131,17 +131,18 @@ pub trait TriangleTest: Copy + Send + Sync + Default + 'static {
         tmax: f32,
     ) -> BlockHits;
 
-    /// Intersect triangle `i` of a block with the rays of a packet: the
-    /// bitmask of the lanes of `active` hit with `tmin <= t <= tmax`, and per
-    /// lane `t, u, v`. The arithmetic is the block form's, lane for lane, so
-    /// a packet finds bit-identical hits to a single ray.
-    fn intersect8(
-        p: &Packet8,
+    /// Intersect triangle `i` of a block with the rays of a packet of either
+    /// width (8 or 16 lanes): the bitmask of the lanes of `active` hit with
+    /// `tmin <= t <= tmax`, and per lane `t, u, v`. The arithmetic is the
+    /// block form's, lane for lane, so a packet finds bit-identical hits to
+    /// a single ray.
+    fn intersect_p<V: PacketLanes>(
+        p: &Packet<V>,
         b: &Self::Block,
         i: usize,
-        tmax: f32x8,
+        tmax: V,
         active: u32,
-    ) -> (u32, f32x8, f32x8, f32x8);
+    ) -> (u32, V, V, V);
 }
 
 #[inline]

@@ -8,11 +8,11 @@
 //! the scalar test, the 4-lane block and the 8-lane packet.
 
 use super::{BlockHits, TriangleTest, ids_of, lane, pad_mask, soa};
-use crate::math::packet::Packet8;
+use crate::math::packet::{Packet, PacketLanes};
 use crate::math::simd::{Real, dot3};
 use crate::math::{Ray, TravRay};
 use glam::{DVec3, Vec3};
-use wide::{f32x4, f32x8};
+use wide::f32x4;
 
 /// The watertight test of Woop, Benthin and Wald (2013).
 #[derive(Clone, Copy, Debug, Default)]
@@ -135,7 +135,7 @@ impl TriangleTest for Watertight {
     }
 
     #[inline]
-    fn setup_lane(p: &Packet8, l: usize) -> WatertightRay {
+    fn setup_lane<V: PacketLanes>(p: &Packet<V>, l: usize) -> WatertightRay {
         let (k, shear) = p.shear_lane(l);
         WatertightRay {
             trav: p.trav(l),
@@ -221,15 +221,15 @@ impl TriangleTest for Watertight {
     }
 
     #[inline(always)]
-    fn intersect8(
-        p: &Packet8,
+    fn intersect_p<V: PacketLanes>(
+        p: &Packet<V>,
         b: &ExactBlock,
         i: usize,
-        tmax: f32x8,
+        tmax: V,
         active: u32,
-    ) -> (u32, f32x8, f32x8, f32x8) {
-        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| f32x8::splat(v[a].as_array()[i]));
-        let rel = |q: [f32x8; 3]| [0, 1, 2].map(|a| q[a] - p.org[a]);
+    ) -> (u32, V, V, V) {
+        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| V::splat(v[a].as_array()[i]));
+        let rel = |q: [V; 3]| [0, 1, 2].map(|a| q[a] - p.org[a]);
         let rel0 = rel(s(&b.p0));
         let [sx, sy, _] = p.shear;
         let [uu, vv, ww] = match p.k_uniform {
@@ -237,7 +237,7 @@ impl TriangleTest for Watertight {
             // (the same values as the lanes' blends below, bit for bit)
             Some(k) => {
                 let sk = |v: &[f32x4; 3]| {
-                    [0, 1, 2].map(|j| f32x8::splat(v[k[j]].as_array()[i]) - p.org_k[j])
+                    [0, 1, 2].map(|j| V::splat(v[k[j]].as_array()[i]) - p.org_k[j])
                 };
                 edge_functions([sk(&b.p0), sk(&b.p1), sk(&b.p2)], |q, j| q[j], [sx, sy])
             }
@@ -246,7 +246,7 @@ impl TriangleTest for Watertight {
                 edge_functions(rel, |q, k| p.permute(k, q[0], q[1], q[2]), [sx, sy])
             }
         };
-        let zero = f32x8::ZERO;
+        let zero = V::ZERO;
         let exact_zero =
             (uu.simd_eq(zero) | vv.simd_eq(zero) | ww.simd_eq(zero)).to_bitmask() & active;
         let neg = uu.simd_lt(zero) | vv.simd_lt(zero) | ww.simd_lt(zero);
@@ -282,12 +282,12 @@ impl TriangleTest for Watertight {
             let l = rest.trailing_zeros() as usize;
             rest &= rest - 1;
             if let Some((tl, ul, vl)) =
-                Self::intersect(&WatertightRay::new(&p.ray(l)), tri, tmax.as_array()[l])
+                Self::intersect(&WatertightRay::new(&p.ray(l)), tri, tmax.lanes()[l])
             {
                 mask |= 1 << l;
-                t.as_mut_array()[l] = tl;
-                u.as_mut_array()[l] = ul;
-                v.as_mut_array()[l] = vl;
+                t.lanes_mut()[l] = tl;
+                u.lanes_mut()[l] = ul;
+                v.lanes_mut()[l] = vl;
             }
         }
         (mask, t, u, v)

@@ -306,10 +306,11 @@ pub fn check_lanes(
     what: &str,
     chunk: &[Ray],
     first: usize,
-    (h, o): (&[Hit; 8], &[Hit; 8]),
+    (h, o): (&[Hit], &[Hit]),
     (single, occl): (&[Hit], &[bool]),
 ) {
-    for l in 0..8 {
+    assert_eq!(h.len(), o.len());
+    for l in 0..h.len() {
         let i = first + l;
         if l >= chunk.len() || !chunk[l].is_valid() {
             assert!(

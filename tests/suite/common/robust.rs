@@ -54,16 +54,24 @@ pub fn assert_rows(rows: &[Row]) {
 pub enum Run {
     Single,
     Packet,
+    Packet16,
     Stream,
     Sorted,
 }
 
 impl Run {
-    pub const ALL: [Run; 4] = [Run::Single, Run::Packet, Run::Stream, Run::Sorted];
+    pub const ALL: [Run; 5] = [
+        Run::Single,
+        Run::Packet,
+        Run::Packet16,
+        Run::Stream,
+        Run::Sorted,
+    ];
     pub fn name(self) -> &'static str {
         match self {
             Run::Single => "single",
             Run::Packet => "packet",
+            Run::Packet16 => "packet16",
             Run::Stream => "stream",
             Run::Sorted => "stream-sorted",
         }
@@ -80,8 +88,12 @@ pub fn trace_run<A: Intersector>(a: &A, rays: &[Ray], run: Run) -> (Vec<Hit>, Ve
             driver::any_hits(a, rays, &mut o);
         }
         Run::Packet => {
-            stream::trace_packets::<_, false, _>(a, rays, &mut h, |x| *x);
-            stream::trace_packets::<_, true, _>(a, rays, &mut o, |x| x.is_hit());
+            stream::trace_packets::<_, wide::f32x8, false, _>(a, rays, &mut h, |x| *x);
+            stream::trace_packets::<_, wide::f32x8, true, _>(a, rays, &mut o, |x| x.is_hit());
+        }
+        Run::Packet16 => {
+            stream::trace_packets::<_, wide::f32x16, false, _>(a, rays, &mut h, |x| *x);
+            stream::trace_packets::<_, wide::f32x16, true, _>(a, rays, &mut o, |x| x.is_hit());
         }
         Run::Stream | Run::Sorted => {
             let p = if run == Run::Stream {
