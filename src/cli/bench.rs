@@ -662,9 +662,8 @@ fn bench_group(
     let mut contenders = Vec::new();
     for (e, label) in g.engines.iter().zip(&g.labels) {
         for mode in bench::STRAHL_MODES {
-            // packet16 only where there is a 16-wide kernel (unless asked for)
             let asked = a.mode.iter().any(|m| m.name() == *mode);
-            let by_default = *mode != "packet16" || e.has_packet16();
+            let by_default = bench::measured_by_default(mode, e);
             if asked || (a.mode.is_empty() && by_default) {
                 let mut c = bench::Contender::strahl(e, mode)?;
                 if !label.is_empty() {

@@ -159,7 +159,17 @@ macro_rules! packet_lanes {
             }
             #[inline(always)]
             fn lane_mask(bits: u32) -> Self {
-                let bit = $u::new(std::array::from_fn(|l| 1u32 << l));
+                // lane l's bit, as a constant (not built per call)
+                const BIT: [u32; $n] = {
+                    let mut a = [0u32; $n];
+                    let mut l = 0;
+                    while l < $n {
+                        a[l] = 1 << l;
+                        l += 1;
+                    }
+                    a
+                };
+                let bit = $u::new(BIT);
                 $f::from_bits(($u::splat(bits) & bit).simd_eq(bit))
             }
             #[inline(always)]
@@ -543,7 +553,7 @@ impl<V: PacketLanes> Packet<V> {
     /// packet's own setup: no division. The inverse directions were computed
     /// by the same IEEE operations as [`TravRay::new`], so the fields are
     /// bit-identical to a fresh setup of the lane's ray.
-    #[inline]
+    #[inline(always)]
     pub fn trav(&self, l: usize) -> TravRay {
         let g = |v: &[V; 3]| glam::Vec3::new(v[0].lanes()[l], v[1].lanes()[l], v[2].lanes()[l]);
         let (org, inv_dir) = (g(&self.org), g(&self.inv));
@@ -560,7 +570,7 @@ impl<V: PacketLanes> Packet<V> {
 
     /// Lane `l`'s watertight axis permutation `[kx, ky, kz]` and shear
     /// `(Sx, Sy, Sz)`, as the single-ray setup computes them.
-    #[inline]
+    #[inline(always)]
     pub fn shear_lane(&self, l: usize) -> ([usize; 3], glam::Vec3) {
         let bit = |m: &V| m.lanes()[l].to_bits() != 0;
         let k = [0, 1, 2].map(|j| {

@@ -157,6 +157,17 @@ pub fn configs(accels: &[AccelKind], tris: &[TriKind]) -> Vec<(AccelKind, TriKin
 /// strahl's query modes.
 pub const STRAHL_MODES: &[&str] = &["single", "packet", "packet16", "stream"];
 
+/// Whether `strahl bench` times `mode` of `e` when no `--mode` is given:
+/// every mode, but `packet16` only where it is a kernel of its own (the
+/// wide BVHs) and its vectors are one 512-bit register (a build with
+/// AVX-512F); without AVX-512 each `f32x16` operation is two 256-bit ones
+/// and the 16-wide packets measured 4-15 % slower than the 8-wide ones
+/// (bunny, bvh8, AMD EPYC with AVX2, 2026-12-22), so they are left to
+/// `--mode packet16`.
+pub fn measured_by_default(mode: &str, e: &Engine) -> bool {
+    mode != "packet16" || (e.has_packet16() && cfg!(target_feature = "avx512f"))
+}
+
 /// One way of tracing a set, timed against the others in the same run.
 pub struct Contender<'a> {
     /// `strahl` or `embree`.

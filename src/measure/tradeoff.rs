@@ -84,7 +84,7 @@ pub struct TradeoffOptions {
     pub threads: usize,
     /// Only these sets (empty: all four).
     pub sets: Vec<String>,
-    /// Only these modes (empty: single, packet, stream).
+    /// Only these modes (empty: every mode).
     pub modes: Vec<Mode>,
     /// Icosphere subdivision levels of the closed meshes.
     pub icosphere_levels: Vec<u32>,

@@ -91,6 +91,25 @@
 //!   without the per-lane test (a frustum-only traversal): primary +5% /
 //!   0%, shadow -53% / -45% (shadow rays' origins spread, so their
 //!   interval is loose).
+//! - **16-wide packets** (`--mode packet16`, [`Bvh::trace16`]): the same
+//!   generic body at 16 lanes (`f32x16`; [`crate::math::packet::PacketLanes`]).
+//!   Measured on an AMD EPYC with AVX2 and no AVX-512 (2026-12-22, 2
+//!   threads, 7 passes; each `f32x16` operation is two 256-bit ones there):
+//!   16 over 8 lanes, primary / shadow / diffuse / random, fast test, bunny
+//!   0.98 / 0.89 / 0.98 / 0.91, dragon 0.84 / 0.78 / 0.91 / 0.93; watertight
+//!   bunny 0.92 / 0.86 / 0.94 / 0.95. Without 512-bit registers the wider
+//!   packet only adds the lanes that miss a box to the work, so `bench`
+//!   times it by default only in builds with AVX-512F
+//!   ([`crate::measure::bench::measured_by_default`]); on the Xeons seen
+//!   earlier (AVX-512) Embree's 16-wide packets were its best mode on primary
+//!   rays (bunny 69.4 against its 8-wide 56.0 Mrays/s), which is the case
+//!   this option is for; not yet measured there.
+//! - The 8-wide kernel after it became generic over the width (the same
+//!   machine, alternated runs against the build before): primary, shadow
+//!   and random within 1 %, watertight diffuse 3 % slower in every run
+//!   (10.45 against 10.8 Mrays/s; the profiles have the same shape); the
+//!   lane-bit constant of `lane_mask` built per call in the first generic
+//!   form cost primary 1 % and random 2 %, fixed.
 //! - With the per-subtree masks, diffuse packets beat single rays (bunny,
 //!   fast: 6.5 against 5.5 Mrays per CPU-second); random rays still do not
 //!   (4.2 against 5.1), whatever the switch threshold (`single-below` 3, 5,

@@ -83,7 +83,7 @@ impl TriangleTest for Fast {
         FastRay(TravRay::new(ray))
     }
 
-    #[inline]
+    #[inline(always)]
     fn setup_lane<V: PacketLanes>(p: &Packet<V>, l: usize) -> FastRay {
         FastRay(p.trav(l))
     }

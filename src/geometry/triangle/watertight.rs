@@ -134,7 +134,7 @@ impl TriangleTest for Watertight {
         WatertightRay::new(ray)
     }
 
-    #[inline]
+    #[inline(always)]
     fn setup_lane<V: PacketLanes>(p: &Packet<V>, l: usize) -> WatertightRay {
         let (k, shear) = p.shear_lane(l);
         WatertightRay {

@@ -65,6 +65,7 @@ fn strahl_entrant<'a>(e: &'a Engine<'a>, build_ms: f64) -> Result<Entrant<'a>> {
         bytes_per_tri: e.info.bytes_per_tri(e.mesh.len()),
         contenders: STRAHL_MODES
             .iter()
+            .filter(|m| bench::measured_by_default(m, e))
             .map(|m| Contender::strahl(e, m))
             .collect::<Result<_>>()?,
     })
