@@ -86,7 +86,7 @@ fn answers_are_bitwise_identical_across_thread_counts_and_runs() {
             }
             for tri in [TriKind::Watertight, TriKind::Fast] {
                 let engine = Engine::build(mesh, accel, tri, &BuildOptions::default()).unwrap();
-                for mode in [Mode::Single, Mode::Packet, Mode::Stream] {
+                for mode in [Mode::Single, Mode::Packet, Mode::Packet16, Mode::Stream] {
                     for set in &sets {
                         let first = with_threads(1, || bits(&engine.trace(set, mode))).unwrap();
                         for threads in [1, 2, 3, 2] {

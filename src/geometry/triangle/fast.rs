@@ -17,7 +17,19 @@
 //! with `1 / den`: a subnormal `den`, from a tiny direction, overflows the
 //! reciprocal; tests/suite/kdtree_grid.rs's tiny-direction ray caught it.) The arithmetic
 //! is written once ([`edges`], generic over [`Real`]) for the scalar test,
-//! the 4-lane block and the 8-lane packet, so all three agree bit for bit.
+//! the 4-lane block and the packet (8 or 16 lanes), so all agree bit for bit.
+//!
+//! **Dead end** (2026-12-22, AMD EPYC with AVX2, bunny, bvh8, 2 threads, 7
+//! passes, alternated runs against the build before): Embree's
+//! division-free reach test as a gate before the division — skip `T / den`
+//! when no lane inside the edges has `T` (sign-adjusted by `den`) within
+//! `|den| (tmax + 4 eps |tmax|)`, floored at `f32::MIN_POSITIVE`, a
+//! conservative bound, so the decisions stayed the scalar test's (a unit
+//! test held every hit at `tmax = t` and one float either side, scales
+//! 1e-19 to 1e18; without the slack it failed). Single rays primary -1 %,
+//! shadow -7 %, diffuse -8 %, random -4 %; packets shadow -13 %, diffuse
+//! -6 %. As with the early exit after the edge tests, the branch costs more
+//! than the division it saves: blocks are often partly hit.
 
 use super::{BlockHits, TriangleTest, ids_of, lane, pad_mask, soa};
 use crate::math::packet::{Packet, PacketLanes};
