@@ -61,6 +61,16 @@
 //!   the same code: the noise) 0.969 / 1.012, diffuse 0.986 / 1.032,
 //!   random 1.087 / 0.942 against the general insertion. Removed.
 //!
+//! - **dead end**: prefetching a leaf child's whole first block (208
+//!   bytes, up to 5 lines) instead of its first line, session of
+//!   2026-12-22 (AMD EPYC, AVX2, 2 threads, 1024² sets, 7-9 interleaved
+//!   passes, the old form as a variant in the same process, load 1.5):
+//!   whole block over first line, primary / shadow / diffuse / random,
+//!   bunny fast 1.04 / 0.99 / 1.01 / 1.02, watertight 0.97 / 1.01 / 1.01 /
+//!   0.96; dragon fast 1.00 / 1.04 / 1.02 / 1.00, watertight 1.02 / 1.02 /
+//!   1.00 / 1.06; crown fast 1.01 / 0.98 / 1.01 / 1.00, watertight 1.01 /
+//!   0.97 / 1.00 / 1.06: within the noise, removed.
+//!
 //! [`Kernel1`] names the earlier form of each step, so that each can be
 //! measured on its own against the kernel as it is (`strahl bench
 //! --variant kernel=NAME`); the figures are in the README's kernel table.
