@@ -17,6 +17,18 @@
 //! nodes above `max_leaf` are always split. The top levels are built in
 //! parallel with `rayon::join`.
 //!
+//! The largest leaf, `max_leaf` (`--max-leaf`, default 8: two 4-triangle
+//! blocks), measured 2026-12-22 (AMD EPYC, AVX2, bvh8, fast test, 2
+//! threads, 5 passes, one run per value; Mrays/s single / packet,
+//! primary, shadow): Sponza 4: 9.74 / 28.14, 16.55 / 41.48; 8: 9.68 /
+//! 28.17, 15.72 / 39.14; 16: 9.72 / 27.12, 15.78 / 38.66; 32: 7.93 / 18.57,
+//! 11.84 / 27.05 (the greedy leaf cost lets big leaves of overlapping
+//! triangles through); bunny 4 against 8: 21.60 / 45.60 against 23.28 /
+//! 54.15 primary, 13.04 / 23.82 against 14.86 / 27.55 shadow; dragon 4
+//! against 8 within 1-7 % the other way. 8 stays the default; Sponza's
+//! 5-6 % at 4 is not the 30 % by which Embree's single rays lead there
+//! (shadow 22.95 against strahl's 15.77 Mrays/s, same run).
+//!
 //! ## The fast binned builder
 //!
 //! `Binned` builds with `refs.rs` (Embree's way of building, after its
