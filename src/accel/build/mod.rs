@@ -27,7 +27,8 @@
 //! 54.15 primary, 13.04 / 23.82 against 14.86 / 27.55 shadow; dragon 4
 //! against 8 within 1-7 % the other way. 8 stays the default; Sponza's
 //! 5-6 % at 4 is not the 30 % by which Embree's single rays lead there
-//! (shadow 22.95 against strahl's 15.77 Mrays/s, same run).
+//! (single-ray shadow 22.95 against strahl's 15.77 Mrays/s in a `--vs
+//! embree` run of the same hour).
 //!
 //! ## The fast binned builder
 //!
