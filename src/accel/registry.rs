@@ -13,7 +13,6 @@
 //! [`AccelKind`] and of [`Built`], one arm in [`Built::build`] and one in
 //! [`dispatch_built!`](crate::dispatch_built).
 
-use wide::{f32x8, f32x16};
 use crate::accel::bvh::Bvh;
 use crate::accel::bvh2::{Bvh2Node, Bvh2Tracer};
 use crate::accel::grid::{Grid, Grid2, GridOptions};
@@ -27,6 +26,7 @@ use crate::trace::brute::Brute;
 use crate::trace::stream::{self, StreamPolicy};
 use crate::trace::{Intersector, driver};
 use std::time::Instant;
+use wide::{f32x8, f32x16};
 
 /// The acceleration structure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

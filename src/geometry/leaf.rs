@@ -152,8 +152,13 @@ pub trait PacketLeaf<V: PacketLanes>: LeafTest {
     /// [`LeafTest::setup_lane`] at this width.
     fn setup_lane_p(p: &Packet<V>, l: usize) -> Self::Ray1;
     /// [`LeafTest::intersect8`] at this width.
-    fn intersect_p(p: &Packet<V>, b: &Self::Block, i: usize, tmax: V, active: u32)
-    -> (u32, V, V, V);
+    fn intersect_p(
+        p: &Packet<V>,
+        b: &Self::Block,
+        i: usize,
+        tmax: V,
+        active: u32,
+    ) -> (u32, V, V, V);
 }
 
 impl<T: LeafTest> PacketLeaf<f32x8> for T {

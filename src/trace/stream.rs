@@ -716,10 +716,10 @@ pub fn trace_packets_soa<A: Intersector, V: PacketWidth, const ANY_HIT: bool, O:
 ) {
     assert_eq!(rays.len(), out.len());
     let per_task = super::driver::CHUNK / V::LANES;
-    if accel.traces_groups() {
-        if let Some(rays) = (rays as &dyn std::any::Any).downcast_ref::<SoaRays<f32x8>>() {
-            return trace_groups_soa::<A, ANY_HIT, O>(accel, rays, out, conv);
-        }
+    if accel.traces_groups()
+        && let Some(rays) = (rays as &dyn std::any::Any).downcast_ref::<SoaRays<f32x8>>()
+    {
+        return trace_groups_soa::<A, ANY_HIT, O>(accel, rays, out, conv);
     }
     out.par_chunks_mut(super::driver::CHUNK)
         .enumerate()

@@ -260,15 +260,15 @@ fn lane_setup_is_the_single_ray_setup() {
     // and in 16-lane packets, the partial last one included
     for chunk in rays.chunks(16) {
         let p = Packet16::new(chunk);
-        for l in 0..chunk.len() {
+        for (l, ray) in chunk.iter().enumerate() {
             assert_eq!(
                 format!("{:?}", Fast::setup_lane(&p, l)),
-                format!("{:?}", Fast::setup(&chunk[l])),
+                format!("{:?}", Fast::setup(ray)),
                 "fast lane {l} of a 16-lane packet"
             );
             assert_eq!(
                 format!("{:?}", Watertight::setup_lane(&p, l)),
-                format!("{:?}", Watertight::setup(&chunk[l])),
+                format!("{:?}", Watertight::setup(ray)),
                 "watertight lane {l} of a 16-lane packet"
             );
         }

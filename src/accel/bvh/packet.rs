@@ -116,8 +116,8 @@
 //!   8: 4.3, 4.5, 4.6).
 
 use super::{Bvh, NodeRef, STACK};
-use crate::geometry::{LeafTest, PacketLeaf};
 use crate::geometry::triangle::NO_PRIM;
+use crate::geometry::{LeafTest, PacketLeaf};
 use crate::math::Hit;
 use crate::math::aabb::IZE_FAR;
 use crate::math::packet::{LANES, Packet, Packet8, Packet16, PacketLanes, hmax, hmin, lane_mask};
@@ -563,8 +563,7 @@ where
                 if id == NO_PRIM {
                     break;
                 }
-                let (m, t, u, v) =
-                    <T as PacketLeaf<V>>::intersect_p(p, blk, i, best.tmax, *active);
+                let (m, t, u, v) = <T as PacketLeaf<V>>::intersect_p(p, blk, i, best.tmax, *active);
                 if m == 0 {
                     continue;
                 }

@@ -295,7 +295,11 @@ where
     }
 
     #[inline]
-    fn trace16<const ANY_HIT: bool>(&self, p: &crate::math::packet::Packet16, hits: &mut [Hit; 16]) {
+    fn trace16<const ANY_HIT: bool>(
+        &self,
+        p: &crate::math::packet::Packet16,
+        hits: &mut [Hit; 16],
+    ) {
         self.trace16::<ANY_HIT>(p, hits, self.single_below);
     }
 
