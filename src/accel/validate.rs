@@ -16,7 +16,7 @@ pub fn validate_bvh2(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
 /// Check a binary BVH with spatial splits ([`crate::accel::build::spatial`])
 /// over `mesh`: as [`validate_bvh2`], but a triangle may be in several
 /// leaves (never twice in one), each leaf's box holding a part of it, and
-/// the leaves' boxes together must cover it ([`check_coverage`]).
+/// the leaves' boxes together must cover it (`check_coverage`).
 pub fn validate_bvh2_split(b: &Bvh2, mesh: &TriangleMesh) -> Result<(), String> {
     validate_bvh2_with(b, mesh, true)
 }

@@ -5,7 +5,7 @@
 //!
 //! A node's references may be split by a plane: a reference that straddles
 //! it goes to both children, each with the box of its part of the triangle
-//! ([`split_bounds`]: the corners on that side and the edges' crossings of
+//! (`clip::split_bounds`: the corners on that side and the edges' crossings of
 //! the plane, cut to the reference's box), so the children's boxes overlap
 //! less than any object split's can where large or long triangles overlap.
 //! Per node:
