@@ -165,7 +165,13 @@ pub const STRAHL_MODES: &[&str] = &["single", "packet", "packet16", "stream"];
 /// (bunny, bvh8, AMD EPYC with AVX2, 2026-12-22), so they are left to
 /// `--mode packet16`.
 pub fn measured_by_default(mode: &str, e: &Engine) -> bool {
-    mode != "packet16" || (e.has_packet16() && cfg!(target_feature = "avx512f"))
+    mode != "packet16" || (e.has_packet16() && packet16_by_default())
+}
+
+/// Whether `f32x16` is one register in this build (AVX-512F), so that the
+/// 16-wide packets are measured by default.
+pub fn packet16_by_default() -> bool {
+    cfg!(target_feature = "avx512f")
 }
 
 /// One way of tracing a set, timed against the others in the same run.

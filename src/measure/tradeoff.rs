@@ -84,7 +84,7 @@ pub struct TradeoffOptions {
     pub threads: usize,
     /// Only these sets (empty: all four).
     pub sets: Vec<String>,
-    /// Only these modes (empty: every mode).
+    /// Only these modes (empty: every mode `bench` times by default).
     pub modes: Vec<Mode>,
     /// Icosphere subdivision levels of the closed meshes.
     pub icosphere_levels: Vec<u32>,
@@ -465,7 +465,12 @@ pub fn run(spec: &MeshSpec, dir: &Path, o: &TradeoffOptions) -> Result<TradeoffR
         ));
     }
     let modes: Vec<Mode> = if o.modes.is_empty() {
-        Mode::ALL.to_vec()
+        // every mode the bench times by default (packet16 with AVX-512 only)
+        Mode::ALL
+            .iter()
+            .copied()
+            .filter(|&m| m != Mode::Packet16 || bench::packet16_by_default())
+            .collect()
     } else {
         o.modes.clone()
     };

@@ -315,9 +315,14 @@ fn tradeoffs_on_a_small_mesh() {
             "triangle_tests.png"
         ]
     );
-    // 2 tests x 3 modes; 4 cases of each.
-    assert_eq!(rep.triangle_tests.len(), 6);
-    assert_eq!(rep.holes.len(), 4 * 6);
+    // 2 tests x 3 modes (4 with packet16 in an AVX-512 build); 4 cases of each.
+    let modes = if strahl::measure::bench::packet16_by_default() {
+        4
+    } else {
+        3
+    };
+    assert_eq!(rep.triangle_tests.len(), 2 * modes);
+    assert_eq!(rep.holes.len(), 4 * 2 * modes);
     for r in &rep.triangle_tests {
         assert!(r.mrays_per_s > 0.0 && r.rays > 0);
         if r.triangle == "watertight" {
