@@ -217,13 +217,20 @@ impl<T: TriangleTest> Built<T> {
                 info.bvh2_secs = t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 let par = opts.steps >= crate::accel::build::Steps::Full;
-                let built = match accel {
+                let mut built = match accel {
                     AccelKind::Bvh4 if par => Built::Bvh4(Bvh4::from_bvh2(&b2, mesh)),
                     AccelKind::Bvh4 => Built::Bvh4(Bvh4::from_bvh2_sequential(&b2, mesh)),
                     AccelKind::Bvh8 if par => Built::Bvh8(Bvh8::from_bvh2(&b2, mesh)),
                     AccelKind::Bvh8 => Built::Bvh8(Bvh8::from_bvh2_sequential(&b2, mesh)),
                     _ => Built::Bvh2(b2),
                 };
+                if opts.area_slots {
+                    match &mut built {
+                        Built::Bvh4(b) => b.order_slots_by_area(),
+                        Built::Bvh8(b) => b.order_slots_by_area(),
+                        _ => {}
+                    }
+                }
                 info.convert_secs = t.elapsed().as_secs_f64();
                 return Ok(built);
             }

@@ -85,7 +85,8 @@ pub struct BenchArgs {
     /// bins=adaptive|fixed (the fast builder's bins per node: Embree's min(32, 4 + 0.05 n), or all),
     /// small-sweep=N (nodes of at most N <= 32 primitives split by the exact SAH over sorted centroids),
     /// reinsert=N (up to N rounds of reinsertion after the build: subtrees moved where the SAH cost grows least),
-    /// spatial=F (spatial splits, SBVH: up to F times the triangle count of extra references; 0.2 is Embree's).
+    /// spatial=F (spatial splits, SBVH: up to F times the triangle count of extra references; 0.2 is Embree's),
+    /// slots=area|index (the wide nodes' children ordered by box area, largest first, or in the binary tree's order).
     #[arg(long)]
     pub variant: Vec<String>,
     /// How each pass is timed: `wall` (seconds of wall-clock time, the
@@ -837,6 +838,8 @@ fn variant_build_options(
         match kv {
             "bins=adaptive" => o.adaptive_bins = true,
             "bins=fixed" => o.adaptive_bins = false,
+            "slots=area" => o.area_slots = true,
+            "slots=index" => o.area_slots = false,
             _ => {}
         }
         // `NAME=K` with `K` in `0..=max`
@@ -896,6 +899,8 @@ fn apply_variant(e: &mut Engine, spec: &str) -> Result<()> {
             || kv.starts_with("small-sweep=")
             || kv.starts_with("reinsert=")
             || kv.starts_with("spatial=")
+            || kv == "slots=area"
+            || kv == "slots=index"
         {
             // Applied to the build options before the build.
             continue;

@@ -472,3 +472,48 @@ fn auto_policy_tells_diffuse_from_random_batches() {
         }
     }
 }
+
+/// The wide nodes' slot order (largest box first, the default, or the
+/// binary tree's order) changes the visiting order of the any-hit kernels
+/// only: the same tree cost and, in every mode, the same answers.
+#[test]
+fn slot_order_changes_no_answer() {
+    let mesh = procedural::triangle_soup(3000, 11);
+    let rays = rays_for(&mesh, 2000, 13);
+    let by_area = BuildOptions {
+        block_size: 4,
+        ..Default::default()
+    };
+    let by_index = BuildOptions {
+        area_slots: false,
+        ..by_area
+    };
+    let a = Bvh8::<Fast>::build(&mesh, &by_area).unwrap();
+    let b = Bvh8::<Fast>::build(&mesh, &by_index).unwrap();
+    assert_eq!(a.nodes.len(), b.nodes.len());
+    assert_eq!(a.sah_cost(1.0, 1.0), b.sah_cost(1.0, 1.0));
+    let moved = a
+        .nodes
+        .iter()
+        .zip(&b.nodes)
+        .filter(|(x, y)| x.child != y.child)
+        .count();
+    assert!(
+        moved > a.nodes.len() / 4,
+        "{moved} of {} nodes reordered",
+        a.nodes.len()
+    );
+    for (i, r) in rays.iter().enumerate() {
+        assert!(same(&a.first_hit(r), &b.first_hit(r)), "ray {i}");
+        assert_eq!(a.any_hit(r), b.any_hit(r), "ray {i}");
+    }
+    for chunk in rays.chunks(16) {
+        let p = Packet16::new(chunk);
+        let (mut ha, mut hb) = ([SENTINEL; 16], [SENTINEL; 16]);
+        a.trace16::<true>(&p, &mut ha, 3);
+        b.trace16::<true>(&p, &mut hb, 3);
+        for l in 0..chunk.len() {
+            assert_eq!(ha[l].is_hit(), hb[l].is_hit());
+        }
+    }
+}

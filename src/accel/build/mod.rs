@@ -228,6 +228,13 @@ pub struct BuildOptions {
     /// ([`build_mesh`]; [`build`] over boxes has no triangles to split and
     /// ignores it).
     pub spatial: f32,
+    /// The wide BVHs: order each node's children in their slots by the
+    /// surface area of their boxes, largest first (default on; `--variant
+    /// slots=index` keeps the binary tree's depth-first order). The
+    /// any-hit kernels, which do not sort by distance, visit the children
+    /// in slot order, and a large box is the likelier to hold an occluder:
+    /// measured in src/accel/bvh/node.rs.
+    pub area_slots: bool,
 }
 
 /// The largest [`BuildOptions::spatial`]: at most twice the references, so
@@ -297,6 +304,7 @@ impl Default for BuildOptions {
             small_sweep: 0,
             reinsert: 0,
             spatial: 0.0,
+            area_slots: true,
         }
     }
 }

@@ -69,14 +69,19 @@ impl<T: TriangleTest, const N: usize> Bvh<T, N> {
         convert::collapse(bvh2, mesh)
     }
 
-    /// Build a binary BVH with `opts`, then collapse it.
+    /// Build a binary BVH with `opts`, then collapse it (and order the
+    /// slots, [`super::BuildOptions::area_slots`]).
     pub fn build(mesh: &TriangleMesh, opts: &super::BuildOptions) -> crate::Result<Self> {
         let b2 = super::build::build_mesh(mesh, opts)?;
-        Ok(if opts.steps >= super::build::Steps::Full {
+        let mut bvh = if opts.steps >= super::build::Steps::Full {
             Self::from_bvh2(&b2, mesh)
         } else {
             Self::from_bvh2_sequential(&b2, mesh)
-        })
+        };
+        if opts.area_slots {
+            bvh.order_slots_by_area();
+        }
+        Ok(bvh)
     }
 }
 
@@ -90,6 +95,18 @@ impl<T: LeafTest, const N: usize> Bvh<T, N> {
         pack: impl Fn(usize, usize) -> T::Block + Sync,
     ) -> Self {
         convert::collapse_with(bvh2, pack)
+    }
+
+    /// Order every node's children by the surface area of their boxes,
+    /// largest first ([`BvhNode::order_slots_by_area`]): the any-hit
+    /// kernels' visiting order. The answers do not change (closest hits
+    /// are ordered by distance and ties broken by triangle number).
+    pub fn order_slots_by_area(&mut self) {
+        use rayon::prelude::*;
+        self.nodes
+            .par_iter_mut()
+            .with_min_len(1024)
+            .for_each(|n| n.order_slots_by_area());
     }
 
     /// Bytes of the node pool, not counting the leaf blocks.

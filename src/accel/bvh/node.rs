@@ -123,11 +123,79 @@ impl<const N: usize> BvhNode<N> {
         }
     }
 
+    /// Order the used slots by the surface area of their boxes, largest
+    /// first (equal areas keep their order); unused slots stay last.
+    ///
+    /// The any-hit kernels visit children in slot order (they do not sort
+    /// by distance), and the largest box is the likeliest to hold an
+    /// occluder. Measured 2026-12-22 (AMD EPYC, AVX2, bvh8, fast test, 2
+    /// threads, 7 passes, `--variant slots=index` interleaved in the same
+    /// process): shadow rays single / packet, bunny 0.98 / 1.14, Sponza
+    /// 1.02 / 1.00, dragon 1.06 / 1.07 against the binary tree's order;
+    /// primary and diffuse within 1 % except bunny primary single 1.05;
+    /// random packets 1.04-1.06 on the bunny and Sponza, 0.98-1.04 on the
+    /// dragon. On by default ([`crate::accel::BuildOptions::area_slots`]).
+    pub fn order_slots_by_area(&mut self) {
+        let used = self.child.iter().take_while(|c| !c.is_empty()).count();
+        let area = |c: usize| self.child_bounds(c).half_area();
+        let mut idx: [usize; N] = std::array::from_fn(|c| c);
+        idx[..used].sort_by(|&a, &b| area(b).total_cmp(&area(a)).then(a.cmp(&b)));
+        let old = *self;
+        for (c, &k) in idx.iter().enumerate() {
+            self.child[c] = old.child[k];
+            for r in 0..6 {
+                self.b[r][c] = old.b[r][k];
+            }
+        }
+    }
+
     /// The box of slot `c` (the empty box for an unused slot).
     pub fn child_bounds(&self, c: usize) -> Aabb {
         Aabb::new(
             Vec3::new(self.b[0][c], self.b[1][c], self.b[2][c]),
             Vec3::new(self.b[3][c], self.b[4][c], self.b[5][c]),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Slots end up largest box first, equal areas in their old order,
+    /// references and boxes moved together, unused slots last.
+    #[test]
+    fn slots_are_ordered_by_area() {
+        let mut n = BvhNode::<8> {
+            b: [
+                [f32::INFINITY; 8],
+                [f32::INFINITY; 8],
+                [f32::INFINITY; 8],
+                [f32::NEG_INFINITY; 8],
+                [f32::NEG_INFINITY; 8],
+                [f32::NEG_INFINITY; 8],
+            ],
+            child: [NodeRef::EMPTY; 8],
+        };
+        // sides 1, 3, 2, 3, 0.5 (two equal): expected order 1, 3, 2, 0, 4
+        for (c, side) in [1.0f32, 3.0, 2.0, 3.0, 0.5].into_iter().enumerate() {
+            let lo = Vec3::splat(c as f32 * 10.0);
+            n.set_child(
+                c,
+                NodeRef::leaf(c, 1),
+                Aabb::new(lo, lo + Vec3::splat(side)),
+            );
+        }
+        let before = n;
+        n.order_slots_by_area();
+        let order: Vec<usize> = (0..5).map(|c| n.child[c].first_block()).collect();
+        assert_eq!(order, [1, 3, 2, 0, 4]);
+        for (c, &k) in order.iter().enumerate() {
+            assert_eq!(n.child_bounds(c), before.child_bounds(k));
+        }
+        for c in 5..8 {
+            assert!(n.child[c].is_empty());
+            assert_eq!(n.child_bounds(c), before.child_bounds(c));
+        }
     }
 }
