@@ -25,12 +25,12 @@ use strahl::geometry::{Fast, TriangleMesh, Watertight};
 use strahl::io::rays::Answer;
 use strahl::io::raysets::{SET_NAMES, StandardSets};
 use strahl::math::Hit;
-use strahl::math::packet::Packet8;
 use strahl::measure::bench::make_sets;
 use strahl::measure::mesh::MeshSpec;
-use strahl::trace::Intersector;
 use strahl::trace::stream;
+use strahl::trace::{Intersector, PacketWidth};
 use support::{RunSet, single};
+use wide::{f32x8, f32x16};
 
 /// Pixels per side of the primary set (the other sets follow from it).
 const RES: usize = 256;
@@ -66,6 +66,15 @@ const KERNELS: &[Kernel] = &[
         make: |mesh, bvh2| packets(Bvh4::<Watertight>::from_bvh2(bvh2, mesh)),
     },
     Kernel {
+        // the same packet kernel at 16 lanes
+        name: "bvh4-fast-packet16",
+        make: |mesh, bvh2| packets_of::<_, f32x16>(Bvh4::<Fast>::from_bvh2(bvh2, mesh)),
+    },
+    Kernel {
+        name: "bvh4-watertight-packet16",
+        make: |mesh, bvh2| packets_of::<_, f32x16>(Bvh4::<Watertight>::from_bvh2(bvh2, mesh)),
+    },
+    Kernel {
         // the kd-tree's packet kernel (leaf tests 8 lanes at a time)
         name: "kdtree-watertight-packet",
         make: |mesh, _| {
@@ -80,18 +89,25 @@ const KERNELS: &[Kernel] = &[
 /// The packet kernel of `accel`: packets of 8 consecutive rays, on the
 /// calling thread.
 fn packets<'a, A: Intersector + 'a>(accel: A) -> RunSet<'a> {
+    packets_of::<A, f32x8>(accel)
+}
+
+/// The packet kernel of `accel` at width `V` (8 or 16 consecutive rays).
+fn packets_of<'a, A: Intersector + 'a, V: PacketWidth>(accel: A) -> RunSet<'a> {
     Box::new(move |set, ans| {
-        let mut h = [Hit::MISS; 8];
-        for (k, chunk) in set.rays.chunks(8).enumerate() {
-            let p = Packet8::new(chunk);
+        let n = V::LANES;
+        let mut h = [Hit::MISS; 16];
+        for (k, chunk) in set.rays.chunks(n).enumerate() {
+            let p = V::pack(chunk);
+            let out_range = k * n..k * n + chunk.len();
             match ans {
                 Answer::Hits(out) => {
-                    accel.trace8::<false>(&p, &mut h);
-                    out[k * 8..k * 8 + chunk.len()].copy_from_slice(&h[..chunk.len()]);
+                    V::trace::<A, false>(&accel, &p, &mut h[..n]);
+                    out[out_range].copy_from_slice(&h[..chunk.len()]);
                 }
                 Answer::Occl(out) => {
-                    accel.trace8::<true>(&p, &mut h);
-                    for (o, x) in out[k * 8..k * 8 + chunk.len()].iter_mut().zip(&h) {
+                    V::trace::<A, true>(&accel, &p, &mut h[..n]);
+                    for (o, x) in out[out_range].iter_mut().zip(&h) {
                         *o = x.is_hit();
                     }
                 }

@@ -174,11 +174,11 @@ macro_rules! packet_lanes {
             }
             #[inline(always)]
             fn hmin(self) -> f32 {
-                hmin_of(self)
+                self.hmin_h()
             }
             #[inline(always)]
             fn hmax(self) -> f32 {
-                hmax_of(self)
+                self.hmax_h()
             }
             #[inline(always)]
             fn to_bits(self) -> $u {
@@ -210,58 +210,61 @@ macro_rules! packet_lanes {
 packet_lanes!(f32x8, u32x8, 8);
 packet_lanes!(f32x16, u32x16, 16);
 
-/// The horizontal minimum of a packet vector.
+/// Horizontal minimum and maximum of a packet vector (no NaN in the input).
 trait Horizontal {
-    fn h(self, min: bool) -> f32;
+    fn hmin_h(self) -> f32;
+    fn hmax_h(self) -> f32;
 }
 
 impl Horizontal for f32x8 {
     #[inline(always)]
-    fn h(self, min: bool) -> f32 {
-        if min { hmin(self) } else { hmax(self) }
+    fn hmin_h(self) -> f32 {
+        hmin(self)
+    }
+    #[inline(always)]
+    fn hmax_h(self) -> f32 {
+        hmax(self)
     }
 }
 
 impl Horizontal for f32x16 {
     #[inline(always)]
-    fn h(self, min: bool) -> f32 {
+    fn hmin_h(self) -> f32 {
         #[cfg(target_feature = "avx512f")]
-        {
-            use std::arch::x86_64::*;
-            let x: __m512 = self.into();
-            // SAFETY: the `avx512f` target feature is enabled for this build.
-            unsafe {
-                if min {
-                    _mm512_reduce_min_ps(x)
-                } else {
-                    _mm512_reduce_max_ps(x)
-                }
-            }
+        // SAFETY: the `avx512f` target feature is enabled for this build.
+        unsafe {
+            std::arch::x86_64::_mm512_reduce_min_ps(self.into())
         }
         #[cfg(not(target_feature = "avx512f"))]
         {
-            let a = self.to_array();
-            let (lo, hi): (f32x8, f32x8) = (
-                f32x8::new(std::array::from_fn(|l| a[l])),
-                f32x8::new(std::array::from_fn(|l| a[l + 8])),
-            );
-            if min {
-                hmin(lo.fast_min(hi))
-            } else {
-                hmax(lo.fast_max(hi))
-            }
+            let (lo, hi) = halves(self);
+            hmin(lo.fast_min(hi))
+        }
+    }
+    #[inline(always)]
+    fn hmax_h(self) -> f32 {
+        #[cfg(target_feature = "avx512f")]
+        // SAFETY: the `avx512f` target feature is enabled for this build.
+        unsafe {
+            std::arch::x86_64::_mm512_reduce_max_ps(self.into())
+        }
+        #[cfg(not(target_feature = "avx512f"))]
+        {
+            let (lo, hi) = halves(self);
+            hmax(lo.fast_max(hi))
         }
     }
 }
 
+/// The low and high 8 lanes.
+#[cfg(not(target_feature = "avx512f"))]
 #[inline(always)]
-fn hmin_of<V: Horizontal>(v: V) -> f32 {
-    v.h(true)
-}
-
-#[inline(always)]
-fn hmax_of<V: Horizontal>(v: V) -> f32 {
-    v.h(false)
+fn halves(v: f32x16) -> (f32x8, f32x8) {
+    let a = v.to_array();
+    (
+        f32x8::new(std::array::from_fn(|l| a[l])),
+        f32x8::new(std::array::from_fn(|l| a[l + 8])),
+    )
 }
 
 /// An all-ones / all-zeros lane mask from a bitmask.

@@ -38,24 +38,14 @@ pub trait Intersector: Sync {
     /// (invalid lanes are left untouched). The default traces the lanes one
     /// by one; structures with a packet kernel override it.
     fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
-        let mut m = p.valid;
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
-            hits[l] = self.trace1::<ANY_HIT>(&p.ray(l));
-        }
+        lane_by_lane::<_, _, ANY_HIT>(self, p, hits);
     }
 
     /// A packet of 16 rays, as [`Intersector::trace8`] for 8. The default
     /// traces the lanes one by one; the wide BVHs have a 16-wide kernel
     /// (the same generic body as their 8-wide one).
     fn trace16<const ANY_HIT: bool>(&self, p: &Packet16, hits: &mut [Hit; 16]) {
-        let mut m = p.valid;
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
-            hits[l] = self.trace1::<ANY_HIT>(&p.ray(l));
-        }
+        lane_by_lane::<_, _, ANY_HIT>(self, p, hits);
     }
 
     /// Whether the structure has a 16-wide packet kernel (otherwise
@@ -83,6 +73,21 @@ pub trait Intersector: Sync {
         for (p, h) in ps.iter().zip(hits.iter_mut()) {
             self.trace8::<ANY_HIT>(p, h);
         }
+    }
+}
+
+/// The valid lanes of a packet one ray at a time (the packet methods'
+/// default for structures without a packet kernel).
+fn lane_by_lane<A: Intersector + ?Sized, V: PacketLanes, const ANY_HIT: bool>(
+    a: &A,
+    p: &Packet<V>,
+    hits: &mut [Hit],
+) {
+    let mut m = p.valid;
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        hits[l] = a.trace1::<ANY_HIT>(&p.ray(l));
     }
 }
 

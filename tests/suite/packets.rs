@@ -10,14 +10,15 @@ use strahl::accel::bvh::Bvh;
 use strahl::accel::bvh::KernelP;
 use strahl::accel::registry::{AccelKind, Engine, Mode, TriKind};
 use strahl::accel::{BuildOptions, Bvh4, Bvh8};
+use strahl::geometry::PacketLeaf;
 use strahl::geometry::procedural;
 use strahl::geometry::{Fast, TriangleMesh, TriangleTest, Watertight};
 use strahl::math::packet::{Packet8, Packet16, SoaRays};
 use strahl::math::simd::{W, Width};
 use strahl::math::{Hit, Ray};
 use strahl::measure::bench::make_sets;
-use strahl::trace::Intersector;
 use strahl::trace::stream::{self, StreamPolicy};
+use strahl::trace::{Intersector, PacketWidth};
 
 /// The packet kernels' rays ([`common::packet_rays`]).
 fn rays_for(mesh: &TriangleMesh, n: usize, seed: u64) -> Vec<Ray> {
@@ -43,63 +44,25 @@ where
 {
     let single: Vec<Hit> = rays.iter().map(|r| bvh.first_hit(r)).collect();
     let occl: Vec<bool> = rays.iter().map(|r| bvh.any_hit(r)).collect();
-    // every packet kernel variant, every fallback threshold
-    for (kp, single_below) in KernelP::ALL
-        .iter()
-        .flat_map(|&kp| [0, 3, 8].map(|s| (kp, s)))
-    {
-        bvh.kernelp = kp;
-        // packets of every size 1..=8 at every offset pattern
-        for width in 1..=8 {
-            for (k, chunk) in rays.chunks(width).enumerate() {
-                let p = Packet8::new(chunk);
-                let sentinel = SENTINEL;
-                let mut h = [sentinel; 8];
-                bvh.trace8::<false>(&p, &mut h, single_below);
-                let mut o = [sentinel; 8];
-                bvh.trace8::<true>(&p, &mut o, single_below);
-                check_lanes(
-                    &format!(
-                        "{label} {} packet={} width {width} below {single_below}",
-                        T::NAME,
-                        kp.name()
-                    ),
-                    chunk,
-                    k * width,
-                    (&h, &o),
-                    (&single, &occl),
-                );
-            }
-        }
-    }
-    // 16-wide packets (the same generic kernel at 16 lanes): every variant,
-    // the fallback thresholds, partial packets of many sizes
-    for (kp, single_below) in KernelP::ALL
-        .iter()
-        .flat_map(|&kp| [0, 3, 16].map(|s| (kp, s)))
-    {
-        bvh.kernelp = kp;
-        for width in [1, 2, 7, 8, 9, 13, 15, 16] {
-            for (k, chunk) in rays.chunks(width).enumerate() {
-                let p = Packet16::new(chunk);
-                let mut h = [SENTINEL; 16];
-                bvh.trace16::<false>(&p, &mut h, single_below);
-                let mut o = [SENTINEL; 16];
-                bvh.trace16::<true>(&p, &mut o, single_below);
-                check_lanes(
-                    &format!(
-                        "{label} {} packet16={} width {width} below {single_below}",
-                        T::NAME,
-                        kp.name()
-                    ),
-                    chunk,
-                    k * width,
-                    (&h, &o),
-                    (&single, &occl),
-                );
-            }
-        }
-    }
+    // every packet kernel variant, every fallback threshold, packets of
+    // every size 1..=8 at every offset pattern; and the same generic kernel
+    // at 16 lanes, partial packets of many sizes
+    check_packet_width::<wide::f32x8, T, N>(
+        label,
+        &mut bvh,
+        rays,
+        &single,
+        &occl,
+        &[1, 2, 3, 4, 5, 6, 7, 8],
+    );
+    check_packet_width::<wide::f32x16, T, N>(
+        label,
+        &mut bvh,
+        rays,
+        &single,
+        &occl,
+        &[1, 2, 7, 8, 9, 13, 15, 16],
+    );
     // large packets (the `group` variant): groups of 4 packets, the last
     // ones partial or empty, of one octant or mixed
     bvh.kernelp = KernelP::Group;
@@ -130,42 +93,9 @@ where
         }
     }
     bvh.kernelp = KernelP::Best;
-    // the SoA form gives the same packets and answers
-    let soa: SoaRays = SoaRays::new(rays);
-    for (k, chunk) in rays.chunks(8).enumerate() {
-        assert_eq!(
-            format!("{:?}", soa.packet(k)),
-            format!("{:?}", Packet8::new(chunk)),
-            "{label}: SoA packet {k}"
-        );
-    }
-    let mut h = vec![SENTINEL; rays.len()];
-    stream::trace_packets_soa::<_, _, false, _>(&bvh, &soa, &mut h, |h| *h);
-    assert!(
-        h.iter().zip(&single).all(|(a, b)| same(a, b)),
-        "{label}: SoA packet driver"
-    );
-    let mut o = vec![false; rays.len()];
-    stream::trace_packets_soa::<_, _, true, _>(&bvh, &soa, &mut o, |h| h.is_hit());
-    assert_eq!(o, occl, "{label}: SoA packet driver, occlusion");
-    // and at 16 lanes
-    let soa16 = SoaRays::<wide::f32x16>::new(rays);
-    for (k, chunk) in rays.chunks(16).enumerate() {
-        assert_eq!(
-            format!("{:?}", soa16.packet(k)),
-            format!("{:?}", Packet16::new(chunk)),
-            "{label}: SoA packet16 {k}"
-        );
-    }
-    let mut h = vec![SENTINEL; rays.len()];
-    stream::trace_packets_soa::<_, _, false, _>(&bvh, &soa16, &mut h, |h| *h);
-    assert!(
-        h.iter().zip(&single).all(|(a, b)| same(a, b)),
-        "{label}: SoA packet16 driver"
-    );
-    let mut o = vec![false; rays.len()];
-    stream::trace_packets_soa::<_, _, true, _>(&bvh, &soa16, &mut o, |h| h.is_hit());
-    assert_eq!(o, occl, "{label}: SoA packet16 driver, occlusion");
+    // the SoA form gives the same packets and answers, at both widths
+    check_soa::<wide::f32x8, T, N>(label, &bvh, rays, &single, &occl);
+    check_soa::<wide::f32x16, T, N>(label, &bvh, rays, &single, &occl);
     // streams with each policy, at every length 1..=29 and the whole set
     let mut lens: Vec<usize> = (1..=29).collect();
     lens.push(rays.len());
@@ -208,6 +138,83 @@ where
     let mut o = vec![false; rays.len()];
     stream::trace_packets::<_, wide::f32x16, true, _>(&bvh, rays, &mut o, |h| h.is_hit());
     assert_eq!(o, occl, "{label}: packet16 driver, occlusion");
+}
+
+/// The packet kernel at width `V` against single rays, for every kernel
+/// variant, the fallback thresholds 0, 3 and `V::LANES`, and packets of
+/// each of `widths` rays (masked lanes must stay untouched).
+fn check_packet_width<V: PacketWidth, T: TriangleTest + PacketLeaf<V>, const N: usize>(
+    label: &str,
+    bvh: &mut Bvh<T, N>,
+    rays: &[Ray],
+    single: &[Hit],
+    occl: &[bool],
+    widths: &[usize],
+) where
+    W<N>: Width,
+{
+    let lanes = V::LANES;
+    for (kp, single_below) in KernelP::ALL
+        .iter()
+        .flat_map(|&kp| [0, 3, lanes as u32].map(|s| (kp, s)))
+    {
+        bvh.kernelp = kp;
+        for &width in widths {
+            for (k, chunk) in rays.chunks(width).enumerate() {
+                let p = V::pack(chunk);
+                let mut h = [SENTINEL; 16];
+                bvh.trace_p::<V, false>(&p, &mut h[..lanes], single_below);
+                let mut o = [SENTINEL; 16];
+                bvh.trace_p::<V, true>(&p, &mut o[..lanes], single_below);
+                check_lanes(
+                    &format!(
+                        "{label} {} {lanes} lanes packet={} width {width} below {single_below}",
+                        <T as TriangleTest>::NAME,
+                        kp.name()
+                    ),
+                    chunk,
+                    k * width,
+                    (&h[..lanes], &o[..lanes]),
+                    (single, occl),
+                );
+            }
+        }
+    }
+    bvh.kernelp = KernelP::Best;
+}
+
+/// The rays in SoA form at width `V`: the same packets as packed from the
+/// rays, and through the SoA packet driver the single-ray answers.
+fn check_soa<V: PacketWidth, T: TriangleTest, const N: usize>(
+    label: &str,
+    bvh: &Bvh<T, N>,
+    rays: &[Ray],
+    single: &[Hit],
+    occl: &[bool],
+) where
+    W<N>: Width,
+{
+    let lanes = V::LANES;
+    let soa = SoaRays::<V>::new(rays);
+    for (k, chunk) in rays.chunks(lanes).enumerate() {
+        assert_eq!(
+            format!("{:?}", soa.packet(k)),
+            format!("{:?}", V::pack(chunk)),
+            "{label}: SoA packet {k} ({lanes} lanes)"
+        );
+    }
+    let mut h = vec![SENTINEL; rays.len()];
+    stream::trace_packets_soa::<_, V, false, _>(bvh, &soa, &mut h, |h| *h);
+    assert!(
+        h.iter().zip(single).all(|(a, b)| same(a, b)),
+        "{label}: SoA packet driver ({lanes} lanes)"
+    );
+    let mut o = vec![false; rays.len()];
+    stream::trace_packets_soa::<_, V, true, _>(bvh, &soa, &mut o, |h| h.is_hit());
+    assert_eq!(
+        o, occl,
+        "{label}: SoA packet driver, occlusion ({lanes} lanes)"
+    );
 }
 
 fn check(label: &str, mesh: &TriangleMesh, n: usize) {
