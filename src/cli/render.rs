@@ -8,6 +8,7 @@ use crate::render::film::ImageFormat;
 use crate::render::filter::{Filter, FilterKind};
 use crate::render::sampling::{Interpolation, SamplerKind};
 use crate::render::{RenderOptions, render, render_shard, shard};
+use crate::scene::settings::Allocation;
 use crate::scene::settings::TILE;
 use crate::scene::{self, Scene};
 use crate::trace::driver::{default_threads, time, with_threads};
@@ -70,6 +71,15 @@ pub struct RenderArgs {
     /// Seed of the random samplers and distribution effects (default: the scene's, else 0).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// How the samples are shared among the pixels (default: the scene's, else uniform):
+    /// uniform (--spp in every pixel) or variance (--spp on average, more where a pilot
+    /// pass measures more noise; needs --sampler sobol or random).
+    #[arg(long, value_parser = ["uniform", "variance"])]
+    pub allocation: Option<String>,
+    /// Variance allocation: the pilot pass's samples per pixel, 2..=spp (default: the
+    /// scene's `pilot_spp`, else the largest power of two up to spp / 3, within 2..=16).
+    #[arg(long)]
+    pub pilot_spp: Option<u32>,
     /// Reconstruction filter (default: the scene's, else box).
     #[arg(long, value_parser = super::named::<FilterKind>())]
     pub filter: Option<FilterKind>,
@@ -108,6 +118,8 @@ impl Default for RenderArgs {
             general: false,
             sampler: None,
             seed: None,
+            allocation: None,
+            pilot_spp: None,
             filter: None,
             filter_radius: None,
             adaptive_threshold: None,
@@ -156,6 +168,31 @@ pub fn options(scene: &Scene, a: &RenderArgs) -> Result<RenderOptions> {
     if let Some(seed) = a.seed {
         o.seed = seed;
     }
+    let scene_pilot = match o.allocation {
+        Allocation::Variance { pilot } => pilot,
+        Allocation::Uniform => 0,
+    };
+    match a.allocation.as_deref() {
+        Some("uniform") => o.allocation = Allocation::Uniform,
+        Some(_) => {
+            o.allocation = Allocation::Variance {
+                pilot: a.pilot_spp.unwrap_or(scene_pilot),
+            }
+        }
+        None => {
+            if let (Some(p), Allocation::Variance { .. }) = (a.pilot_spp, o.allocation) {
+                o.allocation = Allocation::Variance { pilot: p };
+            }
+        }
+    }
+    if a.pilot_spp.is_some() && o.allocation == Allocation::Uniform {
+        return Err(Error::invalid(
+            "--pilot-spp is the pilot pass of variance allocation: add --allocation variance",
+        ));
+    }
+    // A scene's pilot may exceed a smaller --spp: it is checked with the
+    // options' spp.
+    o.allocation.check(o.sampler, o.spp)?;
     if a.filter.is_some() || a.filter_radius.is_some() {
         let kind = a.filter.unwrap_or(o.filter.kind);
         let radius = if a.filter.is_some() && a.filter_radius.is_none() {
@@ -334,6 +371,18 @@ fn summary(
             r.primary as f64 / (opts.width as f64 * opts.height as f64)
         )
         .to_lowercase()
+    } else if let Some(sp) = &s.allocation {
+        format!(
+            "{} spp on average ({}, variance allocation: pilot {}, {}..={} per pixel of at most {}), {} filter {} px",
+            opts.spp,
+            opts.sampler.name(),
+            sp.pilot,
+            sp.min,
+            sp.max,
+            sp.cap,
+            opts.filter.kind.name(),
+            opts.filter.radius
+        )
     } else {
         format!(
             "{} spp ({}), {} filter {} px",

@@ -49,6 +49,7 @@ pub mod tracer;
 
 use crate::error::{Error, Result};
 pub use crate::io::part::Shard;
+use crate::scene::settings::Allocation;
 use crate::scene::settings::TILE;
 use crate::scene::{self, Scene};
 use crate::trace::driver::time;
@@ -98,6 +99,9 @@ pub struct RenderOptions {
     /// per light for every sample) whatever the scene uses: for testing
     /// that a scene without those effects renders the same either way.
     pub general_distribution: bool,
+    /// How the samples are shared among the pixels: `spp` each, or `spp`
+    /// on average by the noise a pilot pass measures.
+    pub allocation: Allocation,
 }
 
 impl RenderOptions {
@@ -118,6 +122,7 @@ impl RenderOptions {
             filter: s.filter,
             adaptive: s.adaptive,
             general_distribution: false,
+            allocation: s.allocation,
         }
     }
 }
@@ -140,6 +145,8 @@ pub struct RenderStats {
     pub threads: usize,
     /// The code path: the layers tested and the shading variant.
     pub path: String,
+    /// Variance allocation: how the samples were shared.
+    pub allocation: Option<integrator::allocate::Spread>,
 }
 
 impl RenderStats {
@@ -188,6 +195,7 @@ fn check(_scene: &Scene, opts: &RenderOptions) -> Result<()> {
         ));
     }
     opts.adaptive.check(integrator::whitted::TILE)?;
+    opts.allocation.check(opts.sampler, opts.spp)?;
     Ok(())
 }
 
@@ -283,9 +291,20 @@ pub fn render_shard_with(
     if accel.motion.is_some() {
         path.push("motion");
     }
-    let sampler = sampling::Sampler::new(opts.sampler, opts.spp, opts.seed)?;
+    let variance = matches!(opts.allocation, Allocation::Variance { .. });
+    if variance && shard != Shard::ALL {
+        return Err(Error::invalid(format!(
+            "--shard {shard}: variance allocation shares the samples over the whole image \
+             (from a pilot pass over every pixel), so it cannot be split into shards"
+        )));
+    }
+    // Variance allocation: the pattern is made for the most samples a
+    // pixel can get (the Sobol index shuffle spans that block).
+    let cap = opts.allocation.cap_for(opts.spp, scene::limits::MAX_SPP);
+    let sampler = sampling::Sampler::new(opts.sampler, cap, opts.seed)?;
     let adaptive = (opts.sampler == SamplerKind::Adaptive).then_some(opts.adaptive);
     let threads = rayon::current_num_threads();
+    let mut spread = None;
     let ((parts, rays), render_secs) = time(|| {
         with_tracer(layers, accel, scene, |tracer| {
             let w = Whitted {
@@ -306,6 +325,35 @@ pub fn render_shard_with(
             };
             tiles((0..tile_count).filter(|&i| shard.owns(i)).count() as u64);
             let p = progress;
+            if variance {
+                let pilot = opts.allocation.pilot_for(opts.spp);
+                return match (transparent, textures, dist) {
+                    (false, false, false) => {
+                        w.render_allocated::<false, false, false>(pilot, cap, p, &mut spread)
+                    }
+                    (false, true, false) => {
+                        w.render_allocated::<false, true, false>(pilot, cap, p, &mut spread)
+                    }
+                    (true, false, false) => {
+                        w.render_allocated::<true, false, false>(pilot, cap, p, &mut spread)
+                    }
+                    (true, true, false) => {
+                        w.render_allocated::<true, true, false>(pilot, cap, p, &mut spread)
+                    }
+                    (false, false, true) => {
+                        w.render_allocated::<false, false, true>(pilot, cap, p, &mut spread)
+                    }
+                    (false, true, true) => {
+                        w.render_allocated::<false, true, true>(pilot, cap, p, &mut spread)
+                    }
+                    (true, false, true) => {
+                        w.render_allocated::<true, false, true>(pilot, cap, p, &mut spread)
+                    }
+                    (true, true, true) => {
+                        w.render_allocated::<true, true, true>(pilot, cap, p, &mut spread)
+                    }
+                };
+            }
             match (transparent, textures, dist) {
                 (false, false, false) => w.render_tiles::<false, false, false>(shard, p),
                 (false, true, false) => w.render_tiles::<false, true, false>(shard, p),
@@ -326,6 +374,7 @@ pub fn render_shard_with(
             build_secs: 0.0,
             render_secs,
             threads,
+            allocation: spread,
             path: format!(
                 "{} ({})",
                 match (opts.general_layers, opts.general_shading) {

@@ -266,14 +266,11 @@ impl Sampler {
             SamplerKind::Sobol => {
                 let (ks, kx, ky) = sobol_seeds(key);
                 let i = self.sobol_index(s, ks);
-                // as many bits as the block of `spp` has (the same for
-                // every sample below it: a loop the branch predictor knows)
-                let bits = 32 - (s | self.block_mask).leading_zeros();
                 // The coordinates with their digits mirrored (the scramble's
                 // domain): the index itself for the first dimension.
                 let [rx, ry] = sobol_pair(d).map(|k| match k {
                     0 => i,
-                    _ => sobol_dir_bits(i, &SOBOL_REV[k], bits),
+                    _ => sobol_dir_bytes(i, &SOBOL_BYTES[k]),
                 });
                 // Both words in one: two scalar hash chains side by side (as
                 // a pair of vector lanes, the compiler's choice, each
@@ -424,6 +421,7 @@ fn sobol_dir(i: u32, v: &[u32; 32]) -> u32 {
 /// a branch on any bit: a loop that ran while bits were left, testing each,
 /// mispredicted on every other bit of the shuffled (random) index and cost
 /// the sampler about 30 cycles a sample.
+#[cfg(test)]
 #[inline(always)]
 fn sobol_dir_bits(i: u32, v: &[u32; 32], bits: u32) -> u32 {
     let mut r = 0u32;
@@ -493,6 +491,53 @@ const SOBOL_REV: [[u32; 32]; 6] = {
     }
     out
 };
+/// [`SOBOL_REV`] by bytes: entry `[d][j][b]` is the XOR of dimension `d`'s
+/// mirrored direction numbers `8j .. 8j + 8` selected by the bits of `b`,
+/// so that a point is four lookups ([`sobol_dir_bytes`]) instead of a
+/// loop over the index's bits (24 KB, computed at compile time).
+static SOBOL_BYTES: [[[u32; 256]; 4]; 6] = {
+    let mut out = [[[0u32; 256]; 4]; 6];
+    let mut d = 0;
+    while d < 6 {
+        let mut j = 0;
+        while j < 4 {
+            let mut b = 0;
+            while b < 256 {
+                let mut r = 0u32;
+                let mut t = 0;
+                while t < 8 {
+                    if (b >> t) & 1 != 0 {
+                        r ^= SOBOL_REV[d][8 * j + t];
+                    }
+                    t += 1;
+                }
+                out[d][j][b] = r;
+                b += 1;
+            }
+            j += 1;
+        }
+        d += 1;
+    }
+    out
+};
+
+/// Point `i` of the dimension whose byte tables are `t` (mirrored digits):
+/// the XOR of the direction numbers of `i`'s set bits, bit for bit the
+/// loop over the bits it replaced (XOR is exact), by one lookup per byte; the high half only where it is not zero (a
+/// branch that goes one way for every sample below 2^16). On the card with
+/// Sobol samples (24 spp, 1 thread) the loop over 5 bits cost about as
+/// much as these lookups; over the 9 bits of a variance allocation's
+/// larger block it cost ...
+#[inline(always)]
+fn sobol_dir_bytes(i: u32, t: &[[u32; 256]; 4]) -> u32 {
+    let r = t[0][(i & 0xff) as usize] ^ t[1][((i >> 8) & 0xff) as usize];
+    if i >> 16 == 0 {
+        r
+    } else {
+        r ^ t[2][((i >> 16) & 0xff) as usize] ^ t[3][(i >> 24) as usize]
+    }
+}
+
 /// The first light's position at the first hit: Sobol's fifth and sixth
 /// dimensions, with the pixel's and the lens' one 6D point.
 const SOBOL_LIGHT: u32 = dim::BOUNCE + dim::LIGHT;
@@ -999,6 +1044,14 @@ mod tests {
             assert_eq!(sobol1(i), sobol_matrix(i, 1), "sobol1({i})");
             assert_eq!(sobol_dir(i, &SOBOL_REV[0]), i);
             assert_eq!(sobol_dir(i, &SOBOL_REV[1]), sobol1(i).reverse_bits());
+            // The byte tables give the loop's points, every dimension.
+            for d in 0..6 {
+                assert_eq!(
+                    sobol_dir_bytes(i, &SOBOL_BYTES[d]),
+                    sobol_dir(i, &SOBOL_REV[d]),
+                    "dimension {d}, index {i}"
+                );
+            }
             assert_eq!(
                 sobol_dir(i, &SOBOL_REV[3]),
                 sobol_dir(i, &SOBOL3).reverse_bits()

@@ -8,7 +8,8 @@
 //! ```toml
 //! [render]      # width, height, spp, max_depth, ambient (light), ior (of the scene),
 //!               # sampler, seed, filter, filter_radius, adaptive = { start, finer, threshold,
-//!               # interpolation }, spatial_splits (the mesh BVH's SBVH share, 0: none)
+//!               # interpolation }, spatial_splits (the mesh BVH's SBVH share, 0: none),
+//!               # allocation ("uniform" | "variance"), pilot_spp
 //! [film]        # encoding = "srgb" | "linear", exposure, offset, overflow = "clamp" | "wrap"
 //! [camera]      # eye, look_at | direction, up, fov (vertical, degrees),
 //!               # aperture, lens = "disk" | "square", focus_distance, shutter
@@ -115,7 +116,7 @@ pub struct RenderDef {
     /// The refractive index of the space between the objects (`n_scene`).
     pub ior: Option<Spanned<f32>>,
     /// The per-pixel pattern: "hammersley" (default), "grid", "random",
-    /// "poisson", "jitter", "adaptive".
+    /// "poisson", "jitter", "adaptive", "sobol".
     pub sampler: Option<Spanned<String>>,
     /// The seed of the random samplers and of distribution effects.
     pub seed: Option<u64>,
@@ -128,6 +129,13 @@ pub struct RenderDef {
     /// The mesh BVH's spatial splits (SBVH): up to this share of the
     /// triangle count again as extra references (0, the default: none).
     pub spatial_splits: Option<Spanned<f32>>,
+    /// How the samples are shared among the pixels: "uniform" (default,
+    /// `spp` each) or "variance" (`spp` on average, by the noise a pilot
+    /// pass measures; needs the sobol or random sampler).
+    pub allocation: Option<Spanned<String>>,
+    /// Variance allocation: the pilot pass's samples per pixel (default:
+    /// from `spp`).
+    pub pilot_spp: Option<Spanned<u64>>,
 }
 
 /// `[render.adaptive]`.

@@ -39,6 +39,86 @@ pub struct Settings {
     /// The mesh BVH's spatial-split budget
     /// ([`crate::accel::BuildOptions::spatial`]; 0: none).
     pub spatial_splits: f32,
+    /// How the samples are shared among the pixels.
+    pub allocation: Allocation,
+}
+
+/// How a render shares its samples among the pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Allocation {
+    /// `spp` samples in every pixel.
+    Uniform,
+    /// `spp` samples per pixel on average, shared by the noise measured:
+    /// a pilot pass of `pilot` samples in every pixel measures each pixel's
+    /// variance, and the rest of the budget goes where the error is
+    /// ([`crate::render::integrator::allocate`]). `pilot` 0: chosen from
+    /// `spp` ([`Allocation::pilot_for`]).
+    Variance {
+        /// The pilot pass's samples per pixel (0: from `spp`).
+        pilot: u32,
+    },
+}
+
+/// The most samples a pixel gets under [`Allocation::Variance`], as a
+/// multiple of the mean.
+pub const ALLOCATION_MAX_FACTOR: u32 = 16;
+
+impl Allocation {
+    /// The pilot pass's samples per pixel for a mean of `spp`: the pilot
+    /// given, else the largest power of two at most `spp / 3`, within
+    /// 4..=16 and at most `spp`. (Measured on the card, 10-16 spp: a
+    /// pilot of 2 misses rare events, its error 1.48 against 1.43 with 4
+    /// at 11 spp, and takes longer, 0.42 against 0.38 s; 8 at 11 spp
+    /// leaves too little to share, 1.74.)
+    pub fn pilot_for(self, spp: u32) -> u32 {
+        match self {
+            Allocation::Uniform => spp,
+            Allocation::Variance { pilot: 0 } => {
+                let p = (spp / 3).max(1);
+                (1u32 << (31 - p.leading_zeros())).clamp(4, 16).min(spp)
+            }
+            Allocation::Variance { pilot } => pilot,
+        }
+    }
+
+    /// The most samples one pixel gets for a mean of `spp` (at most `max`,
+    /// the limit of samples per pixel).
+    pub fn cap_for(self, spp: u32, max: u32) -> u32 {
+        match self {
+            Allocation::Uniform => spp,
+            Allocation::Variance { .. } => {
+                spp.saturating_mul(ALLOCATION_MAX_FACTOR).min(max).max(spp)
+            }
+        }
+    }
+
+    /// Check against the sampler and the mean `spp`: a pilot of at least 2
+    /// samples (a variance needs two) and at most `spp`, and a sampler
+    /// whose first `n` samples are a good set for every `n` (Sobol or
+    /// random): the stratified patterns are made for one sample count.
+    pub fn check(self, sampler: SamplerKind, spp: u32) -> crate::Result<()> {
+        let Allocation::Variance { pilot } = self else {
+            return Ok(());
+        };
+        if !matches!(sampler, SamplerKind::Sobol | SamplerKind::Random) {
+            return Err(crate::Error::invalid(format!(
+                "variance allocation gives pixels different sample counts: it needs a \
+                 progressive sampler, sobol or random, not {}",
+                sampler.name()
+            )));
+        }
+        if spp < 2 {
+            return Err(crate::Error::invalid(format!(
+                "variance allocation needs at least 2 samples per pixel on average, got {spp}"
+            )));
+        }
+        if pilot != 0 && !(2..=spp).contains(&pilot) {
+            return Err(crate::Error::invalid(format!(
+                "the pilot pass takes 2..={spp} samples per pixel (the mean), got {pilot}"
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// How linear radiance is mapped to 8-bit PNG values.

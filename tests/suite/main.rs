@@ -11,6 +11,7 @@
 mod common;
 
 mod agreement;
+mod allocation;
 mod bad_input;
 mod bench_cli;
 mod builder;

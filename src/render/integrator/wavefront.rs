@@ -177,6 +177,9 @@ pub struct Worker {
     pub(super) light_u: Vec<Vec2>,
     /// Film positions of the pass's samples (filters other than the pixel box).
     pub(super) sample_pos: Vec<Vec2>,
+    /// Variance allocation: the pixel (index within the tile) of each
+    /// sample slot.
+    pub(super) sample_px: Vec<u32>,
     /// Adaptive sampling: node values and states, cells, node slots.
     pub(super) nodes: Vec<Vec3>,
     /// The nodes' values as the split test reads them, where it encodes

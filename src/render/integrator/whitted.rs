@@ -112,12 +112,7 @@ impl Whitted<'_> {
         shard: Shard,
         progress: &(dyn Fn(u64) + Sync),
     ) -> (Vec<TileSums>, RayCounts) {
-        let (w, h) = (self.width, self.height);
-        let workers: Vec<Mutex<Worker>> = (0..rayon::current_num_threads())
-            .map(|_| Mutex::new(Worker::default()))
-            .collect();
         let splat = self.adaptive.is_none() && !self.filter.is_pixel_box();
-        let reach = self.filter.reach();
         // Without splatting a pixel's weight is its sample count (the
         // adaptive sampler's pixel is its mean already: weight 1).
         let weight = if self.adaptive.is_some() {
@@ -125,61 +120,85 @@ impl Whitted<'_> {
         } else {
             self.spp as f32
         };
+        self.for_tiles(shard, |id, tile, wk| {
+            let sums = if splat {
+                let mut block = self.tile_block(id, tile);
+                self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, Some(&mut block));
+                block
+            } else {
+                match self.adaptive {
+                    Some(a) => {
+                        self.render_tile_adaptive::<TRANSPARENT, TEXTURES, DIST>(tile, &a, wk)
+                    }
+                    None => self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, None),
+                }
+                let n = (tile.w * tile.h) as usize;
+                TileSums {
+                    tile: id,
+                    x0: tile.x0,
+                    y0: tile.y0,
+                    w: tile.w,
+                    h: tile.h,
+                    sum: wk.accum[..n].to_vec(),
+                    wsum: vec![weight; n],
+                }
+            };
+            progress(1);
+            sums
+        })
+    }
+
+    /// `f(id, tile, worker)` for every tile of `shard`, in parallel (one
+    /// [`Worker`] per thread), its results in tile order, and the rays the
+    /// workers counted.
+    pub(super) fn for_tiles<T: Send>(
+        &self,
+        shard: Shard,
+        f: impl Fn(u32, Tile, &mut Worker) -> T + Sync,
+    ) -> (Vec<T>, RayCounts) {
+        let (w, h) = (self.width, self.height);
+        let workers: Vec<Mutex<Worker>> = (0..rayon::current_num_threads())
+            .map(|_| Mutex::new(Worker::default()))
+            .collect();
         let across = w.div_ceil(TILE);
         let ids: Vec<u32> = (0..self.tile_count())
             .filter(|&i| shard.owns(i))
             .map(|i| i as u32)
             .collect();
-        let tiles: Vec<TileSums> =
-            ids.par_iter()
-                .map(|&id| {
-                    let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
-                    let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
-                    let wk = &mut *guard;
-                    let (x0, y0) = ((id % across) * TILE, (id / across) * TILE);
-                    let tile = Tile {
-                        x0,
-                        y0,
-                        w: TILE.min(w - x0),
-                        h: TILE.min(h - y0),
-                    };
-                    let sums = if splat {
-                        let (bx, by) = (x0.saturating_sub(reach), y0.saturating_sub(reach));
-                        let mut block = TileSums::new(
-                            id,
-                            bx,
-                            by,
-                            (x0 + tile.w + reach).min(w) - bx,
-                            (y0 + tile.h + reach).min(h) - by,
-                        );
-                        self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, Some(&mut block));
-                        block
-                    } else {
-                        match self.adaptive {
-                            Some(a) => self
-                                .render_tile_adaptive::<TRANSPARENT, TEXTURES, DIST>(tile, &a, wk),
-                            None => self.render_tile::<TRANSPARENT, TEXTURES, DIST>(tile, wk, None),
-                        }
-                        let n = (tile.w * tile.h) as usize;
-                        TileSums {
-                            tile: id,
-                            x0,
-                            y0,
-                            w: tile.w,
-                            h: tile.h,
-                            sum: wk.accum[..n].to_vec(),
-                            wsum: vec![weight; n],
-                        }
-                    };
-                    progress(1);
-                    sums
-                })
-                .collect();
+        let out: Vec<T> = ids
+            .par_iter()
+            .map(|&id| {
+                let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
+                let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
+                let (x0, y0) = ((id % across) * TILE, (id / across) * TILE);
+                let tile = Tile {
+                    x0,
+                    y0,
+                    w: TILE.min(w - x0),
+                    h: TILE.min(h - y0),
+                };
+                f(id, tile, &mut guard)
+            })
+            .collect();
         let mut counts = RayCounts::default();
         for wk in workers {
             counts.add(&wk.into_inner().unwrap_or_else(|e| e.into_inner()).counts);
         }
-        (tiles, counts)
+        (out, counts)
+    }
+
+    /// Zero sums over what a splatting filter reaches from `tile`: the
+    /// tile padded by the filter's reach, clipped to the image.
+    pub(super) fn tile_block(&self, id: u32, tile: Tile) -> TileSums {
+        let (w, h, reach) = (self.width, self.height, self.filter.reach());
+        let (bx, by) = (tile.x0.saturating_sub(reach), tile.y0.saturating_sub(reach));
+        TileSums::new(
+            id,
+            bx,
+            by,
+            (tile.x0 + tile.w + reach).min(w) - bx,
+            (tile.y0 + tile.h + reach).min(h) - by,
+        )
     }
 
     /// The tiles of the image, for progress counts.
@@ -214,50 +233,12 @@ impl Whitted<'_> {
                 for px in 0..tile.w {
                     let pixel = py * tile.w + px;
                     let (gx, gy) = (tile.x0 + px, tile.y0 + py);
-                    let key = self.sampler.key(gx, gy, dim::PIXEL);
-                    let keys = self.pixel_keys::<DIST>(gx, gy);
-                    // the pixel's and lens' samples 8 at a time (the Sobol
-                    // pattern computes them as vectors; the same values)
-                    let mut pix = [Vec2::ZERO; 8];
-                    let mut lens = [Vec2::ZERO; 8];
-                    for s in s0..s1 {
-                        let (ray, time, x, y) = if batched {
-                            let l = ((s - s0) % 8) as usize;
-                            // (a last group of fewer than 8 draws lanes
-                            // past `s1` too, and does not use them)
-                            if l == 0 {
-                                pix = self.sampler.get_keyed8(key, s, dim::PIXEL);
-                                if DIST {
-                                    lens = self.sampler.get_keyed8(keys.lens, s, dim::LENS);
-                                }
-                            }
-                            let (x, y) = (gx as f32 + pix[l].x, gy as f32 + pix[l].y);
-                            let (ray, time) = self.primary_lens::<DIST>(x, y, lens[l], &keys, s);
-                            (ray, time, x, y)
-                        } else {
-                            let o = self.sampler.get_keyed(key, s, dim::PIXEL);
-                            let (x, y) = (gx as f32 + o.x, gy as f32 + o.y);
-                            let (ray, time) = self.primary_keyed::<DIST>(x, y, &keys, s);
-                            (ray, time, x, y)
-                        };
-                        let slot = if block.is_some() {
-                            wk.sample_pos.push(Vec2::new(x, y));
-                            wk.sample_pos.len() as u32 - 1
-                        } else {
-                            pixel
-                        };
-                        wk.rays.push(ray);
-                        wk.paths.push(PathState {
-                            weight: Vec3::ONE,
-                            pixel: slot,
-                            ior,
-                            sigma: 0.0,
-                            gx,
-                            gy,
-                            sample: s,
-                            time,
-                        });
-                    }
+                    let slot = if block.is_some() {
+                        Slot::Sample
+                    } else {
+                        Slot::Pixel(pixel)
+                    };
+                    self.push_samples::<DIST>(wk, gx, gy, s0, s1, slot, batched, ior);
                 }
             }
             if block.is_some() {
@@ -274,4 +255,83 @@ impl Whitted<'_> {
             s0 = s1;
         }
     }
+
+    /// Push the primary rays of samples `s_lo .. s_hi` of pixel `(gx, gy)`
+    /// onto `wk.rays` and `wk.paths`, each with its slot (`slot`); `batched`:
+    /// the pixel's and lens' samples are drawn 8 at a time (the Sobol pattern
+    /// computes them as vectors; the same values as one by one).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub(super) fn push_samples<const DIST: bool>(
+        &self,
+        wk: &mut Worker,
+        gx: u32,
+        gy: u32,
+        s_lo: u32,
+        s_hi: u32,
+        slot: Slot,
+        batched: bool,
+        ior: f32,
+    ) {
+        let key = self.sampler.key(gx, gy, dim::PIXEL);
+        let keys = self.pixel_keys::<DIST>(gx, gy);
+        let mut pix = [Vec2::ZERO; 8];
+        let mut lens = [Vec2::ZERO; 8];
+        for s in s_lo..s_hi {
+            let (ray, time, x, y) = if batched {
+                let l = ((s - s_lo) % 8) as usize;
+                // (a last group of fewer than 8 draws lanes past `s_hi`
+                // too, and does not use them)
+                if l == 0 {
+                    pix = self.sampler.get_keyed8(key, s, dim::PIXEL);
+                    if DIST {
+                        lens = self.sampler.get_keyed8(keys.lens, s, dim::LENS);
+                    }
+                }
+                let (x, y) = (gx as f32 + pix[l].x, gy as f32 + pix[l].y);
+                let (ray, time) = self.primary_lens::<DIST>(x, y, lens[l], &keys, s);
+                (ray, time, x, y)
+            } else {
+                let o = self.sampler.get_keyed(key, s, dim::PIXEL);
+                let (x, y) = (gx as f32 + o.x, gy as f32 + o.y);
+                let (ray, time) = self.primary_keyed::<DIST>(x, y, &keys, s);
+                (ray, time, x, y)
+            };
+            let slot = match slot {
+                Slot::Pixel(p) => p,
+                Slot::Sample => {
+                    wk.sample_pos.push(Vec2::new(x, y));
+                    wk.sample_pos.len() as u32 - 1
+                }
+                Slot::SampleOf(p) => {
+                    wk.sample_pos.push(Vec2::new(x, y));
+                    wk.sample_px.push(p);
+                    wk.sample_pos.len() as u32 - 1
+                }
+            };
+            wk.rays.push(ray);
+            wk.paths.push(PathState {
+                weight: Vec3::ONE,
+                pixel: slot,
+                ior,
+                sigma: 0.0,
+                gx,
+                gy,
+                sample: s,
+                time,
+            });
+        }
+    }
+}
+
+/// Where a primary sample's light is added ([`Whitted::push_samples`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Slot {
+    /// To its pixel's slot (the index within the tile).
+    Pixel(u32),
+    /// To a slot of its own, its film position in `wk.sample_pos`.
+    Sample,
+    /// To a slot of its own, its film position in `wk.sample_pos` and
+    /// its pixel (the index within the tile) in `wk.sample_px`.
+    SampleOf(u32),
 }

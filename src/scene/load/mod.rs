@@ -157,6 +157,7 @@ impl<'a> Resolver<'a> {
                 filter: Filter::default(),
                 adaptive: AdaptiveOptions::default(),
                 spatial_splits: 0.0,
+                allocation: crate::scene::settings::Allocation::Uniform,
             },
             film: FilmSettings {
                 encoding: Encoding::Srgb,

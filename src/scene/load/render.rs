@@ -6,7 +6,7 @@ use crate::error::Result;
 use crate::scene::format;
 use crate::scene::limits::check_limits;
 use crate::scene::settings::{
-    AdaptiveOptions, Encoding, Filter, FilterKind, Interpolation, SamplerKind, TILE,
+    AdaptiveOptions, Allocation, Encoding, Filter, FilterKind, Interpolation, SamplerKind, TILE,
 };
 use toml::Spanned;
 
@@ -59,7 +59,7 @@ impl Resolver<'_> {
                     &k.span(),
                     format!(
                         "[render] `sampler` is \"hammersley\", \"grid\", \"random\", \"poisson\", \
-                         \"jitter\" or \"adaptive\", not \"{}\"",
+                         \"jitter\", \"adaptive\" or \"sobol\", not \"{}\"",
                         k.get_ref()
                     ),
                 )
@@ -109,6 +109,44 @@ impl Resolver<'_> {
             opts.check(TILE)
                 .map_err(|e| self.cx.err(&a.span(), format!("[render] adaptive: {e}")))?;
             st.adaptive = opts;
+        }
+        let pilot = match &r.pilot_spp {
+            None => 0,
+            Some(p) => {
+                let v = *p.get_ref();
+                if !(2..=st.spp as u64).contains(&v) {
+                    return Err(self.cx.err(
+                        &p.span(),
+                        format!(
+                            "[render] `pilot_spp` takes 2..={} samples per pixel (at most `spp`), got {v}",
+                            st.spp
+                        ),
+                    ));
+                }
+                v as u32
+            }
+        };
+        if let Some(a) = &r.allocation {
+            st.allocation = match a.get_ref().as_str() {
+                "uniform" => Allocation::Uniform,
+                "variance" => Allocation::Variance { pilot },
+                other => {
+                    return Err(self.cx.err(
+                        &a.span(),
+                        format!(
+                            "[render] `allocation` is \"uniform\" or \"variance\", not \"{other}\""
+                        ),
+                    ));
+                }
+            };
+            st.allocation
+                .check(st.sampler, st.spp)
+                .map_err(|e| self.cx.err(&a.span(), format!("[render]: {e}")))?;
+        } else if let Some(p) = &r.pilot_spp {
+            return Err(self.cx.err(
+                &p.span(),
+                "[render] `pilot_spp` is the pilot pass of `allocation = \"variance\"`, which is not set",
+            ));
         }
         Ok(())
     }
