@@ -5,7 +5,8 @@
 #     reproduces (../shared/reference/card.cpp, g++ -O3 -march=native, one
 #     thread): equal samples (64 random per pixel) and equal error (the
 #     cheapest strahl sampler and spp whose RMSE against a 1024-spp strahl
-#     reference is at most card.cpp's);
+#     reference is at most card.cpp's; the samplers jitter, hammersley,
+#     sobol, and sobol under variance allocation);
 #  2. Whitted: scenes/whitted-pov.toml against its POV-Ray 3.7 twin
 #     perf/whitted.pov at 1024 x 768, depth 8, +A0.1 +AM2 +R3, threads equal;
 #  3. the bunny: scenes/bunny-mitsuba.toml against the same scene in Mitsuba 3
@@ -69,12 +70,18 @@ else
   row "card, 64 random spp, 512 x 512" "1 / 2" "card.cpp ${card} s, RMSE ${e_card}" "strahl ${two} s, RMSE ${e_strahl}" "${r2}x" ">= 10x" "$(le 10 "$r2" && echo yes || echo no)"
   # Equal error: the cheapest (sampler, spp) at or below card.cpp's RMSE, 2 threads.
   eq_best=""; eq_time=""; eq_err=""
-  for sampler in jitter hammersley sobol; do
-    for spp in 8 12 16 18 20 22 24 28 32 40 48 64; do
+  # (sobol+variance: the Sobol sampler under variance allocation, spp on
+  # average)
+  for sampler in jitter hammersley sobol sobol+variance; do
+    case $sampler in
+      *+variance) spps="6 7 8 9 10 11 12 14 16 20 24"; args=(--sampler "${sampler%+variance}" --allocation variance) ;;
+      *) spps="8 12 16 18 20 22 24 28 32 40 48 64"; args=(--sampler "$sampler") ;;
+    esac
+    for spp in $spps; do
       img="$out/card-$sampler-$spp.png"
       ts=()
       for _ in $(seq "$rounds"); do
-        ts+=("$(wall "$strahl" render scenes/card.toml --threads 2 --sampler "$sampler" --spp "$spp" -o "$img")")
+        ts+=("$(wall "$strahl" render scenes/card.toml --threads 2 "${args[@]}" --spp "$spp" -o "$img")")
       done
       t=$(best "${ts[@]}"); err=$(rmse "$img" "$ref")
       echo "  strahl $sampler $spp spp: ${t} s, RMSE $err"

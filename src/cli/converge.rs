@@ -34,7 +34,8 @@ pub struct ConvergeArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out"])]
     pub merge: Option<PathBuf>,
     /// Samplers to compare, comma-separated: grid, random, poisson, jitter,
-    /// adaptive, hammersley, sobol.
+    /// adaptive, hammersley, sobol; sobol+variance and random+variance: the
+    /// series' spp on average under variance allocation.
     #[arg(long, default_value = DEFAULT_SAMPLERS)]
     pub samplers: String,
     /// Read the reference image (.pfm, or .exr) instead of rendering one; its

@@ -1,9 +1,10 @@
 //! Error against run time: `strahl converge` and `strahl imgdiff`.
 //!
 //! `converge` renders a high-sample reference (or reads one), then, for each
-//! sampler, a series of renders of increasing cost (samples per pixel; for
-//! the adaptive sampler a decreasing series of refinement thresholds), and
-//! measures each against the reference:
+//! sampler, a series of renders of increasing cost (samples per pixel, on
+//! average for `NAME+variance`, variance allocation; for the adaptive
+//! sampler a decreasing series of refinement thresholds), and measures each
+//! against the reference:
 //!
 //! - RMSE over pixels and channels of the linear radiance;
 //! - relative MSE, the mean of `(x - ref)^2 / (ref^2 + 0.01)`;
@@ -232,18 +233,64 @@ fn parse_list<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>> {
     Ok(v)
 }
 
-/// Parse `--samplers`.
-pub fn parse_samplers(s: &str) -> Result<Vec<SamplerKind>> {
+/// A sampler of the study: a sample pattern, under variance allocation
+/// (`NAME+variance`, [`crate::render::integrator::allocate`]) or with
+/// `spp` samples in every pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Method {
+    /// The sample pattern.
+    pub sampler: SamplerKind,
+    /// `spp` on average, shared by the noise a pilot pass measures.
+    pub variance: bool,
+}
+
+impl Method {
+    /// The pattern with `spp` samples in every pixel.
+    pub fn uniform(sampler: SamplerKind) -> Self {
+        Method {
+            sampler,
+            variance: false,
+        }
+    }
+
+    /// Its name in `--samplers` and the report: the pattern's, with
+    /// `+variance` under variance allocation.
+    pub fn name(&self) -> String {
+        if self.variance {
+            format!("{}+variance", self.sampler.name())
+        } else {
+            self.sampler.name().to_string()
+        }
+    }
+}
+
+/// Parse `--samplers`: names of sample patterns, each also as
+/// `NAME+variance` (Sobol and random: the progressive ones).
+pub fn parse_samplers(s: &str) -> Result<Vec<Method>> {
     let names: Vec<String> = parse_list(s, "--samplers")?;
     let mut out = Vec::new();
     for n in names {
-        let k = SamplerKind::parse(&n.to_ascii_lowercase()).ok_or_else(|| {
+        let lower = n.to_ascii_lowercase();
+        let (base, variance) = match lower.strip_suffix("+variance") {
+            Some(b) => (b, true),
+            None => (lower.as_str(), false),
+        };
+        let k = SamplerKind::parse(base).ok_or_else(|| {
             Error::invalid(format!(
-                "--samplers: unknown sampler '{n}' (grid, random, poisson, jitter, adaptive, hammersley, sobol)"
+                "--samplers: unknown sampler '{n}' (grid, random, poisson, jitter, adaptive, hammersley, sobol; sobol+variance, random+variance)"
             ))
         })?;
-        if !out.contains(&k) {
-            out.push(k);
+        if variance && !matches!(k, SamplerKind::Sobol | SamplerKind::Random) {
+            return Err(Error::invalid(format!(
+                "--samplers: '{n}': variance allocation needs a progressive sampler, sobol or random"
+            )));
+        }
+        let m = Method {
+            sampler: k,
+            variance,
+        };
+        if !out.contains(&m) {
+            out.push(m);
         }
     }
     Ok(out)
@@ -384,7 +431,7 @@ fn savings(rows: &[Row]) -> Vec<Saving> {
         .collect()
 }
 
-fn fits(rows: &[Row], samplers: &[SamplerKind]) -> Vec<Fit> {
+fn fits(rows: &[Row], samplers: &[Method]) -> Vec<Fit> {
     samplers
         .iter()
         .map(|k| {
@@ -400,7 +447,7 @@ fn fits(rows: &[Row], samplers: &[SamplerKind]) -> Vec<Fit> {
                 plot::fit_line(&pts).map(|(b, _)| b)
             };
             Fit {
-                sampler: k.name().into(),
+                sampler: k.name(),
                 slope_time: by(&|r| r.render_secs),
                 slope_rays: by(&|r| r.rays as f64),
                 points: pt,
@@ -409,7 +456,7 @@ fn fits(rows: &[Row], samplers: &[SamplerKind]) -> Vec<Fit> {
         .collect()
 }
 
-fn equal_time(rows: &[Row], samplers: &[SamplerKind], budget: Option<f64>) -> Option<EqualTime> {
+fn equal_time(rows: &[Row], samplers: &[Method], budget: Option<f64>) -> Option<EqualTime> {
     let per: Vec<Vec<usize>> = samplers
         .iter()
         .map(|k| {
@@ -477,7 +524,7 @@ fn row_label(r: &Row) -> String {
 }
 
 /// The error plot: RMSE against seconds and against rays, log-log.
-fn error_plot(rep: &Report, samplers: &[SamplerKind]) -> Result<Vec<u8>> {
+fn error_plot(rep: &Report, samplers: &[Method]) -> Result<Vec<u8>> {
     let series = |f: &dyn Fn(&Row) -> f64| -> Vec<Series> {
         samplers
             .iter()
@@ -610,7 +657,7 @@ fn grid_png(
 enum Job {
     Reference,
     Series {
-        sampler: SamplerKind,
+        sampler: Method,
         spp: u32,
         threshold: Option<f32>,
     },
@@ -626,7 +673,7 @@ struct Done {
 /// What the options say, checked before the first render: the samplers,
 /// the series and the jobs in their fixed order.
 struct Study {
-    samplers: Vec<SamplerKind>,
+    samplers: Vec<Method>,
     jobs: Vec<Job>,
 }
 
@@ -639,7 +686,7 @@ fn study(a: &ConvergeOptions) -> Result<Study> {
         return Err(Error::invalid("--spp-series: sample counts start at 1"));
     }
     let mut thresholds: Vec<f32> = Vec::new();
-    if samplers.contains(&SamplerKind::Adaptive) {
+    if samplers.iter().any(|m| m.sampler == SamplerKind::Adaptive) {
         thresholds = parse_list(&a.thresholds, "--thresholds")?;
         if let Some(t) = thresholds.iter().find(|t| !(t.is_finite() && **t >= 0.0)) {
             return Err(Error::invalid(format!(
@@ -667,7 +714,7 @@ fn study(a: &ConvergeOptions) -> Result<Study> {
     }
     let mut jobs = vec![Job::Reference];
     for &k in &samplers {
-        if k == SamplerKind::Adaptive {
+        if k.sampler == SamplerKind::Adaptive {
             jobs.extend(thresholds.iter().map(|&t| Job::Series {
                 sampler: k,
                 spp: 1,
@@ -755,7 +802,12 @@ fn run_jobs(a: &ConvergeOptions, st: &Study, shard: Shard) -> Result<(Meta, Vec<
                     threshold,
                 } => {
                     let mut o = base;
-                    o.sampler = sampler;
+                    o.sampler = sampler.sampler;
+                    o.allocation = if sampler.variance {
+                        crate::scene::settings::Allocation::Variance { pilot: 0 }
+                    } else {
+                        crate::scene::settings::Allocation::Uniform
+                    };
                     o.spp = spp;
                     o.seed = a.seed;
                     if let Some(t) = threshold {
@@ -817,7 +869,7 @@ fn finish(a: &ConvergeOptions, st: &Study, meta: Meta, done: Vec<Done>) -> Resul
         };
         let (rmse, rel_mse) = errors(&d.film, &reference)?;
         rows.push(Row {
-            sampler: sampler.name().into(),
+            sampler: sampler.name(),
             spp,
             threshold,
             render_secs: d.secs,
@@ -1456,8 +1508,22 @@ mod tests {
     fn sampler_lists() {
         assert_eq!(
             parse_samplers("jitter, random,jitter").unwrap(),
-            vec![SamplerKind::Jitter, SamplerKind::Random]
+            vec![
+                Method::uniform(SamplerKind::Jitter),
+                Method::uniform(SamplerKind::Random)
+            ]
         );
+        assert_eq!(
+            parse_samplers("sobol,Sobol+variance").unwrap(),
+            vec![
+                Method::uniform(SamplerKind::Sobol),
+                Method {
+                    sampler: SamplerKind::Sobol,
+                    variance: true
+                }
+            ]
+        );
+        assert!(parse_samplers("jitter+variance").is_err());
         assert!(parse_samplers("jitter,bogus").is_err());
         assert!(parse_samplers(",").is_err());
     }

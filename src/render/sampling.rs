@@ -524,10 +524,11 @@ static SOBOL_BYTES: [[[u32; 256]; 4]; 6] = {
 /// Point `i` of the dimension whose byte tables are `t` (mirrored digits):
 /// the XOR of the direction numbers of `i`'s set bits, bit for bit the
 /// loop over the bits it replaced (XOR is exact), by one lookup per byte; the high half only where it is not zero (a
-/// branch that goes one way for every sample below 2^16). On the card with
-/// Sobol samples (24 spp, 1 thread) the loop over 5 bits cost about as
-/// much as these lookups; over the 9 bits of a variance allocation's
-/// larger block it cost ...
+/// branch that goes one way for every sample below 2^16). The loop ran
+/// over the bits of the sample count's power-of-two block. Card, Sobol,
+/// 1 thread, AMD EPYC, 5 alternated runs against the loop: 24 spp 1.044
+/// -> 1.018 s; variance allocation at 12 spp (a block of 256) 0.83 ->
+/// 0.80 s; images identical.
 #[inline(always)]
 fn sobol_dir_bytes(i: u32, t: &[[u32; 256]; 4]) -> u32 {
     let r = t[0][(i & 0xff) as usize] ^ t[1][((i >> 8) & 0xff) as usize];

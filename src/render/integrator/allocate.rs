@@ -35,7 +35,33 @@
 //! same bit for bit on any number of threads. The allocation needs the
 //! whole image's pilot, so it is not split into shards.
 //!
+//! ## Measured
+//! The card (scenes/card.toml, 512 x 512, Sobol), RMSE in 8-bit units
+//! against a 1024-spp jitter render, 2 threads, best of 3 (AMD EPYC,
+//! 2026-12-22): uniform 24 spp 1.455 in 0.556 s; variance allocation at
+//! 24 spp 0.891, at 11 spp 1.429 in 0.370 s, at 10 spp 1.537 in 0.347 s.
+//! The business-card program's own error is 1.523 (its 64 random samples,
+//! 7.3 s on one thread): strahl reaches it at about 11 spp on average
+//! instead of 24. At equal samples the allocation costs more time per
+//! sample (the noisy pixels are the mirror spheres, whose samples trace
+//! 2.4 rays each against the image's 2.0), which is why the time gain is
+//! 1.5x where the sample gain is 2.2x.
+//!
+//! Dead ends, measured on the card the same way:
+//! - No dilation: at 10 spp RMSE 2.47 against 1.54 (the pilot's few
+//!   samples miss a penumbra or a reflection's edge, and the pixel keeps
+//!   the pilot's error); a 5 x 5 or 7 x 7 dilation: 1.67 / 1.78 (the
+//!   samples spread too thin).
+//! - A pilot of 2 (1.48 at 11 spp, and outliers of 59 levels) or of 8
+//!   (1.74): 4 is the default from 11 spp on ([`Allocation::pilot_for`]).
+//! - The floor of 2 % of the mean noise: 0 % and 10 % within 0.001 of it.
+//! - Samples shared by the noise over the square root of each pixel's
+//!   cost (rays per sample, counted in the pilot: the optimum for a fixed
+//!   time rather than a fixed sample count): 8 % faster at equal spp and
+//!   3 % more error, the same error at equal time within 1 %; not kept.
+//!
 //! [`ALLOCATION_MAX_FACTOR`]: crate::scene::settings::ALLOCATION_MAX_FACTOR
+//! [`Allocation::pilot_for`]: crate::scene::settings::Allocation::pilot_for
 
 use super::wavefront::Worker;
 use super::whitted::{MAX_PRIMARY, RayCounts, Slot, Tile, Whitted};
@@ -146,7 +172,7 @@ pub fn allocate(sigma: &[f32], spp: u32, pilot: u32, cap: u32) -> Vec<u32> {
     let n = sigma.len();
     let budget = spp as u64 * n as u64;
     let mean = sigma.iter().map(|&s| s as f64).sum::<f64>() / n.max(1) as f64;
-    if !(mean > 0.0) || !mean.is_finite() {
+    if mean.is_nan() || mean <= 0.0 || !mean.is_finite() {
         return vec![spp; n];
     }
     let floor = NOISE_FLOOR as f64 * mean;
@@ -319,6 +345,11 @@ impl Whitted<'_> {
         let ior = self.scene.settings.ior;
         let batched = self.sampler.kind == SamplerKind::Sobol;
         let splat = !self.filter.is_pixel_box();
+        // Without moments or a splatting filter a sample's light goes
+        // straight to its pixel's slot, as in a uniform tile (the second
+        // pass: 0.71-0.77 -> 0.69 s on the card at 11 spp, 1 thread, against
+        // a slot per sample).
+        let direct = moments.is_none() && !splat;
         let mut p = 0;
         let mut s = range(0).0;
         while p < npx {
@@ -331,7 +362,13 @@ impl Whitted<'_> {
                 let end = hi.min(s.saturating_add((MAX_PRIMARY - wk.rays.len()) as u32));
                 if s < end {
                     let (gx, gy) = (tile.x0 + p % tile.w, tile.y0 + p / tile.w);
-                    self.push_samples::<DIST>(wk, gx, gy, s, end, Slot::SampleOf(p), batched, ior);
+                    let slot = if direct {
+                        sums.wsum[p as usize] += (end - s) as f32;
+                        Slot::Pixel(p)
+                    } else {
+                        Slot::SampleOf(p)
+                    };
+                    self.push_samples::<DIST>(wk, gx, gy, s, end, slot, batched, ior);
                 }
                 s = end;
                 if s >= hi {
@@ -345,14 +382,23 @@ impl Whitted<'_> {
                 continue;
             }
             wk.accum.clear();
-            wk.accum.resize(wk.rays.len(), Vec3::ZERO);
+            wk.accum.resize(
+                if direct { npx as usize } else { wk.rays.len() },
+                Vec3::ZERO,
+            );
             wk.counts.primary += wk.rays.len() as u64;
             self.waves::<TRANSPARENT, TEXTURES, DIST>(wk);
+            if direct {
+                for (x, v) in sums.sum.iter_mut().zip(&wk.accum) {
+                    *x += *v;
+                }
+                continue;
+            }
             let n = wk.sample_px.len();
             let (vals, pxs) = (&wk.accum[..n], &wk.sample_px[..n]);
             if splat {
-                for k in 0..n {
-                    sums.splat(&self.filter, wk.sample_pos[k], vals[k]);
+                for (p, v) in wk.sample_pos[..n].iter().zip(vals) {
+                    sums.splat(&self.filter, *p, *v);
                 }
             }
             // A pixel's samples are consecutive: summed in registers per

@@ -116,8 +116,8 @@ impl Whitted<'_> {
         st: &PathState,
     ) -> Vec2 {
         if DIST && light.is_area() {
-            let d = dim::bounce(depth, dim::LIGHT + li as u32 % (dim::PER_BOUNCE - 1));
-            self.sampler.get(st.gx, st.gy, st.sample, d)
+            self.sampler
+                .get(st.gx, st.gy, st.sample, light_dim(depth, li))
         } else {
             Vec2::ZERO
         }
@@ -144,6 +144,12 @@ impl Whitted<'_> {
             v_r
         }
     }
+}
+
+/// The sample dimension of light `li`'s position at bounce `depth`.
+#[inline(always)]
+pub(super) fn light_dim(depth: u32, li: usize) -> u32 {
+    dim::bounce(depth, dim::LIGHT + li as u32 % (dim::PER_BOUNCE - 1))
 }
 
 /// A direction drawn about the mirror direction `v_r` from the Phong lobe

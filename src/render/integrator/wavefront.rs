@@ -57,9 +57,11 @@
 //!
 //! [`StreamPolicy`]: crate::trace::stream::StreamPolicy
 
+use super::distribution::light_dim;
 use super::whitted::Whitted;
 use crate::math::{Hit, Ray};
 use crate::render::offset::offset_ray_origin;
+use crate::render::sampling::SamplerKind;
 use crate::render::shading::{phong, reflect, refract, spec_pow};
 use crate::render::tracer::{Query, Surf};
 use crate::scene::Background;
@@ -282,17 +284,7 @@ impl Whitted<'_> {
             // core overlaps them here rather than behind each hit's shading.
             let nl = sc.lights.len();
             if DIST {
-                wk.light_u.clear();
-                for i in 0..n {
-                    let lit = wk.surfs[i].is_hit();
-                    for (li, light) in sc.lights.iter().enumerate() {
-                        wk.light_u.push(if lit {
-                            self.light_sample::<DIST>(light, li, depth, &wk.paths[i])
-                        } else {
-                            Vec2::ZERO
-                        });
-                    }
-                }
+                self.light_samples(wk, depth);
             }
             for i in 0..n {
                 let ray = wk.rays[i];
@@ -415,6 +407,52 @@ impl Whitted<'_> {
             std::mem::swap(&mut wk.paths, &mut wk.next_paths);
             depth += 1;
             coherent = false;
+        }
+    }
+
+    /// The light samples of the wavefront's hits into `wk.light_u`
+    /// (`lights` per ray, zero for a ray without a hit), for bounce
+    /// `depth`. Sobol samples of 8 consecutive rays of one pixel whose
+    /// sample numbers run on by one (a primary wavefront's, and a bounce's
+    /// where a pixel's rays all went on) are drawn 8 at a time
+    /// ([`Sampler::get_keyed8`], the same values; the rays among them
+    /// without a hit get an unused sample). Card, 1 thread, AMD EPYC,
+    /// alternated runs against one sample at a time: Sobol 24 spp 1.057
+    /// -> 0.929 s, 11 spp under variance allocation 0.690 -> 0.633 s;
+    /// images identical (the other samplers take the scalar path).
+    ///
+    /// [`Sampler::get_keyed8`]: crate::render::sampling::Sampler::get_keyed8
+    fn light_samples(&self, wk: &mut Worker, depth: u32) {
+        let sc = self.scene;
+        let (n, nl) = (wk.paths.len(), sc.lights.len());
+        wk.light_u.clear();
+        wk.light_u.resize(n * nl, Vec2::ZERO);
+        let batched = self.sampler.kind == SamplerKind::Sobol;
+        for (li, light) in sc.lights.iter().enumerate() {
+            let mut i = 0;
+            while i < n {
+                if batched && light.is_area() && i + 8 <= n {
+                    let run = &wk.paths[i..i + 8];
+                    let (gx, gy, s0) = (run[0].gx, run[0].gy, run[0].sample);
+                    if run.iter().enumerate().all(|(l, st)| {
+                        st.gx == gx && st.gy == gy && st.sample == s0.wrapping_add(l as u32)
+                    }) {
+                        let d = light_dim(depth, li);
+                        let key = self.sampler.key(gx, gy, d);
+                        let u = self.sampler.get_keyed8(key, s0, d);
+                        for (l, u) in u.into_iter().enumerate() {
+                            wk.light_u[(i + l) * nl + li] = u;
+                        }
+                        i += 8;
+                        continue;
+                    }
+                }
+                if wk.surfs[i].is_hit() {
+                    wk.light_u[i * nl + li] =
+                        self.light_sample::<true>(light, li, depth, &wk.paths[i]);
+                }
+                i += 1;
+            }
         }
     }
 
