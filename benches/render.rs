@@ -9,6 +9,9 @@
 //!   jittered samples through the specialised path and through the
 //!   distribution path forced on (`general_distribution`): what the
 //!   distribution machinery costs a scene that does not use it;
+//! - `render/allocation/<uniform|variance>`: the card at 128 x 128, Sobol,
+//!   12 spp in every pixel against 12 on average under variance allocation
+//!   (the pilot, the allocation and the second pass);
 //! - `render/sampler/<kind>`: 2D samples of 64 per pixel, pixel and lens
 //!   dimensions; `render/poisson-bank/<spp>`: making the Poisson patterns.
 
@@ -19,6 +22,7 @@ use std::time::Duration;
 use strahl::render::sampling::{Sampler, SamplerKind, dim};
 use strahl::render::{self, RenderOptions};
 use strahl::scene;
+use strahl::scene::settings::Allocation;
 
 fn load(name: &str) -> scene::Scene {
     scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenes/{name}.toml")))
@@ -66,6 +70,26 @@ fn bench_paths(c: &mut Criterion) {
     g.finish();
 }
 
+fn bench_allocation(c: &mut Criterion) {
+    let mut g = c.benchmark_group("render/allocation");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    let sc = load("card");
+    let mut o = RenderOptions::of(&sc);
+    (o.width, o.height, o.spp, o.sampler) = (128, 128, 12, SamplerKind::Sobol);
+    let accel = render::tracer::SceneAccel::build(&sc).unwrap();
+    for (name, allocation) in [
+        ("uniform", Allocation::Uniform),
+        ("variance", Allocation::Variance { pilot: 0 }),
+    ] {
+        let opts = RenderOptions { allocation, ..o };
+        g.throughput(Throughput::Elements(128 * 128 * 12));
+        g.bench_function(name, |b| {
+            b.iter(|| black_box(render::render_with(&sc, &accel, &opts, &|_| {}, &|_| {}).unwrap()))
+        });
+    }
+    g.finish();
+}
+
 fn bench_samplers(c: &mut Criterion) {
     let mut g = c.benchmark_group("render/sampler");
     let spp = 64u32;
@@ -104,5 +128,5 @@ fn bench_samplers(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_scenes, bench_paths, bench_samplers);
+criterion_group!(benches, bench_scenes, bench_paths, bench_allocation, bench_samplers);
 criterion_main!(benches);

@@ -14,6 +14,7 @@
 #     equal.
 #
 #   perf/render.sh [OUT_DIR] [ROUNDS]
+#   RENDER_PARTS=card,whitted,bunny perf/render.sh ...   (a subset; default all)
 #
 # Each time is the best of ROUNDS (default 3), wall seconds of the whole
 # process for card.cpp, strahl and POV-Ray, the render call for Mitsuba and
@@ -21,7 +22,8 @@
 # rows; the programs alternate within a round. A program that cannot be had
 # (no g++, no card.cpp, no povray and no apt-get, no mitsuba and no pip, no
 # LLVM for Dr.Jit) is skipped with the reason printed. The table goes to
-# perf/results/render.md (and a copy named by the date); not run by CI.
+# perf/results/render.md (a subset of the parts to render-PARTS.md), and a
+# copy named by the date; not run by CI.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-target/render-perf}
@@ -44,10 +46,14 @@ row() { echo "| $1 | $2 | $3 | $4 | $5 | $6 | $7 |" >> "$table"; }
 rmse() { "$strahl" imgdiff "$1" "$2" | sed -n 's/^RMSE \([0-9.]*\).*/\1/p'; }
 strahl_render() { "$strahl" render "$@" | sed -n 's/.*render \([0-9.]*\) s.*/\1/p'; }
 le() { [ "$(echo "$1 <= $2" | bc)" = 1 ]; }
+parts=${RENDER_PARTS:-card,whitted,bunny}
+want() { [[ ",$parts," == *",$1,"* ]]; }
 
 # -- 1. the card ---------------------------------------------------------------
 card_src=../shared/reference/card.cpp
-if ! command -v g++ > /dev/null; then
+if ! want card; then
+  :
+elif ! command -v g++ > /dev/null; then
   skip "card" "no g++"
 elif [ ! -f "$card_src" ]; then
   skip "card" "$card_src not found"
@@ -102,10 +108,12 @@ else
 fi
 
 # -- 2. Whitted against POV-Ray ------------------------------------------------
-if ! command -v povray > /dev/null && command -v apt-get > /dev/null && [ "$(id -u)" = 0 ]; then
+if want whitted && ! command -v povray > /dev/null && command -v apt-get > /dev/null && [ "$(id -u)" = 0 ]; then
   apt-get install -y povray > "$out/apt-povray.log" 2>&1 || true
 fi
-if ! command -v povray > /dev/null; then
+if ! want whitted; then
+  :
+elif ! command -v povray > /dev/null; then
   skip "Whitted vs POV-Ray" "povray not installed and not installable here (apt-get install povray)"
 else
   for th in 1 2; do
@@ -142,10 +150,12 @@ fi
 # -- 3. the bunny against Mitsuba 3 --------------------------------------------
 mesh=../shared/meshes/stanford-bunny.obj
 have_mitsuba() { python3 -c "import mitsuba" > /dev/null 2>&1; }
-if ! have_mitsuba && command -v pip > /dev/null; then
+if want bunny && ! have_mitsuba && command -v pip > /dev/null; then
   pip install -q mitsuba > "$out/pip-mitsuba.log" 2>&1 || true
 fi
-if [ ! -f "$mesh" ]; then
+if ! want bunny; then
+  :
+elif [ ! -f "$mesh" ]; then
   skip "bunny vs Mitsuba 3" "$mesh not found"
 elif ! have_mitsuba; then
   skip "bunny vs Mitsuba 3" "python3 cannot import mitsuba (pip install mitsuba)"
@@ -178,8 +188,10 @@ else
   done
 fi
 
+# A subset of the parts does not replace the whole table: its own file.
+if [ "$parts" = card,whitted,bunny ]; then result=perf/results/render.md; else result="perf/results/render-${parts//,/-}.md"; fi
 {
-  echo "# perf/render.sh, $(date -u +%Y-%m-%dT%H:%MZ)"
+  echo "# perf/render.sh, $(date -u +%Y-%m-%dT%H:%MZ), parts $parts"
   echo
   echo "$cpu, $threads_max cores; load average before ${load0}, after $(cut -d' ' -f1-3 /proc/loadavg); best of $rounds; strahl $(git rev-parse --short HEAD 2> /dev/null || echo '?')."
   echo "Threads: other program / strahl. Ratio: the other program's time over strahl's."
@@ -187,6 +199,6 @@ fi
   echo "| work | threads | other program | strahl | ratio | target | met |"
   echo "|---|---|---|---|---|---|---|"
   cat "$table"
-} > perf/results/render.md
-cp perf/results/render.md "perf/results/render-$(date -u +%Y%m%d-%H%M).md"
-cat perf/results/render.md
+} > "$result"
+cp "$result" "${result%.md}-$(date -u +%Y%m%d-%H%M).md"
+cat "$result"

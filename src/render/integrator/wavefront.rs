@@ -55,6 +55,18 @@
 //! next step is the wavefronts themselves in SoA (issue 15), so that the
 //! gathers and pushes become vector loads and compress-stores.
 //!
+//! ## Dead end: the lights' samples in a loop of their own
+//!
+//! Tried (2026-12-22): every lit hit's `Light::sample` (a square root and
+//! divisions, which the profile of the bunny render, one point light,
+//! showed the shading loop waiting on: a third of its samples) computed in
+//! a tight loop before the shading loop, as the distribution path's sample
+//! positions are. Images identical; bunny-mitsuba.toml 1 thread, 6
+//! alternated runs on a noisy AMD EPYC: fastest 1.76 s before, 1.84 s
+//! after; the card under variance allocation 0.64 against 0.66 s. The
+//! stored samples (32 bytes per hit and light) cost what the overlap won.
+//! Reverted.
+//!
 //! [`StreamPolicy`]: crate::trace::stream::StreamPolicy
 
 use super::distribution::light_dim;
