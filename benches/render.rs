@@ -128,5 +128,11 @@ fn bench_samplers(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_scenes, bench_paths, bench_allocation, bench_samplers);
+criterion_group!(
+    benches,
+    bench_scenes,
+    bench_paths,
+    bench_allocation,
+    bench_samplers
+);
 criterion_main!(benches);
