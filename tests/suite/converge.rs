@@ -138,6 +138,44 @@ fn converge_writes_its_files() {
     let _ = std::fs::remove_dir_all(&base);
 }
 
+/// Variance allocation in the study: `NAME+variance` rows with the series'
+/// spp on average (the primary rays exactly the budget), beside the
+/// uniform sampler's; a stratified pattern under it is refused.
+#[test]
+fn converge_runs_variance_allocation() {
+    let base = tmp("variance");
+    let scene = scene_file(&base.join("scene"));
+    let out = base.join("out");
+    let mut a = small_args(&scene, &out);
+    a.samplers = "sobol,sobol+variance".into();
+    a.spp_series = "4,8,16".into();
+    let rep = converge::converge(&a).unwrap();
+    assert_eq!(rep.rows.len(), 6);
+    let names: Vec<&str> = rep.rows.iter().map(|r| r.sampler.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "sobol",
+            "sobol",
+            "sobol",
+            "sobol+variance",
+            "sobol+variance",
+            "sobol+variance"
+        ]
+    );
+    let pixels = rep.width as u64 * rep.height as u64;
+    for r in &rep.rows {
+        assert_eq!(r.primary_rays, r.spp as u64 * pixels, "{r:?}");
+    }
+    // Past the pilot (4) the samples go elsewhere: another image.
+    assert!((rep.rows[2].rmse - rep.rows[5].rmse).abs() > 1e-6);
+    assert_eq!(rep.fits.len(), 2);
+    a.samplers = "jitter+variance".into();
+    let e = converge::converge(&a).unwrap_err().to_string();
+    assert!(e.contains("progressive"), "{e}");
+    let _ = std::fs::remove_dir_all(&base);
+}
+
 #[test]
 fn failed_runs_write_nothing() {
     let base = tmp("failed");

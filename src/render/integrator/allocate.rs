@@ -12,7 +12,7 @@
 //!    over the channels. A pilot of a few samples can miss a rare event (a
 //!    pixel whose few light samples all saw the light), so the noise image
 //!    is dilated (the largest value over each pixel's 3 x 3 neighbourhood),
-//!    and every pixel keeps a floor of 2 % of the mean noise.
+//!    and every pixel keeps a floor of 2 % of the noise's 90th percentile.
 //! 3. The budget `spp * pixels` is shared so that pixel `p` gets
 //!    `n_p = clamp(c * sigma_p, pilot, cap)` samples: for independent
 //!    samples the image's mean squared error `sum sigma_p^2 / n_p` is
@@ -54,7 +54,10 @@
 //!   samples spread too thin).
 //! - A pilot of 2 (1.48 at 11 spp, and outliers of 59 levels) or of 8
 //!   (1.74): 4 is the default from 11 spp on ([`Allocation::pilot_for`]).
-//! - The floor of 2 % of the mean noise: 0 % and 10 % within 0.001 of it.
+//! - The floor (then 2 % of the mean noise): 0 % and 10 % within 0.001 of
+//!   it. It is now 2 % of the 90th percentile, so that one outlier does
+//!   not lift every pixel's floor (the unit test's pixel of noise 1e6 had
+//!   the flat half at 12 of a mean 16 samples).
 //! - Samples shared by the noise over the square root of each pixel's
 //!   cost (rays per sample, counted in the pilot: the optimum for a fixed
 //!   time rather than a fixed sample count): 8 % faster at equal spp and
@@ -97,7 +100,7 @@ pub struct Moments {
     pub sq: Vec3,
 }
 
-/// The share of the mean noise every pixel keeps as a floor.
+/// The share of the noise's 90th percentile every pixel keeps as a floor.
 pub const NOISE_FLOOR: f32 = 0.02;
 
 /// The slope of the film's 8-bit value in linear radiance at `x`
@@ -175,7 +178,15 @@ pub fn allocate(sigma: &[f32], spp: u32, pilot: u32, cap: u32) -> Vec<u32> {
     if mean.is_nan() || mean <= 0.0 || !mean.is_finite() {
         return vec![spp; n];
     }
-    let floor = NOISE_FLOOR as f64 * mean;
+    // The floor from the 90th percentile rather than the mean: one pixel's
+    // outlier in the pilot (a firefly) would lift the mean and with it the
+    // floor of every pixel, flattening the shares.
+    let floor = {
+        let mut v = sigma.to_vec();
+        let k = (n * 9 / 10).min(n - 1);
+        v.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+        NOISE_FLOOR as f64 * v[k].max(0.0) as f64
+    };
     let (lo_n, hi_n) = (pilot as f64, cap as f64);
     let target = |c: f64, s: f32| (c * (s as f64 + floor)).clamp(lo_n, hi_n);
     // The sum in fixed chunks, in parallel, the chunks' sums added in
@@ -454,19 +465,23 @@ mod tests {
                 "spp {spp}"
             );
             assert!(n.iter().all(|&k| (pilot..=cap).contains(&k)), "spp {spp}");
-            assert_eq!(n[100], cap, "the noisiest pixel is capped");
             if pilot < spp {
-                // The flat half stays near the pilot; the noisy half takes
+                assert_eq!(n[100], cap, "the noisiest pixel is capped");
+                // The flat half (only the floor of the noise) stays below
+                // every noisy pixel and near the pilot; the noisy half takes
                 // more, growing with the noise.
-                let flat = n
-                    .iter()
-                    .enumerate()
-                    .filter(|(i, _)| i % 64 < 32 && *i != 100);
+                let flat = (0..n.len()).filter(|i| i % 64 < 32 && *i != 100);
+                let noisy = (0..n.len()).filter(|i| i % 64 >= 32);
+                let flat_max = flat.map(|i| n[i]).max().unwrap();
+                let noisy_min = noisy.map(|i| n[i]).min().unwrap();
+                assert!(flat_max <= noisy_min, "spp {spp}: {flat_max} {noisy_min}");
+                assert!(flat_max <= pilot + spp / 4, "spp {spp}: {flat_max}");
+                // (noise 7, 2 and 1 at pixels 97, 99, 98)
                 assert!(
-                    flat.map(|(_, &k)| k).max().unwrap() <= pilot + 1,
-                    "spp {spp}"
+                    n[97] > n[99] && n[99] > n[98],
+                    "spp {spp}: {:?}",
+                    &n[96..104]
                 );
-                assert!(n[64 + 32 + 6] > n[64 + 32], "spp {spp}: {:?}", &n[96..104]);
             } else {
                 assert!(n.iter().all(|&k| k == spp));
             }
