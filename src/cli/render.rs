@@ -33,6 +33,10 @@ pub struct RenderArgs {
     /// Also write the linear radiance to this HDR file (.pfm).
     #[arg(long)]
     pub hdr: Option<PathBuf>,
+    /// Variance allocation: also write each pixel's sample count as a grey
+    /// PNG (white: the most any pixel got).
+    #[arg(long, value_name = "OUT.png")]
+    pub spp_map: Option<PathBuf>,
     /// Image width (default: the scene's; the height follows the scene's aspect unless given).
     #[arg(long)]
     pub width: Option<u32>,
@@ -108,6 +112,7 @@ impl Default for RenderArgs {
             out: PathBuf::from("strahl.png"),
             shard: None,
             hdr: None,
+            spp_map: None,
             width: None,
             height: None,
             spp: None,
@@ -222,10 +227,24 @@ pub fn run(a: RenderArgs) -> Result<i32> {
     // Check the outputs before the work: a bad extension or a missing
     // directory should not cost a render.
     let outputs = image_outputs(&a.out, a.hdr.as_ref())?;
+    if let Some(m) = &a.spp_map {
+        if ImageFormat::of(m)? != ImageFormat::Png {
+            return Err(Error::invalid(format!(
+                "--spp-map {}: the sample map is a .png file",
+                m.display()
+            )));
+        }
+        check_dir(m)?;
+    }
     let (scene, load_secs) = time(|| scene::load(&a.scene));
     let mut scene = scene?;
     build_overrides(&mut scene, &a)?;
     let opts = options(&scene, &a)?;
+    if a.spp_map.is_some() && opts.allocation == Allocation::Uniform {
+        return Err(Error::invalid(
+            "--spp-map shows how variance allocation shared the samples: add --allocation variance",
+        ));
+    }
     for n in &scene.notes {
         eprintln!("note: {n}");
     }
@@ -241,7 +260,11 @@ pub fn run(a: RenderArgs) -> Result<i32> {
             ImageFormat::Pfm => out.film.write_pfm(p)?,
         }
     }
-    let names: Vec<String> = outputs.iter().map(|o| o.0.display().to_string()).collect();
+    let mut names: Vec<String> = outputs.iter().map(|o| o.0.display().to_string()).collect();
+    if let (Some(m), Some(sp)) = (&a.spp_map, &out.stats.allocation) {
+        crate::io::image::write_png_rgb8(m, opts.width, opts.height, &sp.map_rgb8())?;
+        names.push(m.display().to_string());
+    }
     summary(&names.join(", "), &scene, &opts, &out.stats, load_secs);
     Ok(0)
 }
@@ -316,6 +339,11 @@ fn run_shard(a: RenderArgs) -> Result<i32> {
             "--hdr {}: a shard writes a part file only; give --hdr to `strahl merge`",
             h.display()
         )));
+    }
+    if a.spp_map.is_some() {
+        return Err(Error::invalid(
+            "--spp-map: variance allocation is not split into shards",
+        ));
     }
     check_dir(&a.out)?;
     let (loaded, load_secs) = time(|| scene::load_hashed(&a.scene));

@@ -205,3 +205,48 @@ fn what_variance_allocation_cannot_do_is_refused() {
     let sc = scene::parse(&ok, Path::new("alloc.toml")).unwrap();
     assert_eq!(sc.settings.allocation, Allocation::Variance { pilot: 8 });
 }
+
+#[test]
+fn the_sample_map_is_written_and_refused_without_the_allocation() {
+    let dir = std::env::temp_dir().join(format!("strahl-test-sppmap-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (img, map) = (dir.join("card.png"), dir.join("map.png"));
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_strahl"))
+            .args([
+                "render",
+                "builtin:card",
+                "--width",
+                "32",
+                "--height",
+                "32",
+                "--spp",
+                "8",
+            ])
+            .args(["--sampler", "sobol", "-o"])
+            .arg(&img)
+            .arg("--spp-map")
+            .arg(&map)
+            .args(extra)
+            .output()
+            .expect("run strahl")
+    };
+    let o = run(&[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--allocation variance"));
+    assert!(
+        !img.exists() && !map.exists(),
+        "a refused render wrote a file"
+    );
+    let o = run(&["--allocation", "variance"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = image::open(&map).unwrap().to_luma8();
+    assert_eq!(m.dimensions(), (32, 32));
+    // White where the most samples went, dark where the pilot's were all.
+    let (lo, hi) = m
+        .pixels()
+        .fold((255u8, 0u8), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+    assert!(hi == 255 && lo < 64, "{lo} {hi}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -62,6 +62,11 @@
 //!   cost (rays per sample, counted in the pilot: the optimum for a fixed
 //!   time rather than a fixed sample count): 8 % faster at equal spp and
 //!   3 % more error, the same error at equal time within 1 %; not kept.
+//! - Samples by a power of the noise, `sigma^g` (for a quasi-random
+//!   sequence whose error falls faster than `n^-1/2` the optimum has
+//!   `g < 1`): g = 0.7 / 0.8 / 0.9 / 1.15 against 1 at 10, 11, 16 and 24
+//!   spp within -1 % to +2 % of the error, no consistent sign; g = 1
+//!   kept.
 //!
 //! [`ALLOCATION_MAX_FACTOR`]: crate::scene::settings::ALLOCATION_MAX_FACTOR
 //! [`Allocation::pilot_for`]: crate::scene::settings::Allocation::pilot_for
@@ -76,7 +81,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 /// How variance allocation shared the samples.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Spread {
     /// Samples per pixel of the pilot pass.
     pub pilot: u32,
@@ -86,6 +91,9 @@ pub struct Spread {
     pub max: u32,
     /// The most samples a pixel could get.
     pub cap: u32,
+    /// The samples of each pixel, row by row from the top.
+    #[serde(skip)]
+    pub counts: Vec<u32>,
 }
 
 /// A pixel's pilot samples: the sum and the sum of squares of their
@@ -250,6 +258,21 @@ pub fn allocate(sigma: &[f32], spp: u32, pilot: u32, cap: u32) -> Vec<u32> {
     out
 }
 
+impl Spread {
+    /// The counts as an 8-bit grey image (row by row, RGB): each pixel's
+    /// samples over the most any pixel got.
+    pub fn map_rgb8(&self) -> Vec<u8> {
+        let top = self.max.max(1) as f32;
+        self.counts
+            .iter()
+            .flat_map(|&k| {
+                let g = (k as f32 / top * 255.0 + 0.5) as u8;
+                [g, g, g]
+            })
+            .collect()
+    }
+}
+
 impl Whitted<'_> {
     /// The whole image under variance allocation (module doc): the pilot
     /// pass of `pilot` samples per pixel, the counts, the second pass; the
@@ -293,6 +316,7 @@ impl Whitted<'_> {
             min: n.iter().copied().min().unwrap_or(pilot),
             max: n.iter().copied().max().unwrap_or(pilot),
             cap,
+            counts: n.clone(),
         });
         // 3. The rest of each pixel's samples.
         let n = &n;
