@@ -72,7 +72,7 @@
 //! [`Allocation::pilot_for`]: crate::scene::settings::Allocation::pilot_for
 
 use super::wavefront::Worker;
-use super::whitted::{MAX_PRIMARY, RayCounts, Slot, Tile, Whitted};
+use super::whitted::{MAX_PRIMARY, RayCounts, Slot, Tile, Whitted, ray_counts, workers};
 use crate::io::part::Shard;
 use crate::render::film::TileSums;
 use crate::render::sampling::SamplerKind;
@@ -155,21 +155,24 @@ pub fn noise(film: &FilmSettings, m: &Moments) -> f32 {
 /// of its 3 x 3 neighbourhood (clipped at the border).
 pub fn dilate(sigma: &[f32], w: usize, h: usize) -> Vec<f32> {
     assert_eq!(sigma.len(), w * h);
+    // Rows in parallel, each row's values its own: the same on any
+    // number of threads.
     let mut rows = vec![0f32; w * h];
-    for y in 0..h {
-        let r = &sigma[y * w..(y + 1) * w];
-        for x in 0..w {
-            let (a, b) = (x.saturating_sub(1), (x + 1).min(w - 1));
-            rows[y * w + x] = r[a..=b].iter().fold(0f32, |m, v| m.max(*v));
-        }
-    }
+    rows.par_chunks_mut(w.max(1))
+        .zip(sigma.par_chunks(w.max(1)))
+        .for_each(|(out, r)| {
+            for (x, o) in out.iter_mut().enumerate() {
+                let (a, b) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                *o = r[a..=b].iter().fold(0f32, |m, v| m.max(*v));
+            }
+        });
     let mut out = vec![0f32; w * h];
-    for y in 0..h {
+    out.par_chunks_mut(w.max(1)).enumerate().for_each(|(y, o)| {
         let (a, b) = (y.saturating_sub(1), (y + 1).min(h - 1));
-        for x in 0..w {
-            out[y * w + x] = (a..=b).fold(0f32, |m, yy| m.max(rows[yy * w + x]));
+        for (x, v) in o.iter_mut().enumerate() {
+            *v = (a..=b).fold(0f32, |m, yy| m.max(rows[yy * w + x]));
         }
-    }
+    });
     out
 }
 
@@ -287,8 +290,14 @@ impl Whitted<'_> {
     ) -> (Vec<TileSums>, RayCounts) {
         let (w, h) = (self.width as usize, self.height as usize);
         let film = &self.scene.film;
-        // 1. The pilot, with each pixel's moments.
-        let (pilots, mut counts) = self.for_tiles(Shard::ALL, |id, tile, wk| {
+        // The workers (and their grown buffers) serve both passes, and each
+        // tile's noise is computed in the pilot's parallel loop (with the
+        // dilation in parallel rows: card 11 spp, 2 threads, 8 alternated
+        // runs, sorted times 0.362 / 0.385 / 0.475 s (min / median / max)
+        // -> 0.353 / 0.366 / 0.421 s; images identical).
+        let workers = workers();
+        // 1. The pilot, with each pixel's noise.
+        let pilots = self.for_tiles_with(&workers, Shard::ALL, |id, tile, wk| {
             let mut sums = self.tile_sums(id, tile);
             let mut m = vec![Moments::default(); (tile.w * tile.h) as usize];
             self.render_tile_ranges::<TRANSPARENT, TEXTURES, DIST>(
@@ -298,16 +307,16 @@ impl Whitted<'_> {
                 &mut sums,
                 Some(&mut m),
             );
-            (tile, sums, m)
+            let sigma: Vec<f32> = m.iter().map(|m| noise(film, m)).collect();
+            (tile, sums, sigma)
         });
         // 2. The noise image and the counts.
         let mut sigma = vec![0f32; w * h];
-        for (tile, _, m) in &pilots {
+        for (tile, _, s) in &pilots {
             for py in 0..tile.h as usize {
-                for px in 0..tile.w as usize {
-                    let i = (tile.y0 as usize + py) * w + tile.x0 as usize + px;
-                    sigma[i] = noise(film, &m[py * tile.w as usize + px]);
-                }
+                let row = (tile.y0 as usize + py) * w + tile.x0 as usize;
+                sigma[row..row + tile.w as usize]
+                    .copy_from_slice(&s[py * tile.w as usize..(py + 1) * tile.w as usize]);
             }
         }
         let n = allocate(&dilate(&sigma, w, h), self.spp, pilot, cap);
@@ -320,7 +329,7 @@ impl Whitted<'_> {
         });
         // 3. The rest of each pixel's samples.
         let n = &n;
-        let (rest, more) = self.for_tiles(Shard::ALL, |id, tile, wk| {
+        let rest = self.for_tiles_with(&workers, Shard::ALL, |id, tile, wk| {
             let mut sums = self.tile_sums(id, tile);
             let range = |p: u32| {
                 let (px, py) = (
@@ -335,7 +344,7 @@ impl Whitted<'_> {
             progress(1);
             sums
         });
-        counts.add(&more);
+        let counts = ray_counts(workers);
         // 4. Both passes' sums.
         let tiles = pilots
             .into_iter()

@@ -156,17 +156,26 @@ impl Whitted<'_> {
         shard: Shard,
         f: impl Fn(u32, Tile, &mut Worker) -> T + Sync,
     ) -> (Vec<T>, RayCounts) {
+        let workers = workers();
+        let out = self.for_tiles_with(&workers, shard, f);
+        (out, ray_counts(workers))
+    }
+
+    /// [`Whitted::for_tiles`] with the workers given (one per thread, kept
+    /// from pass to pass with their grown buffers).
+    pub(super) fn for_tiles_with<T: Send>(
+        &self,
+        workers: &[Mutex<Worker>],
+        shard: Shard,
+        f: impl Fn(u32, Tile, &mut Worker) -> T + Sync,
+    ) -> Vec<T> {
         let (w, h) = (self.width, self.height);
-        let workers: Vec<Mutex<Worker>> = (0..rayon::current_num_threads())
-            .map(|_| Mutex::new(Worker::default()))
-            .collect();
         let across = w.div_ceil(TILE);
         let ids: Vec<u32> = (0..self.tile_count())
             .filter(|&i| shard.owns(i))
             .map(|i| i as u32)
             .collect();
-        let out: Vec<T> = ids
-            .par_iter()
+        ids.par_iter()
             .map(|&id| {
                 let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
                 let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
@@ -179,12 +188,7 @@ impl Whitted<'_> {
                 };
                 f(id, tile, &mut guard)
             })
-            .collect();
-        let mut counts = RayCounts::default();
-        for wk in workers {
-            counts.add(&wk.into_inner().unwrap_or_else(|e| e.into_inner()).counts);
-        }
-        (out, counts)
+            .collect()
     }
 
     /// Zero sums over what a splatting filter reaches from `tile`: the
@@ -334,4 +338,20 @@ pub(super) enum Slot {
     /// To a slot of its own, its film position in `wk.sample_pos` and
     /// its pixel (the index within the tile) in `wk.sample_px`.
     SampleOf(u32),
+}
+
+/// One [`Worker`] per thread of the current pool.
+pub(super) fn workers() -> Vec<Mutex<Worker>> {
+    (0..rayon::current_num_threads())
+        .map(|_| Mutex::new(Worker::default()))
+        .collect()
+}
+
+/// The rays `workers` counted, all together.
+pub(super) fn ray_counts(workers: Vec<Mutex<Worker>>) -> RayCounts {
+    let mut counts = RayCounts::default();
+    for wk in workers {
+        counts.add(&wk.into_inner().unwrap_or_else(|e| e.into_inner()).counts);
+    }
+    counts
 }
