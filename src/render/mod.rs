@@ -324,45 +324,18 @@ pub fn render_shard_with(
                 shutter: scene.camera.shutter,
             };
             tiles((0..tile_count).filter(|&i| shard.owns(i)).count() as u64);
-            let p = progress;
-            if variance {
-                let pilot = opts.allocation.pilot_for(opts.spp);
-                return match (transparent, textures, dist) {
-                    (false, false, false) => {
-                        w.render_allocated::<false, false, false>(pilot, cap, p, &mut spread)
-                    }
-                    (false, true, false) => {
-                        w.render_allocated::<false, true, false>(pilot, cap, p, &mut spread)
-                    }
-                    (true, false, false) => {
-                        w.render_allocated::<true, false, false>(pilot, cap, p, &mut spread)
-                    }
-                    (true, true, false) => {
-                        w.render_allocated::<true, true, false>(pilot, cap, p, &mut spread)
-                    }
-                    (false, false, true) => {
-                        w.render_allocated::<false, false, true>(pilot, cap, p, &mut spread)
-                    }
-                    (false, true, true) => {
-                        w.render_allocated::<false, true, true>(pilot, cap, p, &mut spread)
-                    }
-                    (true, false, true) => {
-                        w.render_allocated::<true, false, true>(pilot, cap, p, &mut spread)
-                    }
-                    (true, true, true) => {
-                        w.render_allocated::<true, true, true>(pilot, cap, p, &mut spread)
-                    }
-                };
-            }
+            // Variance allocation: the pilot's samples per pixel and the cap.
+            let alloc = variance.then(|| (opts.allocation.pilot_for(opts.spp), cap));
+            let (p, sp) = (progress, &mut spread);
             match (transparent, textures, dist) {
-                (false, false, false) => w.render_tiles::<false, false, false>(shard, p),
-                (false, true, false) => w.render_tiles::<false, true, false>(shard, p),
-                (true, false, false) => w.render_tiles::<true, false, false>(shard, p),
-                (true, true, false) => w.render_tiles::<true, true, false>(shard, p),
-                (false, false, true) => w.render_tiles::<false, false, true>(shard, p),
-                (false, true, true) => w.render_tiles::<false, true, true>(shard, p),
-                (true, false, true) => w.render_tiles::<true, false, true>(shard, p),
-                (true, true, true) => w.render_tiles::<true, true, true>(shard, p),
+                (false, false, false) => w.render_part::<false, false, false>(shard, alloc, p, sp),
+                (false, true, false) => w.render_part::<false, true, false>(shard, alloc, p, sp),
+                (true, false, false) => w.render_part::<true, false, false>(shard, alloc, p, sp),
+                (true, true, false) => w.render_part::<true, true, false>(shard, alloc, p, sp),
+                (false, false, true) => w.render_part::<false, false, true>(shard, alloc, p, sp),
+                (false, true, true) => w.render_part::<false, true, true>(shard, alloc, p, sp),
+                (true, false, true) => w.render_part::<true, false, true>(shard, alloc, p, sp),
+                (true, true, true) => w.render_part::<true, true, true>(shard, alloc, p, sp),
             }
         })
     });

@@ -75,7 +75,6 @@ use super::wavefront::Worker;
 use super::whitted::{MAX_PRIMARY, RayCounts, Slot, Tile, Whitted, ray_counts, workers};
 use crate::io::part::Shard;
 use crate::render::film::TileSums;
-use crate::render::sampling::SamplerKind;
 use crate::scene::{Encoding, FilmSettings};
 use glam::Vec3;
 use rayon::prelude::*;
@@ -277,6 +276,24 @@ impl Spread {
 }
 
 impl Whitted<'_> {
+    /// The tiles of `shard` ([`Whitted::render_tiles`]), or with `alloc`
+    /// = `(pilot, cap)` the whole image under variance allocation
+    /// ([`Whitted::render_allocated`], its spread into `spread`).
+    pub fn render_part<const TRANSPARENT: bool, const TEXTURES: bool, const DIST: bool>(
+        &self,
+        shard: Shard,
+        alloc: Option<(u32, u32)>,
+        progress: &(dyn Fn(u64) + Sync),
+        spread: &mut Option<Spread>,
+    ) -> (Vec<TileSums>, RayCounts) {
+        match alloc {
+            Some((pilot, cap)) => {
+                self.render_allocated::<TRANSPARENT, TEXTURES, DIST>(pilot, cap, progress, spread)
+            }
+            None => self.render_tiles::<TRANSPARENT, TEXTURES, DIST>(shard, progress),
+        }
+    }
+
     /// The whole image under variance allocation (module doc): the pilot
     /// pass of `pilot` samples per pixel, the counts, the second pass; the
     /// tiles' sums in tile order, the rays counted, and how the samples
@@ -386,8 +403,6 @@ impl Whitted<'_> {
         mut moments: Option<&mut [Moments]>,
     ) {
         let npx = tile.w * tile.h;
-        let ior = self.scene.settings.ior;
-        let batched = self.sampler.kind == SamplerKind::Sobol;
         let splat = !self.filter.is_pixel_box();
         // Without moments or a splatting filter a sample's light goes
         // straight to its pixel's slot, as in a uniform tile (the second
@@ -412,7 +427,7 @@ impl Whitted<'_> {
                     } else {
                         Slot::SampleOf(p)
                     };
-                    self.push_samples::<DIST>(wk, gx, gy, s, end, slot, batched, ior);
+                    self.push_samples::<DIST>(wk, gx, gy, s, end, slot);
                 }
                 s = end;
                 if s >= hi {

@@ -222,11 +222,6 @@ impl Whitted<'_> {
         wk.accum.clear();
         wk.accum.resize(npx, Vec3::ZERO);
         let per_pass = (MAX_PRIMARY / npx).max(1) as u32;
-        let ior = self.scene.settings.ior;
-        // Sobol samples are drawn 8 at a time (as vectors, the same values);
-        // the other patterns one by one (batched, the random sampler's
-        // loop was 5 % slower).
-        let batched = self.sampler.kind == SamplerKind::Sobol;
         let mut s0 = 0;
         while s0 < self.spp {
             let s1 = self.spp.min(s0 + per_pass);
@@ -242,7 +237,7 @@ impl Whitted<'_> {
                     } else {
                         Slot::Pixel(pixel)
                     };
-                    self.push_samples::<DIST>(wk, gx, gy, s0, s1, slot, batched, ior);
+                    self.push_samples::<DIST>(wk, gx, gy, s0, s1, slot);
                 }
             }
             if block.is_some() {
@@ -261,10 +256,10 @@ impl Whitted<'_> {
     }
 
     /// Push the primary rays of samples `s_lo .. s_hi` of pixel `(gx, gy)`
-    /// onto `wk.rays` and `wk.paths`, each with its slot (`slot`); `batched`:
-    /// the pixel's and lens' samples are drawn 8 at a time (the Sobol pattern
-    /// computes them as vectors; the same values as one by one).
-    #[allow(clippy::too_many_arguments)]
+    /// onto `wk.rays` and `wk.paths`, each with its slot (`slot`). Sobol
+    /// samples of the pixel and the lens are drawn 8 at a time (as vectors,
+    /// the same values); the other patterns one by one (batched, the random
+    /// sampler's loop was 5 % slower).
     #[inline(always)]
     pub(super) fn push_samples<const DIST: bool>(
         &self,
@@ -274,9 +269,9 @@ impl Whitted<'_> {
         s_lo: u32,
         s_hi: u32,
         slot: Slot,
-        batched: bool,
-        ior: f32,
     ) {
+        let batched = self.sampler.kind == SamplerKind::Sobol;
+        let ior = self.scene.settings.ior;
         let key = self.sampler.key(gx, gy, dim::PIXEL);
         let keys = self.pixel_keys::<DIST>(gx, gy);
         let mut pix = [Vec2::ZERO; 8];
