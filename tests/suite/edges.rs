@@ -2067,7 +2067,9 @@ struct TAcc {
 }
 
 /// `t` of every hit against the f64 plane and the bound
-/// `|Δt|/t ≤ (γ6 |p0 - o| / (t |d|) + γ6) / |cos θ| + u`.
+/// `|Δt|/t ≤ (γ11 |p0 - o| / (t |d|) + γ11) / |cos θ| + u` (the
+/// octahedral normal's direction is within 6 u, the rest as before: a
+/// rounding for `p0 - o`, the dot products' products and sums, the division).
 fn t_accuracy(mesh: &TriangleMesh, rays: &[Ray], acc: &mut TAcc) {
     let bvh = Bvh4::<Watertight>::build(mesh, &BuildOptions::default()).unwrap();
     let brute = Brute::<Watertight>::new(mesh);
@@ -2093,7 +2095,7 @@ fn t_accuracy(mesh: &TriangleMesh, rays: &[Ray], acc: &mut TAcc) {
             let (t_ref, cos) = plane_t_ref(r, tri);
             let rel = (h.t as f64 - t_ref).abs() / t_ref.abs();
             let a = (tri[0].as_dvec3() - r.org.as_dvec3()).length();
-            let bound = (gamma(6.0) * a / (t_ref.abs() * r.dir.as_dvec3().length()) + gamma(6.0))
+            let bound = (gamma(11.0) * a / (t_ref.abs() * r.dir.as_dvec3().length()) + gamma(11.0))
                 / cos.abs()
                 + U;
             acc.max_rel = acc.max_rel.max(rel);
@@ -2143,7 +2145,7 @@ fn needles_and_fans() -> &'static [Row] {
                         acc.old_over,
                         acc.mismatch
                     ),
-                    "|Δt|/t ≤ (γ6 |p0 − o| / (t |d|) + γ6) / |cos θ| + u for every hit; modes agree bit for bit",
+                    "|Δt|/t ≤ (γ11 |p0 − o| / (t |d|) + γ11) / |cos θ| + u for every hit; modes agree bit for bit",
                     acc.hits * 2 > acc.rays && acc.max_ratio <= 1.0 && acc.mismatch == 0,
                 )
             })

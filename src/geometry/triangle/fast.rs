@@ -1,16 +1,27 @@
 //! Möller–Trumbore (1997), the fast test, in the form of Embree's
-//! `MoellerTrumboreIntersector`: the first corner, both edges and the
-//! geometric normal `n = e1 × e2` precomputed in the leaf blocks; not
+//! `MoellerTrumboreIntersector`: the first corner and both edges in the
+//! leaf blocks, the geometric normal `n = e1 × e2` computed in the test
+//! (one cross product, rounded as the scalar test rounds it); not
 //! watertight (a ray through a shared edge can slip between the two
-//! triangles' rounded edge functions).
+//! triangles' rounded edge functions). A block is 160 bytes (Embree's
+//! `Triangle4`: 176 with its geometry ids).
+//!
+//! The normal was stored in the blocks before (208 bytes, 52 per
+//! triangle: the bunny's bvh4 68.2 bytes per triangle against Embree's
+//! 66.9, now 55.4). Measured against that layout (2026-12-22, AMD EPYC,
+//! bvh8, 2 threads, alternated runs of the two binaries): bunny single and
+//! packet rays equal or faster on every set (wall clock, noisy: primary
+//! packets 48.9 -> 54.0 Mrays/s in the closer pair); dragon per
+//! CPU-second within 2 % on every set and mode (primary single 9.17 /
+//! 9.16, shadow packets 5.60 / 5.68, random single 2.99 / 2.76 and 2.49 /
+//! 2.77). The cross product costs what loading it cost.
 //!
 //! With `c = p0 - o` and `r = c × d`: `den = n · d`, `U = e2 · r`,
 //! `V = -(e1 · r)`, `T = n · c`; the ray hits when `U`, `V` and `den - U - V`
 //! have the sign of `den` (tested without a division; a non-finite `den`,
 //! from an infinite direction, is a miss, and so is a `t` that overflows,
 //! from a tiny one), and then `t = T /
-//! den`, `u = U / den`, `v = V / den`. One cross product per triangle where
-//! the textbook form has two (the stored normal pays for it), an early exit
+//! den`, `u = U / den`, `v = V / den`. An early exit
 //! when no lane passes the edge tests (measured: it does not pay in the
 //! single-ray kernel, which runs the blocks to their end), one division
 //! for `t` and the barycentrics' divisions only for a hit. (Not a product
@@ -42,8 +53,7 @@ use wide::f32x4;
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Fast;
 
-/// Four triangles for [`Fast`]: the first vertex, the two edges and the
-/// geometric normal.
+/// Four triangles for [`Fast`]: the first vertex and the two edges.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 pub struct FastBlock {
@@ -53,8 +63,6 @@ pub struct FastBlock {
     pub e1: [f32x4; 3],
     /// The second edges `p2 - p0`.
     pub e2: [f32x4; 3],
-    /// The geometric normals `e1 × e2` (unnormalised, as [`cross3`] rounds it).
-    pub n: [f32x4; 3],
     /// The triangle numbers; [`super::NO_PRIM`] for a padding lane.
     pub ids: [u32; 4],
 }
@@ -126,13 +134,13 @@ impl TriangleTest for Fast {
         // Each triangle's frame once (not once per stored value: 36 cross
         // products per block made the fast layout's collapse slower than
         // the watertight one's); padding lanes are 0.
-        let fr: [[[f32; 3]; 3]; 4] = std::array::from_fn(|i| {
+        let fr: [[[f32; 3]; 2]; 4] = std::array::from_fn(|i| {
             tris.get(i)
                 .map(|(p, _)| {
-                    let (e1, e2, n) = frame(*p);
-                    [e1, e2, n]
+                    let (e1, e2, _) = frame(*p);
+                    [e1, e2]
                 })
-                .unwrap_or([[0.0; 3]; 3])
+                .unwrap_or([[0.0; 3]; 2])
         });
         let col = |k: usize, a: usize| f32x4::new(std::array::from_fn(|i| fr[i][k][a]));
         FastBlock {
@@ -140,7 +148,6 @@ impl TriangleTest for Fast {
             v0: soa(tris, |t| t[0], Vec3::ZERO),
             e1: [0, 1, 2].map(|a| col(0, a)),
             e2: [0, 1, 2].map(|a| col(1, a)),
-            n: [0, 1, 2].map(|a| col(2, a)),
         }
     }
 
@@ -158,7 +165,8 @@ impl TriangleTest for Fast {
     fn intersect_block<const EARLY_EXIT: bool>(r: &FastRay, b: &FastBlock, tmax: f32) -> BlockHits {
         let o = [r.org.x, r.org.y, r.org.z].map(f32x4::splat);
         let d = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
-        let (c, den, u, v) = edges(o, d, b.v0, b.e1, b.e2, b.n);
+        let n = cross3(b.e1, b.e2);
+        let (c, den, u, v) = edges(o, d, b.v0, b.e1, b.e2, n);
         let zero = f32x4::ZERO;
         let s = u + v;
         let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & s.simd_le(den);
@@ -167,7 +175,7 @@ impl TriangleTest for Fast {
         if EARLY_EXIT && inside == 0 {
             return BlockHits::NONE;
         }
-        let t = dot3(b.n, c) / den;
+        let t = dot3(n, c) / den;
         let ok = t.simd_ge(f32x4::splat(r.tmin)) & t.simd_le(f32x4::splat(tmax)) & t.is_finite();
         BlockHits {
             mask: ok.to_bitmask() & inside,
@@ -186,14 +194,17 @@ impl TriangleTest for Fast {
         tmax: V,
         active: u32,
     ) -> (u32, V, V, V) {
-        let s = |v: &[f32x4; 3]| [0, 1, 2].map(|a| V::splat(v[a].as_array()[i]));
-        let (c, den, u, v) = edges(p.org, p.dir, s(&b.v0), s(&b.e1), s(&b.e2), s(&b.n));
+        let l = |v: &[f32x4; 3]| [0, 1, 2].map(|a| v[a].as_array()[i]);
+        let (e1, e2) = (l(&b.e1), l(&b.e2));
+        let n = cross3(e1, e2).map(V::splat);
+        let s = |v: [f32; 3]| v.map(V::splat);
+        let (c, den, u, v) = edges(p.org, p.dir, s(l(&b.v0)), s(e1), s(e2), n);
         let zero = V::ZERO;
         let sum = u + v;
         let pos = den.simd_gt(zero) & u.simd_ge(zero) & v.simd_ge(zero) & sum.simd_le(den);
         let neg = den.simd_lt(zero) & u.simd_le(zero) & v.simd_le(zero) & sum.simd_ge(den);
         let inside = ((pos | neg) & den.is_finite()).to_bitmask() & active;
-        let t = dot3(s(&b.n), c) / den;
+        let t = dot3(n, c) / den;
         let ok = t.simd_ge(p.tmin) & t.simd_le(tmax) & t.is_finite();
         let mask = ok.to_bitmask() & inside;
         if mask == 0 {

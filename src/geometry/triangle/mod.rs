@@ -37,7 +37,7 @@ use glam::Vec3;
 use wide::f32x4;
 
 pub use fast::{Fast, FastBlock, FastRay};
-pub use watertight::{ExactBlock, Watertight, WatertightRay, unit_normal};
+pub use watertight::{ExactBlock, Watertight, WatertightRay, oct_decode, oct_normal, plane_normal};
 
 /// The id of a padding lane in a block.
 pub const NO_PRIM: u32 = u32::MAX;

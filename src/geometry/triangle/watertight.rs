@@ -1,8 +1,14 @@
 //! The watertight test of Woop, Benthin and Wald (2013): the ray sheared to
 //! run along +z, 2D edge functions exact in sign (recomputed in f64 when one
-//! is exactly zero); leaf blocks keep the exact vertices and the unit
-//! normal, from which `t` comes (the plane equation: accurate on needles,
-//! where the paper's barycentric `t` is not). Early exit when no lane
+//! is exactly zero); leaf blocks keep the exact vertices and the normal in
+//! octahedral form (two floats, from f64), from which `t` comes (the plane
+//! equation: accurate on needles, where the paper's barycentric `t` is
+//! not). A block is 192 bytes (Embree's `Triangle4v`: 176 with its geometry
+//! ids; the unit normal as three floats made it 208); measured against the
+//! 208-byte block (2026-12-22, AMD EPYC, bvh8, 2 threads, per CPU-second,
+//! alternated runs): bunny -1 to -2 % on primary and shadow rays (the
+//! decode), diffuse and random equal; dragon within 1 % on every set.
+//! Early exit when no lane
 //! passes the edge tests; the barycentrics' divisions deferred to the hit
 //! that is kept. The arithmetic is written once (generic over [`Real`]) for
 //! the scalar test, the 4-lane block and the 8-lane packet.
@@ -30,26 +36,72 @@ pub struct ExactBlock {
     pub p1: [f32x4; 3],
     /// The third corners `p2`.
     pub p2: [f32x4; 3],
-    /// The unit normals `(p1 - p0) × (p2 - p0)`, from f64 ([`unit_normal`]).
-    pub n: [f32x4; 3],
+    /// The normals `(p1 - p0) × (p2 - p0)` in octahedral form ([`oct_normal`]:
+    /// `u`, `v`), from f64: 8 bytes per triangle where the unit vector took 12.
+    pub oct: [f32x4; 2],
     /// The triangle numbers; [`super::NO_PRIM`] for a padding lane.
     pub ids: [u32; 4],
 }
 
-/// The unit normal `(p1 - p0) × (p2 - p0) / |...|`, computed in f64 (the
-/// differences of f32 corners are exact there) and rounded to f32 once, so
-/// that it is accurate to an f32 rounding per component even for a needle
-/// of a triangle, whose f32 cross product of two nearly parallel edges
-/// would lose most of its digits. Zero for a zero-area triangle.
-pub fn unit_normal(p: [Vec3; 3]) -> Vec3 {
+/// The normal `(p1 - p0) × (p2 - p0)` in octahedral form (Meyer et al.
+/// 2010), as the leaf blocks store it: the direction divided by its L1
+/// norm, `(u, v) = (nx, ny) / (|nx| + |ny| + |nz|)`, the lower hemisphere
+/// folded over the diagonals, computed in f64 (the differences of f32
+/// corners are exact there) and rounded to f32 once. Two floats instead of
+/// three: the plane's `t` does not need a unit normal, only its direction,
+/// which [`oct_decode`] returns to within about 1.5 f32 roundings per
+/// component (of a vector of L1 norm 1), even for a needle of a triangle,
+/// whose f32 cross product of two nearly parallel edges would lose most of
+/// its digits. `[NaN, NaN]` for a zero-area triangle (no plane: every `t`
+/// from it is NaN, a miss).
+pub fn oct_normal(p: [Vec3; 3]) -> [f32; 2] {
     let (a, b, c) = (p[0].as_dvec3(), p[1].as_dvec3(), p[2].as_dvec3());
     let n: DVec3 = (b - a).cross(c - a);
-    let l = n.length();
-    if l > 0.0 && l.is_finite() {
-        (n / l).as_vec3()
-    } else {
-        Vec3::ZERO
+    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+    if !(l1 > 0.0 && l1.is_finite()) {
+        return [f32::NAN; 2];
     }
+    let (u, v) = (n.x / l1, n.y / l1);
+    let (u, v) = if n.z < 0.0 {
+        ((1.0 - v.abs()).copysign(u), (1.0 - u.abs()).copysign(v))
+    } else {
+        (u, v)
+    };
+    [u as f32, v as f32]
+}
+
+/// The plane normal of an octahedral `(u, v)`: `(u, v, 1 - |u| - |v|)`, the
+/// lower hemisphere unfolded; not of unit length (its L1 norm is 1).
+/// The same operations as [`oct_decode4`], so the scalar test and the blocks
+/// agree bit for bit.
+#[inline(always)]
+pub fn oct_decode([u, v]: [f32; 2]) -> [f32; 3] {
+    let (au, av) = (u.abs(), v.abs());
+    let w = (1.0 - au) - av;
+    if w < 0.0 {
+        [(1.0 - av).copysign(u), (1.0 - au).copysign(v), w]
+    } else {
+        [u, v, w]
+    }
+}
+
+/// [`oct_decode`] for four triangles.
+#[inline(always)]
+fn oct_decode4([u, v]: [f32x4; 2]) -> [f32x4; 3] {
+    let one = f32x4::ONE;
+    let sign = f32x4::splat(-0.0);
+    let (au, av) = (u.abs(), v.abs());
+    let w = (one - au) - av;
+    let below = w.simd_lt(f32x4::ZERO);
+    let x = ((one - av) & !sign) | (u & sign);
+    let y = ((one - au) & !sign) | (v & sign);
+    [below.select(x, u), below.select(y, v), w]
+}
+
+/// The plane normal the watertight test uses for `t`: the octahedral
+/// normal, decoded.
+pub fn plane_normal(p: [Vec3; 3]) -> [f32; 3] {
+    oct_decode(oct_normal(p))
 }
 
 /// The sheared 2D corners and the edge functions `(U, V, W)` of the
@@ -76,8 +128,8 @@ fn edge_functions<R: Real>(
     [cx * by - cy * bx, ax * cy - ay * cx, bx * ay - by * ax]
 }
 
-/// `t` from the plane: `(n · (p0 - o)) / (n · d)`, with the accurate unit
-/// normal. Its relative error is bounded by a few roundings over the
+/// `t` from the plane: `(n · (p0 - o)) / (n · d)`, with the accurate
+/// (decoded octahedral) normal. Its relative error is bounded by a few roundings over the
 /// cosine of the ray's angle to the plane, whatever the triangle's shape
 /// (tests/suite/edges.rs states and checks the bound on needles and fans), where
 /// the sheared-barycentric `t` of the 2013 paper loses digits in
@@ -119,7 +171,7 @@ fn watertight_scalar(r: &WatertightRay, p: [Vec3; 3], tmax: f32) -> Option<(f32,
     if det == 0.0 || !det.is_finite() {
         return None;
     }
-    let (t, den) = plane_t(unit_normal(p).to_array(), rel[0], r.dir.to_array());
+    let (t, den) = plane_t(plane_normal(p), rel[0], r.dir.to_array());
     (den != 0.0 && den.is_finite() && t.is_finite() && t >= r.tmin && t <= tmax)
         .then(|| (t, vv / det, ww / det))
 }
@@ -155,7 +207,11 @@ impl TriangleTest for Watertight {
             p0: soa(tris, |t| t[0], Vec3::ZERO),
             p1: soa(tris, |t| t[1], Vec3::ZERO),
             p2: soa(tris, |t| t[2], Vec3::ZERO),
-            n: soa(tris, |t| unit_normal(*t), Vec3::ZERO),
+            oct: {
+                let o: [[f32; 2]; 4] =
+                    std::array::from_fn(|i| tris.get(i).map_or([0.0; 2], |(t, _)| oct_normal(*t)));
+                [0, 1].map(|a| f32x4::new([o[0][a], o[1][a], o[2][a], o[3][a]]))
+            },
         }
     }
 
@@ -193,7 +249,7 @@ impl TriangleTest for Watertight {
             return BlockHits::NONE;
         }
         let d = [r.dir.x, r.dir.y, r.dir.z].map(f32x4::splat);
-        let (t, den) = plane_t(b.n, rel[0], d);
+        let (t, den) = plane_t(oct_decode4(b.oct), rel[0], d);
         let ok = !den.simd_eq(zero)
             & den.is_finite()
             & t.is_finite()
@@ -259,7 +315,8 @@ impl TriangleTest for Watertight {
             // no lane inside or on an edge: no division at all
             return (0, zero, zero, zero);
         }
-        let (t, den) = plane_t(s(&b.n), rel0, p.dir);
+        let n = oct_decode([b.oct[0].as_array()[i], b.oct[1].as_array()[i]]);
+        let (t, den) = plane_t(n.map(V::splat), rel0, p.dir);
         let ok = !den.simd_eq(zero)
             & den.is_finite()
             & t.is_finite()
@@ -344,5 +401,80 @@ impl std::ops::Deref for WatertightRay {
     #[inline(always)]
     fn deref(&self) -> &TravRay {
         &self.trav
+    }
+}
+
+#[cfg(test)]
+mod oct_tests {
+    use super::*;
+    use crate::math::rng::SplitMix64;
+
+    fn corners(rng: &mut SplitMix64) -> [Vec3; 3] {
+        let c = |rng: &mut SplitMix64| {
+            let s = 10f32.powi((rng.next_f32() * 8.0) as i32 - 4);
+            Vec3::new(
+                rng.next_f32() - 0.5,
+                rng.next_f32() - 0.5,
+                rng.next_f32() - 0.5,
+            ) * s
+        };
+        let a = c(rng);
+        // needles too: the third corner close to the line of the first two
+        let b = a + c(rng);
+        let t = rng.next_f32();
+        let e = 10f32.powi(-((rng.next_f32() * 7.0) as i32));
+        [a, b, a + (b - a) * t + c(rng) * e]
+    }
+
+    /// The decoded normal's direction is within 6 u of the f64 one (what
+    /// tests/suite/edges.rs's bound on `t` assumes), on both hemispheres and
+    /// on needles; the four-lane decode equals the scalar one bit for bit.
+    #[test]
+    fn octahedral_normals_are_accurate_and_decode_alike() {
+        let mut rng = SplitMix64::new(11);
+        let u = f64::from(f32::EPSILON) / 2.0;
+        let mut worst = 0f64;
+        for _ in 0..20_000 {
+            let p = corners(&mut rng);
+            let (a, b, c) = (p[0].as_dvec3(), p[1].as_dvec3(), p[2].as_dvec3());
+            let exact = (b - a).cross(c - a);
+            if exact.length() == 0.0 {
+                assert!(oct_normal(p)[0].is_nan());
+                continue;
+            }
+            let o = oct_normal(p);
+            let n = oct_decode(o);
+            let nd = DVec3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+            // the error of the direction: the component of the decoded
+            // vector off the exact line, and the length's error along it
+            // do not matter for t; compare after scaling to L1 norm 1
+            let m = exact / (exact.x.abs() + exact.y.abs() + exact.z.abs());
+            let rel = (nd - m).length() / m.length();
+            worst = worst.max(rel / u);
+            let four = oct_decode4([f32x4::splat(o[0]), f32x4::splat(o[1])]);
+            for k in 0..3 {
+                assert_eq!(four[k].as_array()[0].to_bits(), n[k].to_bits(), "{p:?}");
+            }
+        }
+        eprintln!("octahedral normals: worst direction error {worst:.2} u");
+        assert!(worst <= 6.0, "worst relative error {worst} u");
+        assert!(worst > 0.5, "the check saw no rounding at all ({worst} u)");
+        // both hemispheres and the equator decode to the right signs
+        for n in [
+            Vec3::X,
+            -Vec3::X,
+            Vec3::Y,
+            -Vec3::Y,
+            Vec3::Z,
+            -Vec3::Z,
+            Vec3::new(1.0, -2.0, -3.0),
+        ] {
+            let n = n.normalize();
+            let t1 = n.any_orthonormal_vector();
+            let t2 = n.cross(t1);
+            let d = oct_decode(oct_normal([Vec3::ZERO, t1, t2]));
+            let d = Vec3::from(d).normalize();
+            assert!((d - n).length() < 1e-6, "{n} -> {d}");
+        }
     }
 }
