@@ -79,10 +79,9 @@ fn every_step_builds_the_first_builders_tree() {
                     leaf_sets(&legacy),
                     "{name} {steps} binned{bins}: the leaves' primitives"
                 );
-                if steps == Steps::Merged {
-                    // Sequential partitions make the first builder's swaps.
-                    assert_eq!(b.prim_ids, legacy.prim_ids, "{name}: the primitive order");
-                }
+                // (The order within a leaf is not compared: the branch-free
+                // partition puts the same sides in another order than the
+                // first builder's two-ended swaps.)
                 compared += 1;
             }
         }

@@ -76,6 +76,16 @@
 //!   The in-place subtrees and the parallel collapse measured within the
 //!   noise.
 //!
+//! Measured 2026-12-22 (AMD EPYC, AVX2, 2 threads, fast layout, bvh4,
+//! alternated runs of the two binaries, median of 21 builds each):
+//! - **Branch-free sequential partition** (`refs.rs` `partition_seq`: each
+//!   reference swapped to the next left slot, both boxes grown through
+//!   selects): the two-ended partition's data-dependent branch was about
+//!   half of `split`'s samples in the bunny's profile. Bunny 13.1 -> 11.0
+//!   ms (three runs each: 13.3 / 12.9 / 13.2 against 11.3 / 10.9 / 10.9),
+//!   dragon 188 / 202 against 189 / 174 ms (5 builds, noisy); the same tree
+//!   (nodes and leaf sets; the order inside a leaf differs).
+//!
 //! Measured in session 22 (2 threads, the same CPU, load average 4-5 from
 //! other builds on the machine, so per-build CPU seconds of the process,
 //! `strahl bench MESH --vs embree --build-passes 7 --clock cpu`, medians):

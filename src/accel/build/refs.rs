@@ -681,26 +681,38 @@ fn split_tmp(tmp: &mut [PrimRef], mid: usize) -> (&mut [PrimRef], &mut [PrimRef]
     }
 }
 
-/// The first builder's in-place partition (the same swaps), by centroid
-/// `< pos` on `axis`, growing both children's boxes as it goes.
+/// The in-place partition by centroid `< pos` on `axis`, growing both
+/// children's boxes as it goes: branch-free (each reference swapped to the
+/// next left slot, the slot advanced by the test's outcome, both boxes
+/// grown through selects), since the test's outcome is a coin toss near a
+/// node's split plane and the branch mispredicted (the first builder's
+/// two-ended partition: about half of `split`'s time in the bunny's
+/// profile). The order within each side differs from the two-ended
+/// partition's; the sides, and so the tree, are the same.
 fn partition_seq(prims: &mut [PrimRef], axis: usize, pos: f32) -> (usize, Boxes, Boxes) {
     // `c[axis] < pos` without a lane picked at run time.
     let (pv, bit) = (Vec4::splat(pos), 1u32 << axis);
     let (mut l, mut r) = (Acc::EMPTY, Acc::EMPTY);
-    let mut i = 0;
-    let mut j = prims.len();
-    while i < j {
-        let c = prims[i].centroid();
-        if c.cmplt(pv).bitmask() & bit != 0 {
-            l.add(&prims[i], c);
-            i += 1;
-        } else {
-            r.add(&prims[i], c);
-            j -= 1;
-            prims.swap(i, j);
-        }
+    let (inf, ninf) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
+    let mut k = 0;
+    for i in 0..prims.len() {
+        let p = prims[i];
+        let c = p.centroid();
+        let left = c.cmplt(pv).bitmask() & bit != 0;
+        let m = glam::BVec4A::splat(left);
+        l.lo = l.lo.min(Vec4::select(m, p.lo, inf));
+        l.hi = l.hi.max(Vec4::select(m, p.hi, ninf));
+        l.clo = l.clo.min(Vec4::select(m, c, inf));
+        l.chi = l.chi.max(Vec4::select(m, c, ninf));
+        r.lo = r.lo.min(Vec4::select(m, inf, p.lo));
+        r.hi = r.hi.max(Vec4::select(m, ninf, p.hi));
+        r.clo = r.clo.min(Vec4::select(m, inf, c));
+        r.chi = r.chi.max(Vec4::select(m, ninf, c));
+        prims[i] = prims[k];
+        prims[k] = p;
+        k += left as usize;
     }
-    (i, l.boxes(), r.boxes())
+    (k, l.boxes(), r.boxes())
 }
 
 /// A stable partition in parallel: each block of [`BLOCK`] references is
