@@ -20,7 +20,7 @@ pub(crate) fn choose(
     let n = prims.len();
     let leaf_cost = opts.intersect_cost * opts.blocks(n);
     let area = bounds.half_area();
-    let mut best: Option<(f32, usize, f32)> = None; // cost, axis, position
+    let mut best: Option<(f32, usize, f32, f32, f32)> = None; // cost, axis, origin, scale, bin
     let mut bins = [Bin {
         bounds: Aabb::EMPTY,
         count: 0,
@@ -33,7 +33,7 @@ pub(crate) fn choose(
         if ext.is_nan() || ext <= 0.0 {
             continue;
         }
-        let scale = nbins as f32 / ext;
+        let scale = nbins as f32 * super::BIN_SCALE / ext;
         let bins = &mut bins[..nbins];
         bins.fill(Bin {
             bounds: Aabb::EMPTY,
@@ -67,13 +67,18 @@ pub(crate) fn choose(
                         + right_area[i] * opts.blocks(right_count[i] as usize))
                     / area.max(f32::MIN_POSITIVE);
             if best.is_none_or(|b| cost < b.0) {
-                best = Some((cost, axis, lo + i as f32 / scale));
+                best = Some((cost, axis, lo, scale, i as f32));
             }
         }
     }
     match best {
-        Some((cost, _, _)) if cost >= leaf_cost && n <= opts.max_leaf => Split::Leaf,
-        Some((_, axis, pos)) => Split::Plane { axis, pos },
+        Some((cost, ..)) if cost >= leaf_cost && n <= opts.max_leaf => Split::Leaf,
+        Some((_, axis, origin, scale, bin)) => Split::Bin {
+            axis,
+            origin,
+            scale,
+            bin,
+        },
         None if n <= opts.max_leaf => Split::Leaf,
         // All centroids coincide: split by index to bound the leaf size.
         None => Split::Median { axis: 0 },

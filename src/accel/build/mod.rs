@@ -456,13 +456,37 @@ pub fn build(mut prims: Vec<BuildPrim>, opts: &BuildOptions) -> Bvh2 {
     b
 }
 
+/// The bins' scale, `BIN_SCALE * bins / extent` of the centroid box
+/// (Embree's `0.99`): the largest centroid falls inside the last bin
+/// rather than on its far boundary, and on regular meshes, whose centroids
+/// sit on a lattice, bin boundaries fall between lattice points instead
+/// of on them. Measured with the bin-index partition
+/// ([`Split::Bin`]), SAH of the bvh4 against Embree's own tree
+/// (`rtcBuildBVH` over the same boxes, 25.3065 / 31.1383 / 38.0250):
+/// bunny 25.3175 -> 25.3065, terrain:725 31.1701 -> 31.1387, dragon
+/// 38.0227 -> 38.0242 (with the plane partition and scale 1: 25.3175,
+/// 31.1920, 38.0331).
+pub(crate) const BIN_SCALE: f32 = 0.99;
+
 /// The result of choosing a split: the side of each primitive is decided by
 /// `goes_left`, evaluated on the primitive.
 pub(crate) enum Split {
     /// Make a leaf.
     Leaf,
-    /// Partition by centroid `< pos` on `axis` (binned and spatial median).
+    /// Partition by centroid `< pos` on `axis` (the spatial median).
     Plane { axis: usize, pos: f32 },
+    /// Partition by bin (the binned SAH's cut): a centroid `c` goes left
+    /// where `(c[axis] - origin) * scale < bin`, the arithmetic that put it
+    /// in its bin, so the sides are the ones the SAH costed. (A plane at
+    /// `origin + bin / scale` rounds: on regular meshes, where centroids
+    /// sit on bin boundaries, it sent some to the other side than their
+    /// bin, so the tree was not the one the SAH chose.)
+    Bin {
+        axis: usize,
+        origin: f32,
+        scale: f32,
+        bin: f32,
+    },
     /// Partition at index `mid` after ordering by centroid on `axis`.
     Median { axis: usize },
 }
@@ -534,8 +558,17 @@ impl Ctx<'_> {
                 nodes[at] = Bvh2Node::leaf(bounds, offset as u32, n as u32);
                 return;
             }
-            Split::Plane { axis, pos } => {
-                let mid = partition(prims, |p| p.centroid[axis] < pos);
+            Split::Plane { .. } | Split::Bin { .. } => {
+                let mid = match split {
+                    Split::Bin {
+                        axis,
+                        origin,
+                        scale,
+                        bin,
+                    } => partition(prims, |p| (p.centroid[axis] - origin) * scale < bin),
+                    Split::Plane { axis, pos } => partition(prims, |p| p.centroid[axis] < pos),
+                    _ => unreachable!(),
+                };
                 if mid == 0 || mid == n {
                     median_split(prims, cbounds.largest_axis())
                 } else {

@@ -351,12 +351,22 @@ impl Ctx<'_> {
         };
         let mid = match split {
             Split::Leaf => return Made::Leaf,
-            Split::Plane { axis, pos } => {
+            Split::Plane { .. } | Split::Bin { .. } => {
+                let cut = match split {
+                    Split::Bin {
+                        axis,
+                        origin,
+                        scale,
+                        bin,
+                    } => Cut::new(axis, origin, scale, bin),
+                    Split::Plane { axis, pos } => Cut::new(axis, 0.0, 1.0, pos),
+                    _ => unreachable!(),
+                };
                 let par = self.par && n >= PARALLEL_BIN_MIN && tmp.len() == n;
                 let (mid, l, r) = if par {
-                    partition_par(prims, tmp, axis, pos)
+                    partition_par(prims, tmp, cut)
                 } else {
-                    partition_seq(prims, axis, pos)
+                    partition_seq(prims, cut)
                 };
                 if mid != 0 && mid != n {
                     return Made::Split(mid, l, r);
@@ -462,7 +472,7 @@ impl Ctx<'_> {
                 continue;
             }
             origin[a] = lo;
-            scale[a] = nb as f32 / ext;
+            scale[a] = nb as f32 * super::BIN_SCALE / ext;
             live[a] = true;
         }
         if !live.iter().any(|&l| l) {
@@ -504,7 +514,7 @@ impl Ctx<'_> {
                 c.div_ceil(bs) as f32
             }
         };
-        let mut best: Option<(f32, usize, f32)> = None;
+        let mut best: Option<(f32, usize, usize)> = None;
         let mut right_area = [0f32; 256];
         let mut right_count = [0u32; 256];
         let denom = area.max(f32::MIN_POSITIVE);
@@ -544,7 +554,7 @@ impl Ctx<'_> {
                             + right_area[i] * blocks(right_count[i]))
                         / denom;
                 if best.is_none_or(|b| cost < b.0) {
-                    best = Some((cost, axis, cb.min[axis] + i as f32 / scale[axis]));
+                    best = Some((cost, axis, i));
                 }
             }
         }
@@ -553,7 +563,12 @@ impl Ctx<'_> {
         }
         match best {
             Some((cost, _, _)) if cost >= leaf_cost && n <= opts.max_leaf => Split::Leaf,
-            Some((_, axis, pos)) => Split::Plane { axis, pos },
+            Some((_, axis, i)) => Split::Bin {
+                axis,
+                origin: origin[axis],
+                scale: scale[axis],
+                bin: i as f32,
+            },
             None if n <= opts.max_leaf => Split::Leaf,
             None => Split::Median { axis: 0 },
         }
@@ -681,7 +696,34 @@ fn split_tmp(tmp: &mut [PrimRef], mid: usize) -> (&mut [PrimRef], &mut [PrimRef]
     }
 }
 
-/// The in-place partition by centroid `< pos` on `axis`, growing both
+/// Which side of a cut a centroid `c` goes to: left where `(c[axis] -
+/// origin) * scale < bound`, computed in all four lanes with the binning's
+/// operations ([`Bins::index`]) and the axis's lane picked by a bit, not at
+/// run time; a plane at `pos` is origin 0, scale 1, bound `pos`.
+#[derive(Clone, Copy)]
+struct Cut {
+    origin: Vec4,
+    scale: Vec4,
+    bound: Vec4,
+    bit: u32,
+}
+
+impl Cut {
+    fn new(axis: usize, origin: f32, scale: f32, bound: f32) -> Self {
+        Cut {
+            origin: Vec4::splat(origin),
+            scale: Vec4::splat(scale),
+            bound: Vec4::splat(bound),
+            bit: 1 << axis,
+        }
+    }
+    #[inline(always)]
+    fn left(&self, c: Vec4) -> bool {
+        ((c - self.origin) * self.scale).cmplt(self.bound).bitmask() & self.bit != 0
+    }
+}
+
+/// The in-place partition by a [`Cut`], growing both
 /// children's boxes as it goes: branch-free (each reference swapped to the
 /// next left slot, the slot advanced by the test's outcome, both boxes
 /// grown through selects), since the test's outcome is a coin toss near a
@@ -689,16 +731,14 @@ fn split_tmp(tmp: &mut [PrimRef], mid: usize) -> (&mut [PrimRef], &mut [PrimRef]
 /// two-ended partition: about half of `split`'s time in the bunny's
 /// profile). The order within each side differs from the two-ended
 /// partition's; the sides, and so the tree, are the same.
-fn partition_seq(prims: &mut [PrimRef], axis: usize, pos: f32) -> (usize, Boxes, Boxes) {
-    // `c[axis] < pos` without a lane picked at run time.
-    let (pv, bit) = (Vec4::splat(pos), 1u32 << axis);
+fn partition_seq(prims: &mut [PrimRef], cut: Cut) -> (usize, Boxes, Boxes) {
     let (mut l, mut r) = (Acc::EMPTY, Acc::EMPTY);
     let (inf, ninf) = (Vec4::INFINITY, Vec4::NEG_INFINITY);
     let mut k = 0;
     for i in 0..prims.len() {
         let p = prims[i];
         let c = p.centroid();
-        let left = c.cmplt(pv).bitmask() & bit != 0;
+        let left = cut.left(c);
         let m = glam::BVec4A::splat(left);
         l.lo = l.lo.min(Vec4::select(m, p.lo, inf));
         l.hi = l.hi.max(Vec4::select(m, p.hi, ninf));
@@ -719,14 +759,8 @@ fn partition_seq(prims: &mut [PrimRef], axis: usize, pos: f32) -> (usize, Boxes,
 /// copied to `tmp` and its left ones counted; then every block writes its
 /// left and right references to their places, growing the children's
 /// boxes. The order depends on the blocks only, not on the threads.
-fn partition_par(
-    prims: &mut [PrimRef],
-    tmp: &mut [PrimRef],
-    axis: usize,
-    pos: f32,
-) -> (usize, Boxes, Boxes) {
-    let (pv, bit) = (Vec4::splat(pos), 1u32 << axis);
-    let left = |p: &PrimRef| p.centroid().cmplt(pv).bitmask() & bit != 0;
+fn partition_par(prims: &mut [PrimRef], tmp: &mut [PrimRef], cut: Cut) -> (usize, Boxes, Boxes) {
+    let left = |p: &PrimRef| cut.left(p.centroid());
     let counts: Vec<usize> = prims
         .par_chunks(BLOCK)
         .zip(tmp.par_chunks_mut(BLOCK))
@@ -754,7 +788,7 @@ fn partition_par(
             let (mut li, mut ri) = (0, 0);
             for p in s {
                 let c = p.centroid();
-                if c.cmplt(pv).bitmask() & bit != 0 {
+                if cut.left(c) {
                     la.add(p, c);
                     ld[li] = *p;
                     li += 1;

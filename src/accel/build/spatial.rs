@@ -51,7 +51,7 @@
 //!   primary 0.98 / 0.90 / 0.96 for no limit / 16 / 64, Sponza 1.10 / 1.00 /
 //!   1.10). Not kept.
 
-use super::{BuildOptions, MEDIAN_DEPTH, PARALLEL_MIN};
+use super::{BIN_SCALE, BuildOptions, MEDIAN_DEPTH, PARALLEL_MIN};
 use crate::accel::bvh2::{Bvh2, Bvh2Node};
 use crate::accel::clip::{chop_bounds, split_bounds};
 use crate::geometry::TriangleMesh;
@@ -92,11 +92,24 @@ struct Ref {
 struct Cut {
     cost: f32,
     axis: usize,
+    /// A spatial cut's plane; an object cut's bin (its references' sides
+    /// decided as they were binned: [`Cut::left`]).
     pos: f32,
+    /// An object cut's bin mapping on `axis`: origin and scale.
+    map: (f32, f32),
     lb: Aabb,
     rb: Aabb,
     nl: u32,
     nr: u32,
+}
+
+impl Cut {
+    /// An object cut's side for a reference with centroid `c`: left where
+    /// `(c[axis] - origin) * scale < bin`, the binning's arithmetic (as the
+    /// default builder's [`super::Split::Bin`]).
+    fn left(&self, c: glam::Vec3) -> bool {
+        (c[self.axis] - self.map.0) * self.map.1 < self.pos
+    }
 }
 
 struct Ctx<'a> {
@@ -245,7 +258,7 @@ impl Ctx<'_> {
             match object {
                 Some(o) => {
                     let (l, r): (Vec<Ref>, Vec<Ref>) =
-                        refs.iter().partition(|r| r.b.center()[o.axis] < o.pos);
+                        refs.iter().partition(|r| o.left(r.b.center()));
                     if l.is_empty() || r.is_empty() {
                         median(std::mem::take(&mut refs), &cb)
                     } else {
@@ -292,7 +305,7 @@ impl Ctx<'_> {
             if ext.is_nan() || ext <= 0.0 || !ext.is_finite() {
                 return false;
             }
-            scale[a] = nb as f32 / ext;
+            scale[a] = nb as f32 * BIN_SCALE / ext;
             true
         });
         if !live.iter().any(|&l| l) {
@@ -313,8 +326,18 @@ impl Ctx<'_> {
         let mut right = vec![(Aabb::EMPTY, 0u32); nb];
         for a in (0..3).filter(|&a| live[a]) {
             let (bx, ct) = (&boxes[a * nb..(a + 1) * nb], &count[a * nb..(a + 1) * nb]);
-            let pos = |i: usize| cb.min[a] + i as f32 / scale[a];
-            self.sweep(area, a, bx, ct, ct, pos, &mut right, &mut best);
+            let map = (cb.min[a], scale[a]);
+            self.sweep(
+                area,
+                a,
+                bx,
+                ct,
+                ct,
+                map,
+                |i| i as f32,
+                &mut right,
+                &mut best,
+            );
         }
         best
     }
@@ -333,6 +356,7 @@ impl Ctx<'_> {
         boxes: &[Aabb],
         enter: &[u32],
         exit: &[u32],
+        map: (f32, f32),
         pos: impl Fn(usize) -> f32,
         right: &mut [(Aabb, u32)],
         best: &mut Option<Cut>,
@@ -359,6 +383,7 @@ impl Ctx<'_> {
                     cost,
                     axis,
                     pos: pos(i),
+                    map,
                     lb: l.0,
                     rb,
                     nl: l.1,
@@ -407,7 +432,17 @@ impl Ctx<'_> {
         let mut right = [(Aabb::EMPTY, 0u32); NB];
         for a in (0..3).filter(|&a| live[a]) {
             let (bx, en, ex) = (&boxes[a][..nb], &entry[a][..nb], &exit[a][..nb]);
-            self.sweep(area, a, bx, en, ex, |i| planes[a][i], &mut right, &mut best);
+            self.sweep(
+                area,
+                a,
+                bx,
+                en,
+                ex,
+                (0.0, 1.0),
+                |i| planes[a][i],
+                &mut right,
+                &mut best,
+            );
         }
         best
     }
