@@ -1,7 +1,10 @@
 //! The scene's accelerators and the one query interface over them.
 //!
-//! - Triangles: the 4-wide BVH ([`Bvh4`], watertight test, 4-triangle
-//!   leaf blocks), with its 8-ray packet kernel.
+//! - Triangles: the 8-wide BVH ([`Bvh8`], watertight test, 4-triangle
+//!   leaf blocks), with its 8-ray packet kernel. (The 4-wide one until
+//!   2026-12-22: bunny-mitsuba, 1024 x 1024 at 16 spp, 2 threads, AMD EPYC,
+//!   three alternated runs, 31.6 / 30.9 / 33.5 -> 35.1 / 34.5 / 34.9
+//!   Mrays/s; images identical.)
 //! - Spheres and axis-aligned boxes: the same wide BVH and kernels
 //!   ([`crate::accel::Bvh`], single-ray and packet), with the primitives'
 //!   own leaf tests as the parameter ([`SphereTest`], [`BoxTest`]: 4
@@ -48,7 +51,7 @@
 use crate::accel::build::{BuildPrim, build};
 use crate::accel::bvh::{Bvh, NodeRef};
 use crate::accel::bvh2::{Bvh2, Bvh2Node};
-use crate::accel::{BuildOptions, Bvh4, MAX_DEPTH};
+use crate::accel::{BuildOptions, Bvh8, MAX_DEPTH};
 use crate::geometry::aabox::BoxTest;
 use crate::geometry::leaf::NO_PRIM;
 use crate::geometry::plane::Plane;
@@ -302,8 +305,8 @@ impl<T: ShapeLeaf> ShapeTree<T> {
 
 /// Every accelerator of a scene, built once.
 pub struct SceneAccel {
-    /// The triangles' 4-wide BVH (watertight test).
-    pub mesh: Bvh4<Watertight>,
+    /// The triangles' 8-wide BVH (watertight test).
+    pub mesh: Bvh8<Watertight>,
     /// The spheres' wide BVH.
     pub spheres: ShapeTree<SphereTest>,
     /// The boxes' wide BVH.
@@ -337,7 +340,7 @@ impl SceneAccel {
             spatial: scene.settings.spatial_splits,
             ..Default::default()
         };
-        let mesh = Bvh4::<Watertight>::build(&scene.mesh, &opts)?;
+        let mesh = Bvh8::<Watertight>::build(&scene.mesh, &opts)?;
         let sphere_base = scene.mesh.len() as u32;
         let box_base = sphere_base + scene.spheres.len() as u32;
         let plane_base = box_base + scene.boxes.len() as u32;
@@ -426,7 +429,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> Intersector
     fn trace8<const ANY_HIT: bool>(&self, p: &Packet8, hits: &mut [Hit; LANES]) {
         let a = self.accel;
         if M {
-            <Bvh4<Watertight> as Intersector>::trace8::<ANY_HIT>(&a.mesh, p, hits);
+            <Bvh8<Watertight> as Intersector>::trace8::<ANY_HIT>(&a.mesh, p, hits);
         }
         if S || B {
             // Spheres, then boxes, each below every lane's closest hit so

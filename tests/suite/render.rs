@@ -266,7 +266,7 @@ fn spatial_splits_render_the_same_image() {
     let plain = strahl::render::tracer::SceneAccel::build(&scene).unwrap();
     scene.settings.spatial_splits = 0.5;
     use strahl::geometry::TriangleTest;
-    let refs = |b: &strahl::accel::Bvh4<strahl::geometry::Watertight>| -> usize {
+    let refs = |b: &strahl::accel::Bvh8<strahl::geometry::Watertight>| -> usize {
         b.blocks
             .iter()
             .map(|k| {
