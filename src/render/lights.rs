@@ -99,8 +99,12 @@ impl Light {
 
     /// The sample of this light seen from `p`; `u` in `[0, 1)²` picks the
     /// point on an area light (unused by point and directional lights).
-    /// `None` where `p` is at the light.
-    #[inline]
+    /// `None` where `p` is at the light. Always inlined into the shading
+    /// loop (it was a call there, 10 % of bunny-mitsuba's profile; 1 thread,
+    /// AMD EPYC, 3 alternated runs: bunny-mitsuba 1.80 -> 1.69 s, the card
+    /// at 11 spp with variance allocation 0.67-0.75 -> 0.65-0.66 s,
+    /// whitted-pov within the noise; images identical).
+    #[inline(always)]
     pub fn sample(&self, p: Vec3, u: Vec2) -> Option<LightSample> {
         match *self {
             Light::Point {
