@@ -4,7 +4,12 @@
 //!   leaf blocks), with its 8-ray packet kernel. (The 4-wide one until
 //!   2026-12-22: bunny-mitsuba, 1024 x 1024 at 16 spp, 2 threads, AMD EPYC,
 //!   three alternated runs, 31.6 / 30.9 / 33.5 -> 35.1 / 34.5 / 34.9
-//!   Mrays/s; images identical.)
+//!   Mrays/s; images identical.) Dead end, 2026-12-22: each triangle's
+//!   unit geometric normal precomputed at build instead of the surface
+//!   record's gather, cross product and normalisation per hit (bunny-mitsuba,
+//!   1 thread, 5 alternated runs, render seconds: 1.569 / 1.584 / 1.594 /
+//!   1.745 / 1.756 before, 1.619 / 1.586 / 1.677 / 1.634 / 1.914 after): the
+//!   normal's load misses as the corners' loads did.
 //! - Spheres and axis-aligned boxes: the same wide BVH and kernels
 //!   ([`crate::accel::Bvh`], single-ray and packet), with the primitives'
 //!   own leaf tests as the parameter ([`SphereTest`], [`BoxTest`]: 4
