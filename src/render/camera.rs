@@ -70,9 +70,18 @@ impl Camera {
     /// `[0, 1)²` picks the point on the lens (unused by a pinhole).
     #[inline]
     pub fn ray(&self, x: f32, y: f32, lens: Vec2) -> Ray {
+        let mut r = self.ray_unnormalized(x, y, lens);
+        r.dir = r.dir.normalize();
+        r
+    }
+
+    /// [`Camera::ray`] before its direction is normalised (what
+    /// [`normalize_dirs`] then does 8 rays at a time, to the same bits).
+    #[inline]
+    pub fn ray_unnormalized(&self, x: f32, y: f32, lens: Vec2) -> Ray {
         let d = self.corner + self.dx * x + self.dy * y;
         if self.aperture <= 0.0 {
-            return Ray::new(self.eye, d.normalize(), 0.0, f32::INFINITY);
+            return Ray::new(self.eye, d, 0.0, f32::INFINITY);
         }
         // `d` has unit length along `forward`: the plane in focus is at `focus d`.
         let target = self.eye + d * self.focus;
@@ -81,7 +90,7 @@ impl Camera {
             LensShape::Square => (lens * 2.0 - Vec2::ONE) * self.aperture,
         };
         let org = self.eye + self.right * o.x + self.up * o.y;
-        Ray::new(org, (target - org).normalize(), 0.0, f32::INFINITY)
+        Ray::new(org, target - org, 0.0, f32::INFINITY)
     }
 
     /// Whether the camera has a lens (depth of field).
@@ -97,5 +106,65 @@ impl Camera {
     /// The unit view direction.
     pub fn forward(&self) -> Vec3 {
         self.forward
+    }
+}
+
+/// Normalise the rays' directions, 8 at a time: the operations of glam's
+/// `Vec3::normalize` (`d * (1 / sqrt((x x + y y) + z z))`) in `f32x8`
+/// lanes, so the same bits as one ray at a time, without a square root and
+/// a division in series per ray (5 % of bunny-mitsuba's profile as a
+/// scalar chain in the primary loop).
+pub fn normalize_dirs(rays: &mut [Ray]) {
+    use wide::f32x8;
+    let mut chunks = rays.chunks_exact_mut(8);
+    for c in &mut chunks {
+        let x = f32x8::new(std::array::from_fn(|i| c[i].dir.x));
+        let y = f32x8::new(std::array::from_fn(|i| c[i].dir.y));
+        let z = f32x8::new(std::array::from_fn(|i| c[i].dir.z));
+        let inv = f32x8::ONE / ((x * x + y * y) + z * z).sqrt();
+        let (x, y, z) = (
+            (x * inv).to_array(),
+            (y * inv).to_array(),
+            (z * inv).to_array(),
+        );
+        for (i, r) in c.iter_mut().enumerate() {
+            r.dir = Vec3::new(x[i], y[i], z[i]);
+        }
+    }
+    for r in chunks.into_remainder() {
+        r.dir = r.dir.normalize();
+    }
+}
+
+#[cfg(test)]
+mod normalize_tests {
+    use super::*;
+    use crate::math::rng::SplitMix64;
+
+    #[test]
+    fn eight_at_a_time_is_one_at_a_time() {
+        let mut rng = SplitMix64::new(5);
+        for n in [0usize, 1, 7, 8, 9, 23, 64] {
+            let rays: Vec<Ray> = (0..n)
+                .map(|_| {
+                    let s = 10f32.powi((rng.next_f32() * 12.0) as i32 - 6);
+                    let d = Vec3::new(
+                        rng.next_f32() - 0.5,
+                        rng.next_f32() - 0.5,
+                        rng.next_f32() - 0.5,
+                    ) * s;
+                    Ray::new(Vec3::ZERO, d, 0.0, f32::INFINITY)
+                })
+                .collect();
+            let mut batch = rays.clone();
+            normalize_dirs(&mut batch);
+            for (a, b) in rays.iter().zip(&batch) {
+                let one = a.dir.normalize();
+                assert_eq!(
+                    one.to_array().map(f32::to_bits),
+                    b.dir.to_array().map(f32::to_bits)
+                );
+            }
+        }
     }
 }

@@ -82,6 +82,23 @@ impl Whitted<'_> {
         self.primary_lens::<DIST>(x, y, lens, keys, s)
     }
 
+    /// [`Whitted::primary_keyed`] with the direction not yet normalised.
+    #[inline(always)]
+    pub(super) fn primary_keyed_raw<const DIST: bool>(
+        &self,
+        x: f32,
+        y: f32,
+        keys: &PixelKeys,
+        s: u32,
+    ) -> (Ray, f32) {
+        let lens = if DIST {
+            self.sampler.get_keyed(keys.lens, s, dim::LENS)
+        } else {
+            Vec2::ZERO
+        };
+        self.primary_lens_raw::<DIST>(x, y, lens, keys, s)
+    }
+
     /// [`Whitted::primary_keyed`] with the lens sample given (drawn by the
     /// caller, e.g. 8 at a time; unused without `DIST`).
     #[inline(always)]
@@ -93,15 +110,34 @@ impl Whitted<'_> {
         keys: &PixelKeys,
         s: u32,
     ) -> (Ray, f32) {
+        let (mut ray, time) = self.primary_lens_raw::<DIST>(x, y, lens, keys, s);
+        ray.dir = ray.dir.normalize();
+        (ray, time)
+    }
+
+    /// [`Whitted::primary_lens`] with the direction not yet normalised
+    /// (the caller normalises a run of rays with [`normalize_dirs`]).
+    #[inline(always)]
+    pub(super) fn primary_lens_raw<const DIST: bool>(
+        &self,
+        x: f32,
+        y: f32,
+        lens: Vec2,
+        keys: &PixelKeys,
+        s: u32,
+    ) -> (Ray, f32) {
         if !DIST {
-            return (self.camera.ray(x, y, Vec2::ZERO), self.shutter[0]);
+            return (
+                self.camera.ray_unnormalized(x, y, Vec2::ZERO),
+                self.shutter[0],
+            );
         }
         let time = if self.motion.is_some() {
             self.time(self.sampler.get1_keyed(keys.time, s))
         } else {
             self.shutter[0]
         };
-        (self.camera.ray(x, y, lens), time)
+        (self.camera.ray_unnormalized(x, y, lens), time)
     }
 
     /// The 2D sample of light `li` (`light`) for the path `st` at bounce

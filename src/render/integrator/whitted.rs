@@ -276,6 +276,7 @@ impl Whitted<'_> {
         let keys = self.pixel_keys::<DIST>(gx, gy);
         let mut pix = [Vec2::ZERO; 8];
         let mut lens = [Vec2::ZERO; 8];
+        let first = wk.rays.len();
         for s in s_lo..s_hi {
             let (ray, time, x, y) = if batched {
                 let l = ((s - s_lo) % 8) as usize;
@@ -288,12 +289,12 @@ impl Whitted<'_> {
                     }
                 }
                 let (x, y) = (gx as f32 + pix[l].x, gy as f32 + pix[l].y);
-                let (ray, time) = self.primary_lens::<DIST>(x, y, lens[l], &keys, s);
+                let (ray, time) = self.primary_lens_raw::<DIST>(x, y, lens[l], &keys, s);
                 (ray, time, x, y)
             } else {
                 let o = self.sampler.get_keyed(key, s, dim::PIXEL);
                 let (x, y) = (gx as f32 + o.x, gy as f32 + o.y);
-                let (ray, time) = self.primary_keyed::<DIST>(x, y, &keys, s);
+                let (ray, time) = self.primary_keyed_raw::<DIST>(x, y, &keys, s);
                 (ray, time, x, y)
             };
             let slot = match slot {
@@ -320,6 +321,7 @@ impl Whitted<'_> {
                 time,
             });
         }
+        crate::render::camera::normalize_dirs(&mut wk.rays[first..]);
     }
 }
 
