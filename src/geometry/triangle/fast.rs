@@ -85,7 +85,8 @@ fn edges<R: Real>(
     (c, den, u, v)
 }
 
-/// The corners' edges and normal, as the blocks store them.
+/// The corners' edges (as the blocks store them) and the normal (as the
+/// block and packet tests compute it).
 #[inline(always)]
 fn frame(p: [Vec3; 3]) -> ([f32; 3], [f32; 3], [f32; 3]) {
     let e1 = (p[1] - p[0]).to_array();
@@ -131,23 +132,12 @@ impl TriangleTest for Fast {
     }
 
     fn make_block(tris: &[([Vec3; 3], u32)]) -> FastBlock {
-        // Each triangle's frame once (not once per stored value: 36 cross
-        // products per block made the fast layout's collapse slower than
-        // the watertight one's); padding lanes are 0.
-        let fr: [[[f32; 3]; 2]; 4] = std::array::from_fn(|i| {
-            tris.get(i)
-                .map(|(p, _)| {
-                    let (e1, e2, _) = frame(*p);
-                    [e1, e2]
-                })
-                .unwrap_or([[0.0; 3]; 2])
-        });
-        let col = |k: usize, a: usize| f32x4::new(std::array::from_fn(|i| fr[i][k][a]));
+        // The edges as [`frame`] computes them; padding lanes are 0.
         FastBlock {
             ids: ids_of(tris),
             v0: soa(tris, |t| t[0], Vec3::ZERO),
-            e1: [0, 1, 2].map(|a| col(0, a)),
-            e2: [0, 1, 2].map(|a| col(1, a)),
+            e1: soa(tris, |t| t[1] - t[0], Vec3::ZERO),
+            e2: soa(tris, |t| t[2] - t[0], Vec3::ZERO),
         }
     }
 

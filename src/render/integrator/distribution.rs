@@ -41,7 +41,10 @@ impl Whitted<'_> {
         gy: u32,
         s: u32,
     ) -> (Ray, f32) {
-        self.primary_keyed::<DIST>(x, y, &self.pixel_keys::<DIST>(gx, gy), s)
+        let keys = self.pixel_keys::<DIST>(gx, gy);
+        let (mut ray, time) = self.primary_keyed_raw::<DIST>(x, y, &keys, s);
+        ray.dir = ray.dir.normalize();
+        (ray, time)
     }
 
     /// The keys of the lens and time dimensions of pixel (or adaptive node)
@@ -63,26 +66,12 @@ impl Whitted<'_> {
         }
     }
 
-    /// [`Whitted::primary`] with the pixel's keys given ([`Whitted::pixel_keys`]).
-    /// The time is drawn only where something moves: without a motion layer
-    /// no ray reads it, and it is the shutter's opening.
-    #[inline(always)]
-    pub(super) fn primary_keyed<const DIST: bool>(
-        &self,
-        x: f32,
-        y: f32,
-        keys: &PixelKeys,
-        s: u32,
-    ) -> (Ray, f32) {
-        let lens = if DIST {
-            self.sampler.get_keyed(keys.lens, s, dim::LENS)
-        } else {
-            Vec2::ZERO
-        };
-        self.primary_lens::<DIST>(x, y, lens, keys, s)
-    }
-
-    /// [`Whitted::primary_keyed`] with the direction not yet normalised.
+    /// [`Whitted::primary`] with the pixel's keys given
+    /// ([`Whitted::pixel_keys`]) and the direction not yet normalised (the
+    /// caller normalises a run of rays with
+    /// [`crate::render::camera::normalize_dirs`]). The time is
+    /// drawn only where something moves: without a motion layer no ray reads
+    /// it, and it is the shutter's opening.
     #[inline(always)]
     pub(super) fn primary_keyed_raw<const DIST: bool>(
         &self,
@@ -99,24 +88,8 @@ impl Whitted<'_> {
         self.primary_lens_raw::<DIST>(x, y, lens, keys, s)
     }
 
-    /// [`Whitted::primary_keyed`] with the lens sample given (drawn by the
-    /// caller, e.g. 8 at a time; unused without `DIST`).
-    #[inline(always)]
-    pub(super) fn primary_lens<const DIST: bool>(
-        &self,
-        x: f32,
-        y: f32,
-        lens: Vec2,
-        keys: &PixelKeys,
-        s: u32,
-    ) -> (Ray, f32) {
-        let (mut ray, time) = self.primary_lens_raw::<DIST>(x, y, lens, keys, s);
-        ray.dir = ray.dir.normalize();
-        (ray, time)
-    }
-
-    /// [`Whitted::primary_lens`] with the direction not yet normalised
-    /// (the caller normalises a run of rays with [`normalize_dirs`]).
+    /// [`Whitted::primary_keyed_raw`] with the lens sample given (drawn by
+    /// the caller, e.g. 8 at a time; unused without `DIST`).
     #[inline(always)]
     pub(super) fn primary_lens_raw<const DIST: bool>(
         &self,
