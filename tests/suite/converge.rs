@@ -378,7 +378,8 @@ fn tradeoffs_on_a_small_mesh() {
     let csv = std::fs::read_to_string(out.join("builders.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5);
     let csv = std::fs::read_to_string(out.join("triangle_tests.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 7);
+    // a header and a row per (test, mode)
+    assert_eq!(csv.lines().count(), 1 + 2 * modes);
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("builders.json")).unwrap()).unwrap();
     assert_eq!(json["builders"].as_array().unwrap().len(), 4);

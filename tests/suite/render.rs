@@ -468,25 +468,10 @@ fn reach(scene: &Scene, h: u32) -> f64 {
     3.0 + lens
 }
 
-/// Whether the camera's rays through pixel (x, y) of a `w x h` image leave
-/// the scene at once, whatever their place in the pixel and on the lens: the
-/// pinhole ray misses every primitive grown by the samples' reach
-/// ([`reach`]) and the lens at the primitive's distance, and heads away from
-/// every plane by more than that. Meshes and boxes count as their bounding
-/// spheres; moving shapes are swept over the shutter.
-fn leaves_at_once(scene: &Scene, w: u32, h: u32, x: u32, y: u32) -> bool {
-    let c = &scene.camera;
-    let eye = c.eye.as_dvec3();
-    let d = pixel_dir(scene, w, h, x, y);
-    let pix = reach(scene, h) * pixel_angle(scene, h);
-    let lens = c.aperture as f64 * 1.5;
-    let misses = |centre: DVec3, r: f64| {
-        let dist = (centre - eye).length();
-        let (_, perp) = sphere_hit(eye, d, centre, 0.0);
-        // behind the eye (and not around it) or beside the ray
-        let behind = (centre - eye).dot(d) < -(r + lens) && dist > r + lens;
-        behind || perp > r + lens + pix * dist
-    };
+/// The primitives as bounding spheres (centre, radius) for
+/// [`leaves_at_once`]: computed once per image (a mesh's bounds are a pass
+/// over its vertices; per pixel they were 20 s of the suite's CPU time).
+fn bounding_spheres(scene: &Scene) -> Vec<(DVec3, f64)> {
     let mut shapes: Vec<(DVec3, f64)> = Vec::new();
     for s in &scene.spheres {
         shapes.push((s.center.as_dvec3(), s.radius as f64));
@@ -517,6 +502,29 @@ fn leaves_at_once(scene: &Scene, w: u32, h: u32, x: u32, y: u32) -> bool {
         let centre = (lo + hi) * 0.5 + v * (t0 + t1) * 0.5;
         shapes.push((centre, (hi - lo).length() * 0.5 + sweep * 0.5));
     }
+    shapes
+}
+
+/// Whether the camera's rays through pixel (x, y) of a `w x h` image leave
+/// the scene at once, whatever their place in the pixel and on the lens: the
+/// pinhole ray misses every primitive grown by the samples' reach
+/// ([`reach`]) and the lens at the primitive's distance, and heads away from
+/// every plane by more than that. Meshes and boxes count as their bounding
+/// spheres ([`bounding_spheres`]); moving shapes are swept over the
+/// shutter.
+fn leaves_at_once(scene: &Scene, shapes: &[(DVec3, f64)], w: u32, h: u32, x: u32, y: u32) -> bool {
+    let c = &scene.camera;
+    let eye = c.eye.as_dvec3();
+    let d = pixel_dir(scene, w, h, x, y);
+    let pix = reach(scene, h) * pixel_angle(scene, h);
+    let lens = c.aperture as f64 * 1.5;
+    let misses = |centre: DVec3, r: f64| {
+        let dist = (centre - eye).length();
+        let (_, perp) = sphere_hit(eye, d, centre, 0.0);
+        // behind the eye (and not around it) or beside the ray
+        let behind = (centre - eye).dot(d) < -(r + lens) && dist > r + lens;
+        behind || perp > r + lens + pix * dist
+    };
     let planes_ok = scene.planes.iter().all(|p| {
         let n = p.normal.as_dvec3();
         let side = n.dot(eye) - p.d as f64;
@@ -551,9 +559,10 @@ fn background_of(scene: &Scene, d: DVec3) -> DVec3 {
 /// `min_sky` of them.
 fn check_background(name: &str, scene: &Scene, film: &Film, w: u32, h: u32, min_sky: usize) {
     let mut sky = 0;
+    let shapes = bounding_spheres(scene);
     for y in 0..h {
         for x in 0..w {
-            if !leaves_at_once(scene, w, h, x, y) {
+            if !leaves_at_once(scene, &shapes, w, h, x, y) {
                 continue;
             }
             sky += 1;

@@ -53,12 +53,30 @@ pub struct Want {
     pub occl: Vec<bool>,
 }
 
+/// The brute-force answers for `rays` with triangle test `T`.
+///
+/// The any-hit answer is whether the closest hit exists (the same test over
+/// the same triangles and interval: by definition), so the brute force runs
+/// once per ray; its own any-hit kernel is held to that on every 16th ray.
+/// The rays are split over rayon's pool: the oracle is most of the suite's
+/// time, and its longest cases would otherwise end the run on one core.
 pub fn oracle<T: TriangleTest>(mesh: &TriangleMesh, rays: &[Ray]) -> Want {
+    use rayon::prelude::*;
     let brute = Brute::<T>::new(mesh);
-    Want {
-        hits: rays.iter().map(|r| brute.first_hit(r)).collect(),
-        occl: rays.iter().map(|r| brute.any_hit(r)).collect(),
-    }
+    let hits: Vec<Hit> = rays.par_iter().map(|r| brute.first_hit(r)).collect();
+    let occl: Vec<bool> = hits.iter().map(Hit::is_hit).collect();
+    rays.par_iter()
+        .zip(&occl)
+        .enumerate()
+        .step_by(16)
+        .for_each(|(i, (r, &o))| {
+            assert_eq!(
+                brute.any_hit(r),
+                o,
+                "brute force any-hit against closest: ray {i} {r:?}"
+            );
+        });
+    Want { hits, occl }
 }
 
 /// `accel` agrees with the oracle on every ray: the closest hit by
