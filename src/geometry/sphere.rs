@@ -189,6 +189,71 @@ impl Sphere {
         }
     }
 
+    /// [`Sphere::normal_at`] of eight final hits at once: lane `i` is hit
+    /// `t[i]` of `rays[i]` on `spheres[i]`, its root told by bit `i` of
+    /// `far`. The chord, the half chord and the normalisation run in
+    /// `f64x8` lanes with the scalar's operations in the scalar's order
+    /// (IEEE addition, multiplication, division and square root are
+    /// exactly rounded, and nothing is fused), so every lane is the
+    /// scalar's bits; a lane whose line misses or whose normal cannot be
+    /// normalised takes the scalar way. The surface records' five
+    /// divisions and square roots per sphere hit in series were 9.9 % of
+    /// whitted-pov's profile.
+    pub fn normals8(spheres: [&Sphere; 8], rays: [&Ray; 8], t: [f32; 8], far: u32) -> [Vec3; 8] {
+        let zero = f64x8::ZERO;
+        #[inline(always)]
+        fn lanes(f: impl Fn(usize) -> f32) -> f64x8 {
+            f64x8::new(std::array::from_fn(|i| f(i) as f64))
+        }
+        let [dx, dy, dz] = [
+            lanes(|i| rays[i].dir.x),
+            lanes(|i| rays[i].dir.y),
+            lanes(|i| rays[i].dir.z),
+        ];
+        let fx = lanes(|i| rays[i].org.x) - lanes(|i| spheres[i].center.x);
+        let fy = lanes(|i| rays[i].org.y) - lanes(|i| spheres[i].center.y);
+        let fz = lanes(|i| rays[i].org.z) - lanes(|i| spheres[i].center.z);
+        let r = lanes(|i| spheres[i].radius);
+        let r2 = r * r;
+        let a = dx * dx + dy * dy + dz * dz;
+        let b = fx * dx + fy * dy + fz * dz;
+        let k = b / a;
+        let px = fx - k * dx;
+        let py = fy - k * dy;
+        let pz = fz - k * dz;
+        let disc = r2 - (px * px + py * py + pz * pz);
+        let valid = disc.simd_ge(zero)
+            & a.simd_gt(zero)
+            & a.simd_lt(f64x8::splat(f64::INFINITY))
+            & r2.simd_gt(zero);
+        let s = (a * disc).sqrt();
+        let q = s / a;
+        let far_lanes = f64x8::new(std::array::from_fn(|i| {
+            if far >> i & 1 != 0 { -1.0 } else { 0.0 }
+        }))
+        .simd_lt(zero);
+        // `-s / a` of the near root is `-(s / a)`: rounding is symmetric.
+        let half = far_lanes.select(q, -q);
+        let nx = px + dx * half;
+        let ny = py + dy * half;
+        let nz = pz + dz * half;
+        let rcp = f64x8::ONE / (nx * nx + ny * ny + nz * nz).sqrt();
+        let ok = valid & rcp.is_finite() & rcp.simd_gt(zero);
+        let ok = ok.to_bitmask();
+        let (nx, ny, nz) = (
+            (nx * rcp).to_array(),
+            (ny * rcp).to_array(),
+            (nz * rcp).to_array(),
+        );
+        std::array::from_fn(|i| {
+            if ok >> i & 1 != 0 {
+                Vec3::new(nx[i] as f32, ny[i] as f32, nz[i] as f32)
+            } else {
+                spheres[i].normal_at(rays[i], t[i], far >> i & 1 != 0)
+            }
+        })
+    }
+
     /// The closest hit with `ray.tmin <= t <= tmax`, and the outward normal.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
@@ -987,6 +1052,27 @@ pub(crate) mod tests {
                         "{r:?}"
                     );
                     if flag { far += 1 } else { near += 1 }
+                }
+                // Eight at a time, misses included (their lines may miss
+                // too: the scalar way), bit for bit the scalar normal.
+                let lane = |l: usize| &chunk[l % chunk.len()];
+                let mut ts = [0f32; 8];
+                let mut flags = 0u32;
+                for (l, t) in ts.iter_mut().enumerate() {
+                    let r = lane(l);
+                    let (tl, fl) = sp.intersect_t(r, r.tmax).unwrap_or((1.5, l % 3 == 0));
+                    *t = tl;
+                    flags |= (fl as u32) << l;
+                }
+                let got = Sphere::normals8([sp; 8], std::array::from_fn(lane), ts, flags);
+                for (l, g) in got.iter().enumerate() {
+                    let w = sp.normal_at(lane(l), ts[l], flags >> l & 1 != 0);
+                    assert_eq!(
+                        g.to_array().map(f32::to_bits),
+                        w.to_array().map(f32::to_bits),
+                        "lane {l}: {:?}",
+                        lane(l)
+                    );
                 }
             }
         }

@@ -42,15 +42,89 @@ pub fn srgb_encode(x: f32) -> f32 {
     }
 }
 
+/// The 8-bit sRGB value of a linear `x` (NaN and `x <= 0` give 0, `x >= 1`
+/// gives 255): `(srgb_encode(x) * 255 + 0.5) as u8`, bit for bit, by
+/// table. The byte is a non-decreasing step function of `x`, so it is
+/// known from 255 thresholds (the least `x` of each byte, found once by
+/// bisection over the `f32` bit patterns with the curve itself); a
+/// 32 K-entry table indexed by the top 17 bits of `x` (exponent and 8
+/// mantissa bits) gives the byte at the start of `x`'s bucket, and the
+/// thresholds inside the bucket (at most one: a bucket spans 0.4 % of `x`,
+/// 0.4 of a byte at most) finish it. The curve's `powf` per channel was
+/// 2 % of whitted-pov's profile, and `to_rgb8` as much again.
+#[inline]
+pub fn srgb_byte(x: f32) -> u8 {
+    if x.is_nan() || x <= 0.0 {
+        return 0;
+    }
+    if x >= 1.0 {
+        return 255;
+    }
+    let t = srgb_tables();
+    let bits = x.to_bits();
+    let mut b = t.bucket[(bits >> SRGB_SHIFT) as usize];
+    while b < 255 && bits >= t.threshold[b as usize + 1] {
+        b += 1;
+    }
+    b
+}
+
+/// The low bits of `x` a bucket of [`srgb_byte`]'s table spans.
+const SRGB_SHIFT: u32 = 15;
+
+/// [`srgb_byte`]'s tables: `threshold[b]`, the bits of the least `x` whose
+/// byte is `b` or more (`threshold[0] = 0`), and per bucket the byte of its
+/// least `x`.
+struct SrgbTables {
+    threshold: [u32; 256],
+    bucket: Vec<u8>,
+}
+
+/// The byte of the curve itself (what [`srgb_byte`] equals).
+#[inline]
+fn srgb_byte_by_curve(x: f32) -> u8 {
+    (srgb_encode(x) * 255.0 + 0.5) as u8
+}
+
+fn srgb_tables() -> &'static SrgbTables {
+    static T: std::sync::OnceLock<SrgbTables> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        let one = 1f32.to_bits();
+        let mut threshold = [0u32; 256];
+        for (b, th) in threshold.iter_mut().enumerate().skip(1) {
+            // The least bit pattern in [0, 1] whose byte is b or more.
+            let (mut lo, mut hi) = (0u32, one);
+            while lo < hi {
+                let mid = lo + (hi - lo) / 2;
+                if srgb_byte_by_curve(f32::from_bits(mid)) as usize >= b {
+                    hi = mid;
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            *th = lo;
+        }
+        let buckets = (one >> SRGB_SHIFT) as usize + 1;
+        let mut b = 0;
+        let bucket = (0..buckets)
+            .map(|k| {
+                let start = (k as u32) << SRGB_SHIFT;
+                while b < 255 && threshold[b + 1] <= start {
+                    b += 1;
+                }
+                b as u8
+            })
+            .collect();
+        SrgbTables { threshold, bucket }
+    })
+}
+
 /// One 8-bit channel of linear radiance `v` under `film`.
 #[inline]
 pub fn to_byte(v: f32, film: &FilmSettings) -> u8 {
     let x = v * film.exposure;
     match film.encoding {
-        Encoding::Srgb => {
-            let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
-            (srgb_encode(x) * 255.0 + 0.5) as u8
-        }
+        Encoding::Srgb => srgb_byte(x),
         // As the card: (int) of the value, clamped, or wrapped modulo 256
         // as the card's printf("%c", (int) v) does.
         Encoding::Linear => {
@@ -245,6 +319,72 @@ impl Sums {
                 .zip(&self.wsum)
                 .map(|(s, w)| if *w > 0.0 { *s / *w } else { Vec3::ZERO })
                 .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The clamped curve, as `to_byte` computed it before the table.
+    fn by_curve(x: f32) -> u8 {
+        let x = if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) };
+        srgb_byte_by_curve(x)
+    }
+
+    /// The table is the curve: on every 61st bit pattern of [0, 1], on
+    /// every pattern within 2^12 of each threshold and within 16 of each
+    /// bucket's start, and on the special values. (Every pattern of [0, 1], 1.07e9 of
+    /// them, agreed when the table was written: 2026-12-24, AMD EPYC.)
+    #[test]
+    fn srgb_byte_is_the_curve() {
+        let one = 1f32.to_bits();
+        let check = |bits: u32| {
+            let x = f32::from_bits(bits);
+            assert_eq!(srgb_byte(x), by_curve(x), "x = {x:e} (bits {bits:#x})");
+        };
+        for bits in (0..=one).step_by(61) {
+            check(bits);
+        }
+        let t = srgb_tables();
+        for c in t.threshold {
+            for bits in c.saturating_sub(4096)..=(c + 4096).min(one) {
+                check(bits);
+            }
+        }
+        for k in 0..=one >> SRGB_SHIFT {
+            let c = k << SRGB_SHIFT;
+            for bits in c.saturating_sub(16)..=(c + 16).min(one) {
+                check(bits);
+            }
+        }
+        for x in [
+            f32::NAN,
+            -f32::NAN,
+            f32::NEG_INFINITY,
+            -1.0,
+            -0.0,
+            0.0,
+            f32::MIN_POSITIVE,
+            1.0,
+            1.0000001,
+            2.0,
+            f32::INFINITY,
+        ] {
+            assert_eq!(srgb_byte(x), by_curve(x), "{x}");
+        }
+        // The thresholds are strictly increasing: every byte occurs.
+        assert!(t.threshold.windows(2).all(|w| w[0] < w[1]));
+    }
+
+    /// Every bit pattern of [0, 1] (about 10 s in a release build).
+    #[test]
+    #[ignore]
+    fn srgb_byte_is_the_curve_everywhere() {
+        for bits in 0..=1f32.to_bits() {
+            let x = f32::from_bits(bits);
+            assert_eq!(srgb_byte(x), by_curve(x), "x = {x:e}");
         }
     }
 }

@@ -68,23 +68,66 @@ pub fn phong(kd: Vec3, ks: Vec3, shininess: f32, n: Vec3, l: Vec3, v_r: Vec3) ->
 /// `__powisf2` (2.5 % of the card's profile), which runs this same loop (the
 /// same multiplications in the same order, so the same bits: unit test
 /// `spec_pow_is_the_runtimes_powi`).
+///
+/// Where the squaring is known to end in zero it is not run: for `c > 0`
+/// each product of the squaring is a non-decreasing function of `c`
+/// (rounding is monotone), so the result is `+0` exactly for every `c` up
+/// to a threshold per exponent ([`zero_below`], found once by bisection
+/// over the bit patterns with the squaring itself), and `c > 0 && c <=`
+/// that threshold returns `+0` at once. For a shininess of 300 that is
+/// every `c <= 0.709`, the most of whitted-pov's lobes.
 #[inline]
 pub fn spec_pow(c: f32, s: f32) -> f32 {
     if s.fract() == 0.0 && (0.0..=1024.0).contains(&s) {
-        let (mut a, mut n, mut r) = (c, s as u32, 1.0f32);
-        loop {
-            if n & 1 != 0 {
-                r *= a;
-            }
-            n >>= 1;
-            if n == 0 {
-                return r;
-            }
-            a *= a;
+        let n = s as u32;
+        if c > 0.0 && c <= zero_below()[n as usize] {
+            return 0.0;
         }
+        squaring(c, n)
     } else {
         c.powf(s)
     }
+}
+
+/// `c^n` by repeated squaring (the runtime's `powi` loop).
+#[inline(always)]
+fn squaring(c: f32, n: u32) -> f32 {
+    let (mut a, mut n, mut r) = (c, n, 1.0f32);
+    loop {
+        if n & 1 != 0 {
+            r *= a;
+        }
+        n >>= 1;
+        if n == 0 {
+            return r;
+        }
+        a *= a;
+    }
+}
+
+/// Per whole exponent `n <= 1024`, the largest `c > 0` whose squaring
+/// [`squaring`]`(c, n)` is `+0` (`0` where there is none: `n = 0`, or
+/// no positive `c` underflows).
+fn zero_below() -> &'static [f32; 1025] {
+    static T: std::sync::OnceLock<Box<[f32; 1025]>> = std::sync::OnceLock::new();
+    T.get_or_init(|| {
+        let mut t = Box::new([0f32; 1025]);
+        for (n, th) in t.iter_mut().enumerate().skip(1) {
+            // The largest bit pattern in [0, bits(1)] whose power is zero
+            // (the power of 0 is 0 for n >= 1, that of 1 is 1).
+            let (mut lo, mut hi) = (0u32, 1f32.to_bits());
+            while hi - lo > 1 {
+                let mid = lo + (hi - lo) / 2;
+                if squaring(f32::from_bits(mid), n as u32) == 0.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            *th = f32::from_bits(lo);
+        }
+        t
+    })
 }
 
 #[cfg(test)]
@@ -123,6 +166,33 @@ mod tests {
                     std::hint::black_box(c).powi(s as i32),
                 );
                 assert_eq!(a.to_bits(), b.to_bits(), "{c}^{s}: {a} against powi {b}");
+            }
+        }
+    }
+
+    /// The shortcut to zero is the squaring, bit for bit: on both sides of
+    /// every exponent's threshold, and on a spread of bases.
+    #[test]
+    fn spec_pow_zero_shortcut_is_the_squaring() {
+        let t = zero_below();
+        assert_eq!(t[0], 0.0);
+        assert!(t[300] > 0.70 && t[300] < 0.72, "{}", t[300]);
+        for n in 0..=1024u32 {
+            let th = t[n as usize].to_bits();
+            let near = th.saturating_sub(300)..th + 300;
+            let spread = (0..=1000).map(|i| (i as f32 / 1000.0).to_bits());
+            for bits in near.chain(spread) {
+                let c = f32::from_bits(bits);
+                assert_eq!(
+                    spec_pow(c, n as f32).to_bits(),
+                    squaring(c, n).to_bits(),
+                    "{c}^{n}"
+                );
+            }
+        }
+        for c in [-0.0f32, -0.5, -1e-30, f32::NAN] {
+            for n in [1u32, 2, 3, 300] {
+                assert_eq!(spec_pow(c, n as f32).to_bits(), squaring(c, n).to_bits());
             }
         }
     }

@@ -652,7 +652,21 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
         hits: &mut [Hit],
         out: &mut [Surf],
     ) {
-        self.wavefront::<false, _>(q, rays, coherent, hits, out, |r, h| self.surface(r, h));
+        assert!(rays.len() == hits.len() && rays.len() == out.len());
+        for ((r, h), o) in rays
+            .chunks(BATCH)
+            .zip(hits.chunks_mut(BATCH))
+            .zip(out.chunks_mut(BATCH))
+        {
+            trace_batch::<Self, false, Hit>(self, q.arena, r, h, coherent, q.policy, |h| *h);
+            if S {
+                self.surfaces_spheres8(r, h, o);
+            } else {
+                for ((ray, hit), x) in r.iter().zip(h.iter()).zip(o.iter_mut()) {
+                    *x = self.surface(ray, hit);
+                }
+            }
+        }
     }
 
     fn occluded(
@@ -668,6 +682,60 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
 }
 
 impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M, S, B, P> {
+    /// The surface records of a batch ([`Self::surface`]'s, bit for bit),
+    /// the spheres' normals eight at a time ([`Sphere::normals8`]): the
+    /// other hits go straight through, the sphere hits wait in a group of
+    /// eight (a last partial group is filled with copies of its first hit).
+    ///
+    /// [`Sphere::normals8`]: crate::geometry::sphere::Sphere::normals8
+    fn surfaces_spheres8(&self, rays: &[Ray], hits: &[Hit], out: &mut [Surf]) {
+        let a = self.accel;
+        let mut group = [0u32; LANES];
+        let mut n = 0;
+        let flush = |group: &[u32; LANES], n: usize, out: &mut [Surf]| {
+            let lane = |l: usize| group[if l < n { l } else { 0 }] as usize;
+            let idx: [usize; LANES] = std::array::from_fn(lane);
+            let sph = idx.map(|j| (hits[j].prim - a.sphere_base) as usize);
+            let mut far = 0u32;
+            for (l, &j) in idx.iter().enumerate() {
+                far |= ((hits[j].u != 0.0) as u32) << l;
+            }
+            let normals = crate::geometry::sphere::Sphere::normals8(
+                sph.map(|i| &a.spheres.prims[i]),
+                idx.map(|j| &rays[j]),
+                idx.map(|j| hits[j].t),
+                far,
+            );
+            for l in 0..n {
+                let (j, i) = (idx[l], sph[l]);
+                out[j] = Surf {
+                    t: hits[j].t,
+                    prim: hits[j].prim,
+                    material: a.spheres.materials[i],
+                    ng: normals[l],
+                    ns: normals[l],
+                    closed: true,
+                };
+            }
+        };
+        for (j, (ray, hit)) in rays.iter().zip(hits).enumerate() {
+            let id = hit.prim;
+            if hit.is_hit() && id >= a.sphere_base && id < a.box_base {
+                group[n] = j as u32;
+                n += 1;
+                if n == LANES {
+                    flush(&group, n, out);
+                    n = 0;
+                }
+            } else {
+                out[j] = self.surface(ray, hit);
+            }
+        }
+        if n > 0 {
+            flush(&group, n, out);
+        }
+    }
+
     /// A wavefront in batches through the stream's batch kernel; `finish`
     /// makes each ray's answer from its hit.
     #[inline]

@@ -88,7 +88,8 @@ impl Whitted<'_> {
                     let (gx, gy) = (gx0 + lx, gy0 + ly);
                     let x = gx as f32 * unit;
                     let y = gy as f32 * unit;
-                    let (ray, time) = self.primary::<DIST>(x, y, gx, gy, 0);
+                    let keys = self.pixel_keys::<DIST>(gx, gy);
+                    let (ray, time) = self.primary_keyed_raw::<DIST>(x, y, &keys, 0);
                     wk.rays.push(ray);
                     wk.paths.push(PathState {
                         weight: Vec3::ONE,
@@ -101,6 +102,10 @@ impl Whitted<'_> {
                         time,
                     });
                 }
+                // The directions 8 at a time: the same bits as one at a
+                // time, without a square root and a division in series
+                // per node.
+                crate::render::camera::normalize_dirs(&mut wk.rays);
                 wk.accum.clear();
                 wk.accum.resize(wk.queue.len(), Vec3::ZERO);
                 wk.counts.primary += wk.rays.len() as u64;

@@ -30,23 +30,6 @@ impl Whitted<'_> {
         a + (b - a) * u
     }
 
-    /// The primary ray of sample `s` at film position `(x, y)` of pixel
-    /// (or adaptive node) `(gx, gy)`, and its time.
-    #[inline]
-    pub(super) fn primary<const DIST: bool>(
-        &self,
-        x: f32,
-        y: f32,
-        gx: u32,
-        gy: u32,
-        s: u32,
-    ) -> (Ray, f32) {
-        let keys = self.pixel_keys::<DIST>(gx, gy);
-        let (mut ray, time) = self.primary_keyed_raw::<DIST>(x, y, &keys, s);
-        ray.dir = ray.dir.normalize();
-        (ray, time)
-    }
-
     /// The keys of the lens and time dimensions of pixel (or adaptive node)
     /// `(gx, gy)`, for drawing its samples: computed once per pixel, not
     /// per sample. Only under `DIST`, and the time's only where something
@@ -66,9 +49,10 @@ impl Whitted<'_> {
         }
     }
 
-    /// [`Whitted::primary`] with the pixel's keys given
-    /// ([`Whitted::pixel_keys`]) and the direction not yet normalised (the
-    /// caller normalises a run of rays with
+    /// The primary ray of sample `s` at film position `(x, y)` of the pixel
+    /// (or adaptive node) whose keys are `keys` ([`Whitted::pixel_keys`]),
+    /// and its time, with the direction not yet normalised (the caller
+    /// normalises a run of rays with
     /// [`crate::render::camera::normalize_dirs`]). The time is
     /// drawn only where something moves: without a motion layer no ray reads
     /// it, and it is the shutter's opening.
