@@ -423,7 +423,7 @@ const PAD: [f32; 8] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0];
 
 impl Packet8 {
     /// Pack up to 8 rays; lanes past `rays.len()` are invalid.
-    #[inline]
+    #[inline(always)]
     pub fn new(rays: &[Ray]) -> Self {
         assert!(rays.len() <= LANES, "a packet holds at most 8 rays");
         let row = |i: usize| -> f32x8 {
@@ -463,7 +463,7 @@ impl<V: PacketLanes> Packet<V> {
 
     /// The setup, computed `V::LANES` lanes at a time with the same IEEE
     /// operations as [`TravRay::new`] per lane.
-    #[inline]
+    #[inline(always)]
     fn from_rows(rows: Rows<V>) -> Self {
         let [ox, oy, oz, dx, dy, dz, tmin, tmax] = rows;
         let zero = V::ZERO;

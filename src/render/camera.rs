@@ -114,6 +114,7 @@ impl Camera {
 /// lanes, so the same bits as one ray at a time, without a square root and
 /// a division in series per ray (5 % of bunny-mitsuba's profile as a
 /// scalar chain in the primary loop).
+#[inline]
 pub fn normalize_dirs(rays: &mut [Ray]) {
     use wide::f32x8;
     let mut chunks = rays.chunks_exact_mut(8);

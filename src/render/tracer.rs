@@ -652,6 +652,10 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
         hits: &mut [Hit],
         out: &mut [Surf],
     ) {
+        if !S {
+            self.wavefront::<false, _>(q, rays, coherent, hits, out, |r, h| self.surface(r, h));
+            return;
+        }
         assert!(rays.len() == hits.len() && rays.len() == out.len());
         for ((r, h), o) in rays
             .chunks(BATCH)
@@ -659,13 +663,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
             .zip(out.chunks_mut(BATCH))
         {
             trace_batch::<Self, false, Hit>(self, q.arena, r, h, coherent, q.policy, |h| *h);
-            if S {
-                self.surfaces_spheres8(r, h, o);
-            } else {
-                for ((ray, hit), x) in r.iter().zip(h.iter()).zip(o.iter_mut()) {
-                    *x = self.surface(ray, hit);
-                }
-            }
+            self.surfaces_spheres8(r, h, o);
         }
     }
 
