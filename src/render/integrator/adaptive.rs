@@ -33,8 +33,15 @@ impl Whitted<'_> {
         let (lw, lh) = (tile.w << f, tile.h << f);
         let (nx, ny) = (lw.div_ceil(s0) * s0 + 1, lh.div_ceil(s0) * s0 + 1);
         let nn = (nx * ny) as usize;
-        wk.nodes.clear();
-        wk.nodes.resize(nn, Vec3::ZERO);
+        // Every node read below (a corner or centre of a cell) is traced in
+        // this tile before it is read (`node_state` says which are), so
+        // the values another tile left are never seen: the node arrays are
+        // only sized, not cleared (zeroing them per tile was 1.6 % of
+        // whitted-pov's profile, 100 KB per 16 x 16 tile).
+        if wk.nodes.len() != nn {
+            wk.nodes.clear();
+            wk.nodes.resize(nn, Vec3::ZERO);
+        }
         // The values the split test compares: the nodes' own, or (POV-Ray's
         // test) their encoding, computed once per node rather than once per
         // cell corner (four times: `powf` was 15 % of whitted-pov's profile).
@@ -46,8 +53,8 @@ impl Whitted<'_> {
         // time: 0.490 against 0.490 CPU s, 1 thread, medians of 11
         // alternated runs. Reverted.
         let encoded = a.interpolation.encodes();
-        wk.enc_nodes.clear();
-        if encoded {
+        if encoded && wk.enc_nodes.len() != nn {
+            wk.enc_nodes.clear();
             wk.enc_nodes.resize(nn, Vec3::ZERO);
         }
         wk.node_state.clear();
