@@ -214,18 +214,7 @@ impl Sphere {
         let fy = lanes(|i| rays[i].org.y) - lanes(|i| spheres[i].center.y);
         let fz = lanes(|i| rays[i].org.z) - lanes(|i| spheres[i].center.z);
         let r = lanes(|i| spheres[i].radius);
-        let r2 = r * r;
-        let a = dx * dx + dy * dy + dz * dz;
-        let b = fx * dx + fy * dy + fz * dz;
-        let k = b / a;
-        let px = fx - k * dx;
-        let py = fy - k * dy;
-        let pz = fz - k * dz;
-        let disc = r2 - (px * px + py * py + pz * pz);
-        let valid = disc.simd_ge(zero)
-            & a.simd_gt(zero)
-            & a.simd_lt(f64x8::splat(f64::INFINITY))
-            & r2.simd_gt(zero);
+        let ([px, py, pz], a, _, disc, valid) = chord8([fx, fy, fz], [dx, dy, dz], r * r);
         let s = (a * disc).sqrt();
         let q = s / a;
         let far_lanes = f64x8::new(std::array::from_fn(|i| {
@@ -294,6 +283,30 @@ impl Sphere {
     }
 }
 
+/// [`Sphere::chord`] in `f64x8` lanes, the same operations in the same
+/// order: for lines from `f` (the origin less the centre) along `d`
+/// against squared radius `r2`, the closest point to the centre, `a =
+/// |d|^2`, `b = f . d`, the discriminant `r2 - |closest|^2` and the lanes
+/// where the line meets the sphere. [`sphere8`] (the leaf test) and
+/// [`Sphere::normals8`] (the final hits' normals) share it.
+#[inline(always)]
+fn chord8(f: [f64x8; 3], d: [f64x8; 3], r2: f64x8) -> ([f64x8; 3], f64x8, f64x8, f64x8, f64x8) {
+    let zero = f64x8::ZERO;
+    let ([fx, fy, fz], [dx, dy, dz]) = (f, d);
+    let a = dx * dx + dy * dy + dz * dz;
+    let b = fx * dx + fy * dy + fz * dz;
+    let k = b / a;
+    let px = fx - k * dx;
+    let py = fy - k * dy;
+    let pz = fz - k * dz;
+    let disc = r2 - (px * px + py * py + pz * pz);
+    let valid = disc.simd_ge(zero)
+        & a.simd_gt(zero)
+        & a.simd_lt(f64x8::splat(f64::INFINITY))
+        & r2.simd_gt(zero);
+    ([px, py, pz], a, b, disc, valid)
+}
+
 /// The 8-wide test against the sphere of centre `c` and squared radius
 /// `r2` (both widened from the f32 sphere, `r2 = r * r` in f64): the lanes
 /// hit, their `t` (`+inf` where missed) and the lanes whose hit is the far
@@ -315,18 +328,8 @@ fn sphere8(
     let fy = oy - f64x8::splat(c[1]);
     let fz = oz - f64x8::splat(c[2]);
     let r2 = f64x8::splat(r2);
-    let a = dx * dx + dy * dy + dz * dz;
-    let b = fx * dx + fy * dy + fz * dz;
     let c = (fx * fx + fy * fy + fz * fz) - r2;
-    let k = b / a;
-    let px = fx - k * dx;
-    let py = fy - k * dy;
-    let pz = fz - k * dz;
-    let disc = r2 - (px * px + py * py + pz * pz);
-    let valid = disc.simd_ge(zero)
-        & a.simd_gt(zero)
-        & a.simd_lt(f64x8::splat(f64::INFINITY))
-        & r2.simd_gt(zero);
+    let (_, a, b, disc, valid) = chord8([fx, fy, fz], [dx, dy, dz], r2);
     let valid_bits = valid.to_bitmask();
     // No lane meets the sphere (most tests, past the bounding box): the
     // square root and the two divisions of the roots are not needed.
