@@ -13,12 +13,20 @@
 //!   12 spp in every pixel against 12 on average under variance allocation
 //!   (the pilot, the allocation and the second pass);
 //! - `render/sampler/<kind>`: 2D samples of 64 per pixel, pixel and lens
-//!   dimensions; `render/poisson-bank/<spp>`: making the Poisson patterns.
+//!   dimensions; `render/poisson-bank/<spp>`: making the Poisson patterns;
+//! - `render/sphere-normal/<scalar|8-wide>`: the final-hit normals of 4096
+//!   sphere hits, `Sphere::normal_at` one at a time against
+//!   `Sphere::normals8` (the surface records' two ways, the same bits);
+//! - `render/srgb/<curve|table>`: the 8-bit sRGB value of 2^20 linear
+//!   values in [0, 1], the curve (`powf`) against `film::srgb_byte`.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::path::Path;
 use std::time::Duration;
+use strahl::geometry::sphere::Sphere;
+use strahl::math::Ray;
+use strahl::render::film::{srgb_byte, srgb_encode};
 use strahl::render::sampling::{Sampler, SamplerKind, dim};
 use strahl::render::{self, RenderOptions};
 use strahl::scene;
@@ -128,11 +136,86 @@ fn bench_samplers(c: &mut Criterion) {
     g.finish();
 }
 
+fn bench_surface(c: &mut Criterion) {
+    // Rays from a ring around the sphere towards points near its centre:
+    // every ray hits, near and far roots both (some start inside).
+    let sp = Sphere::new(glam::Vec3::new(0.3, -0.2, 1.0), 1.5);
+    let mut hits: Vec<(Ray, f32, bool)> = Vec::new();
+    let mut k = 0u32;
+    while hits.len() < 4096 {
+        k += 1;
+        let a = k as f32 * 0.618_034;
+        let r = if k % 5 == 0 { 0.5 } else { 4.0 };
+        let org = sp.center + glam::Vec3::new(a.cos() * r, (a * 1.7).sin() * r, a.sin() * r);
+        let to = sp.center + glam::Vec3::new((a * 3.1).sin(), (a * 2.3).cos(), 0.3) * 0.5;
+        let ray = Ray::new(org, (to - org).normalize(), 0.0, f32::INFINITY);
+        if let Some((t, far)) = sp.intersect_t(&ray, ray.tmax) {
+            hits.push((ray, t, far));
+        }
+    }
+    let mut g = c.benchmark_group("render/sphere-normal");
+    g.throughput(Throughput::Elements(hits.len() as u64));
+    g.bench_function("scalar", |b| {
+        b.iter(|| {
+            let mut acc = glam::Vec3::ZERO;
+            for (ray, t, far) in &hits {
+                acc += sp.normal_at(ray, *t, *far);
+            }
+            black_box(acc)
+        })
+    });
+    g.bench_function("8-wide", |b| {
+        b.iter(|| {
+            let mut acc = glam::Vec3::ZERO;
+            for c8 in hits.chunks_exact(8) {
+                let mut far = 0u32;
+                for (l, h) in c8.iter().enumerate() {
+                    far |= (h.2 as u32) << l;
+                }
+                let n = Sphere::normals8(
+                    [&sp; 8],
+                    std::array::from_fn(|l| &c8[l].0),
+                    std::array::from_fn(|l| c8[l].1),
+                    far,
+                );
+                acc += n.iter().copied().sum::<glam::Vec3>();
+            }
+            black_box(acc)
+        })
+    });
+    g.finish();
+    let xs: Vec<f32> = (0..1u32 << 20)
+        .map(|i| (i as f32 + 0.5) / (1u32 << 20) as f32)
+        .collect();
+    let mut g = c.benchmark_group("render/srgb");
+    g.throughput(Throughput::Elements(xs.len() as u64));
+    g.bench_function("curve", |b| {
+        b.iter(|| {
+            let mut acc = 0u32;
+            for &x in &xs {
+                acc += (srgb_encode(x) * 255.0 + 0.5) as u8 as u32;
+            }
+            black_box(acc)
+        })
+    });
+    g.bench_function("table", |b| {
+        b.iter(|| {
+            let mut acc = 0u32;
+            for &x in &xs {
+                acc += srgb_byte(x) as u32;
+            }
+            black_box(acc)
+        })
+    });
+    g.finish();
+}
+
 criterion_group!(
     benches,
     bench_scenes,
     bench_paths,
     bench_allocation,
-    bench_samplers
+    bench_samplers,
+    bench_surface
 );
 criterion_main!(benches);
