@@ -145,7 +145,7 @@ fn bench_surface(c: &mut Criterion) {
     while hits.len() < 4096 {
         k += 1;
         let a = k as f32 * 0.618_034;
-        let r = if k % 5 == 0 { 0.5 } else { 4.0 };
+        let r = if k.is_multiple_of(5) { 0.5 } else { 4.0 };
         let org = sp.center + glam::Vec3::new(a.cos() * r, (a * 1.7).sin() * r, a.sin() * r);
         let to = sp.center + glam::Vec3::new((a * 3.1).sin(), (a * 2.3).cos(), 0.3) * 0.5;
         let ray = Ray::new(org, (to - org).normalize(), 0.0, f32::INFINITY);
