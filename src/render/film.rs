@@ -378,7 +378,7 @@ mod tests {
         assert!(t.threshold.windows(2).all(|w| w[0] < w[1]));
     }
 
-    /// Every bit pattern of [0, 1] (about 10 s in a release build).
+    /// Every bit pattern of [0, 1] (2.4 s in a release build on a Zen 5 EPYC).
     #[test]
     #[ignore]
     fn srgb_byte_is_the_curve_everywhere() {

@@ -606,15 +606,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
         if S && id >= a.sphere_base && id < a.box_base {
             let i = (id - a.sphere_base) as usize;
             // `u` is the far-root flag of the test that found the hit.
-            let n = SphereTest::normal(&a.spheres.prims[i], ray, h);
-            return Surf {
-                t: h.t,
-                prim: id,
-                material: a.spheres.materials[i],
-                ng: n,
-                ns: n,
-                closed: true,
-            };
+            return self.sphere_surf(i, h, SphereTest::normal(&a.spheres.prims[i], ray, h));
         }
         if B && id >= a.box_base && id < a.plane_base {
             let i = (id - a.box_base) as usize;
@@ -680,6 +672,20 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneTracer
 }
 
 impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M, S, B, P> {
+    /// The surface record of hit `h` on sphere `i` (of the sphere layer)
+    /// with outward unit normal `n`.
+    #[inline]
+    fn sphere_surf(&self, i: usize, h: &Hit, n: Vec3) -> Surf {
+        Surf {
+            t: h.t,
+            prim: h.prim,
+            material: self.accel.spheres.materials[i],
+            ng: n,
+            ns: n,
+            closed: true,
+        }
+    }
+
     /// The surface records of a batch ([`Self::surface`]'s, bit for bit),
     /// the spheres' normals eight at a time ([`Sphere::normals8`]): the
     /// other hits go straight through, the sphere hits wait in a group of
@@ -705,15 +711,7 @@ impl<const M: bool, const S: bool, const B: bool, const P: bool> SceneGeom<'_, M
                 far,
             );
             for l in 0..n {
-                let (j, i) = (idx[l], sph[l]);
-                out[j] = Surf {
-                    t: hits[j].t,
-                    prim: hits[j].prim,
-                    material: a.spheres.materials[i],
-                    ng: normals[l],
-                    ns: normals[l],
-                    closed: true,
-                };
+                out[idx[l]] = self.sphere_surf(sph[l], &hits[idx[l]], normals[l]);
             }
         };
         for (j, (ray, hit)) in rays.iter().zip(hits).enumerate() {
@@ -878,6 +876,19 @@ mod tests {
                 assert_eq!(h[i].prim, want.prim, "{policy}: {r:?}");
                 assert_eq!(h[i].t.to_bits(), want.t.to_bits(), "{policy}: {r:?}");
                 assert_eq!(surf[i].prim, want.prim, "{policy}: {r:?}");
+                // The wavefront's surface records (spheres' normals 8 at a
+                // time) are the one-ray record's bits.
+                let one = g.surface(r, &h[i]);
+                let bits = |s: &Surf| {
+                    (
+                        s.t.to_bits(),
+                        s.material,
+                        s.ng.to_array().map(f32::to_bits),
+                        s.ns.to_array().map(f32::to_bits),
+                        s.closed,
+                    )
+                };
+                assert_eq!(bits(&surf[i]), bits(&one), "{policy}: {r:?}");
                 assert_eq!(occl[i], want.is_hit(), "{policy}: {r:?}");
             }
         }
